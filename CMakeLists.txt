@@ -1,0 +1,52 @@
+cmake_minimum_required(VERSION 3.25)
+project(rendernode VERSION 0.1.0 LANGUAGES CXX)
+
+# Release unless told otherwise: the renderer is unusably slow without optimisation.
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(RENDERNODE_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(RENDERNODE_BUILD_BENCH "Build the benchmarks under bench/" ON)
+
+find_package(Threads REQUIRED)
+find_package(embree 3 REQUIRED)
+find_package(TBB REQUIRED)
+find_package(OpenImageIO REQUIRED)
+find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)
+find_package(absl CONFIG REQUIRED)
+find_package(spdlog CONFIG REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(tinyobjloader CONFIG REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)
+find_package(OpenSSL REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(SQLITE3 REQUIRED IMPORTED_TARGET sqlite3)
+
+# Warnings as a usage requirement, never a global flag.
+add_library(rendernode_warnings INTERFACE)
+add_library(rendernode::warnings ALIAS rendernode_warnings)
+target_compile_options(rendernode_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
+                                                     -Wnon-virtual-dtor -Wno-unused-parameter)
+
+add_subdirectory(common)
+add_subdirectory(proto)
+add_subdirectory(renderer)
+add_subdirectory(db)
+add_subdirectory(server)
+add_subdirectory(client)
+
+if(RENDERNODE_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
+
+if(RENDERNODE_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,22 @@
+# The renderer library: scene, integrator, outputs. No gRPC and no SQLite in here.
+add_library(rendernode_renderer
+    bsdf.cc
+    content_hash.cc
+    embree_scene.cc
+    image_io.cc
+    lights.cc
+    math.cc
+    path_tracer.cc
+    primitives.cc
+    renderer.cc
+    resource_manager.cc
+    sampling.cc
+    scene.cc
+    scene_loader.cc)
+add_library(rendernode::renderer ALIAS rendernode_renderer)
+target_include_directories(rendernode_renderer PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(rendernode_renderer
+    PUBLIC rendernode::common absl::status absl::statusor
+    PRIVATE rendernode::warnings embree TBB::tbb OpenImageIO::OpenImageIO
+            tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json OpenSSL::Crypto
+            absl::strings absl::str_format)

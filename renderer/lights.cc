@@ -1,0 +1,67 @@
+#include "renderer/lights.h"
+
+#include <cmath>
+#include <limits>
+
+#include "renderer/sampling.h"
+
+namespace rendernode::renderer {
+namespace {
+
+Vec3 QuadNormal(const Light& light) { return Normalize(Cross(light.edge_u, light.edge_v)); }
+float QuadArea(const Light& light) { return Length(Cross(light.edge_u, light.edge_v)); }
+
+}  // namespace
+
+Vec3 QuadEmission(const Light& light, const Vec3& ray_dir) {
+  return Dot(ray_dir, QuadNormal(light)) < 0 ? light.radiance : Vec3(0);
+}
+
+float QuadLightPdf(const Light& light, const Vec3& p, const Vec3& hit_point) {
+  const Vec3 d = hit_point - p;
+  const float dist2 = Dot(d, d);
+  const float cos_l = -Dot(Normalize(d), QuadNormal(light));
+  if (cos_l <= 0 || dist2 == 0) {
+    return 0;
+  }
+  return dist2 / (cos_l * QuadArea(light));
+}
+
+std::optional<LightSample> SampleLight(const Light& light, const Vec3& p, std::array<float, 2> u) {
+  switch (light.type) {
+    case LightType::kPoint: {
+      const Vec3 d = light.position - p;
+      const float dist2 = Dot(d, d);
+      if (dist2 == 0) {
+        return std::nullopt;
+      }
+      const float dist = std::sqrt(dist2);
+      const Vec3 li = light.falloff == Falloff::kInverseSquare ? light.intensity / dist2
+                                                               : light.intensity;
+      return LightSample{d / dist, dist, li, 1, true};
+    }
+    case LightType::kQuad: {
+      const Vec3 q = light.corner + light.edge_u * u[0] + light.edge_v * u[1];
+      const Vec3 d = q - p;
+      const float dist2 = Dot(d, d);
+      if (dist2 == 0) {
+        return std::nullopt;
+      }
+      const float dist = std::sqrt(dist2);
+      const Vec3 wi = d / dist;
+      const float pdf = QuadLightPdf(light, p, q);
+      if (pdf == 0) {
+        return std::nullopt;
+      }
+      return LightSample{wi, dist, light.radiance, pdf, false};
+    }
+    case LightType::kEnvironment: {
+      const Vec3 wi = SampleUniformSphere(u);
+      return LightSample{wi, std::numeric_limits<float>::infinity(), light.radiance,
+                         kUniformSpherePdf, false};
+    }
+  }
+  return std::nullopt;
+}
+
+}  // namespace rendernode::renderer

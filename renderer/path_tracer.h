@@ -1,0 +1,53 @@
+// Unidirectional path tracer with next-event estimation, multiple importance sampling (power
+// heuristic) and Russian roulette. Internal to the renderer; the host uses Renderer.
+#ifndef RENDERNODE_RENDERER_PATH_TRACER_H_
+#define RENDERNODE_RENDERER_PATH_TRACER_H_
+
+#include <cstdint>
+
+#include "renderer/bsdf.h"
+#include "renderer/embree_scene.h"
+#include "renderer/render_settings.h"
+#include "renderer/sampling.h"
+#include "renderer/scene.h"
+
+namespace rendernode::renderer {
+
+// What the pixel-centre camera ray sees, for the AOVs.
+struct PrimaryHit {
+  bool hit = false;
+  float depth = 0;
+  Vec3 normal;
+  Vec3 albedo;
+  uint32_t object_id = 0;
+  Vec3 position;
+  int object = -1;
+};
+
+class PathTracer {
+ public:
+  PathTracer(const Scene& scene, const EmbreeScene& geometry, const RenderSettings& settings);
+
+  // Radiance arriving along the ray; `rays` counts every ray traced.
+  Vec3 Li(const Vec3& origin, const Vec3& dir, Pcg32& rng, int64_t* rays) const;
+  PrimaryHit TracePrimary(const Vec3& origin, const Vec3& dir, const Vec3& forward) const;
+
+ private:
+  AnyBsdf MakeBsdf(const Material& material, const SurfaceHit& hit) const;
+  Vec3 BaseColor(const Material& material, const SurfaceHit& hit) const;
+  // Next-event estimate at a surface point, MIS-weighted against BSDF sampling.
+  Vec3 SampleDirect(const Bsdf& bsdf, const Frame& frame, const Vec3& wo, const SurfaceHit& hit,
+                    bool transmissive, Pcg32& rng, int64_t* rays) const;
+  Vec3 Offset(const SurfaceHit& hit, const Vec3& dir) const;
+  float LightSelectPdf() const { return 1.0f / static_cast<float>(scene_.lights.size()); }
+
+  const Scene& scene_;
+  const EmbreeScene& geometry_;
+  const RenderSettings& settings_;
+  int environment_ = -1;  // index of the environment light, or -1
+  float epsilon_;         // ray offset, scaled with the scene
+};
+
+}  // namespace rendernode::renderer
+
+#endif  // RENDERNODE_RENDERER_PATH_TRACER_H_

@@ -1,0 +1,281 @@
+#include "renderer/renderer.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <new>
+#include <optional>
+
+#include <absl/strings/str_cat.h>
+
+#include "common/status_macros.h"
+#include "renderer/embree_scene.h"
+#include "renderer/path_tracer.h"
+#include "renderer/sampling.h"
+
+namespace rendernode::renderer {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double SecondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+absl::Status ValidateSettings(const Scene& scene, const RenderSettings& s) {
+  if (s.width < 1 || s.height < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("resolution ", s.width, "x", s.height, " must be at least 1x1"));
+  }
+  if (s.samples_per_pixel < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("samples per pixel must be at least 1, got ", s.samples_per_pixel));
+  }
+  if (s.max_depth < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("max depth must be at least 1, got ", s.max_depth));
+  }
+  if (s.tile_size < 1) {
+    return absl::InvalidArgumentError(absl::StrCat("tile size must be positive, got ", s.tile_size));
+  }
+  if (scene.camera.keys.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(scene.path, ": the scene has no camera"));
+  }
+  return absl::OkStatus();
+}
+
+// Maps image-plane positions to camera rays and world points back to pixels.
+struct Projection {
+  CameraPose pose;
+  float width, height, aspect;
+
+  Projection(const CameraPose& p, int w, int h)
+      : pose(p),
+        width(static_cast<float>(w)),
+        height(static_cast<float>(h)),
+        aspect(static_cast<float>(w) / static_cast<float>(h)) {}
+
+  Vec3 Direction(float fx, float fy) const {
+    const float x = (2 * fx / width - 1) * pose.tan_half_fov_y * aspect;
+    const float y = (1 - 2 * fy / height) * pose.tan_half_fov_y;
+    return Normalize(pose.forward + pose.right * x + pose.up * y);
+  }
+
+  std::optional<std::array<float, 2>> Project(const Vec3& q) const {
+    const Vec3 d = q - pose.position;
+    const float z = Dot(d, pose.forward);
+    if (z <= 0) {
+      return std::nullopt;
+    }
+    const float x = Dot(d, pose.right) / (z * pose.tan_half_fov_y * aspect);
+    const float y = Dot(d, pose.up) / (z * pose.tan_half_fov_y);
+    return std::array<float, 2>{(x + 1) / 2 * width, (1 - y) / 2 * height};
+  }
+};
+
+// Sub-pixel sample position in [0, 1)^2 (box) or around the centre (Gaussian, sigma 0.5 px,
+// truncated at 1.5 px: filter importance sampling, so every sample has weight one).
+std::array<float, 2> PixelOffset(PixelFilter filter, Pcg32& rng) {
+  if (filter == PixelFilter::kBox) {
+    return rng.Next2D();
+  }
+  constexpr float kSigma = 0.5f;
+  constexpr float kRadius = 1.5f;
+  for (int attempt = 0; attempt < 64; ++attempt) {
+    const float r = kSigma * std::sqrt(-2 * std::log(1 - rng.NextFloat()));
+    const float phi = 2 * kPi * rng.NextFloat();
+    const float dx = r * std::cos(phi);
+    const float dy = r * std::sin(phi);
+    if (std::abs(dx) <= kRadius && std::abs(dy) <= kRadius) {
+      return {0.5f + dx, 0.5f + dy};
+    }
+  }
+  return {0.5f, 0.5f};
+}
+
+struct FrameContext {
+  const Scene& scene;
+  const RenderSettings& settings;
+  int frame;
+  const PathTracer& tracer;
+  Projection current;
+  Projection previous;
+  std::vector<Transform> world_to_object;  // current frame, per object
+  std::vector<Transform> previous_object_to_world;
+};
+
+struct TileCounters {
+  int64_t rays = 0;
+  int64_t nonfinite = 0;
+};
+
+void RenderPixel(const FrameContext& ctx, int x, int y, FrameImages* images, TileCounters* counters) {
+  const RenderSettings& s = ctx.settings;
+  Pcg32 rng = PixelRng(s.seed, ctx.frame, x, y);
+  Vec3 sum(0);
+  for (int i = 0; i < s.samples_per_pixel; ++i) {
+    const auto offset = PixelOffset(s.filter, rng);
+    const Vec3 dir = ctx.current.Direction(static_cast<float>(x) + offset[0],
+                                           static_cast<float>(y) + offset[1]);
+    Vec3 li = ctx.tracer.Li(ctx.current.pose.position, dir, rng, &counters->rays);
+    if (!IsFinite(li)) {
+      ++counters->nonfinite;
+      li = Vec3(0);
+    }
+    sum += li;
+  }
+  const size_t index = static_cast<size_t>(y) * static_cast<size_t>(images->width) +
+                       static_cast<size_t>(x);
+  images->beauty[index] = sum / static_cast<float>(s.samples_per_pixel);
+
+  const float cx = static_cast<float>(x) + 0.5f;
+  const float cy = static_cast<float>(y) + 0.5f;
+  const Vec3 center_dir = ctx.current.Direction(cx, cy);
+  ++counters->rays;
+  const PrimaryHit primary =
+      ctx.tracer.TracePrimary(ctx.current.pose.position, center_dir, ctx.current.pose.forward);
+  images->depth[index] = primary.hit ? primary.depth : std::numeric_limits<float>::infinity();
+  images->normal[index] = primary.normal;
+  images->albedo[index] = primary.albedo;
+  images->object_id[index] = primary.object_id;
+  images->velocity[index] = {0, 0};
+  if (primary.hit) {
+    Vec3 previous_point = primary.position;
+    if (primary.object >= 0) {
+      const auto o = static_cast<size_t>(primary.object);
+      previous_point = ctx.previous_object_to_world[o].Point(ctx.world_to_object[o].Point(primary.position));
+    }
+    const auto before = ctx.previous.Project(previous_point);
+    if (before) {
+      images->velocity[index] = {cx - (*before)[0], cy - (*before)[1]};
+    }
+  }
+}
+
+std::vector<TileRect> MakeTiles(int width, int height, int tile) {
+  std::vector<TileRect> tiles;
+  for (int y = 0; y < height; y += tile) {
+    for (int x = 0; x < width; x += tile) {
+      tiles.push_back({x, y, std::min(width, x + tile), std::min(height, y + tile)});
+    }
+  }
+  return tiles;
+}
+
+}  // namespace
+
+Renderer::Renderer(RendererOptions options)
+    : options_(options), device_(std::make_unique<EmbreeDevice>()) {}
+
+Renderer::~Renderer() = default;
+
+absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
+                                                  int frame,
+                                                  const RenderSettings& settings,
+                                                  ProgressSink* progress,
+                                                  const CancellationToken* cancel) try {
+  RN_RETURN_IF_ERROR(ValidateSettings(scene, settings));
+  const auto start = Clock::now();
+  const float f = static_cast<float>(frame);
+  RN_ASSIGN_OR_RETURN(const std::unique_ptr<EmbreeScene> geometry,
+                      EmbreeScene::Build(scene, f, *device_));
+  FrameResult result;
+  result.stats.bvh_seconds = SecondsSince(start);
+
+  const PathTracer tracer(scene, *geometry, settings);
+  FrameContext ctx{scene,
+                   settings,
+                   frame,
+                   tracer,
+                   Projection(scene.camera.PoseAt(f), settings.width, settings.height),
+                   Projection(scene.camera.PoseAt(f - 1), settings.width, settings.height),
+                   {},
+                   {}};
+  for (size_t i = 0; i < scene.objects.size(); ++i) {
+    ctx.world_to_object.push_back(geometry->object_transforms()[i].Inverse());
+    ctx.previous_object_to_world.push_back(scene.objects[i].TransformAt(f - 1));
+  }
+
+  FrameImages& images = result.images;
+  images.width = settings.width;
+  images.height = settings.height;
+  const size_t pixels = static_cast<size_t>(settings.width) * static_cast<size_t>(settings.height);
+  images.beauty.assign(pixels, Vec3(0));
+  images.depth.assign(pixels, 0);
+  images.normal.assign(pixels, Vec3(0));
+  images.albedo.assign(pixels, Vec3(0));
+  images.object_id.assign(pixels, 0);
+  images.velocity.assign(pixels, {0, 0});
+
+  const std::vector<TileRect> tiles = MakeTiles(settings.width, settings.height, settings.tile_size);
+  const int64_t samples_total = static_cast<int64_t>(pixels) * settings.samples_per_pixel;
+  if (progress != nullptr) {
+    progress->OnFrameStarted(frame, static_cast<int>(tiles.size()), samples_total);
+  }
+  std::atomic<int> tiles_done{0};
+  std::atomic<int64_t> samples_done{0};
+  std::atomic<int64_t> rays{0};
+  std::atomic<int64_t> nonfinite{0};
+  auto render_tile = [&](size_t t) {
+    if (cancel != nullptr && cancel->IsCancelled()) {
+      return;  // checked between tiles
+    }
+    const TileRect& tile = tiles[t];
+    TileCounters counters;
+    for (int y = tile.y0; y < tile.y1; ++y) {
+      for (int x = tile.x0; x < tile.x1; ++x) {
+        RenderPixel(ctx, x, y, &images, &counters);
+      }
+    }
+    rays += counters.rays;
+    nonfinite += counters.nonfinite;
+    const int64_t tile_samples = static_cast<int64_t>(tile.x1 - tile.x0) * (tile.y1 - tile.y0) *
+                                 settings.samples_per_pixel;
+    TileProgress p{frame, tile, ++tiles_done, static_cast<int>(tiles.size()),
+                   samples_done += tile_samples, samples_total};
+    if (progress != nullptr) {
+      progress->OnTileDone(p);
+    }
+  };
+
+  tbb::task_arena arena(options_.threads > 0 ? options_.threads : tbb::task_arena::automatic);
+  arena.execute([&] {
+    tbb::parallel_for(
+        tbb::blocked_range<size_t>(0, tiles.size(), 1),
+        [&](const tbb::blocked_range<size_t>& range) {
+          for (size_t t = range.begin(); t != range.end(); ++t) {
+            render_tile(t);
+          }
+        },
+        tbb::simple_partitioner());
+  });
+  if (cancel != nullptr && cancel->IsCancelled()) {
+    return absl::CancelledError(absl::StrCat("frame ", frame, " cancelled"));
+  }
+
+  double sum[3] = {0, 0, 0};
+  for (const Vec3& c : images.beauty) {
+    sum[0] += c.x;
+    sum[1] += c.y;
+    sum[2] += c.z;
+  }
+  const double n = static_cast<double>(pixels);
+  result.stats.mean_rgb = Vec3(static_cast<float>(sum[0] / n), static_cast<float>(sum[1] / n),
+                               static_cast<float>(sum[2] / n));
+  result.stats.samples = samples_total;
+  result.stats.rays = rays.load();
+  result.stats.nonfinite_samples = nonfinite.load();
+  result.stats.tiles = static_cast<int>(tiles.size());
+  result.stats.render_seconds = SecondsSince(start);
+  return result;
+} catch (const std::bad_alloc&) {
+  return absl::ResourceExhaustedError(
+      absl::StrCat("out of memory rendering frame ", frame, " at ", settings.width, "x",
+                   settings.height));
+}
+
+}  // namespace rendernode::renderer

@@ -1,0 +1,111 @@
+// The renderer's host interface: render one frame of a scene into images, reporting progress to
+// a sink and stopping when a cancellation token fires. It never prints and knows nothing of the
+// daemon or its store (Cycles session/output-driver split).
+#ifndef RENDERNODE_RENDERER_RENDERER_H_
+#define RENDERNODE_RENDERER_RENDERER_H_
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include <absl/status/statusor.h>
+
+#include "renderer/math.h"
+#include "renderer/render_settings.h"
+#include "renderer/scene.h"
+
+namespace rendernode::renderer {
+
+class EmbreeDevice;
+
+// Cancellation flag shared between the host and a render. Thread-safe.
+class CancellationToken {
+ public:
+  void Cancel() { cancelled_.store(true, std::memory_order_relaxed); }
+  bool IsCancelled() const { return cancelled_.load(std::memory_order_relaxed); }
+
+ private:
+  std::atomic<bool> cancelled_{false};
+};
+
+struct TileRect {
+  int x0 = 0, y0 = 0, x1 = 0, y1 = 0;  // half-open pixel rectangle
+};
+
+struct TileProgress {
+  int frame = 0;
+  TileRect tile;
+  int tiles_done = 0;
+  int tiles_total = 0;
+  int64_t samples_done = 0;
+  int64_t samples_total = 0;
+};
+
+// Receives progress from render threads. Implementations must be thread-safe and fast: they
+// are called from the worker threads between tiles.
+class ProgressSink {
+ public:
+  virtual ~ProgressSink() = default;
+  virtual void OnFrameStarted(int frame, int tiles_total, int64_t samples_total) {}
+  virtual void OnTileDone(const TileProgress& progress) {}
+};
+
+// The images of one frame, row-major, top row first.
+struct FrameImages {
+  int width = 0;
+  int height = 0;
+  std::vector<Vec3> beauty;  // linear RGB, mean of the pixel's samples
+  std::vector<float> depth;  // camera-space z distance of the pixel-centre hit; +inf on a miss
+  std::vector<Vec3> normal;  // world-space shading normal at the pixel-centre hit; 0 on a miss
+  std::vector<Vec3> albedo;  // base colour at the pixel-centre hit
+  std::vector<uint32_t> object_id;  // Object::id at the pixel centre; 0 = background or light
+  // Screen-space motion in pixels: position in this frame minus position in the previous frame.
+  std::vector<std::array<float, 2>> velocity;
+};
+
+struct FrameStats {
+  int64_t samples = 0;  // camera samples
+  int64_t rays = 0;     // all rays traced (camera, bounce, shadow, AOV)
+  int64_t nonfinite_samples = 0;  // discarded NaN/inf sample values
+  double render_seconds = 0;
+  double bvh_seconds = 0;
+  int tiles = 0;
+  Vec3 mean_rgb;
+};
+
+struct FrameResult {
+  FrameImages images;
+  FrameStats stats;
+};
+
+struct RendererOptions {
+  int threads = 0;  // 0 = all hardware threads
+};
+
+// Renders frames. Owns the Embree device; one Renderer may render many frames, one at a time
+// per call, from any thread.
+class Renderer {
+ public:
+  explicit Renderer(RendererOptions options = {});
+  ~Renderer();
+  Renderer(const Renderer&) = delete;
+  Renderer& operator=(const Renderer&) = delete;
+
+  // CANCELLED if `cancel` fired (partial images are discarded), INVALID_ARGUMENT for settings
+  // that cannot be rendered, INTERNAL for Embree failures, RESOURCE_EXHAUSTED on allocation
+  // failure. `progress` and `cancel` may be null.
+  absl::StatusOr<FrameResult> RenderFrame(const Scene& scene,
+                                          int frame,
+                                          const RenderSettings& settings,
+                                          ProgressSink* progress,
+                                          const CancellationToken* cancel);
+
+ private:
+  RendererOptions options_;
+  std::unique_ptr<EmbreeDevice> device_;
+};
+
+}  // namespace rendernode::renderer
+
+#endif  // RENDERNODE_RENDERER_RENDERER_H_

@@ -1,0 +1,64 @@
+// Loads scene assets (OBJ meshes, textures) once and shares them between scenes and jobs.
+// Thread-safe. An asset is keyed by its canonical path, size and modification time, so an edited
+// file is loaded again while unchanged ones are reused.
+#ifndef RENDERNODE_RENDERER_RESOURCE_MANAGER_H_
+#define RENDERNODE_RENDERER_RESOURCE_MANAGER_H_
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <absl/status/statusor.h>
+
+#include "renderer/scene.h"
+
+namespace rendernode::renderer {
+
+// The shapes ("o"/"g" groups) of one OBJ file, in file order, triangulated.
+struct ObjFile {
+  std::vector<std::pair<std::string, std::shared_ptr<const Mesh>>> shapes;
+
+  std::shared_ptr<const Mesh> Find(const std::string& name) const;
+  // All shapes merged into one mesh.
+  std::shared_ptr<const Mesh> Merged() const;
+};
+
+class ResourceManager {
+ public:
+  ResourceManager() = default;
+  ResourceManager(const ResourceManager&) = delete;
+  ResourceManager& operator=(const ResourceManager&) = delete;
+
+  // NOT_FOUND if the file is missing, INVALID_ARGUMENT if it cannot be parsed.
+  absl::StatusOr<std::shared_ptr<const ObjFile>> LoadObj(const std::string& path);
+  // Textures are converted to linear RGB: 8-bit and sRGB-tagged images are linearised.
+  absl::StatusOr<std::shared_ptr<const Texture>> LoadTexture(const std::string& path);
+  // SHA-256 (hex) of a file's bytes, cached like the assets.
+  absl::StatusOr<std::string> FileHash(const std::string& path);
+
+  // How many times a file was actually read from disk (for tests and statistics).
+  int64_t disk_loads() const;
+
+ private:
+  struct Key {
+    std::string path;
+    uint64_t size = 0;
+    int64_t mtime_ns = 0;
+    auto operator<=>(const Key&) const = default;
+  };
+  absl::StatusOr<Key> KeyFor(const std::string& path) const;
+
+  mutable std::mutex mu_;
+  std::map<Key, std::shared_ptr<const ObjFile>> objs_;
+  std::map<Key, std::shared_ptr<const Texture>> textures_;
+  std::map<Key, std::string> hashes_;
+  int64_t disk_loads_ = 0;
+};
+
+}  // namespace rendernode::renderer
+
+#endif  // RENDERNODE_RENDERER_RESOURCE_MANAGER_H_

@@ -1,0 +1,98 @@
+#include "renderer/scene.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace rendernode::renderer {
+namespace {
+
+// Finds the keys bracketing `frame` and the interpolation parameter between them.
+template <typename Key>
+void Bracket(const std::vector<Key>& keys, float frame, size_t* lo, size_t* hi, float* t) {
+  *lo = 0;
+  *hi = 0;
+  *t = 0;
+  if (keys.size() < 2 || frame <= keys.front().frame) {
+    return;
+  }
+  if (frame >= keys.back().frame) {
+    *lo = *hi = keys.size() - 1;
+    return;
+  }
+  const auto it = std::upper_bound(keys.begin(), keys.end(), frame,
+                                   [](float f, const Key& k) { return f < k.frame; });
+  *hi = static_cast<size_t>(it - keys.begin());
+  *lo = *hi - 1;
+  *t = (frame - keys[*lo].frame) / (keys[*hi].frame - keys[*lo].frame);
+}
+
+}  // namespace
+
+std::string_view PixelFilterName(PixelFilter filter) {
+  switch (filter) {
+    case PixelFilter::kBox:
+      return "box";
+    case PixelFilter::kGaussian:
+      return "gaussian";
+  }
+  return "box";
+}
+
+Vec3 Texture::Sample(float u, float v) const {
+  if (width == 0 || height == 0) {
+    return Vec3(0);
+  }
+  // Texel centres at half-integers; v flipped because rows run top to bottom.
+  const float x = (u - std::floor(u)) * static_cast<float>(width) - 0.5f;
+  const float y = (1.0f - (v - std::floor(v))) * static_cast<float>(height) - 0.5f;
+  const float fx = std::floor(x);
+  const float fy = std::floor(y);
+  const float tx = x - fx;
+  const float ty = y - fy;
+  auto texel = [&](int ix, int iy) {
+    ix = ((ix % width) + width) % width;
+    iy = ((iy % height) + height) % height;
+    return texels[static_cast<size_t>(iy) * static_cast<size_t>(width) + static_cast<size_t>(ix)];
+  };
+  const int x0 = static_cast<int>(fx);
+  const int y0 = static_cast<int>(fy);
+  return Lerp(ty, Lerp(tx, texel(x0, y0), texel(x0 + 1, y0)),
+              Lerp(tx, texel(x0, y0 + 1), texel(x0 + 1, y0 + 1)));
+}
+
+CameraPose Camera::PoseAt(float frame) const {
+  size_t lo, hi;
+  float t;
+  Bracket(keys, frame, &lo, &hi, &t);
+  const CameraKey& a = keys[lo];
+  const CameraKey& b = keys[hi];
+  const Vec3 position = Lerp(t, a.position, b.position);
+  const Vec3 look_at = Lerp(t, a.look_at, b.look_at);
+  const Vec3 up = Lerp(t, a.up, b.up);
+  const float fov = a.fov_y_degrees + t * (b.fov_y_degrees - a.fov_y_degrees);
+
+  CameraPose pose;
+  pose.position = position;
+  pose.forward = Normalize(look_at - position);
+  pose.right = Normalize(Cross(pose.forward, up));
+  pose.up = Cross(pose.right, pose.forward);
+  pose.tan_half_fov_y = std::tan(fov * kPi / 360.0f);
+  return pose;
+}
+
+Transform InterpolateRigid(const std::vector<RigidKey>& keys, float frame) {
+  if (keys.empty()) {
+    return Transform{};
+  }
+  size_t lo, hi;
+  float t;
+  Bracket(keys, frame, &lo, &hi, &t);
+  const RigidKey& a = keys[lo];
+  const RigidKey& b = keys[hi];
+  return Transform::FromTRS(Lerp(t, a.translate, b.translate), Slerp(t, a.rotate, b.rotate),
+                            Lerp(t, a.scale, b.scale));
+}
+
+Transform Object::TransformAt(float frame) const { return InterpolateRigid(keys, frame); }
+
+}  // namespace rendernode::renderer

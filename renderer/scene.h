@@ -1,0 +1,125 @@
+// The scene: what is rendered (camera, materials, objects, lights) and its default settings.
+// A Scene is immutable once loaded and may be shared between threads and jobs; meshes and
+// textures are shared with the ResourceManager that loaded them.
+#ifndef RENDERNODE_RENDERER_SCENE_H_
+#define RENDERNODE_RENDERER_SCENE_H_
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "renderer/math.h"
+#include "renderer/render_settings.h"
+
+namespace rendernode::renderer {
+
+// Triangle mesh in object space. Normals and uvs are per vertex and either empty or the same
+// size as positions.
+struct Mesh {
+  std::vector<Vec3> positions;
+  std::vector<Vec3> normals;
+  std::vector<std::array<float, 2>> uvs;
+  std::vector<std::array<uint32_t, 3>> triangles;
+};
+
+// Linear-RGB float image, rows top to bottom, used as a texture.
+struct Texture {
+  int width = 0;
+  int height = 0;
+  std::vector<Vec3> texels;
+
+  // Bilinear lookup with repeat wrapping; uv (0,0) is the bottom-left corner (OBJ convention).
+  Vec3 Sample(float u, float v) const;
+};
+
+// Rigid pose at a keyframe: scale, then rotate, then translate.
+struct RigidKey {
+  float frame = 1;
+  Vec3 translate{0, 0, 0};
+  Quat rotate;
+  Vec3 scale{1, 1, 1};
+};
+
+struct CameraKey {
+  float frame = 1;
+  Vec3 position{0, 0, 0};
+  Vec3 look_at{0, 0, 1};
+  Vec3 up{0, 1, 0};
+  float fov_y_degrees = 45;
+};
+
+// Camera pose at one instant, ready to generate rays.
+struct CameraPose {
+  Vec3 position;
+  Vec3 forward, right, up;  // orthonormal; right = forward x up, so the image is not mirrored
+  float tan_half_fov_y = 1;
+};
+
+struct Camera {
+  std::string guid;
+  std::vector<CameraKey> keys;  // sorted by frame, at least one
+
+  // Keyframes interpolated linearly; clamped outside the keyed range.
+  CameraPose PoseAt(float frame) const;
+};
+
+enum class MaterialType { kDiffuse, kConductor, kDielectric };
+
+// The inputs of the physically based BSDF. The shade-tree compiler will drive the same inputs.
+struct Material {
+  std::string guid;
+  std::string name;
+  MaterialType type = MaterialType::kDiffuse;
+  Vec3 base_color{0.8f, 0.8f, 0.8f};  // diffuse albedo, conductor F0, dielectric tint
+  std::shared_ptr<const Texture> base_color_texture;  // overrides base_color when set
+  float roughness = 0;  // perceptual roughness in [0, 1]; GGX alpha = roughness^2
+  float ior = 1.5f;     // dielectric index of refraction (outside medium: vacuum)
+};
+
+struct Object {
+  std::string guid;
+  std::string name;
+  uint32_t id = 0;  // 1-based object id written to the id AOV; 0 is the background
+  std::shared_ptr<const Mesh> mesh;
+  int material = 0;  // index into Scene::materials
+  std::vector<RigidKey> keys;  // sorted by frame, at least one
+
+  Transform TransformAt(float frame) const;
+};
+
+enum class LightType { kPoint, kQuad, kEnvironment };
+enum class Falloff { kInverseSquare, kNone };
+
+struct Light {
+  std::string guid;
+  std::string name;
+  LightType type = LightType::kPoint;
+  // Point light: radiant intensity (W/sr per channel) at `position`.
+  Vec3 position;
+  Vec3 intensity;
+  Falloff falloff = Falloff::kInverseSquare;
+  // Quad light: corner + edge_u + edge_v; emits radiance from the side edge_u x edge_v faces.
+  Vec3 corner, edge_u, edge_v;
+  // Quad and environment: emitted radiance (W/(sr m^2) per channel).
+  Vec3 radiance;
+};
+
+struct Scene {
+  std::string path;          // the scene file
+  std::string content_hash;  // SHA-256 (hex) of the scene file and every asset it loads
+  std::string guid;
+  std::string name;
+  RenderSettings settings;   // the scene's defaults
+  Camera camera;
+  std::vector<Material> materials;
+  std::vector<Object> objects;
+  std::vector<Light> lights;
+};
+
+// Interpolates rigid keys (translation and scale linearly, rotation by slerp).
+Transform InterpolateRigid(const std::vector<RigidKey>& keys, float frame);
+
+}  // namespace rendernode::renderer
+
+#endif  // RENDERNODE_RENDERER_SCENE_H_

@@ -1,0 +1,564 @@
+#include "renderer/scene_loader.h"
+
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include <absl/strings/str_cat.h>
+#include <absl/strings/str_join.h>
+#include <nlohmann/json.hpp>
+
+#include "common/status_macros.h"
+#include "renderer/content_hash.h"
+#include "renderer/primitives.h"
+
+namespace rendernode::renderer {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+std::string Show(const json& value) {
+  std::string s = value.dump();
+  return s.size() > 60 ? s.substr(0, 57) + "..." : s;
+}
+
+// A JSON object being read: remembers which keys were consumed so that unknown keys can be
+// reported, and prefixes every error with the file and the field path.
+class ObjectReader {
+ public:
+  ObjectReader(const json& value, std::string file, std::string where)
+      : value_(value), file_(std::move(file)), where_(std::move(where)) {}
+
+  absl::Status CheckIsObject() const {
+    if (!value_.is_object()) {
+      return Error(where_, absl::StrCat("expected an object, got ", Show(value_)));
+    }
+    return absl::OkStatus();
+  }
+
+  bool Has(const std::string& key) {
+    used_.insert(key);
+    return value_.contains(key);
+  }
+  const json& Get(const std::string& key) {
+    used_.insert(key);
+    return value_.at(key);
+  }
+  std::string Field(const std::string& key) const {
+    return where_.empty() ? key : absl::StrCat(where_, ".", key);
+  }
+  const std::string& file() const { return file_; }
+
+  absl::Status Error(const std::string& field, const std::string& what) const {
+    return absl::InvalidArgumentError(absl::StrCat(file_, ": ", field, ": ", what));
+  }
+
+  absl::StatusOr<std::string> String(const std::string& key, std::optional<std::string> def) {
+    if (!Has(key)) {
+      return Missing(key, def);
+    }
+    const json& v = Get(key);
+    if (!v.is_string()) {
+      return Error(Field(key), absl::StrCat("expected a string, got ", Show(v)));
+    }
+    return v.get<std::string>();
+  }
+
+  absl::StatusOr<double> Number(const std::string& key,
+                                std::optional<double> def,
+                                double lo,
+                                double hi) {
+    if (!Has(key)) {
+      return Missing(key, def);
+    }
+    const json& v = Get(key);
+    if (!v.is_number()) {
+      return Error(Field(key), absl::StrCat("expected a number, got ", Show(v)));
+    }
+    const double d = v.get<double>();
+    if (!(d >= lo && d <= hi)) {
+      return Error(Field(key), absl::StrCat("value ", Show(v), " is outside [", lo, ", ", hi, "]"));
+    }
+    return d;
+  }
+
+  absl::StatusOr<int64_t> Integer(const std::string& key,
+                                  std::optional<int64_t> def,
+                                  int64_t lo,
+                                  int64_t hi) {
+    if (!Has(key)) {
+      return Missing(key, def);
+    }
+    const json& v = Get(key);
+    if (!v.is_number_integer()) {
+      return Error(Field(key), absl::StrCat("expected an integer, got ", Show(v)));
+    }
+    const int64_t i = v.get<int64_t>();
+    if (i < lo || i > hi) {
+      return Error(Field(key), absl::StrCat("value ", i, " is outside [", lo, ", ", hi, "]"));
+    }
+    return i;
+  }
+
+  absl::StatusOr<Vec3> Vector(const std::string& key, std::optional<Vec3> def, double lo, double hi) {
+    if (!Has(key)) {
+      return Missing(key, def);
+    }
+    const json& v = Get(key);
+    if (!v.is_array() || v.size() != 3 ||
+        !std::all_of(v.begin(), v.end(), [](const json& e) { return e.is_number(); })) {
+      return Error(Field(key), absl::StrCat("expected an array of 3 numbers, got ", Show(v)));
+    }
+    for (const json& e : v) {
+      const double d = e.get<double>();
+      if (!(d >= lo && d <= hi)) {
+        return Error(Field(key),
+                     absl::StrCat("component ", Show(e), " is outside [", lo, ", ", hi, "]"));
+      }
+    }
+    return Vec3(v[0].get<float>(), v[1].get<float>(), v[2].get<float>());
+  }
+
+  // Every key not consumed is an error naming it.
+  absl::Status CheckNoUnknownKeys() const {
+    for (const auto& [key, unused] : value_.items()) {
+      if (!used_.contains(key)) {
+        return Error(Field(key), "unknown key");
+      }
+    }
+    return absl::OkStatus();
+  }
+
+ private:
+  template <typename T>
+  absl::StatusOr<T> Missing(const std::string& key, const std::optional<T>& def) const {
+    if (def.has_value()) {
+      return *def;
+    }
+    return Error(Field(key), "required field is missing");
+  }
+
+  const json& value_;
+  std::string file_;
+  std::string where_;
+  std::set<std::string> used_;
+};
+
+constexpr double kHuge = 1e9;
+
+class SceneParser {
+ public:
+  SceneParser(std::string path, std::string base_dir, std::string text_hash,
+              ResourceManager& resources)
+      : path_(std::move(path)),
+        base_dir_(std::move(base_dir)),
+        text_hash_(std::move(text_hash)),
+        resources_(resources) {}
+
+  absl::StatusOr<Scene> Parse(const json& root) {
+    ObjectReader top(root, path_, "");
+    RN_RETURN_IF_ERROR(top.CheckIsObject());
+    scene_.path = path_;
+    RN_ASSIGN_OR_RETURN(scene_.name, top.String("name", fs::path(path_).stem().string()));
+    RN_ASSIGN_OR_RETURN(const int64_t version, top.Integer("version", 1, 1, 1));
+    (void)version;
+    scene_.guid = NameGuid(absl::StrCat("scene:", path_));
+    if (top.Has("render")) {
+      RN_RETURN_IF_ERROR(ParseRender(top.Get("render")));
+    }
+    if (!top.Has("camera")) {
+      return top.Error("camera", "required field is missing");
+    }
+    RN_RETURN_IF_ERROR(ParseCamera(top.Get("camera")));
+    RN_RETURN_IF_ERROR(ParseArray(top, "materials", true, &SceneParser::ParseMaterial));
+    RN_RETURN_IF_ERROR(ParseArray(top, "objects", false, &SceneParser::ParseObject));
+    RN_RETURN_IF_ERROR(ParseArray(top, "lights", false, &SceneParser::ParseLight));
+    RN_RETURN_IF_ERROR(top.CheckNoUnknownKeys());
+    if (scene_.objects.empty() && scene_.lights.empty()) {
+      return top.Error("objects", "the scene has neither objects nor lights");
+    }
+    RN_RETURN_IF_ERROR(ComputeContentHash());
+    return std::move(scene_);
+  }
+
+ private:
+  using ElementParser = absl::Status (SceneParser::*)(const json&, const std::string&);
+
+  absl::Status ParseArray(ObjectReader& top, const std::string& key, bool required,
+                          ElementParser parse) {
+    if (!top.Has(key)) {
+      return required ? top.Error(key, "required field is missing") : absl::OkStatus();
+    }
+    const json& array = top.Get(key);
+    if (!array.is_array()) {
+      return top.Error(key, absl::StrCat("expected an array, got ", Show(array)));
+    }
+    for (size_t i = 0; i < array.size(); ++i) {
+      RN_RETURN_IF_ERROR((this->*parse)(array[i], absl::StrCat(key, "[", i, "]")));
+    }
+    return absl::OkStatus();
+  }
+
+  absl::Status ParseRender(const json& value) {
+    ObjectReader r(value, path_, "render");
+    RN_RETURN_IF_ERROR(r.CheckIsObject());
+    RenderSettings& s = scene_.settings;
+    if (r.Has("resolution")) {
+      const json& res = r.Get("resolution");
+      if (!res.is_array() || res.size() != 2 || !res[0].is_number_integer() ||
+          !res[1].is_number_integer() || res[0].get<int64_t>() < 1 || res[1].get<int64_t>() < 1 ||
+          res[0].get<int64_t>() > 65536 || res[1].get<int64_t>() > 65536) {
+        return r.Error("render.resolution",
+                       absl::StrCat("expected [width, height] in pixels, got ", Show(res)));
+      }
+      s.width = res[0].get<int>();
+      s.height = res[1].get<int>();
+    }
+    RN_ASSIGN_OR_RETURN(s.samples_per_pixel, r.Integer("spp", s.samples_per_pixel, 1, 1 << 20));
+    RN_ASSIGN_OR_RETURN(s.max_depth, r.Integer("max_depth", s.max_depth, 1, 1024));
+    RN_ASSIGN_OR_RETURN(const int64_t seed, r.Integer("seed", 0, 0, INT64_MAX));
+    s.seed = static_cast<uint64_t>(seed);
+    RN_ASSIGN_OR_RETURN(s.tile_size, r.Integer("tile_size", s.tile_size, 4, 1024));
+    RN_ASSIGN_OR_RETURN(const std::string filter, r.String("filter", "box"));
+    if (filter == "box") {
+      s.filter = PixelFilter::kBox;
+    } else if (filter == "gaussian") {
+      s.filter = PixelFilter::kGaussian;
+    } else {
+      return r.Error("render.filter",
+                     absl::StrCat("unknown filter \"", filter, "\" (expected box or gaussian)"));
+    }
+    if (r.Has("frames")) {
+      const json& f = r.Get("frames");
+      if (!f.is_array() || f.size() != 2 || !f[0].is_number_integer() ||
+          !f[1].is_number_integer() || f[0].get<int64_t>() > f[1].get<int64_t>() ||
+          f[0].get<int64_t>() < -1000000 || f[1].get<int64_t>() > 1000000) {
+        return r.Error("render.frames",
+                       absl::StrCat("expected [first, last] with first <= last, got ", Show(f)));
+      }
+      s.frame_start = f[0].get<int>();
+      s.frame_end = f[1].get<int>();
+    }
+    return r.CheckNoUnknownKeys();
+  }
+
+  absl::Status ParseCameraKey(ObjectReader& r, const CameraKey& base, CameraKey* key) {
+    RN_ASSIGN_OR_RETURN(key->position, r.Vector("position", base.position, -kHuge, kHuge));
+    RN_ASSIGN_OR_RETURN(key->look_at, r.Vector("look_at", base.look_at, -kHuge, kHuge));
+    RN_ASSIGN_OR_RETURN(key->up, r.Vector("up", base.up, -kHuge, kHuge));
+    RN_ASSIGN_OR_RETURN(key->fov_y_degrees, r.Number("fov_y", base.fov_y_degrees, 0.01, 179.0));
+    if (Length(key->look_at - key->position) == 0) {
+      return r.Error(r.Field("look_at"), "look_at equals position");
+    }
+    if (Length(Cross(key->look_at - key->position, key->up)) == 0) {
+      return r.Error(r.Field("up"), "up is parallel to the viewing direction");
+    }
+    return absl::OkStatus();
+  }
+
+  absl::Status ParseCamera(const json& value) {
+    ObjectReader r(value, path_, "camera");
+    RN_RETURN_IF_ERROR(r.CheckIsObject());
+    RN_ASSIGN_OR_RETURN(const std::string type, r.String("type", "pinhole"));
+    if (type != "pinhole") {
+      return r.Error("camera.type", absl::StrCat("unknown camera type \"", type, "\""));
+    }
+    scene_.camera.guid = NameGuid(absl::StrCat(scene_.guid, ":camera"));
+    CameraKey base;
+    RN_ASSIGN_OR_RETURN(base.position, r.Vector("position", std::nullopt, -kHuge, kHuge));
+    RN_ASSIGN_OR_RETURN(base.look_at, r.Vector("look_at", std::nullopt, -kHuge, kHuge));
+    RN_ASSIGN_OR_RETURN(base.up, r.Vector("up", Vec3(0, 1, 0), -kHuge, kHuge));
+    RN_ASSIGN_OR_RETURN(base.fov_y_degrees, r.Number("fov_y", std::nullopt, 0.01, 179.0));
+    RN_RETURN_IF_ERROR(ParseCameraKey(r, base, &base));
+    base.frame = static_cast<float>(scene_.settings.frame_start);
+    if (!r.Has("keyframes")) {
+      scene_.camera.keys = {base};
+      return r.CheckNoUnknownKeys();
+    }
+    const json& keys = r.Get("keyframes");
+    RN_RETURN_IF_ERROR(CheckKeyArray(r, keys, "camera.keyframes"));
+    for (size_t i = 0; i < keys.size(); ++i) {
+      ObjectReader k(keys[i], path_, absl::StrCat("camera.keyframes[", i, "]"));
+      RN_RETURN_IF_ERROR(k.CheckIsObject());
+      CameraKey key = base;
+      RN_ASSIGN_OR_RETURN(key.frame, k.Number("frame", std::nullopt, -1e6, 1e6));
+      RN_RETURN_IF_ERROR(ParseCameraKey(k, base, &key));
+      RN_RETURN_IF_ERROR(k.CheckNoUnknownKeys());
+      if (!scene_.camera.keys.empty() && key.frame <= scene_.camera.keys.back().frame) {
+        return k.Error(k.Field("frame"), "keyframes must be in increasing frame order");
+      }
+      scene_.camera.keys.push_back(key);
+    }
+    return r.CheckNoUnknownKeys();
+  }
+
+  absl::Status CheckKeyArray(const ObjectReader& r, const json& keys, const std::string& field) {
+    if (!keys.is_array() || keys.empty()) {
+      return r.Error(field, absl::StrCat("expected a non-empty array, got ", Show(keys)));
+    }
+    return absl::OkStatus();
+  }
+
+  absl::StatusOr<std::string> ResolveAsset(ObjectReader& r, const std::string& key) {
+    RN_ASSIGN_OR_RETURN(const std::string rel, r.String(key, std::nullopt));
+    const fs::path p = fs::path(rel).is_absolute() ? fs::path(rel) : fs::path(base_dir_) / rel;
+    if (!fs::is_regular_file(p)) {
+      return absl::NotFoundError(
+          absl::StrCat(path_, ": ", r.Field(key), ": asset file not found: ", p.string()));
+    }
+    assets_.push_back(p.string());
+    return p.string();
+  }
+
+  absl::Status ParseMaterial(const json& value, const std::string& where) {
+    ObjectReader r(value, path_, where);
+    RN_RETURN_IF_ERROR(r.CheckIsObject());
+    Material m;
+    RN_ASSIGN_OR_RETURN(m.name, r.String("name", std::nullopt));
+    if (material_index_.contains(m.name)) {
+      return r.Error(r.Field("name"), absl::StrCat("duplicate material name \"", m.name, "\""));
+    }
+    m.guid = NameGuid(absl::StrCat(scene_.guid, ":material:", m.name));
+    RN_ASSIGN_OR_RETURN(const std::string type, r.String("type", std::nullopt));
+    if (type == "diffuse") {
+      m.type = MaterialType::kDiffuse;
+    } else if (type == "conductor") {
+      m.type = MaterialType::kConductor;
+    } else if (type == "dielectric") {
+      m.type = MaterialType::kDielectric;
+    } else {
+      return r.Error(r.Field("type"),
+                     absl::StrCat("unknown material type \"", type,
+                                  "\" (expected diffuse, conductor or dielectric)"));
+    }
+    const Vec3 default_color = m.type == MaterialType::kDiffuse ? Vec3(0.8f) : Vec3(1.0f);
+    RN_ASSIGN_OR_RETURN(m.base_color, r.Vector("base_color", default_color, 0.0, 1.0));
+    if (r.Has("base_color_texture")) {
+      RN_ASSIGN_OR_RETURN(const std::string file, ResolveAsset(r, "base_color_texture"));
+      RN_ASSIGN_OR_RETURN(m.base_color_texture, resources_.LoadTexture(file));
+    }
+    const double default_roughness = m.type == MaterialType::kConductor ? 0.3 : 0.0;
+    RN_ASSIGN_OR_RETURN(m.roughness, r.Number("roughness", default_roughness, 0.0, 1.0));
+    if (m.type == MaterialType::kDiffuse && r.Has("roughness")) {
+      return r.Error(r.Field("roughness"), "diffuse materials have no roughness");
+    }
+    if (m.type == MaterialType::kDielectric) {
+      RN_ASSIGN_OR_RETURN(m.ior, r.Number("ior", 1.5, 1.0001, 4.0));
+    }
+    RN_RETURN_IF_ERROR(r.CheckNoUnknownKeys());
+    material_index_[m.name] = static_cast<int>(scene_.materials.size());
+    scene_.materials.push_back(std::move(m));
+    return absl::OkStatus();
+  }
+
+  absl::Status ParseRigidKey(ObjectReader& r, const RigidKey& base, RigidKey* key) {
+    RN_ASSIGN_OR_RETURN(key->translate, r.Vector("translate", base.translate, -kHuge, kHuge));
+    RN_ASSIGN_OR_RETURN(key->scale, r.Vector("scale", base.scale, 1e-6, kHuge));
+    if (r.Has("rotate")) {
+      ObjectReader rot(r.Get("rotate"), path_, r.Field("rotate"));
+      RN_RETURN_IF_ERROR(rot.CheckIsObject());
+      RN_ASSIGN_OR_RETURN(const Vec3 axis, rot.Vector("axis", std::nullopt, -kHuge, kHuge));
+      RN_ASSIGN_OR_RETURN(const double degrees, rot.Number("degrees", std::nullopt, -1e6, 1e6));
+      if (Length(axis) == 0) {
+        return rot.Error(rot.Field("axis"), "rotation axis is zero");
+      }
+      RN_RETURN_IF_ERROR(rot.CheckNoUnknownKeys());
+      key->rotate = Quat::FromAxisAngle(axis, static_cast<float>(degrees) * kPi / 180.0f);
+    } else {
+      key->rotate = base.rotate;
+    }
+    return absl::OkStatus();
+  }
+
+  absl::StatusOr<std::shared_ptr<const Mesh>> ParseGeometry(ObjectReader& r) {
+    const bool has_mesh = r.Has("mesh");
+    const bool has_primitive = r.Has("primitive");
+    if (has_mesh == has_primitive) {
+      return r.Error(r.Field("mesh"), "an object needs exactly one of \"mesh\" or \"primitive\"");
+    }
+    if (has_mesh) {
+      RN_ASSIGN_OR_RETURN(const std::string file, ResolveAsset(r, "mesh"));
+      RN_ASSIGN_OR_RETURN(const std::shared_ptr<const ObjFile> obj, resources_.LoadObj(file));
+      if (!r.Has("shape")) {
+        return obj->shapes.size() == 1 ? obj->shapes.front().second : obj->Merged();
+      }
+      RN_ASSIGN_OR_RETURN(const std::string shape, r.String("shape", std::nullopt));
+      std::shared_ptr<const Mesh> mesh = obj->Find(shape);
+      if (mesh == nullptr) {
+        std::vector<std::string> names;
+        for (const auto& s : obj->shapes) {
+          names.push_back(s.first);
+        }
+        return absl::NotFoundError(absl::StrCat(path_, ": ", r.Field("shape"), ": no shape \"",
+                                                shape, "\" in ", file, " (it has ",
+                                                absl::StrJoin(names, ", "), ")"));
+      }
+      return mesh;
+    }
+    ObjectReader p(r.Get("primitive"), path_, r.Field("primitive"));
+    RN_RETURN_IF_ERROR(p.CheckIsObject());
+    RN_ASSIGN_OR_RETURN(const std::string type, p.String("type", std::nullopt));
+    std::shared_ptr<const Mesh> mesh;
+    if (type == "sphere") {
+      RN_ASSIGN_OR_RETURN(const double radius, p.Number("radius", 1.0, 1e-6, kHuge));
+      RN_ASSIGN_OR_RETURN(const int64_t segments, p.Integer("segments", 64, 3, 4096));
+      mesh = MakeSphere(static_cast<float>(radius), static_cast<int>(segments));
+    } else if (type == "plane") {
+      RN_ASSIGN_OR_RETURN(const double size, p.Number("size", 1.0, 1e-6, kHuge));
+      RN_ASSIGN_OR_RETURN(const double repeat, p.Number("uv_repeat", 1.0, 1e-6, 1e6));
+      mesh = MakePlane(static_cast<float>(size), static_cast<float>(repeat));
+    } else {
+      return p.Error(p.Field("type"),
+                     absl::StrCat("unknown primitive \"", type, "\" (expected sphere or plane)"));
+    }
+    RN_RETURN_IF_ERROR(p.CheckNoUnknownKeys());
+    return mesh;
+  }
+
+  absl::Status ParseObject(const json& value, const std::string& where) {
+    ObjectReader r(value, path_, where);
+    RN_RETURN_IF_ERROR(r.CheckIsObject());
+    Object o;
+    RN_ASSIGN_OR_RETURN(o.name, r.String("name", std::nullopt));
+    o.guid = NameGuid(absl::StrCat(scene_.guid, ":object:", o.name, ":", scene_.objects.size()));
+    o.id = static_cast<uint32_t>(scene_.objects.size() + 1);
+    RN_ASSIGN_OR_RETURN(o.mesh, ParseGeometry(r));
+    RN_ASSIGN_OR_RETURN(const std::string material, r.String("material", std::nullopt));
+    const auto it = material_index_.find(material);
+    if (it == material_index_.end()) {
+      return r.Error(r.Field("material"), absl::StrCat("no material named \"", material, "\""));
+    }
+    o.material = it->second;
+    RigidKey base;
+    if (r.Has("transform")) {
+      ObjectReader t(r.Get("transform"), path_, r.Field("transform"));
+      RN_RETURN_IF_ERROR(t.CheckIsObject());
+      RN_RETURN_IF_ERROR(ParseRigidKey(t, base, &base));
+      RN_RETURN_IF_ERROR(t.CheckNoUnknownKeys());
+    }
+    base.frame = static_cast<float>(scene_.settings.frame_start);
+    if (r.Has("keyframes")) {
+      const json& keys = r.Get("keyframes");
+      RN_RETURN_IF_ERROR(CheckKeyArray(r, keys, r.Field("keyframes")));
+      for (size_t i = 0; i < keys.size(); ++i) {
+        ObjectReader k(keys[i], path_, absl::StrCat(r.Field("keyframes"), "[", i, "]"));
+        RN_RETURN_IF_ERROR(k.CheckIsObject());
+        RigidKey key = base;
+        RN_ASSIGN_OR_RETURN(key.frame, k.Number("frame", std::nullopt, -1e6, 1e6));
+        RN_RETURN_IF_ERROR(ParseRigidKey(k, base, &key));
+        RN_RETURN_IF_ERROR(k.CheckNoUnknownKeys());
+        if (!o.keys.empty() && key.frame <= o.keys.back().frame) {
+          return k.Error(k.Field("frame"), "keyframes must be in increasing frame order");
+        }
+        o.keys.push_back(key);
+      }
+    } else {
+      o.keys = {base};
+    }
+    RN_RETURN_IF_ERROR(r.CheckNoUnknownKeys());
+    if (o.mesh->triangles.empty()) {
+      return r.Error(r.Field("mesh"), "the mesh has no triangles");
+    }
+    scene_.objects.push_back(std::move(o));
+    return absl::OkStatus();
+  }
+
+  absl::Status ParseLight(const json& value, const std::string& where) {
+    ObjectReader r(value, path_, where);
+    RN_RETURN_IF_ERROR(r.CheckIsObject());
+    Light l;
+    RN_ASSIGN_OR_RETURN(l.name, r.String("name", absl::StrCat("light", scene_.lights.size())));
+    l.guid = NameGuid(absl::StrCat(scene_.guid, ":light:", l.name, ":", scene_.lights.size()));
+    RN_ASSIGN_OR_RETURN(const std::string type, r.String("type", std::nullopt));
+    if (type == "point") {
+      l.type = LightType::kPoint;
+      RN_ASSIGN_OR_RETURN(l.position, r.Vector("position", std::nullopt, -kHuge, kHuge));
+      RN_ASSIGN_OR_RETURN(l.intensity, r.Vector("intensity", std::nullopt, 0.0, kHuge));
+      RN_ASSIGN_OR_RETURN(const std::string falloff, r.String("falloff", "inverse_square"));
+      if (falloff == "inverse_square") {
+        l.falloff = Falloff::kInverseSquare;
+      } else if (falloff == "none") {
+        l.falloff = Falloff::kNone;
+      } else {
+        return r.Error(r.Field("falloff"), absl::StrCat("unknown falloff \"", falloff,
+                                                        "\" (expected inverse_square or none)"));
+      }
+    } else if (type == "quad") {
+      l.type = LightType::kQuad;
+      RN_ASSIGN_OR_RETURN(l.corner, r.Vector("corner", std::nullopt, -kHuge, kHuge));
+      RN_ASSIGN_OR_RETURN(l.edge_u, r.Vector("edge_u", std::nullopt, -kHuge, kHuge));
+      RN_ASSIGN_OR_RETURN(l.edge_v, r.Vector("edge_v", std::nullopt, -kHuge, kHuge));
+      RN_ASSIGN_OR_RETURN(l.radiance, r.Vector("radiance", std::nullopt, 0.0, kHuge));
+      if (Length(Cross(l.edge_u, l.edge_v)) == 0) {
+        return r.Error(r.Field("edge_v"), "the quad has zero area");
+      }
+    } else if (type == "environment") {
+      l.type = LightType::kEnvironment;
+      RN_ASSIGN_OR_RETURN(l.radiance, r.Vector("radiance", std::nullopt, 0.0, kHuge));
+      for (const Light& other : scene_.lights) {
+        if (other.type == LightType::kEnvironment) {
+          return r.Error(r.Field("type"), "a scene has at most one environment light");
+        }
+      }
+    } else {
+      return r.Error(r.Field("type"), absl::StrCat("unknown light type \"", type,
+                                                   "\" (expected point, quad or environment)"));
+    }
+    RN_RETURN_IF_ERROR(r.CheckNoUnknownKeys());
+    scene_.lights.push_back(std::move(l));
+    return absl::OkStatus();
+  }
+
+  absl::Status ComputeContentHash() {
+    std::string all = text_hash_;
+    for (const std::string& asset : assets_) {
+      RN_ASSIGN_OR_RETURN(const std::string h, resources_.FileHash(asset));
+      absl::StrAppend(&all, h);
+    }
+    scene_.content_hash = assets_.empty() ? all : Sha256Hex(all);
+    return absl::OkStatus();
+  }
+
+  std::string path_;
+  std::string base_dir_;
+  std::string text_hash_;
+  ResourceManager& resources_;
+  Scene scene_;
+  std::map<std::string, int> material_index_;
+  std::vector<std::string> assets_;
+};
+
+}  // namespace
+
+absl::StatusOr<Scene> ParseScene(std::string_view text,
+                                 const std::string& path,
+                                 const std::string& base_dir,
+                                 ResourceManager& resources) {
+  json root;
+  try {
+    root = json::parse(text);
+  } catch (const json::parse_error& e) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": malformed JSON: ", e.what()));
+  }
+  return SceneParser(path, base_dir, Sha256Hex(text), resources).Parse(root);
+}
+
+absl::StatusOr<Scene> LoadScene(const std::string& path, ResourceManager& resources) {
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) {
+    return absl::NotFoundError(absl::StrCat("scene file not found: ", path));
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    return absl::NotFoundError(absl::StrCat("cannot open scene file: ", path));
+  }
+  std::ostringstream text;
+  text << in.rdbuf();
+  const fs::path absolute = fs::absolute(path, ec);
+  return ParseScene(text.str(), absolute.string(), absolute.parent_path().string(), resources);
+}
+
+}  // namespace rendernode::renderer
