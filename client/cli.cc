@@ -1,0 +1,243 @@
+#include "client/cli.h"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+
+#include <absl/strings/str_format.h>
+#include <google/protobuf/util/json_util.h>
+
+namespace rendernode::client {
+namespace {
+
+double MonotonicSeconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+std::string CodeName(grpc::StatusCode code) {
+  switch (code) {
+    case grpc::StatusCode::INVALID_ARGUMENT:
+      return "invalid argument";
+    case grpc::StatusCode::NOT_FOUND:
+      return "not found";
+    case grpc::StatusCode::RESOURCE_EXHAUSTED:
+      return "beyond the node's limits";
+    case grpc::StatusCode::FAILED_PRECONDITION:
+      return "failed precondition";
+    case grpc::StatusCode::UNAVAILABLE:
+      return "unavailable";
+    case grpc::StatusCode::DEADLINE_EXCEEDED:
+      return "deadline exceeded";
+    case grpc::StatusCode::CANCELLED:
+      return "cancelled";
+    case grpc::StatusCode::PERMISSION_DENIED:
+      return "permission denied";
+    case grpc::StatusCode::UNAUTHENTICATED:
+      return "unauthenticated";
+    default:
+      return absl::StrFormat("status %d", static_cast<int>(code));
+  }
+}
+
+}  // namespace
+
+std::unique_ptr<v1::RenderNode::Stub> Connect(const GlobalOptions& options) {
+  return v1::RenderNode::NewStub(
+      grpc::CreateChannel(options.node, grpc::InsecureChannelCredentials()));
+}
+
+int ReportRpcError(const std::string& what, const grpc::Status& status, const GlobalOptions& options) {
+  const bool unreachable = status.error_code() == grpc::StatusCode::UNAVAILABLE &&
+                           status.error_message().find("draining") == std::string::npos;
+  if (unreachable) {
+    std::cerr << "error: cannot reach rendernoded at " << options.node << " (" << what
+              << "): " << status.error_message()
+              << "\n       start it with `rendernoded`, or pass --node HOST:PORT\n";
+    return kExitUnavailable;
+  }
+  if (status.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED) {
+    std::cerr << "error: " << what << ": no answer from " << options.node << "\n";
+    return kExitUnavailable;
+  }
+  std::cerr << "error: " << what << ": " << CodeName(status.error_code()) << ": "
+            << status.error_message() << "\n";
+  return kExitUsage;
+}
+
+ProgressBar::ProgressBar() : tty_(isatty(STDERR_FILENO) != 0) {}
+
+void ProgressBar::Update(double fraction, const std::string& label) {
+  fraction = std::clamp(fraction, 0.0, 1.0);
+  const double now = MonotonicSeconds();
+  if (!tty_ && last_print_ >= 0 && now - last_print_ < 5 && fraction < 1) {
+    return;
+  }
+  if (tty_ && last_print_ >= 0 && now - last_print_ < 0.1 && fraction < 1) {
+    return;
+  }
+  last_print_ = now;
+  constexpr int kWidth = 30;
+  const int filled = static_cast<int>(std::lround(fraction * kWidth));
+  const std::string bar = std::string(filled, '#') + std::string(kWidth - filled, '.');
+  const std::string line = absl::StrFormat("[%s] %5.1f%%  %s", bar, fraction * 100, label);
+  if (tty_) {
+    std::fprintf(stderr, "\r%-100s", line.c_str());
+  } else {
+    std::fprintf(stderr, "%s\n", line.c_str());
+  }
+  std::fflush(stderr);
+  drawn_ = true;
+}
+
+void ProgressBar::Finish() {
+  if (tty_ && drawn_) {
+    std::fprintf(stderr, "\n");
+  }
+  drawn_ = false;
+}
+
+std::string FormatDuration(double seconds) {
+  if (seconds < 0) {
+    return "?";
+  }
+  const auto s = static_cast<long long>(std::llround(seconds));
+  if (s < 60) {
+    return absl::StrFormat("%llds", s);
+  }
+  if (s < 3600) {
+    return absl::StrFormat("%lldm%02llds", s / 60, s % 60);
+  }
+  return absl::StrFormat("%lldh%02lldm", s / 3600, (s % 3600) / 60);
+}
+
+std::string JobStateName(v1::JobState state) {
+  switch (state) {
+    case v1::JOB_STATE_QUEUED:
+      return "queued";
+    case v1::JOB_STATE_RUNNING:
+      return "running";
+    case v1::JOB_STATE_SUCCEEDED:
+      return "succeeded";
+    case v1::JOB_STATE_FAILED:
+      return "failed";
+    case v1::JOB_STATE_CANCELLED:
+      return "cancelled";
+    default:
+      return "unknown";
+  }
+}
+
+std::string FrameStateName(v1::FrameState state) {
+  switch (state) {
+    case v1::FRAME_STATE_PENDING:
+      return "pending";
+    case v1::FRAME_STATE_RUNNING:
+      return "running";
+    case v1::FRAME_STATE_DONE:
+      return "done";
+    case v1::FRAME_STATE_FAILED:
+      return "failed";
+    case v1::FRAME_STATE_CANCELLED:
+      return "cancelled";
+    default:
+      return "unknown";
+  }
+}
+
+void PrintFrameStats(const v1::Frame& f) {
+  const double mrays = f.render_seconds() > 0 ? f.rays() / f.render_seconds() / 1e6 : 0;
+  std::printf("  frame %d: %s", f.frame(), FrameStateName(f.state()).c_str());
+  if (f.state() == v1::FRAME_STATE_DONE) {
+    std::printf(" in %.2f s, %lld samples, %lld rays (%.2f Mrays/s), mean RGB %.4f %.4f %.4f\n",
+                f.render_seconds(), static_cast<long long>(f.samples()),
+                static_cast<long long>(f.rays()), mrays, f.mean_r(), f.mean_g(), f.mean_b());
+    std::printf("    beauty %s\n    png    %s\n    aovs   %s\n", f.beauty_exr().c_str(),
+                f.beauty_png().c_str(), f.aov_exr().c_str());
+  } else if (!f.error().empty()) {
+    std::printf(": %s\n", f.error().c_str());
+  } else {
+    std::printf("\n");
+  }
+}
+
+void PrintJob(const v1::Job& job, bool verbose) {
+  const v1::JobSettings& s = job.settings();
+  std::printf("job %s  %s  %s\n", job.id().c_str(), JobStateName(job.state()).c_str(),
+              s.name().c_str());
+  std::printf("  scene %s\n  frames %d-%d  %dx%d  %d spp  max depth %d  seed %llu\n",
+              s.scene_path().c_str(), s.frame_start(), s.frame_end(), s.width(), s.height(),
+              s.samples_per_pixel(), s.max_depth(), static_cast<unsigned long long>(s.seed()));
+  std::printf("  output %s\n  progress %d/%d frames (%.1f%%)", s.output_dir().c_str(),
+              job.frames_done(), job.frames_total(), job.progress() * 100);
+  if (job.state() == v1::JOB_STATE_RUNNING && job.eta_seconds() >= 0) {
+    std::printf(", ETA %s", FormatDuration(job.eta_seconds()).c_str());
+  }
+  std::printf("\n");
+  if (!job.error().empty()) {
+    std::printf("  error: %s\n", job.error().c_str());
+  }
+  if (verbose) {
+    for (const v1::Frame& f : job.frames()) {
+      PrintFrameStats(f);
+    }
+  }
+}
+
+int FollowJob(v1::RenderNode::Stub& stub, const std::string& job_id, const GlobalOptions& options) {
+  grpc::ClientContext context;
+  v1::WatchJobRequest request;
+  request.set_job_id(job_id);
+  auto reader = stub.WatchJob(&context, request);
+  ProgressBar bar;
+  v1::JobEvent event;
+  v1::Job last;
+  while (reader->Read(&event)) {
+    last = event.job();
+    std::string label;
+    if (last.state() != v1::JOB_STATE_RUNNING) {
+      label = JobStateName(last.state());
+    } else {
+      label = absl::StrFormat("frame %d (%d/%d done)", event.frame(), last.frames_done(),
+                              last.frames_total());
+      if (event.tiles_total() > 0) {
+        label += absl::StrFormat("  tiles %d/%d", event.tiles_done(), event.tiles_total());
+      }
+      if (last.eta_seconds() >= 0) {
+        label += "  ETA " + FormatDuration(last.eta_seconds());
+      }
+    }
+    bar.Update(last.progress(), label);
+    if (event.kind() == v1::JobEvent::KIND_FRAME_DONE && !options.json) {
+      bar.Finish();
+      for (const v1::Frame& f : last.frames()) {
+        if (f.frame() == event.frame()) {
+          PrintFrameStats(f);
+        }
+      }
+    }
+  }
+  bar.Finish();
+  const grpc::Status status = reader->Finish();
+  if (!status.ok()) {
+    return ReportRpcError("watch " + job_id, status, options);
+  }
+  if (options.json) {
+    std::string json;
+    google::protobuf::util::JsonPrintOptions opts;
+    opts.add_whitespace = true;
+    (void)google::protobuf::util::MessageToJsonString(last, &json, opts);
+    std::printf("%s\n", json.c_str());
+  } else {
+    std::printf("job %s %s", job_id.c_str(), JobStateName(last.state()).c_str());
+    if (!last.error().empty()) {
+      std::printf(": %s", last.error().c_str());
+    }
+    std::printf("\n");
+  }
+  return last.state() == v1::JOB_STATE_SUCCEEDED ? kExitOk : kExitJobFailed;
+}
+
+}  // namespace rendernode::client

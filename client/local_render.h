@@ -1,0 +1,29 @@
+// `rendernode render --local`: renders in this process, without a daemon.
+#ifndef RENDERNODE_CLIENT_LOCAL_RENDER_H_
+#define RENDERNODE_CLIENT_LOCAL_RENDER_H_
+
+#include <cstdint>
+#include <optional>
+#include <string>
+
+namespace rendernode::client {
+
+struct RenderOptions {
+  std::string scene;
+  std::optional<std::pair<int, int>> frames;
+  std::optional<std::pair<int, int>> resolution;
+  int spp = 0;
+  int max_depth = 0;
+  std::optional<uint64_t> seed;
+  std::string out;
+  std::string filter;  // "", "box" or "gaussian"
+  int threads = 0;
+  bool detach = false;
+};
+
+// Returns a process exit code (see cli.h).
+int RenderLocally(const RenderOptions& options);
+
+}  // namespace rendernode::client
+
+#endif  // RENDERNODE_CLIENT_LOCAL_RENDER_H_

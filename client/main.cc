@@ -1,0 +1,257 @@
+// rendernode: command-line client of rendernoded.
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <iostream>
+#include <regex>
+
+#include <CLI/CLI.hpp>
+#include <google/protobuf/util/json_util.h>
+
+#include "client/cli.h"
+#include "client/local_render.h"
+
+namespace rc = rendernode::client;
+namespace v1 = rendernode::v1;
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr const char* kExitCodes =
+    "Exit codes: 0 success, 1 job failed or cancelled, 2 bad usage or request rejected by the "
+    "node, 3 node unreachable.";
+
+std::optional<std::pair<int, int>> ParsePair(const std::string& text, const std::regex& re) {
+  std::smatch m;
+  if (!std::regex_match(text, m, re)) {
+    return std::nullopt;
+  }
+  const int a = std::stoi(m[1].str());
+  const int b = m[2].matched ? std::stoi(m[2].str()) : a;
+  return std::make_pair(a, b);
+}
+
+std::string ToJson(const google::protobuf::Message& message) {
+  std::string json;
+  google::protobuf::util::JsonPrintOptions options;
+  options.add_whitespace = true;
+  options.always_print_primitive_fields = true;
+  (void)google::protobuf::util::MessageToJsonString(message, &json, options);
+  return json;
+}
+
+int Submit(const rc::RenderOptions& o, const rc::GlobalOptions& g) {
+  v1::SubmitJobRequest request;
+  std::error_code ec;
+  request.set_scene_path(fs::absolute(o.scene, ec).lexically_normal().string());
+  if (o.frames) {
+    request.set_frame_start(o.frames->first);
+    request.set_frame_end(o.frames->second);
+  }
+  if (o.resolution) {
+    request.set_width(o.resolution->first);
+    request.set_height(o.resolution->second);
+  }
+  request.set_samples_per_pixel(o.spp);
+  request.set_max_depth(o.max_depth);
+  if (o.seed) {
+    request.set_has_seed(true);
+    request.set_seed(*o.seed);
+  }
+  if (!o.out.empty()) {
+    request.set_output_dir(fs::absolute(o.out, ec).lexically_normal().string());
+  }
+  if (o.filter == "box") {
+    request.set_filter(v1::PIXEL_FILTER_BOX);
+  } else if (o.filter == "gaussian") {
+    request.set_filter(v1::PIXEL_FILTER_GAUSSIAN);
+  }
+  auto stub = rc::Connect(g);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+  v1::SubmitJobResponse response;
+  const grpc::Status status = stub->SubmitJob(&context, request, &response);
+  if (!status.ok()) {
+    return rc::ReportRpcError("submit " + o.scene, status, g);
+  }
+  const v1::Job& job = response.job();
+  if (!g.json) {
+    std::printf("submitted job %s: %s frames %d-%d, %dx%d, %d spp -> %s\n", job.id().c_str(),
+                job.settings().scene_path().c_str(), job.settings().frame_start(),
+                job.settings().frame_end(), job.settings().width(), job.settings().height(),
+                job.settings().samples_per_pixel(), job.settings().output_dir().c_str());
+  }
+  if (o.detach) {
+    if (g.json) {
+      std::printf("%s\n", ToJson(job).c_str());
+    }
+    return rc::kExitOk;
+  }
+  return rc::FollowJob(*stub, job.id(), g);
+}
+
+template <typename Request, typename Response, typename Call>
+int Unary(const rc::GlobalOptions& g, const std::string& what, const Request& request,
+          Response* response, Call call) {
+  auto stub = rc::Connect(g);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+  const grpc::Status status = ((*stub).*call)(&context, request, response);
+  if (!status.ok()) {
+    return rc::ReportRpcError(what, status, g);
+  }
+  return rc::kExitOk;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  rc::GlobalOptions global;
+  if (const char* node = std::getenv("RENDERNODE_NODE"); node != nullptr && *node != '\0') {
+    global.node = node;
+  }
+  CLI::App app{"rendernode: submit and follow render jobs on a rendernoded node"};
+  app.footer(kExitCodes);
+  app.require_subcommand(1);
+  app.add_option("--node", global.node, "Node address host:port (env RENDERNODE_NODE)")
+      ->capture_default_str();
+  app.add_flag("--json", global.json, "Machine-readable JSON output");
+
+  rc::RenderOptions render;
+  std::string frames, resolution;
+  bool local = false;
+  auto* render_cmd = app.add_subcommand("render", "Render a scene and follow its progress");
+  render_cmd->footer(kExitCodes);
+  render_cmd->add_option("scene", render.scene, "Scene JSON file")->required()->check(CLI::ExistingFile);
+  render_cmd->add_option("--frames", frames, "Frame range A-B, or one frame N (default: the scene's)");
+  render_cmd->add_option("--spp", render.spp, "Samples per pixel (default: the scene's)")
+      ->check(CLI::Range(1, 1 << 24));
+  render_cmd->add_option("--resolution", resolution, "Image size WxH (default: the scene's)");
+  render_cmd->add_option("--max-depth", render.max_depth, "Maximum path depth (default: the scene's, else 16)")
+      ->check(CLI::Range(1, 1 << 16));
+  render_cmd->add_option("--seed", render.seed, "Random seed (same seed, same image)");
+  render_cmd->add_option("--out", render.out, "Output directory (default: node's state dir; ./renders with --local)");
+  render_cmd->add_option("--filter", render.filter, "Pixel filter")->check(CLI::IsMember({"box", "gaussian"}));
+  render_cmd->add_flag("--local", local, "Render in this process, without a daemon");
+  render_cmd->add_option("--threads", render.threads, "Threads for --local (0 = all)")
+      ->check(CLI::Range(0, 1024));
+  render_cmd->add_flag("--detach", render.detach, "Submit and return without following");
+
+  std::string state_filter;
+  int limit = 20;
+  auto* jobs_cmd = app.add_subcommand("jobs", "List jobs, newest first");
+  jobs_cmd->add_option("--state", state_filter, "Only jobs in this state")
+      ->check(CLI::IsMember({"queued", "running", "succeeded", "failed", "cancelled"}));
+  jobs_cmd->add_option("--limit", limit, "At most this many")->check(CLI::Range(1, 1 << 20))->capture_default_str();
+
+  std::string job_id;
+  auto* job_cmd = app.add_subcommand("job", "Show a job with its frames, outputs and statistics");
+  job_cmd->add_option("id", job_id, "Job id")->required();
+  auto* watch_cmd = app.add_subcommand("watch", "Follow a job's progress until it ends");
+  watch_cmd->add_option("id", job_id, "Job id")->required();
+  auto* cancel_cmd = app.add_subcommand("cancel", "Cancel a queued or running job");
+  cancel_cmd->add_option("id", job_id, "Job id")->required();
+  auto* status_cmd = app.add_subcommand("status", "Show the node's capacity and activity");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? rc::kExitOk : rc::kExitUsage;
+  }
+
+  if (render_cmd->parsed()) {
+    if (!frames.empty()) {
+      render.frames = ParsePair(frames, std::regex(R"((-?\d+)(?:-(-?\d+))?)"));
+      if (!render.frames || render.frames->second < render.frames->first) {
+        std::cerr << "error: --frames: expected A-B with A <= B, or N; got \"" << frames << "\"\n";
+        return rc::kExitUsage;
+      }
+    }
+    if (!resolution.empty()) {
+      render.resolution = ParsePair(resolution, std::regex(R"((\d+)x(\d+))"));
+      if (!render.resolution || render.resolution->first < 1 || render.resolution->second < 1) {
+        std::cerr << "error: --resolution: expected WxH, got \"" << resolution << "\"\n";
+        return rc::kExitUsage;
+      }
+    }
+    return local ? rc::RenderLocally(render) : Submit(render, global);
+  }
+  if (jobs_cmd->parsed()) {
+    v1::ListJobsRequest request;
+    request.set_page_size(limit);
+    const std::map<std::string, v1::JobState> states = {{"queued", v1::JOB_STATE_QUEUED},
+                                                        {"running", v1::JOB_STATE_RUNNING},
+                                                        {"succeeded", v1::JOB_STATE_SUCCEEDED},
+                                                        {"failed", v1::JOB_STATE_FAILED},
+                                                        {"cancelled", v1::JOB_STATE_CANCELLED}};
+    if (!state_filter.empty()) {
+      request.set_state(states.at(state_filter));
+    }
+    v1::ListJobsResponse response;
+    if (int rc = Unary(global, "list jobs", request, &response, &v1::RenderNode::Stub::ListJobs)) {
+      return rc;
+    }
+    if (global.json) {
+      std::printf("%s\n", ToJson(response).c_str());
+      return rc::kExitOk;
+    }
+    std::printf("%-14s %-10s %-9s %-7s %s\n", "ID", "STATE", "FRAMES", "DONE", "SCENE");
+    for (const v1::Job& j : response.jobs()) {
+      std::printf("%-14s %-10s %4d-%-4d %3d/%-3d %s\n", j.id().c_str(), rc::JobStateName(j.state()).c_str(),
+                  j.settings().frame_start(), j.settings().frame_end(), j.frames_done(),
+                  j.frames_total(), j.settings().scene_path().c_str());
+    }
+    return rc::kExitOk;
+  }
+  if (job_cmd->parsed() || cancel_cmd->parsed()) {
+    v1::Job response;
+    int rc;
+    if (job_cmd->parsed()) {
+      v1::GetJobRequest request;
+      request.set_job_id(job_id);
+      rc = Unary(global, "get job " + job_id, request, &response, &v1::RenderNode::Stub::GetJob);
+    } else {
+      v1::CancelJobRequest request;
+      request.set_job_id(job_id);
+      rc = Unary(global, "cancel job " + job_id, request, &response, &v1::RenderNode::Stub::CancelJob);
+    }
+    if (rc != rc::kExitOk) {
+      return rc;
+    }
+    if (global.json) {
+      std::printf("%s\n", ToJson(response).c_str());
+    } else {
+      rc::PrintJob(response, true);
+    }
+    return rc::kExitOk;
+  }
+  if (watch_cmd->parsed()) {
+    auto stub = rc::Connect(global);
+    return rc::FollowJob(*stub, job_id, global);
+  }
+  if (status_cmd->parsed()) {
+    v1::NodeStatus response;
+    if (int rc = Unary(global, "node status", v1::GetNodeStatusRequest(), &response,
+                       &v1::RenderNode::Stub::GetNodeStatus)) {
+      return rc;
+    }
+    if (global.json) {
+      std::printf("%s\n", ToJson(response).c_str());
+      return rc::kExitOk;
+    }
+    std::printf("node %s (rendernoded %s) at %s, up %s%s\n", response.hostname().c_str(),
+                response.version().c_str(), global.node.c_str(),
+                rc::FormatDuration(response.uptime_seconds()).c_str(),
+                response.draining() ? ", draining" : "");
+    std::printf("  cores %d, memory %.1f GiB free of %.1f GiB\n", response.cores(),
+                response.memory_available_bytes() / 1073741824.0,
+                response.memory_total_bytes() / 1073741824.0);
+    std::printf("  queue %d job(s), running %s\n", response.queue_length(),
+                response.running_job_id().empty()
+                    ? "nothing"
+                    : (response.running_job_id() + " frame " + std::to_string(response.running_frame())).c_str());
+    return rc::kExitOk;
+  }
+  return rc::kExitUsage;
+}

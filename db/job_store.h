@@ -1,0 +1,51 @@
+// The store interface the job manager depends on (implemented by SqliteJobStore; tests may use
+// the same implementation on a temporary file).
+#ifndef RENDERNODE_DB_JOB_STORE_H_
+#define RENDERNODE_DB_JOB_STORE_H_
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <absl/status/status.h>
+#include <absl/status/statusor.h>
+
+#include "db/records.h"
+
+namespace rendernode::db {
+
+class JobStore {
+ public:
+  virtual ~JobStore() = default;
+
+  // Inserts the job, one pending frame row per frame of its range, and records its scene, in
+  // one transaction. ALREADY_EXISTS if the id is taken.
+  virtual absl::Status InsertJob(const JobRecord& job) = 0;
+  // NOT_FOUND if there is no such job.
+  virtual absl::StatusOr<JobRecord> GetJob(const std::string& id) = 0;
+  // Newest first, at most `limit`, optionally only one state.
+  virtual absl::StatusOr<std::vector<JobRecord>> ListJobs(int limit,
+                                                          std::optional<JobState> state) = 0;
+  // Jobs to run, oldest first (queued ones).
+  virtual absl::StatusOr<std::vector<JobRecord>> QueuedJobs() = 0;
+  virtual absl::StatusOr<std::vector<FrameRecord>> ListFrames(const std::string& job_id) = 0;
+  // Sets state, error and the matching timestamp (started_at for running, finished_at for a
+  // terminal state).
+  virtual absl::Status SetJobState(const std::string& id,
+                                   JobState state,
+                                   const std::string& error,
+                                   double now) = 0;
+  // Replaces a frame row (matched by job id and frame).
+  virtual absl::Status UpdateFrame(const FrameRecord& frame) = 0;
+  // Cancels every frame of the job that has not finished.
+  virtual absl::Status CancelPendingFrames(const std::string& job_id, double now) = 0;
+  // After a crash: running jobs become queued again and running frames pending. Returns how
+  // many jobs were requeued.
+  virtual absl::StatusOr<int> RecoverInterrupted() = 0;
+  virtual absl::StatusOr<std::optional<SceneRecord>> GetScene(const std::string& path) = 0;
+  virtual absl::StatusOr<int> SchemaVersion() = 0;
+};
+
+}  // namespace rendernode::db
+
+#endif  // RENDERNODE_DB_JOB_STORE_H_

@@ -1,0 +1,70 @@
+// Rows of the store, as plain values. No renderer or RPC types: the server maps between them.
+#ifndef RENDERNODE_DB_RECORDS_H_
+#define RENDERNODE_DB_RECORDS_H_
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+
+namespace rendernode::db {
+
+enum class JobState { kQueued, kRunning, kSucceeded, kFailed, kCancelled };
+enum class FrameState { kPending, kRunning, kDone, kFailed, kCancelled };
+
+std::string_view ToString(JobState state);
+std::string_view ToString(FrameState state);
+std::optional<JobState> ParseJobState(std::string_view text);
+std::optional<FrameState> ParseFrameState(std::string_view text);
+inline bool IsTerminal(JobState s) {
+  return s == JobState::kSucceeded || s == JobState::kFailed || s == JobState::kCancelled;
+}
+
+// Times are Unix seconds (UTC); 0 means "not yet".
+struct JobRecord {
+  std::string id;
+  JobState state = JobState::kQueued;
+  std::string name;
+  std::string scene_path;
+  std::string scene_hash;
+  int frame_start = 1;
+  int frame_end = 1;
+  int width = 0;
+  int height = 0;
+  int samples_per_pixel = 0;
+  int max_depth = 0;
+  uint64_t seed = 0;
+  std::string filter;  // "box" or "gaussian"
+  std::string output_dir;
+  double created_at = 0;
+  double started_at = 0;
+  double finished_at = 0;
+  std::string error;
+};
+
+struct FrameRecord {
+  std::string job_id;
+  int frame = 0;
+  FrameState state = FrameState::kPending;
+  double started_at = 0;
+  double finished_at = 0;
+  double render_seconds = 0;
+  int64_t samples = 0;
+  int64_t rays = 0;
+  std::string beauty_exr;
+  std::string beauty_png;
+  std::string aov_exr;
+  std::string error;
+  double mean_r = 0, mean_g = 0, mean_b = 0;
+};
+
+struct SceneRecord {
+  std::string path;
+  std::string content_hash;
+  double first_seen = 0;
+  double last_used = 0;
+};
+
+}  // namespace rendernode::db
+
+#endif  // RENDERNODE_DB_RECORDS_H_

@@ -1,0 +1,324 @@
+#include "db/sqlite_job_store.h"
+
+#include <chrono>
+
+#include <absl/strings/str_cat.h>
+
+#include "common/status_macros.h"
+
+namespace rendernode::db {
+namespace {
+
+constexpr const char* kJobColumns =
+    "id, state, name, scene_path, scene_hash, frame_start, frame_end, width, height, "
+    "samples_per_pixel, max_depth, seed, filter, output_dir, created_at, started_at, "
+    "finished_at, error";
+
+constexpr const char* kFrameColumns =
+    "job_id, frame, state, started_at, finished_at, render_seconds, samples, rays, beauty_exr, "
+    "beauty_png, aov_exr, error, mean_r, mean_g, mean_b";
+
+JobRecord ReadJob(const Statement& s) {
+  JobRecord j;
+  j.id = s.Text(0);
+  j.state = ParseJobState(s.Text(1)).value_or(JobState::kFailed);
+  j.name = s.Text(2);
+  j.scene_path = s.Text(3);
+  j.scene_hash = s.Text(4);
+  j.frame_start = static_cast<int>(s.Int(5));
+  j.frame_end = static_cast<int>(s.Int(6));
+  j.width = static_cast<int>(s.Int(7));
+  j.height = static_cast<int>(s.Int(8));
+  j.samples_per_pixel = static_cast<int>(s.Int(9));
+  j.max_depth = static_cast<int>(s.Int(10));
+  j.seed = static_cast<uint64_t>(s.Int(11));
+  j.filter = s.Text(12);
+  j.output_dir = s.Text(13);
+  j.created_at = s.Double(14);
+  j.started_at = s.Double(15);
+  j.finished_at = s.Double(16);
+  j.error = s.Text(17);
+  return j;
+}
+
+FrameRecord ReadFrame(const Statement& s) {
+  FrameRecord f;
+  f.job_id = s.Text(0);
+  f.frame = static_cast<int>(s.Int(1));
+  f.state = ParseFrameState(s.Text(2)).value_or(FrameState::kFailed);
+  f.started_at = s.Double(3);
+  f.finished_at = s.Double(4);
+  f.render_seconds = s.Double(5);
+  f.samples = s.Int(6);
+  f.rays = s.Int(7);
+  f.beauty_exr = s.Text(8);
+  f.beauty_png = s.Text(9);
+  f.aov_exr = s.Text(10);
+  f.error = s.Text(11);
+  f.mean_r = s.Double(12);
+  f.mean_g = s.Double(13);
+  f.mean_b = s.Double(14);
+  return f;
+}
+
+double Now() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+}  // namespace
+
+const std::vector<Migration>& Migrations() {
+  static const std::vector<Migration> kMigrations = {
+      {1, "jobs, frames and scenes",
+       R"sql(
+CREATE TABLE scenes (
+  path TEXT PRIMARY KEY,
+  content_hash TEXT NOT NULL,
+  first_seen REAL NOT NULL,
+  last_used REAL NOT NULL
+);
+CREATE TABLE jobs (
+  id TEXT PRIMARY KEY,
+  state TEXT NOT NULL CHECK (state IN ('queued','running','succeeded','failed','cancelled')),
+  name TEXT NOT NULL DEFAULT '',
+  scene_path TEXT NOT NULL,
+  scene_hash TEXT NOT NULL,
+  frame_start INTEGER NOT NULL,
+  frame_end INTEGER NOT NULL,
+  width INTEGER NOT NULL,
+  height INTEGER NOT NULL,
+  samples_per_pixel INTEGER NOT NULL,
+  max_depth INTEGER NOT NULL,
+  seed INTEGER NOT NULL,
+  filter TEXT NOT NULL,
+  output_dir TEXT NOT NULL,
+  created_at REAL NOT NULL,
+  started_at REAL NOT NULL DEFAULT 0,
+  finished_at REAL NOT NULL DEFAULT 0,
+  error TEXT NOT NULL DEFAULT ''
+);
+CREATE INDEX jobs_by_state ON jobs (state, created_at);
+CREATE TABLE frames (
+  job_id TEXT NOT NULL REFERENCES jobs (id) ON DELETE CASCADE,
+  frame INTEGER NOT NULL,
+  state TEXT NOT NULL CHECK (state IN ('pending','running','done','failed','cancelled')),
+  started_at REAL NOT NULL DEFAULT 0,
+  finished_at REAL NOT NULL DEFAULT 0,
+  render_seconds REAL NOT NULL DEFAULT 0,
+  samples INTEGER NOT NULL DEFAULT 0,
+  rays INTEGER NOT NULL DEFAULT 0,
+  beauty_exr TEXT NOT NULL DEFAULT '',
+  beauty_png TEXT NOT NULL DEFAULT '',
+  aov_exr TEXT NOT NULL DEFAULT '',
+  error TEXT NOT NULL DEFAULT '',
+  mean_r REAL NOT NULL DEFAULT 0,
+  mean_g REAL NOT NULL DEFAULT 0,
+  mean_b REAL NOT NULL DEFAULT 0,
+  PRIMARY KEY (job_id, frame)
+);
+)sql"},
+  };
+  return kMigrations;
+}
+
+absl::StatusOr<std::unique_ptr<SqliteJobStore>> SqliteJobStore::Open(const std::string& path) {
+  RN_ASSIGN_OR_RETURN(std::unique_ptr<Connection> conn, Connection::Open(path));
+  std::unique_ptr<SqliteJobStore> store(new SqliteJobStore(std::move(conn)));
+  RN_RETURN_IF_ERROR(store->Migrate());
+  return store;
+}
+
+absl::StatusOr<int> SqliteJobStore::SchemaVersionLocked() {
+  RN_ASSIGN_OR_RETURN(Statement s, conn_->Prepare("SELECT COALESCE(MAX(version), 0) FROM schema_migrations"));
+  RN_ASSIGN_OR_RETURN(const bool row, s.Step());
+  return row ? static_cast<int>(s.Int(0)) : 0;
+}
+
+absl::StatusOr<int> SqliteJobStore::SchemaVersion() {
+  std::lock_guard lock(mu_);
+  return SchemaVersionLocked();
+}
+
+absl::Status SqliteJobStore::Migrate() {
+  std::lock_guard lock(mu_);
+  RN_RETURN_IF_ERROR(
+      conn_->Exec("CREATE TABLE IF NOT EXISTS schema_migrations (version INTEGER PRIMARY KEY, "
+                  "name TEXT NOT NULL, applied_at REAL NOT NULL)"));
+  RN_ASSIGN_OR_RETURN(const int current, SchemaVersionLocked());
+  const int latest = Migrations().back().version;
+  if (current > latest) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("database schema version ", current, " is newer than this rendernoded (",
+                     latest, "); upgrade rendernoded"));
+  }
+  for (const Migration& m : Migrations()) {
+    if (m.version <= current) {
+      continue;
+    }
+    Transaction tx(*conn_);
+    RN_RETURN_IF_ERROR(tx.begin_status());
+    RN_RETURN_IF_ERROR(conn_->Exec(m.sql));
+    RN_ASSIGN_OR_RETURN(Statement s, conn_->Prepare("INSERT INTO schema_migrations VALUES (?, ?, ?)"));
+    RN_RETURN_IF_ERROR(s.BindInt(1, m.version).Bind(2, std::string_view(m.name)).Bind(3, Now()).Run());
+    RN_RETURN_IF_ERROR(tx.Commit());
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SqliteJobStore::InsertJob(const JobRecord& j) {
+  std::lock_guard lock(mu_);
+  Transaction tx(*conn_);
+  RN_RETURN_IF_ERROR(tx.begin_status());
+  RN_ASSIGN_OR_RETURN(Statement s,
+                      conn_->Prepare(absl::StrCat("INSERT INTO jobs (", kJobColumns,
+                                                  ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")));
+  s.Bind(1, j.id).Bind(2, ToString(j.state)).Bind(3, j.name).Bind(4, j.scene_path);
+  s.Bind(5, j.scene_hash).BindInt(6, j.frame_start).BindInt(7, j.frame_end).BindInt(8, j.width);
+  s.BindInt(9, j.height).BindInt(10, j.samples_per_pixel).BindInt(11, j.max_depth);
+  s.Bind(12, static_cast<int64_t>(j.seed)).Bind(13, j.filter).Bind(14, j.output_dir);
+  s.Bind(15, j.created_at).Bind(16, j.started_at).Bind(17, j.finished_at).Bind(18, j.error);
+  RN_RETURN_IF_ERROR(s.Run());
+  RN_ASSIGN_OR_RETURN(Statement row, conn_->Prepare("INSERT INTO frames (job_id, frame, state) "
+                                                    "VALUES (?, ?, 'pending')"));
+  for (int frame = j.frame_start; frame <= j.frame_end; ++frame) {
+    RN_RETURN_IF_ERROR(row.Reset().Bind(1, j.id).BindInt(2, frame).Run());
+  }
+  RN_ASSIGN_OR_RETURN(
+      Statement scene,
+      conn_->Prepare("INSERT INTO scenes (path, content_hash, first_seen, last_used) VALUES "
+                     "(?1, ?2, ?3, ?3) ON CONFLICT (path) DO UPDATE SET content_hash = ?2, "
+                     "last_used = ?3"));
+  RN_RETURN_IF_ERROR(scene.Bind(1, j.scene_path).Bind(2, j.scene_hash).Bind(3, j.created_at).Run());
+  return tx.Commit();
+}
+
+absl::StatusOr<std::vector<JobRecord>> SqliteJobStore::QueryJobs(Statement& stmt) {
+  std::vector<JobRecord> jobs;
+  for (;;) {
+    RN_ASSIGN_OR_RETURN(const bool row, stmt.Step());
+    if (!row) {
+      return jobs;
+    }
+    jobs.push_back(ReadJob(stmt));
+  }
+}
+
+absl::StatusOr<JobRecord> SqliteJobStore::GetJob(const std::string& id) {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(Statement s,
+                      conn_->Prepare(absl::StrCat("SELECT ", kJobColumns, " FROM jobs WHERE id = ?")));
+  s.Bind(1, id);
+  RN_ASSIGN_OR_RETURN(std::vector<JobRecord> jobs, QueryJobs(s));
+  if (jobs.empty()) {
+    return absl::NotFoundError(absl::StrCat("no job with id \"", id, "\""));
+  }
+  return jobs.front();
+}
+
+absl::StatusOr<std::vector<JobRecord>> SqliteJobStore::ListJobs(int limit,
+                                                                std::optional<JobState> state) {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(
+      Statement s,
+      conn_->Prepare(absl::StrCat("SELECT ", kJobColumns,
+                                  " FROM jobs WHERE (?1 = '' OR state = ?1) ORDER BY created_at "
+                                  "DESC, rowid DESC LIMIT ?2")));
+  s.Bind(1, state ? ToString(*state) : std::string_view()).BindInt(2, limit);
+  return QueryJobs(s);
+}
+
+absl::StatusOr<std::vector<JobRecord>> SqliteJobStore::QueuedJobs() {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(Statement s, conn_->Prepare(absl::StrCat(
+                                       "SELECT ", kJobColumns,
+                                       " FROM jobs WHERE state = 'queued' ORDER BY created_at, rowid")));
+  return QueryJobs(s);
+}
+
+absl::StatusOr<std::vector<FrameRecord>> SqliteJobStore::ListFrames(const std::string& job_id) {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(Statement s,
+                      conn_->Prepare(absl::StrCat("SELECT ", kFrameColumns,
+                                                  " FROM frames WHERE job_id = ? ORDER BY frame")));
+  s.Bind(1, job_id);
+  std::vector<FrameRecord> frames;
+  for (;;) {
+    RN_ASSIGN_OR_RETURN(const bool row, s.Step());
+    if (!row) {
+      return frames;
+    }
+    frames.push_back(ReadFrame(s));
+  }
+}
+
+absl::Status SqliteJobStore::SetJobState(const std::string& id,
+                                         JobState state,
+                                         const std::string& error,
+                                         double now) {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(
+      Statement s,
+      conn_->Prepare("UPDATE jobs SET state = ?2, error = ?3, "
+                     "started_at = CASE WHEN ?2 = 'running' AND started_at = 0 THEN ?4 ELSE "
+                     "started_at END, "
+                     "finished_at = CASE WHEN ?2 IN ('succeeded','failed','cancelled') THEN ?4 "
+                     "ELSE 0 END WHERE id = ?1"));
+  RN_RETURN_IF_ERROR(s.Bind(1, id).Bind(2, ToString(state)).Bind(3, error).Bind(4, now).Run());
+  if (conn_->Changes() == 0) {
+    return absl::NotFoundError(absl::StrCat("no job with id \"", id, "\""));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SqliteJobStore::UpdateFrame(const FrameRecord& f) {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(
+      Statement s,
+      conn_->Prepare("UPDATE frames SET state = ?3, started_at = ?4, finished_at = ?5, "
+                     "render_seconds = ?6, samples = ?7, rays = ?8, beauty_exr = ?9, "
+                     "beauty_png = ?10, aov_exr = ?11, error = ?12, mean_r = ?13, mean_g = ?14, "
+                     "mean_b = ?15 WHERE job_id = ?1 AND frame = ?2"));
+  s.Bind(1, f.job_id).BindInt(2, f.frame).Bind(3, ToString(f.state)).Bind(4, f.started_at);
+  s.Bind(5, f.finished_at).Bind(6, f.render_seconds).Bind(7, f.samples).Bind(8, f.rays);
+  s.Bind(9, f.beauty_exr).Bind(10, f.beauty_png).Bind(11, f.aov_exr).Bind(12, f.error);
+  s.Bind(13, f.mean_r).Bind(14, f.mean_g).Bind(15, f.mean_b);
+  RN_RETURN_IF_ERROR(s.Run());
+  if (conn_->Changes() == 0) {
+    return absl::NotFoundError(absl::StrCat("no frame ", f.frame, " in job \"", f.job_id, "\""));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SqliteJobStore::CancelPendingFrames(const std::string& job_id, double now) {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(Statement s, conn_->Prepare("UPDATE frames SET state = 'cancelled', "
+                                                  "finished_at = ?2 WHERE job_id = ?1 AND "
+                                                  "state IN ('pending', 'running')"));
+  return s.Bind(1, job_id).Bind(2, now).Run();
+}
+
+absl::StatusOr<int> SqliteJobStore::RecoverInterrupted() {
+  std::lock_guard lock(mu_);
+  Transaction tx(*conn_);
+  RN_RETURN_IF_ERROR(tx.begin_status());
+  RN_RETURN_IF_ERROR(conn_->Exec(
+      "UPDATE frames SET state = 'pending', started_at = 0 WHERE state = 'running'"));
+  RN_RETURN_IF_ERROR(conn_->Exec("UPDATE jobs SET state = 'queued' WHERE state = 'running'"));
+  const int requeued = static_cast<int>(conn_->Changes());
+  RN_RETURN_IF_ERROR(tx.Commit());
+  return requeued;
+}
+
+absl::StatusOr<std::optional<SceneRecord>> SqliteJobStore::GetScene(const std::string& path) {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(Statement s, conn_->Prepare("SELECT path, content_hash, first_seen, "
+                                                  "last_used FROM scenes WHERE path = ?"));
+  s.Bind(1, path);
+  RN_ASSIGN_OR_RETURN(const bool row, s.Step());
+  if (!row) {
+    return std::optional<SceneRecord>();
+  }
+  return std::optional<SceneRecord>(SceneRecord{s.Text(0), s.Text(1), s.Double(2), s.Double(3)});
+}
+
+}  // namespace rendernode::db

@@ -1,0 +1,58 @@
+// JobStore over one SQLite database file (WAL). Thread-safe: one connection behind a mutex.
+// Opening applies every pending migration in order, each in its own transaction, and records it
+// in `schema_migrations`.
+#ifndef RENDERNODE_DB_SQLITE_JOB_STORE_H_
+#define RENDERNODE_DB_SQLITE_JOB_STORE_H_
+
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "db/job_store.h"
+#include "db/sqlite.h"
+
+namespace rendernode::db {
+
+struct Migration {
+  int version;
+  const char* name;
+  const char* sql;
+};
+
+// The schema's history; the last entry is the current version.
+const std::vector<Migration>& Migrations();
+
+class SqliteJobStore final : public JobStore {
+ public:
+  static absl::StatusOr<std::unique_ptr<SqliteJobStore>> Open(const std::string& path);
+
+  absl::Status InsertJob(const JobRecord& job) override;
+  absl::StatusOr<JobRecord> GetJob(const std::string& id) override;
+  absl::StatusOr<std::vector<JobRecord>> ListJobs(int limit,
+                                                  std::optional<JobState> state) override;
+  absl::StatusOr<std::vector<JobRecord>> QueuedJobs() override;
+  absl::StatusOr<std::vector<FrameRecord>> ListFrames(const std::string& job_id) override;
+  absl::Status SetJobState(const std::string& id,
+                           JobState state,
+                           const std::string& error,
+                           double now) override;
+  absl::Status UpdateFrame(const FrameRecord& frame) override;
+  absl::Status CancelPendingFrames(const std::string& job_id, double now) override;
+  absl::StatusOr<int> RecoverInterrupted() override;
+  absl::StatusOr<std::optional<SceneRecord>> GetScene(const std::string& path) override;
+  absl::StatusOr<int> SchemaVersion() override;
+
+ private:
+  explicit SqliteJobStore(std::unique_ptr<Connection> conn) : conn_(std::move(conn)) {}
+  absl::Status Migrate();
+  absl::StatusOr<int> SchemaVersionLocked();
+  absl::StatusOr<std::vector<JobRecord>> QueryJobs(Statement& stmt);
+
+  std::mutex mu_;
+  std::unique_ptr<Connection> conn_;
+};
+
+}  // namespace rendernode::db
+
+#endif  // RENDERNODE_DB_SQLITE_JOB_STORE_H_

@@ -1,0 +1,128 @@
+#include "server/daemon.h"
+
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include <absl/strings/str_cat.h>
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/server_builder.h>
+
+#include "common/status_macros.h"
+#include "db/sqlite_job_store.h"
+#include "renderer/resource_manager.h"
+#include "server/job_manager.h"
+#include "server/logging.h"
+#include "server/render_node_service.h"
+
+namespace rendernode::server {
+namespace fs = std::filesystem;
+
+struct Daemon::Impl {
+  NodeConfig config;
+  int lock_fd = -1;
+  std::unique_ptr<db::SqliteJobStore> store;
+  std::unique_ptr<renderer::ResourceManager> resources;
+  std::unique_ptr<JobManager> jobs;
+  std::unique_ptr<RenderNodeService> service;
+  std::unique_ptr<grpc::Server> server;
+  int port = 0;
+  bool shut_down = false;
+
+  ~Impl() {
+    if (lock_fd >= 0) {
+      close(lock_fd);
+    }
+  }
+};
+
+namespace {
+
+// An exclusive advisory lock on <state>/rendernoded.lock, held for the daemon's life, so two
+// daemons never share one database.
+absl::StatusOr<int> LockStateDir(const fs::path& dir) {
+  const fs::path path = dir / "rendernoded.lock";
+  const int fd = open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0) {
+    return absl::UnavailableError(absl::StrCat("cannot open ", path.string(), ": ", strerror(errno)));
+  }
+  if (flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    close(fd);
+    return absl::FailedPreconditionError(
+        absl::StrCat("state directory ", dir.string(), " is in use by another rendernoded"));
+  }
+  const std::string pid = std::to_string(getpid()) + "\n";
+  if (ftruncate(fd, 0) != 0 || write(fd, pid.data(), pid.size()) < 0) {
+    // The pid is informational only.
+  }
+  return fd;
+}
+
+}  // namespace
+
+Daemon::Daemon(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+
+Daemon::~Daemon() {
+  Shutdown();
+  Wait();
+}
+
+absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) {
+  auto impl = std::make_unique<Impl>();
+  impl->config = config;
+  if (impl->config.state_dir.empty()) {
+    impl->config.state_dir = DefaultStateDir();
+  }
+  std::error_code ec;
+  const fs::path state = fs::absolute(impl->config.state_dir, ec);
+  impl->config.state_dir = state.string();
+  fs::create_directories(state / "outputs", ec);
+  if (ec) {
+    return absl::UnavailableError(
+        absl::StrCat("cannot create state directory ", state.string(), ": ", ec.message()));
+  }
+  RN_ASSIGN_OR_RETURN(impl->lock_fd, LockStateDir(state));
+  RN_ASSIGN_OR_RETURN(impl->store, db::SqliteJobStore::Open((state / "rendernode.db").string()));
+  impl->resources = std::make_unique<renderer::ResourceManager>();
+  impl->jobs = std::make_unique<JobManager>(*impl->store, *impl->resources, impl->config);
+  impl->service = std::make_unique<RenderNodeService>(*impl->jobs);
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(impl->config.listen, grpc::InsecureServerCredentials(), &impl->port);
+  builder.RegisterService(impl->service.get());
+  impl->server = builder.BuildAndStart();
+  if (impl->server == nullptr || impl->port == 0) {
+    return absl::UnavailableError(absl::StrCat("cannot listen on ", impl->config.listen));
+  }
+  RN_RETURN_IF_ERROR(impl->jobs->Start());
+  {
+    // Where tools and tests find the port when it was chosen by the kernel.
+    std::ofstream(state / "rendernoded.port") << impl->port << "\n";
+  }
+  ServerLog()->info("rendernoded listening on port {} (state {})", impl->port, state.string());
+  return std::unique_ptr<Daemon>(new Daemon(std::move(impl)));
+}
+
+int Daemon::port() const { return impl_->port; }
+
+void Daemon::Shutdown() {
+  if (impl_->shut_down) {
+    return;
+  }
+  impl_->shut_down = true;
+  ServerLog()->info("draining: finishing the running frame");
+  impl_->jobs->Drain();
+  // Give streams a moment to see the final state, then stop.
+  impl_->server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  ServerLog()->info("stopped");
+}
+
+void Daemon::Wait() { impl_->server->Wait(); }
+
+}  // namespace rendernode::server

@@ -1,0 +1,148 @@
+// The domain core of the node: validates and queues jobs, runs them one frame at a time on its
+// own worker thread, records everything in the store, and publishes progress to watchers.
+//
+// Thread-safety: every public method may be called from any thread (the gRPC handlers).
+// Lifetime: Start() once; Drain() stops accepting work, lets the running frame finish, requeues
+// the interrupted job and joins the worker. The destructor drains.
+#ifndef RENDERNODE_SERVER_JOB_MANAGER_H_
+#define RENDERNODE_SERVER_JOB_MANAGER_H_
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <absl/status/statusor.h>
+
+#include "db/job_store.h"
+#include "renderer/render_settings.h"
+#include "server/node_config.h"
+
+namespace rendernode::renderer {
+class CancellationToken;
+class Renderer;
+class ResourceManager;
+struct Scene;
+}  // namespace rendernode::renderer
+
+namespace rendernode::server {
+
+// What a client asks for; zero / empty fields take the scene's values.
+struct JobRequest {
+  std::string scene_path;
+  int frame_start = 0;
+  int frame_end = 0;
+  int width = 0;
+  int height = 0;
+  int samples_per_pixel = 0;
+  int max_depth = 0;
+  std::optional<uint64_t> seed;
+  std::string output_dir;
+  std::optional<renderer::PixelFilter> filter;
+  std::string name;
+};
+
+// Progress of the frame being rendered right now.
+struct LiveFrame {
+  int frame = 0;
+  int tiles_done = 0;
+  int tiles_total = 0;
+  int64_t samples_done = 0;
+  int64_t samples_total = 0;
+};
+
+// A job as the store has it, plus live progress when it is running.
+struct JobSnapshot {
+  db::JobRecord job;
+  std::vector<db::FrameRecord> frames;
+  std::optional<LiveFrame> live;
+  int frames_done = 0;
+  double progress = 0;      // [0, 1]
+  double eta_seconds = -1;  // -1 = unknown
+  uint64_t generation = 0;  // increases with every change of any job
+};
+
+struct NodeSnapshot {
+  int queue_length = 0;
+  std::string running_job_id;
+  int running_frame = 0;
+  bool draining = false;
+  double uptime_seconds = 0;
+};
+
+class JobManager {
+ public:
+  JobManager(db::JobStore& store, renderer::ResourceManager& resources, NodeConfig config);
+  ~JobManager();
+  JobManager(const JobManager&) = delete;
+  JobManager& operator=(const JobManager&) = delete;
+
+  // Requeues jobs interrupted by a crash and starts the worker.
+  absl::Status Start();
+  // Stops accepting jobs, finishes the running frame, requeues its job, joins the worker.
+  void Drain();
+
+  // INVALID_ARGUMENT / NOT_FOUND for a bad scene or request, RESOURCE_EXHAUSTED beyond the
+  // limits, UNAVAILABLE while draining. Nothing is stored on error.
+  absl::StatusOr<JobSnapshot> Submit(const JobRequest& request);
+  absl::StatusOr<JobSnapshot> Get(const std::string& id);
+  absl::StatusOr<std::vector<JobSnapshot>> List(int limit, std::optional<db::JobState> state);
+  // FAILED_PRECONDITION if the job already ended. Waits (bounded) for a running frame to stop.
+  absl::StatusOr<JobSnapshot> Cancel(const std::string& id);
+  NodeSnapshot Status();
+
+  // Calls `on_change` with a snapshot now and after every change of the job, until the job
+  // has ended (after its final snapshot), `on_change` returns false, or `stop()` is true
+  // (polled about every 200 ms).
+  absl::Status Watch(const std::string& id,
+                     const std::function<bool(const JobSnapshot&)>& on_change,
+                     const std::function<bool()>& stop);
+
+ private:
+  class FrameProgress;
+  struct Running {
+    std::string job_id;
+    std::shared_ptr<renderer::CancellationToken> cancel;
+    LiveFrame live;
+    std::chrono::steady_clock::time_point started;
+    double seconds_done = 0;  // render time of frames finished in this run
+    int frames_done_in_run = 0;
+  };
+
+  void WorkerLoop();
+  void RunJob(const db::JobRecord& job);
+  // Renders one frame; returns the frame's final record.
+  db::FrameRecord RenderOneFrame(const db::JobRecord& job,
+                                 const renderer::Scene& scene,
+                                 db::FrameRecord frame,
+                                 const std::shared_ptr<renderer::CancellationToken>& cancel);
+  absl::Status Validate(const JobRequest& request, db::JobRecord* job);
+  absl::StatusOr<JobSnapshot> SnapshotLocked(const std::string& id);
+  void Notify();
+  double Now() const;
+
+  db::JobStore& store_;
+  renderer::ResourceManager& resources_;
+  const NodeConfig config_;
+  std::unique_ptr<renderer::Renderer> renderer_;
+  const std::chrono::steady_clock::time_point started_;
+
+  std::mutex mu_;
+  std::condition_variable changed_;  // any job changed, or work arrived
+  uint64_t generation_ = 0;
+  bool draining_ = false;
+  bool stop_worker_ = false;
+  bool work_hint_ = false;  // a job may be queued
+  std::optional<Running> running_;
+  std::thread worker_;
+};
+
+}  // namespace rendernode::server
+
+#endif  // RENDERNODE_SERVER_JOB_MANAGER_H_

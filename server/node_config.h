@@ -1,0 +1,34 @@
+// Settings of one rendernoded process, with defaults (plain structs, no globals).
+#ifndef RENDERNODE_SERVER_NODE_CONFIG_H_
+#define RENDERNODE_SERVER_NODE_CONFIG_H_
+
+#include <string>
+
+namespace rendernode::server {
+
+inline constexpr int kDefaultPort = 50651;
+inline constexpr const char* kDefaultListen = "127.0.0.1:50651";
+
+// What a single job may ask for. Requests beyond these get RESOURCE_EXHAUSTED.
+struct Limits {
+  int max_width = 16384;
+  int max_height = 16384;
+  long long max_pixels = 16384LL * 16384LL;
+  int max_samples_per_pixel = 65536;
+  int max_depth = 1024;
+  int max_frames_per_job = 10000;
+};
+
+struct NodeConfig {
+  std::string listen = kDefaultListen;
+  std::string state_dir;  // database, outputs and logs live here
+  int render_threads = 0;  // 0 = all cores
+  Limits limits;
+};
+
+// $XDG_STATE_HOME/rendernode, else $HOME/.local/state/rendernode, else /tmp/rendernode-$UID.
+std::string DefaultStateDir();
+
+}  // namespace rendernode::server
+
+#endif  // RENDERNODE_SERVER_NODE_CONFIG_H_

@@ -1,0 +1,350 @@
+#include "server/render_node_service.h"
+
+#include <sys/sysinfo.h>
+#include <unistd.h>
+
+#include <fstream>
+#include <map>
+#include <new>
+#include <string>
+#include <thread>
+
+#include "server/logging.h"
+
+#ifndef RENDERNODE_VERSION
+#define RENDERNODE_VERSION "unknown"
+#endif
+
+namespace rendernode::server {
+namespace {
+
+grpc::Status ToGrpc(const absl::Status& s) {
+  if (s.ok()) {
+    return grpc::Status::OK;
+  }
+  return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()));
+}
+
+// Runs a handler body, translating escaped exceptions exactly once.
+template <typename Body>
+grpc::Status Guard(const char* rpc, Body&& body) {
+  try {
+    return ToGrpc(body());
+  } catch (const std::bad_alloc&) {
+    ServerLog()->error("{}: out of memory", rpc);
+    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "out of memory");
+  } catch (const std::exception& e) {
+    ServerLog()->error("{}: internal error: {}", rpc, e.what());
+    return grpc::Status(grpc::StatusCode::INTERNAL, e.what());
+  }
+}
+
+v1::JobState ToProto(db::JobState s) {
+  switch (s) {
+    case db::JobState::kQueued:
+      return v1::JOB_STATE_QUEUED;
+    case db::JobState::kRunning:
+      return v1::JOB_STATE_RUNNING;
+    case db::JobState::kSucceeded:
+      return v1::JOB_STATE_SUCCEEDED;
+    case db::JobState::kFailed:
+      return v1::JOB_STATE_FAILED;
+    case db::JobState::kCancelled:
+      return v1::JOB_STATE_CANCELLED;
+  }
+  return v1::JOB_STATE_UNSPECIFIED;
+}
+
+v1::FrameState ToProto(db::FrameState s) {
+  switch (s) {
+    case db::FrameState::kPending:
+      return v1::FRAME_STATE_PENDING;
+    case db::FrameState::kRunning:
+      return v1::FRAME_STATE_RUNNING;
+    case db::FrameState::kDone:
+      return v1::FRAME_STATE_DONE;
+    case db::FrameState::kFailed:
+      return v1::FRAME_STATE_FAILED;
+    case db::FrameState::kCancelled:
+      return v1::FRAME_STATE_CANCELLED;
+  }
+  return v1::FRAME_STATE_UNSPECIFIED;
+}
+
+std::optional<db::JobState> FromProto(v1::JobState s) {
+  switch (s) {
+    case v1::JOB_STATE_QUEUED:
+      return db::JobState::kQueued;
+    case v1::JOB_STATE_RUNNING:
+      return db::JobState::kRunning;
+    case v1::JOB_STATE_SUCCEEDED:
+      return db::JobState::kSucceeded;
+    case v1::JOB_STATE_FAILED:
+      return db::JobState::kFailed;
+    case v1::JOB_STATE_CANCELLED:
+      return db::JobState::kCancelled;
+    default:
+      return std::nullopt;
+  }
+}
+
+bool IsFrameFinished(db::FrameState s) {
+  return s == db::FrameState::kDone || s == db::FrameState::kFailed ||
+         s == db::FrameState::kCancelled;
+}
+
+int64_t MemInfoBytes(const std::string& key) {
+  std::ifstream in("/proc/meminfo");
+  std::string name;
+  int64_t kib = 0;
+  std::string unit;
+  while (in >> name >> kib >> unit) {
+    if (name == key + ":") {
+      return kib * 1024;
+    }
+  }
+  return 0;
+}
+
+// The events between two snapshots of the same job, in a sensible order.
+std::vector<v1::JobEvent> Diff(const JobSnapshot& before, const JobSnapshot& after) {
+  std::vector<v1::JobEvent> events;
+  auto event = [&](v1::JobEvent::Kind kind, int frame) {
+    v1::JobEvent e;
+    e.set_kind(kind);
+    e.set_frame(frame);
+    events.push_back(std::move(e));
+  };
+  if (before.job.state != after.job.state && after.job.state == db::JobState::kRunning) {
+    event(v1::JobEvent::KIND_STATE_CHANGED, 0);
+  }
+  const int before_frame = before.live ? before.live->frame : 0;
+  if (after.live && after.live->frame != before_frame) {
+    event(v1::JobEvent::KIND_FRAME_STARTED, after.live->frame);
+  }
+  if (after.live && (!before.live || after.live->tiles_done != before.live->tiles_done ||
+                     after.live->frame != before.live->frame) &&
+      after.live->tiles_done > 0) {
+    event(v1::JobEvent::KIND_TILE_DONE, after.live->frame);
+  }
+  std::map<int, db::FrameState> old_states;
+  for (const db::FrameRecord& f : before.frames) {
+    old_states[f.frame] = f.state;
+  }
+  for (const db::FrameRecord& f : after.frames) {
+    if (IsFrameFinished(f.state) && !IsFrameFinished(old_states[f.frame])) {
+      event(v1::JobEvent::KIND_FRAME_DONE, f.frame);
+    }
+  }
+  if (before.job.state != after.job.state && after.job.state != db::JobState::kRunning) {
+    event(v1::JobEvent::KIND_STATE_CHANGED, 0);
+  }
+  return events;
+}
+
+void FillProgress(const JobSnapshot& snap, v1::JobEvent* e) {
+  ToProto(snap, e->mutable_job());
+  if (snap.live) {
+    if (e->frame() == 0) {
+      e->set_frame(snap.live->frame);
+    }
+    if (e->frame() == snap.live->frame) {
+      e->set_tiles_done(snap.live->tiles_done);
+      e->set_tiles_total(snap.live->tiles_total);
+      e->set_samples_done(snap.live->samples_done);
+      e->set_samples_total(snap.live->samples_total);
+      e->set_frame_progress(snap.live->samples_total > 0
+                                ? static_cast<double>(snap.live->samples_done) /
+                                      static_cast<double>(snap.live->samples_total)
+                                : 0.0);
+    }
+  }
+  if (e->kind() == v1::JobEvent::KIND_FRAME_DONE) {
+    e->set_frame_progress(1.0);
+  }
+}
+
+}  // namespace
+
+void ToProto(const JobSnapshot& snap, v1::Job* job) {
+  const db::JobRecord& r = snap.job;
+  job->set_id(r.id);
+  job->set_state(ToProto(r.state));
+  v1::JobSettings* s = job->mutable_settings();
+  s->set_scene_path(r.scene_path);
+  s->set_scene_hash(r.scene_hash);
+  s->set_frame_start(r.frame_start);
+  s->set_frame_end(r.frame_end);
+  s->set_width(r.width);
+  s->set_height(r.height);
+  s->set_samples_per_pixel(r.samples_per_pixel);
+  s->set_max_depth(r.max_depth);
+  s->set_seed(r.seed);
+  s->set_output_dir(r.output_dir);
+  s->set_filter(r.filter == "gaussian" ? v1::PIXEL_FILTER_GAUSSIAN : v1::PIXEL_FILTER_BOX);
+  s->set_name(r.name);
+  job->set_created_at(r.created_at);
+  job->set_started_at(r.started_at);
+  job->set_finished_at(r.finished_at);
+  job->set_error(r.error);
+  for (const db::FrameRecord& f : snap.frames) {
+    v1::Frame* frame = job->add_frames();
+    frame->set_frame(f.frame);
+    frame->set_state(ToProto(f.state));
+    frame->set_started_at(f.started_at);
+    frame->set_finished_at(f.finished_at);
+    frame->set_render_seconds(f.render_seconds);
+    frame->set_samples(f.samples);
+    frame->set_rays(f.rays);
+    frame->set_beauty_exr(f.beauty_exr);
+    frame->set_beauty_png(f.beauty_png);
+    frame->set_aov_exr(f.aov_exr);
+    frame->set_error(f.error);
+    frame->set_mean_r(f.mean_r);
+    frame->set_mean_g(f.mean_g);
+    frame->set_mean_b(f.mean_b);
+  }
+  job->set_frames_done(snap.frames_done);
+  job->set_frames_total(static_cast<int>(snap.frames.size()));
+  job->set_progress(snap.progress);
+  job->set_eta_seconds(snap.eta_seconds);
+}
+
+grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
+                                          const v1::SubmitJobRequest* request,
+                                          v1::SubmitJobResponse* response) {
+  return Guard("SubmitJob", [&]() -> absl::Status {
+    if (request->width() < 0 || request->height() < 0 || request->samples_per_pixel() < 0 ||
+        request->max_depth() < 0) {
+      return absl::InvalidArgumentError(
+          "width, height, samples_per_pixel and max_depth must not be negative");
+    }
+    JobRequest r;
+    r.scene_path = request->scene_path();
+    r.frame_start = request->frame_start();
+    r.frame_end = request->frame_end();
+    r.width = request->width();
+    r.height = request->height();
+    r.samples_per_pixel = request->samples_per_pixel();
+    r.max_depth = request->max_depth();
+    if (request->has_seed()) {
+      r.seed = request->seed();
+    }
+    r.output_dir = request->output_dir();
+    r.name = request->name();
+    switch (request->filter()) {
+      case v1::PIXEL_FILTER_UNSPECIFIED:
+        break;
+      case v1::PIXEL_FILTER_BOX:
+        r.filter = renderer::PixelFilter::kBox;
+        break;
+      case v1::PIXEL_FILTER_GAUSSIAN:
+        r.filter = renderer::PixelFilter::kGaussian;
+        break;
+      default:
+        return absl::InvalidArgumentError("unknown pixel filter");
+    }
+    absl::StatusOr<JobSnapshot> snap = jobs_.Submit(r);
+    if (!snap.ok()) {
+      ServerLog()->warn("SubmitJob rejected {}: {}", r.scene_path, snap.status().ToString());
+      return snap.status();
+    }
+    ToProto(*snap, response->mutable_job());
+    return absl::OkStatus();
+  });
+}
+
+grpc::Status RenderNodeService::WatchJob(grpc::ServerContext* context,
+                                         const v1::WatchJobRequest* request,
+                                         grpc::ServerWriter<v1::JobEvent>* writer) {
+  return Guard("WatchJob", [&]() -> absl::Status {
+    std::optional<JobSnapshot> previous;
+    return jobs_.Watch(
+        request->job_id(),
+        [&](const JobSnapshot& snap) {
+          std::vector<v1::JobEvent> events;
+          if (!previous) {
+            events.emplace_back().set_kind(v1::JobEvent::KIND_SNAPSHOT);
+          } else {
+            events = Diff(*previous, snap);
+          }
+          previous = snap;
+          for (v1::JobEvent& e : events) {
+            FillProgress(snap, &e);
+            if (!writer->Write(e)) {
+              return false;  // the client went away
+            }
+          }
+          return true;
+        },
+        [&] { return context->IsCancelled(); });
+  });
+}
+
+grpc::Status RenderNodeService::GetJob(grpc::ServerContext* context,
+                                       const v1::GetJobRequest* request,
+                                       v1::Job* response) {
+  return Guard("GetJob", [&]() -> absl::Status {
+    absl::StatusOr<JobSnapshot> snap = jobs_.Get(request->job_id());
+    if (!snap.ok()) {
+      return snap.status();
+    }
+    ToProto(*snap, response);
+    return absl::OkStatus();
+  });
+}
+
+grpc::Status RenderNodeService::ListJobs(grpc::ServerContext* context,
+                                         const v1::ListJobsRequest* request,
+                                         v1::ListJobsResponse* response) {
+  return Guard("ListJobs", [&]() -> absl::Status {
+    if (request->page_size() < 0) {
+      return absl::InvalidArgumentError("page_size must not be negative");
+    }
+    const int limit = request->page_size() == 0 ? 100 : request->page_size();
+    absl::StatusOr<std::vector<JobSnapshot>> jobs = jobs_.List(limit, FromProto(request->state()));
+    if (!jobs.ok()) {
+      return jobs.status();
+    }
+    for (const JobSnapshot& snap : *jobs) {
+      ToProto(snap, response->add_jobs());
+    }
+    return absl::OkStatus();
+  });
+}
+
+grpc::Status RenderNodeService::CancelJob(grpc::ServerContext* context,
+                                          const v1::CancelJobRequest* request,
+                                          v1::Job* response) {
+  return Guard("CancelJob", [&]() -> absl::Status {
+    absl::StatusOr<JobSnapshot> snap = jobs_.Cancel(request->job_id());
+    if (!snap.ok()) {
+      return snap.status();
+    }
+    ToProto(*snap, response);
+    return absl::OkStatus();
+  });
+}
+
+grpc::Status RenderNodeService::GetNodeStatus(grpc::ServerContext* context,
+                                              const v1::GetNodeStatusRequest* request,
+                                              v1::NodeStatus* response) {
+  return Guard("GetNodeStatus", [&]() -> absl::Status {
+    char host[256] = {};
+    gethostname(host, sizeof(host) - 1);
+    response->set_hostname(host);
+    response->set_version(RENDERNODE_VERSION);
+    response->set_cores(static_cast<int>(std::thread::hardware_concurrency()));
+    response->set_memory_total_bytes(MemInfoBytes("MemTotal"));
+    response->set_memory_available_bytes(MemInfoBytes("MemAvailable"));
+    const NodeSnapshot node = jobs_.Status();
+    response->set_queue_length(node.queue_length);
+    response->set_running_job_id(node.running_job_id);
+    response->set_running_frame(node.running_frame);
+    response->set_uptime_seconds(node.uptime_seconds);
+    response->set_draining(node.draining);
+    return absl::OkStatus();
+  });
+}
+
+}  // namespace rendernode::server

@@ -1,0 +1,43 @@
+// The gRPC adapter: validates requests, calls the JobManager, converts to and from the proto
+// types. Handlers never render; WatchJob blocks its (sync-server) thread while it streams.
+#ifndef RENDERNODE_SERVER_RENDER_NODE_SERVICE_H_
+#define RENDERNODE_SERVER_RENDER_NODE_SERVICE_H_
+
+#include "rendernode/v1/render_node.grpc.pb.h"
+#include "server/job_manager.h"
+
+namespace rendernode::server {
+
+class RenderNodeService final : public v1::RenderNode::Service {
+ public:
+  explicit RenderNodeService(JobManager& jobs) : jobs_(jobs) {}
+
+  grpc::Status SubmitJob(grpc::ServerContext* context,
+                         const v1::SubmitJobRequest* request,
+                         v1::SubmitJobResponse* response) override;
+  grpc::Status WatchJob(grpc::ServerContext* context,
+                        const v1::WatchJobRequest* request,
+                        grpc::ServerWriter<v1::JobEvent>* writer) override;
+  grpc::Status GetJob(grpc::ServerContext* context,
+                      const v1::GetJobRequest* request,
+                      v1::Job* response) override;
+  grpc::Status ListJobs(grpc::ServerContext* context,
+                        const v1::ListJobsRequest* request,
+                        v1::ListJobsResponse* response) override;
+  grpc::Status CancelJob(grpc::ServerContext* context,
+                         const v1::CancelJobRequest* request,
+                         v1::Job* response) override;
+  grpc::Status GetNodeStatus(grpc::ServerContext* context,
+                             const v1::GetNodeStatusRequest* request,
+                             v1::NodeStatus* response) override;
+
+ private:
+  JobManager& jobs_;
+};
+
+// Proto view of a job snapshot (exposed for tests and the CLI's --local mode).
+void ToProto(const JobSnapshot& snapshot, v1::Job* job);
+
+}  // namespace rendernode::server
+
+#endif  // RENDERNODE_SERVER_RENDER_NODE_SERVICE_H_
