@@ -45,4 +45,28 @@ std::shared_ptr<Mesh> MakePlane(float size, float uv_repeat) {
   return mesh;
 }
 
+std::shared_ptr<Mesh> MakeBox(float size) {
+  auto mesh = std::make_shared<Mesh>();
+  const float h = size * 0.5f;
+  // Each face: normal n and two tangents (u, v) with u x v = n, so winding is outward.
+  const Vec3 faces[6][3] = {{{1, 0, 0}, {0, 0, -1}, {0, 1, 0}},  {{-1, 0, 0}, {0, 0, 1}, {0, 1, 0}},
+                            {{0, 1, 0}, {1, 0, 0}, {0, 0, -1}},  {{0, -1, 0}, {1, 0, 0}, {0, 0, 1}},
+                            {{0, 0, 1}, {1, 0, 0}, {0, 1, 0}},   {{0, 0, -1}, {-1, 0, 0}, {0, 1, 0}}};
+  for (const auto& face : faces) {
+    const Vec3& n = face[0];
+    const Vec3& u = face[1];
+    const Vec3& v = face[2];
+    const auto base = static_cast<uint32_t>(mesh->positions.size());
+    const float corners[4][2] = {{-1, -1}, {1, -1}, {1, 1}, {-1, 1}};
+    for (const auto& c : corners) {
+      mesh->positions.push_back((n + u * c[0] + v * c[1]) * h);
+      mesh->normals.push_back(n);
+      mesh->uvs.push_back({(c[0] + 1) / 2, (c[1] + 1) / 2});
+    }
+    mesh->triangles.push_back({base, base + 1, base + 2});
+    mesh->triangles.push_back({base, base + 2, base + 3});
+  }
+  return mesh;
+}
+
 }  // namespace rendernode::renderer

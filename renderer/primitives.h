@@ -14,6 +14,9 @@ std::shared_ptr<Mesh> MakeSphere(float radius, int segments);
 // Square in the xz plane centred at the origin, normal +y, uv in [0, repeat]^2.
 std::shared_ptr<Mesh> MakePlane(float size, float uv_repeat);
 
+// Axis-aligned cube centred at the origin with flat faces (24 vertices) and per-face uvs.
+std::shared_ptr<Mesh> MakeBox(float size);
+
 }  // namespace rendernode::renderer
 
 #endif  // RENDERNODE_RENDERER_PRIMITIVES_H_

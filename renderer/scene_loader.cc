@@ -410,9 +410,12 @@ class SceneParser {
       RN_ASSIGN_OR_RETURN(const double size, p.Number("size", 1.0, 1e-6, kHuge));
       RN_ASSIGN_OR_RETURN(const double repeat, p.Number("uv_repeat", 1.0, 1e-6, 1e6));
       mesh = MakePlane(static_cast<float>(size), static_cast<float>(repeat));
+    } else if (type == "box") {
+      RN_ASSIGN_OR_RETURN(const double size, p.Number("size", 1.0, 1e-6, kHuge));
+      mesh = MakeBox(static_cast<float>(size));
     } else {
-      return p.Error(p.Field("type"),
-                     absl::StrCat("unknown primitive \"", type, "\" (expected sphere or plane)"));
+      return p.Error(p.Field("type"), absl::StrCat("unknown primitive \"", type,
+                                                   "\" (expected sphere, plane or box)"));
     }
     RN_RETURN_IF_ERROR(p.CheckNoUnknownKeys());
     return mesh;
