@@ -74,23 +74,30 @@ Vec3 PathTracer::SampleDirect(const Bsdf& bsdf,
     return Vec3(0);
   }
   const Vec3 origin = Offset(hit, ls->wi);
+  Vec3 shadow_dir = ls->wi;
   float t_max = kInfinity;
   if (std::isfinite(ls->distance)) {
-    // Stop short of the light's own geometry.
-    t_max = ls->distance * (1 - 1e-4f) - 2 * epsilon_;
+    // Aim from the offset origin at the sampled point and stop just short of it, so the
+    // light's own geometry never counts as an occluder.
+    const Vec3 to_light = (hit.p + ls->wi * ls->distance) - origin;
+    const float length = Length(to_light);
+    shadow_dir = to_light / length;
+    t_max = length * (1 - 1e-4f);
   }
   ++*rays;
-  if (geometry_.Occluded(origin, ls->wi, t_max)) {
+  if (geometry_.Occluded(origin, shadow_dir, t_max)) {
     return Vec3(0);
   }
   const float select_pdf = LightSelectPdf();
   const float light_pdf = select_pdf * ls->pdf;
-  const float weight = ls->delta ? 1.0f : PowerHeuristic(light_pdf, bsdf.Pdf(wo, wi));
+  const float weight = (ls->delta || settings_.light_sampling == LightSampling::kLightOnly)
+                           ? 1.0f
+                           : PowerHeuristic(light_pdf, bsdf.Pdf(wo, wi));
   return f * ls->radiance * (weight / light_pdf);
 }
 
 Vec3 PathTracer::Li(const Vec3& origin, const Vec3& dir, Pcg32& rng, int64_t* rays) const {
-  const bool mis = settings_.light_sampling == LightSampling::kMultipleImportance;
+  const LightSampling mode = settings_.light_sampling;
   Vec3 radiance(0);
   Vec3 beta(1);
   Vec3 o = origin;
@@ -98,14 +105,20 @@ Vec3 PathTracer::Li(const Vec3& origin, const Vec3& dir, Pcg32& rng, int64_t* ra
   bool specular = true;  // the camera ray counts as specular: emission is never MIS-weighted
   float prev_pdf = 0;
   Vec3 prev_p = origin;
+  // Weight of emission reached by BSDF sampling; `light_pdf` is the density with which
+  // next-event estimation at the previous vertex would have produced the same direction.
+  auto hit_weight = [&](float light_pdf) {
+    if (specular || mode == LightSampling::kBsdfOnly) {
+      return 1.0f;
+    }
+    return mode == LightSampling::kLightOnly ? 0.0f : PowerHeuristic(prev_pdf, light_pdf);
+  };
   for (int bounces = 0;; ++bounces) {
     ++*rays;
     SurfaceHit hit;
     if (!geometry_.Intersect(o, d, kInfinity, &hit)) {
       if (environment_ >= 0) {
-        const float w = (mis && !specular)
-                            ? PowerHeuristic(prev_pdf, LightSelectPdf() * kUniformSpherePdf)
-                            : 1.0f;
+        const float w = hit_weight(LightSelectPdf() * kUniformSpherePdf);
         radiance += beta * scene_.lights[static_cast<size_t>(environment_)].radiance * w;
       }
       break;
@@ -114,11 +127,7 @@ Vec3 PathTracer::Li(const Vec3& origin, const Vec3& dir, Pcg32& rng, int64_t* ra
       const Light& light = scene_.lights[static_cast<size_t>(hit.light)];
       const Vec3 le = QuadEmission(light, d);
       if (!IsBlack(le)) {
-        const float w = (mis && !specular) ? PowerHeuristic(prev_pdf, LightSelectPdf() *
-                                                                          QuadLightPdf(light, prev_p,
-                                                                                       hit.p))
-                                           : 1.0f;
-        radiance += beta * le * w;
+        radiance += beta * le * hit_weight(LightSelectPdf() * QuadLightPdf(light, prev_p, hit.p));
       }
       break;  // emitters absorb: they have no BSDF
     }
@@ -137,7 +146,7 @@ Vec3 PathTracer::Li(const Vec3& origin, const Vec3& dir, Pcg32& rng, int64_t* ra
     const Vec3 wo = frame.ToLocal(-d);
     const AnyBsdf any_bsdf = MakeBsdf(material, hit);
     const Bsdf& bsdf = any_bsdf.get();
-    if (mis && !bsdf.IsDelta() && !scene_.lights.empty()) {
+    if (mode != LightSampling::kBsdfOnly && !bsdf.IsDelta() && !scene_.lights.empty()) {
       radiance += beta * SampleDirect(bsdf, frame, wo, hit, transmissive, rng, rays);
     }
     const float u_lobe = rng.NextFloat();

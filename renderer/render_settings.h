@@ -12,9 +12,10 @@ enum class PixelFilter {
   kGaussian,  // filter-importance-sampled Gaussian, sigma 0.5 px, truncated at 1.5 px
 };
 
-// How direct light is estimated. kMultipleImportance is the product; kBsdfOnly is an
-// independent (higher-variance) estimator kept for verification.
-enum class LightSampling { kMultipleImportance, kBsdfOnly };
+// How direct light is estimated. kMultipleImportance is the product; kBsdfOnly (emission found
+// by BSDF sampling only) and kLightOnly (next-event estimation only, except after specular
+// bounces) are independent, higher-variance estimators kept for verification.
+enum class LightSampling { kMultipleImportance, kBsdfOnly, kLightOnly };
 
 struct RenderSettings {
   int width = 512;

@@ -18,5 +18,5 @@ function(rendernode_add_test name)
 endfunction()
 
 rendernode_add_test(renderer_tests
-  SOURCES renderer/chi2.cc renderer/bsdf_test.cc
+  SOURCES renderer/chi2.cc renderer/bsdf_test.cc renderer/integrator_test.cc
   LIBS rendernode::renderer)

@@ -1,0 +1,348 @@
+// Physics of the path tracer: furnaces, analytic irradiance, independent estimators, and the
+// renderer's determinism, cancellation and progress contracts.
+#include <cmath>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "renderer/renderer.h"
+#include "renderer/scene_loader.h"
+#include "tests/test_util.h"
+
+namespace rendernode::renderer {
+namespace {
+
+Scene MustParse(const std::string& json, ResourceManager& resources) {
+  absl::StatusOr<Scene> scene = ParseScene(json, "test.json", ".", resources);
+  EXPECT_TRUE(scene.ok()) << scene.status();
+  return scene.ok() ? *std::move(scene) : Scene{};
+}
+
+FrameResult MustRender(const Scene& scene, const RenderSettings& settings, int threads = 0) {
+  Renderer renderer(RendererOptions{threads});
+  absl::StatusOr<FrameResult> result = renderer.RenderFrame(scene, 1, settings, nullptr, nullptr);
+  EXPECT_TRUE(result.ok()) << result.status();
+  return result.ok() ? *std::move(result) : FrameResult{};
+}
+
+double MeanOver(const FrameImages& images, int x0, int y0, int x1, int y1, int channel) {
+  double sum = 0;
+  for (int y = y0; y < y1; ++y) {
+    for (int x = x0; x < x1; ++x) {
+      sum += images.beauty[static_cast<size_t>(y * images.width + x)][channel];
+    }
+  }
+  return sum / ((x1 - x0) * (y1 - y0));
+}
+
+// A closed furnace: whatever the object, if it neither absorbs nor emits, every pixel sees the
+// environment's radiance exactly.
+std::string FurnaceScene(const std::string& material) {
+  return R"({
+    "camera": {"position": [0, 0, 4], "look_at": [0, 0, 0], "fov_y": 40},
+    "materials": [)" + material + R"(],
+    "objects": [{"name": "ball", "primitive": {"type": "sphere", "radius": 1, "segments": 96},
+                 "material": "m"}],
+    "lights": [{"type": "environment", "radiance": [0.5, 0.5, 0.5]}]
+  })";
+}
+
+TEST(IntegratorTest, WhiteFurnaceDiffuse) {
+  ResourceManager resources;
+  const Scene scene =
+      MustParse(FurnaceScene(R"({"name": "m", "type": "diffuse", "base_color": [1, 1, 1]})"), resources);
+  RenderSettings s;
+  s.width = s.height = 32;
+  s.samples_per_pixel = 64;
+  s.max_depth = 64;
+  const FrameResult r = MustRender(scene, s);
+  EXPECT_NEAR(r.stats.mean_rgb.x, 0.5, 0.005);
+  for (const Vec3& c : r.images.beauty) {
+    ASSERT_NEAR(c.y, 0.5, 0.06);
+  }
+}
+
+TEST(IntegratorTest, WhiteFurnaceSmoothGlass) {
+  // Refraction in and out: the 1/eta^2 radiance scaling must cancel exactly.
+  ResourceManager resources;
+  const Scene scene =
+      MustParse(FurnaceScene(R"({"name": "m", "type": "dielectric", "ior": 1.5})"), resources);
+  RenderSettings s;
+  s.width = s.height = 32;
+  s.samples_per_pixel = 64;
+  s.max_depth = 256;
+  const FrameResult r = MustRender(scene, s);
+  EXPECT_NEAR(r.stats.mean_rgb.y, 0.5, 0.005);
+}
+
+TEST(IntegratorTest, AbsorbingFurnaceIsDarkerByTheAlbedo) {
+  // A grey diffuse sphere (albedo a) under a uniform sky, seen from outside: the convex sphere
+  // never sees itself, so every point reflects exactly a * L.
+  ResourceManager resources;
+  const Scene scene = MustParse(
+      FurnaceScene(R"({"name": "m", "type": "diffuse", "base_color": [0.3, 0.6, 0.9]})"), resources);
+  RenderSettings s;
+  s.width = s.height = 32;
+  s.samples_per_pixel = 64;
+  const FrameResult r = MustRender(scene, s);
+  // The centre pixels all hit the sphere.
+  EXPECT_NEAR(MeanOver(r.images, 12, 12, 20, 20, 0), 0.15, 0.004);
+  EXPECT_NEAR(MeanOver(r.images, 12, 12, 20, 20, 1), 0.30, 0.006);
+  EXPECT_NEAR(MeanOver(r.images, 12, 12, 20, 20, 2), 0.45, 0.009);
+}
+
+// Camera straight down at a diffuse plane; returns the world point seen through (fx, fy).
+struct DownCamera {
+  float height, tan_half, size;
+  Vec3 Hit(float fx, float fy) const {
+    const float x = (2 * fx / size - 1) * tan_half;
+    const float y = (1 - 2 * fy / size) * tan_half;
+    // right = forward x up = (0,-1,0) x (0,0,-1) = (1,0,0); up' = (0,0,-1).
+    return {x * height, 0, -y * height};
+  }
+};
+
+TEST(IntegratorTest, PointLightIrradianceOnAPlaneIsAnalytic) {
+  ResourceManager resources;
+  const Scene scene = MustParse(R"({
+    "camera": {"position": [0, 10, 0], "look_at": [0, 0, 0], "up": [0, 0, -1], "fov_y": 60},
+    "materials": [{"name": "grey", "type": "diffuse", "base_color": [0.5, 0.5, 0.5]}],
+    "objects": [{"name": "plane", "primitive": {"type": "plane", "size": 100}, "material": "grey"}],
+    "lights": [{"type": "point", "position": [1, 2, 0.5], "intensity": [10, 10, 10]}]
+  })", resources);
+  RenderSettings s;
+  s.width = s.height = 48;
+  s.samples_per_pixel = 64;
+  s.max_depth = 4;
+  const FrameResult r = MustRender(scene, s);
+  const DownCamera cam{10, std::tan(30 * kPi / 180), 48};
+  const Vec3 light(1, 2, 0.5f);
+  double worst = 0;
+  for (int py = 0; py < 48; py += 3) {
+    for (int px = 0; px < 48; px += 3) {
+      // L = rho/pi * I cos(theta) / r^2, averaged over the pixel (box filter).
+      double expected = 0;
+      constexpr int kSub = 8;
+      for (int a = 0; a < kSub; ++a) {
+        for (int b = 0; b < kSub; ++b) {
+          const Vec3 p = cam.Hit(px + (a + 0.5f) / kSub, py + (b + 0.5f) / kSub);
+          const Vec3 d = light - p;
+          const double r2 = Dot(d, d);
+          expected += 0.5 / kPi * 10 * (d.y / std::sqrt(r2)) / r2;
+        }
+      }
+      expected /= kSub * kSub;
+      const double got = r.images.beauty[static_cast<size_t>(py * 48 + px)].x;
+      worst = std::max(worst, std::abs(got - expected) / expected);
+    }
+  }
+  EXPECT_LT(worst, 0.02);
+}
+
+// Irradiance at (x, 0, z) from a Lambertian rectangle [x0,x1] x [z0,z1] at height h facing
+// down with radiance L: E = L * pi * F, F from the corner form factor (odd in both arguments).
+double RectangleIrradiance(double L, double h, double x0, double x1, double z0, double z1,
+                           double x, double z) {
+  auto corner = [&](double a, double b) {
+    const double X = a / h, Y = b / h;
+    const double sx = std::sqrt(1 + X * X), sy = std::sqrt(1 + Y * Y);
+    return (X / sx * std::atan(Y / sx) + Y / sy * std::atan(X / sy)) / (2 * kPi);
+  };
+  const double f = corner(x1 - x, z1 - z) - corner(x0 - x, z1 - z) - corner(x1 - x, z0 - z) +
+                   corner(x0 - x, z0 - z);
+  return L * kPi * f;
+}
+
+class AreaLightTest : public ::testing::TestWithParam<LightSampling> {};
+
+TEST_P(AreaLightTest, QuadLightIrradianceIsAnalytic) {
+  ResourceManager resources;
+  // Camera below the light, looking down obliquely at the floor under it.
+  const Scene scene = MustParse(R"({
+    "camera": {"position": [0, 0.8, 2.0], "look_at": [0, 0, 0], "fov_y": 20},
+    "materials": [{"name": "grey", "type": "diffuse", "base_color": [0.8, 0.8, 0.8]}],
+    "objects": [{"name": "floor", "primitive": {"type": "plane", "size": 40}, "material": "grey"}],
+    "lights": [{"type": "quad", "corner": [-0.5, 1, -0.4], "edge_u": [1, 0, 0],
+                "edge_v": [0, 0, 0.8], "radiance": [4, 4, 4]}]
+  })", resources);
+  RenderSettings s;
+  s.width = s.height = 24;
+  s.max_depth = 1;
+  s.light_sampling = GetParam();
+  s.samples_per_pixel = GetParam() == LightSampling::kMultipleImportance ? 256 : 2048;
+  const FrameResult r = MustRender(scene, s);
+  // The expected image mean over the central window, from the pixel-centre hit points of the
+  // depth AOV (the analytic field is smooth, so the centre stands for the pixel).
+  const CameraPose pose = scene.camera.PoseAt(1);
+  double expected = 0, got = 0;
+  int n = 0;
+  for (int y = 8; y < 16; ++y) {
+    for (int x = 8; x < 16; ++x) {
+      const size_t i = static_cast<size_t>(y * 24 + x);
+      const float tx = (2 * (x + 0.5f) / 24 - 1) * pose.tan_half_fov_y;
+      const float ty = (1 - 2 * (y + 0.5f) / 24) * pose.tan_half_fov_y;
+      const Vec3 dir = Normalize(pose.forward + pose.right * tx + pose.up * ty);
+      const float t = -pose.position.y / dir.y;
+      const Vec3 p = pose.position + dir * t;
+      expected += 0.8 / kPi * RectangleIrradiance(4, 1, -0.5, 0.5, -0.4, 0.4, p.x, p.z);
+      got += r.images.beauty[i].x;
+      ++n;
+    }
+  }
+  EXPECT_NEAR(got / n, expected / n, 0.015 * expected / n);
+}
+
+INSTANTIATE_TEST_SUITE_P(BothEstimators, AreaLightTest,
+                         ::testing::Values(LightSampling::kMultipleImportance,
+                                           LightSampling::kBsdfOnly));
+
+TEST(IntegratorTest, CornellBoxAgreesWithAnIndependentEstimator) {
+  // MIS with next-event estimation and pure BSDF sampling are different estimators of the same
+  // integral: region means of the Cornell box must agree. (This caught shadow rays that hit
+  // the light they were aimed at, which made next-event estimation lose light.)
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene = LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  RenderSettings s = scene->settings;
+  s.width = s.height = 32;
+  s.samples_per_pixel = 256;
+  const FrameResult mis = MustRender(*scene, s);
+  s.light_sampling = LightSampling::kBsdfOnly;
+  s.samples_per_pixel = 2048;
+  const FrameResult bsdf = MustRender(*scene, s);
+  struct Region {
+    const char* name;
+    int x0, y0, x1, y1;
+  };
+  // Red wall on the left, green on the right, the back wall, the floor (32x32 image).
+  for (const Region& region : {Region{"red wall", 1, 8, 4, 24}, Region{"green wall", 28, 8, 31, 24},
+                               Region{"back wall", 12, 4, 20, 10}, Region{"whole", 0, 0, 32, 32}}) {
+    for (int c = 0; c < 3; ++c) {
+      const double a = MeanOver(mis.images, region.x0, region.y0, region.x1, region.y1, c);
+      const double b = MeanOver(bsdf.images, region.x0, region.y0, region.x1, region.y1, c);
+      // Small regions are noisy in the BSDF-only image: a relative plus an absolute margin.
+      const bool whole = std::string(region.name) == "whole";
+      const double tolerance = whole ? 0.02 * a : 0.04 * a + 0.002;
+      EXPECT_NEAR(a, b, tolerance) << region.name << " channel " << c;
+    }
+  }
+  const double red_r = MeanOver(mis.images, 1, 8, 4, 24, 0);
+  const double red_g = MeanOver(mis.images, 1, 8, 4, 24, 1);
+  const double green_r = MeanOver(mis.images, 28, 8, 31, 24, 0);
+  const double green_g = MeanOver(mis.images, 28, 8, 31, 24, 1);
+  EXPECT_GT(red_r, 3 * red_g);
+  EXPECT_GT(green_g, 1.5 * green_r);
+}
+
+TEST(IntegratorTest, DirectOnlyIsDarkerThanGlobalIllumination) {
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene = LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources);
+  ASSERT_TRUE(scene.ok());
+  RenderSettings s = scene->settings;
+  s.width = s.height = 24;
+  s.samples_per_pixel = 32;
+  s.max_depth = 1;
+  const double direct = MustRender(*scene, s).stats.mean_rgb.y;
+  s.max_depth = 16;
+  const double global = MustRender(*scene, s).stats.mean_rgb.y;
+  // Interreflection in a closed white box adds a large fraction of the direct light.
+  EXPECT_GT(global, 1.15 * direct);
+}
+
+TEST(RendererTest, SameSeedIsBitIdenticalWhateverTheThreadCount) {
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene = LoadScene(testing::SourcePath("scenes/materials/scene.json"), resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  RenderSettings s = scene->settings;
+  s.width = 48;
+  s.height = 27;
+  s.samples_per_pixel = 4;
+  s.tile_size = 8;
+  const FrameResult one = MustRender(*scene, s, 1);
+  const FrameResult two = MustRender(*scene, s, 2);
+  ASSERT_EQ(one.images.beauty.size(), two.images.beauty.size());
+  for (size_t i = 0; i < one.images.beauty.size(); ++i) {
+    ASSERT_EQ(one.images.beauty[i].x, two.images.beauty[i].x) << i;
+    ASSERT_EQ(one.images.beauty[i].y, two.images.beauty[i].y) << i;
+    ASSERT_EQ(one.images.beauty[i].z, two.images.beauty[i].z) << i;
+    ASSERT_EQ(one.images.depth[i], two.images.depth[i]);
+  }
+  EXPECT_EQ(one.stats.rays, two.stats.rays);
+  s.seed += 1;
+  const FrameResult other = MustRender(*scene, s, 2);
+  int different = 0;
+  for (size_t i = 0; i < one.images.beauty.size(); ++i) {
+    different += one.images.beauty[i].x != other.images.beauty[i].x ? 1 : 0;
+  }
+  EXPECT_GT(different, static_cast<int>(one.images.beauty.size()) / 2);
+}
+
+class CountingSink final : public ProgressSink {
+ public:
+  explicit CountingSink(CancellationToken* cancel_after_first) : cancel_(cancel_after_first) {}
+  void OnFrameStarted(int frame, int tiles_total, int64_t samples_total) override {
+    tiles_total_ = tiles_total;
+    samples_total_ = samples_total;
+  }
+  void OnTileDone(const TileProgress& p) override {
+    std::lock_guard lock(mu_);
+    ++calls_;
+    max_tiles_done_ = std::max(max_tiles_done_, p.tiles_done);
+    max_samples_done_ = std::max(max_samples_done_, p.samples_done);
+    if (cancel_ != nullptr) {
+      cancel_->Cancel();
+    }
+  }
+  std::mutex mu_;
+  CancellationToken* cancel_;
+  int tiles_total_ = 0, calls_ = 0, max_tiles_done_ = 0;
+  int64_t samples_total_ = 0, max_samples_done_ = 0;
+};
+
+TEST(RendererTest, ReportsEveryTileAndEverySample) {
+  ResourceManager resources;
+  const Scene scene = MustParse(FurnaceScene(R"({"name": "m", "type": "diffuse"})"), resources);
+  RenderSettings s;
+  s.width = 40;
+  s.height = 24;
+  s.samples_per_pixel = 3;
+  s.tile_size = 16;
+  CountingSink sink(nullptr);
+  Renderer renderer;
+  ASSERT_TRUE(renderer.RenderFrame(scene, 1, s, &sink, nullptr).ok());
+  EXPECT_EQ(sink.tiles_total_, 6);  // 3 x 2 tiles
+  EXPECT_EQ(sink.calls_, 6);
+  EXPECT_EQ(sink.max_tiles_done_, 6);
+  EXPECT_EQ(sink.samples_total_, 40 * 24 * 3);
+  EXPECT_EQ(sink.max_samples_done_, 40 * 24 * 3);
+}
+
+TEST(RendererTest, CancellationStopsBetweenTiles) {
+  ResourceManager resources;
+  const Scene scene = MustParse(FurnaceScene(R"({"name": "m", "type": "diffuse"})"), resources);
+  RenderSettings s;
+  s.width = s.height = 256;
+  s.samples_per_pixel = 16;
+  s.tile_size = 8;  // 1024 tiles
+  CancellationToken cancel;
+  CountingSink sink(&cancel);
+  Renderer renderer(RendererOptions{1});
+  absl::StatusOr<FrameResult> result = renderer.RenderFrame(scene, 1, s, &sink, &cancel);
+  EXPECT_TRUE(absl::IsCancelled(result.status())) << result.status();
+  EXPECT_LT(sink.calls_, 8);
+}
+
+TEST(RendererTest, RejectsSettingsThatCannotRender) {
+  ResourceManager resources;
+  const Scene scene = MustParse(FurnaceScene(R"({"name": "m", "type": "diffuse"})"), resources);
+  Renderer renderer;
+  RenderSettings s;
+  s.samples_per_pixel = 0;
+  EXPECT_TRUE(absl::IsInvalidArgument(renderer.RenderFrame(scene, 1, s, nullptr, nullptr).status()));
+  s = RenderSettings{};
+  s.width = 0;
+  EXPECT_TRUE(absl::IsInvalidArgument(renderer.RenderFrame(scene, 1, s, nullptr, nullptr).status()));
+}
+
+}  // namespace
+}  // namespace rendernode::renderer
