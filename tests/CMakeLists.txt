@@ -19,4 +19,5 @@ endfunction()
 
 rendernode_add_test(renderer_tests
   SOURCES renderer/chi2.cc renderer/bsdf_test.cc renderer/integrator_test.cc
-  LIBS rendernode::renderer)
+          renderer/scene_loader_test.cc renderer/outputs_test.cc
+  LIBS rendernode::renderer GTest::gmock)

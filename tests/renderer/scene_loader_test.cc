@@ -1,0 +1,243 @@
+#include "renderer/scene_loader.h"
+
+#include <cmath>
+#include <set>
+#include <string>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "tests/test_util.h"
+
+namespace rendernode::renderer {
+namespace {
+
+using ::testing::HasSubstr;
+
+constexpr const char* kMinimal = R"({
+  "camera": {"position": [0, 0, 5], "look_at": [0, 0, 0], "fov_y": 45},
+  "materials": [{"name": "m", "type": "diffuse"}],
+  "objects": [{"name": "o", "primitive": {"type": "sphere"}, "material": "m"}]
+})";
+
+class SceneLoaderTest : public ::testing::Test {
+ protected:
+  // Writes `json` as scene.json in a temporary directory (with a small OBJ and a texture
+  // beside it) and loads it.
+  absl::StatusOr<Scene> Load(const std::string& json) {
+    const std::string path = dir_.Write("scene.json", json);
+    return LoadScene(path, resources_);
+  }
+  void SetUp() override {
+    dir_.Write("tri.obj", "o first\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\no second\nv 0 0 1\nv 1 0 1\nv 0 1 1\nf 4 5 6\n");
+    std::filesystem::copy_file(testing::SourcePath("scenes/materials/checker.png"), dir_.File("tex.png"));
+  }
+  // Expects `json` to fail with `code` and a message containing every fragment.
+  void ExpectError(const std::string& json, absl::StatusCode code,
+                   std::initializer_list<std::string> fragments) {
+    absl::StatusOr<Scene> scene = Load(json);
+    ASSERT_FALSE(scene.ok()) << json;
+    EXPECT_EQ(scene.status().code(), code) << scene.status();
+    for (const std::string& f : fragments) {
+      EXPECT_THAT(std::string(scene.status().message()), HasSubstr(f));
+    }
+  }
+  std::string With(const std::string& from, const std::string& to) {
+    std::string json = kMinimal;
+    const size_t at = json.find(from);
+    EXPECT_NE(at, std::string::npos) << from;
+    return json.replace(at, from.size(), to);
+  }
+
+  testing::TempDir dir_;
+  ResourceManager resources_;
+};
+
+TEST_F(SceneLoaderTest, LoadsTheMinimalSceneWithDefaults) {
+  absl::StatusOr<Scene> scene = Load(kMinimal);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  EXPECT_EQ(scene->settings.max_depth, 16);
+  EXPECT_EQ(scene->settings.filter, PixelFilter::kBox);
+  EXPECT_EQ(scene->objects.size(), 1u);
+  EXPECT_EQ(scene->objects[0].id, 1u);
+  EXPECT_EQ(scene->content_hash.size(), 64u);
+}
+
+TEST_F(SceneLoaderTest, BundledScenesLoad) {
+  for (const char* name : {"cornell-box", "materials", "animated"}) {
+    absl::StatusOr<Scene> scene =
+        LoadScene(testing::SourcePath(std::string("scenes/") + name + "/scene.json"), resources_);
+    EXPECT_TRUE(scene.ok()) << name << ": " << scene.status();
+  }
+}
+
+TEST_F(SceneLoaderTest, CornellBoxUsesTheMeasuredData) {
+  absl::StatusOr<Scene> scene = LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources_);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  ASSERT_EQ(scene->lights.size(), 1u);
+  const Light& light = scene->lights[0];
+  EXPECT_FLOAT_EQ(light.radiance.x, 17);
+  EXPECT_FLOAT_EQ(light.radiance.y, 12);
+  EXPECT_FLOAT_EQ(light.radiance.z, 4);
+  // Emits downward, along the winding normal of the OBJ's light quad.
+  EXPECT_LT(Cross(light.edge_u, light.edge_v).y, 0);
+  EXPECT_FLOAT_EQ(scene->materials[1].base_color.x, 0.63f);
+  EXPECT_FLOAT_EQ(scene->camera.keys[0].fov_y_degrees, 39.3077f);
+  EXPECT_EQ(scene->objects.size(), 7u);
+}
+
+TEST_F(SceneLoaderTest, EveryElementHasADistinctGuid) {
+  absl::StatusOr<Scene> scene = LoadScene(testing::SourcePath("scenes/materials/scene.json"), resources_);
+  ASSERT_TRUE(scene.ok());
+  std::set<std::string> guids = {scene->guid, scene->camera.guid};
+  for (const auto& m : scene->materials) guids.insert(m.guid);
+  for (const auto& o : scene->objects) guids.insert(o.guid);
+  for (const auto& l : scene->lights) guids.insert(l.guid);
+  EXPECT_EQ(guids.size(), 2 + scene->materials.size() + scene->objects.size() + scene->lights.size());
+  for (const std::string& g : guids) {
+    EXPECT_EQ(g.size(), 36u) << g;
+  }
+}
+
+TEST_F(SceneLoaderTest, MissingSceneFileIsNotFound) {
+  absl::StatusOr<Scene> scene = LoadScene(dir_.File("nope.json"), resources_);
+  EXPECT_TRUE(absl::IsNotFound(scene.status()));
+  EXPECT_THAT(std::string(scene.status().message()), HasSubstr("nope.json"));
+}
+
+TEST_F(SceneLoaderTest, MalformedJsonNamesTheFile) {
+  ExpectError("{\"camera\": ", absl::StatusCode::kInvalidArgument, {"scene.json", "malformed JSON"});
+}
+
+TEST_F(SceneLoaderTest, UnknownKeysAreNamedWithTheirPath) {
+  ExpectError(With("\"materials\"", "\"colour\": 1, \"materials\""), absl::StatusCode::kInvalidArgument,
+              {"colour", "unknown key"});
+  ExpectError(With("\"type\": \"diffuse\"", "\"type\": \"diffuse\", \"roughnes\": 0.2"),
+              absl::StatusCode::kInvalidArgument, {"materials[0].roughnes", "unknown key"});
+  ExpectError(With("\"fov_y\": 45", "\"fov_y\": 45, \"fov\": 3"), absl::StatusCode::kInvalidArgument,
+              {"camera.fov", "unknown key"});
+  ExpectError(With("{\"type\": \"sphere\"}", "{\"type\": \"sphere\", \"radius\": 1, \"segs\": 3}"),
+              absl::StatusCode::kInvalidArgument, {"objects[0].primitive.segs"});
+}
+
+TEST_F(SceneLoaderTest, WrongTypesAndRangesNameFieldAndValue) {
+  ExpectError(With("\"fov_y\": 45", "\"fov_y\": \"wide\""), absl::StatusCode::kInvalidArgument,
+              {"camera.fov_y", "expected a number", "\"wide\""});
+  ExpectError(With("\"fov_y\": 45", "\"fov_y\": 190"), absl::StatusCode::kInvalidArgument,
+              {"camera.fov_y", "190"});
+  ExpectError(With("\"type\": \"diffuse\"", "\"type\": \"diffuse\", \"base_color\": [1, 2, 0]"),
+              absl::StatusCode::kInvalidArgument, {"materials[0].base_color", "2"});
+  ExpectError(With("\"type\": \"diffuse\"", "\"type\": \"plastic\""), absl::StatusCode::kInvalidArgument,
+              {"materials[0].type", "plastic"});
+  ExpectError(With("\"camera\"", "\"render\": {\"spp\": 0}, \"camera\""),
+              absl::StatusCode::kInvalidArgument, {"render.spp", "0"});
+  ExpectError(With("\"camera\"", "\"render\": {\"resolution\": [0, 10]}, \"camera\""),
+              absl::StatusCode::kInvalidArgument, {"render.resolution"});
+  ExpectError(With("\"camera\"", "\"render\": {\"frames\": [5, 2]}, \"camera\""),
+              absl::StatusCode::kInvalidArgument, {"render.frames"});
+  ExpectError(With("\"camera\"", "\"render\": {\"filter\": \"mitchell\"}, \"camera\""),
+              absl::StatusCode::kInvalidArgument, {"render.filter", "mitchell"});
+  ExpectError(With("\"look_at\": [0, 0, 0]", "\"look_at\": [0, 0, 5]"),
+              absl::StatusCode::kInvalidArgument, {"camera.look_at"});
+}
+
+TEST_F(SceneLoaderTest, MissingFieldsAreNamed) {
+  ExpectError(R"({"materials": [], "objects": []})", absl::StatusCode::kInvalidArgument, {"camera", "missing"});
+  ExpectError(With("\"fov_y\": 45", "\"up\": [0, 1, 0]"), absl::StatusCode::kInvalidArgument,
+              {"camera.fov_y", "missing"});
+  ExpectError(With("\"material\": \"m\"", "\"material\": \"steel\""),
+              absl::StatusCode::kInvalidArgument, {"objects[0].material", "steel"});
+  ExpectError(With("{\"name\": \"m\", \"type\": \"diffuse\"}",
+                   "{\"name\": \"m\", \"type\": \"diffuse\"}, {\"name\": \"m\", \"type\": \"diffuse\"}"),
+              absl::StatusCode::kInvalidArgument, {"materials[1].name", "duplicate"});
+}
+
+TEST_F(SceneLoaderTest, MissingAssetsAreNotFound) {
+  ExpectError(With("\"primitive\": {\"type\": \"sphere\"}", "\"mesh\": \"missing.obj\""),
+              absl::StatusCode::kNotFound, {"objects[0].mesh", "missing.obj"});
+  ExpectError(With("\"type\": \"diffuse\"", "\"type\": \"diffuse\", \"base_color_texture\": \"no.png\""),
+              absl::StatusCode::kNotFound, {"materials[0].base_color_texture", "no.png"});
+  ExpectError(With("\"primitive\": {\"type\": \"sphere\"}", "\"mesh\": \"tri.obj\", \"shape\": \"third\""),
+              absl::StatusCode::kNotFound, {"objects[0].shape", "third", "first, second"});
+}
+
+TEST_F(SceneLoaderTest, CorruptAssetsAreInvalid) {
+  dir_.Write("bad.png", "this is not a png");
+  ExpectError(With("\"type\": \"diffuse\"", "\"type\": \"diffuse\", \"base_color_texture\": \"bad.png\""),
+              absl::StatusCode::kInvalidArgument, {"bad.png"});
+}
+
+TEST_F(SceneLoaderTest, KeyframesMustIncrease) {
+  ExpectError(With("\"material\": \"m\"",
+                   "\"material\": \"m\", \"keyframes\": [{\"frame\": 5}, {\"frame\": 3}]"),
+              absl::StatusCode::kInvalidArgument, {"objects[0].keyframes[1].frame", "increasing"});
+}
+
+TEST_F(SceneLoaderTest, ObjShapesAndTexturesAreLoadedOnce) {
+  const std::string json = With("\"objects\": [{\"name\": \"o\", \"primitive\": {\"type\": \"sphere\"}, \"material\": \"m\"}]",
+                                R"("objects": [{"name": "a", "mesh": "tri.obj", "shape": "first", "material": "t"},
+                                  {"name": "b", "mesh": "tri.obj", "shape": "second", "material": "t"},
+                                  {"name": "c", "mesh": "tri.obj", "material": "t"}])");
+  const std::string with_texture =
+      json.substr(0, json.find("\"materials\": [")) +
+      R"("materials": [{"name": "m", "type": "diffuse"}, {"name": "t", "type": "diffuse", "base_color_texture": "tex.png"}],)" +
+      json.substr(json.find("\"objects\""));
+  absl::StatusOr<Scene> first = Load(with_texture);
+  ASSERT_TRUE(first.ok()) << first.status();
+  EXPECT_EQ(first->objects[2].mesh->triangles.size(), 2u);  // no shape: all shapes merged
+  const int64_t loads = resources_.disk_loads();
+  EXPECT_EQ(loads, 2);  // one OBJ, one texture
+  absl::StatusOr<Scene> second = Load(with_texture);
+  ASSERT_TRUE(second.ok());
+  EXPECT_EQ(resources_.disk_loads(), loads);
+  EXPECT_EQ(first->objects[0].mesh.get(), second->objects[0].mesh.get());
+  EXPECT_EQ(first->materials[1].base_color_texture.get(), second->materials[1].base_color_texture.get());
+}
+
+TEST_F(SceneLoaderTest, TexturesAreLinearised) {
+  // The checker's light squares are 8-bit sRGB 0.9 -> linear ~0.79.
+  absl::StatusOr<std::shared_ptr<const Texture>> tex = resources_.LoadTexture(dir_.File("tex.png"));
+  ASSERT_TRUE(tex.ok());
+  float max_value = 0;
+  for (const Vec3& t : (*tex)->texels) max_value = std::max(max_value, t.x);
+  EXPECT_NEAR(max_value, std::pow((0.9f + 0.055f) / 1.055f, 2.4f), 0.01f);
+}
+
+TEST(AnimationTest, RigidKeysInterpolateLinearlyAndBySlerp) {
+  std::vector<RigidKey> keys(2);
+  keys[0].frame = 1;
+  keys[1].frame = 3;
+  keys[1].translate = Vec3(4, 0, 0);
+  keys[1].rotate = Quat::FromAxisAngle(Vec3(0, 1, 0), kPi / 2);
+  const Transform mid = InterpolateRigid(keys, 2);
+  // Halfway: translated by 2, rotated 45 degrees about y.
+  const Vec3 p = mid.Point(Vec3(1, 0, 0));
+  EXPECT_NEAR(p.x, 2 + std::cos(kPi / 4), 1e-5f);
+  EXPECT_NEAR(p.z, -std::sin(kPi / 4), 1e-5f);
+  // Clamped outside the keyed range.
+  EXPECT_NEAR(InterpolateRigid(keys, -5).Point(Vec3(0)).x, 0, 1e-6f);
+  EXPECT_NEAR(InterpolateRigid(keys, 10).Point(Vec3(0)).x, 4, 1e-6f);
+  // Inverse really inverts.
+  const Vec3 back = mid.Inverse().Point(mid.Point(Vec3(0.3f, -2, 7)));
+  EXPECT_NEAR(back.x, 0.3f, 1e-4f);
+  EXPECT_NEAR(back.y, -2, 1e-4f);
+  EXPECT_NEAR(back.z, 7, 1e-4f);
+}
+
+TEST_F(SceneLoaderTest, FrameNOfAnAnimatedSceneIsWellDefined) {
+  absl::StatusOr<Scene> scene = LoadScene(testing::SourcePath("scenes/animated/scene.json"), resources_);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  EXPECT_EQ(scene->settings.frame_start, 1);
+  EXPECT_EQ(scene->settings.frame_end, 24);
+  const CameraPose first = scene->camera.PoseAt(1);
+  const CameraPose last = scene->camera.PoseAt(24);
+  EXPECT_NEAR(first.position.x, -3, 1e-5f);
+  EXPECT_NEAR(last.position.x, 3, 1e-5f);
+  const Object& ball = scene->objects[1];
+  EXPECT_NEAR(ball.TransformAt(1).Point(Vec3(0)).x, -2, 1e-5f);
+  EXPECT_NEAR(ball.TransformAt(24).Point(Vec3(0)).x, 2, 1e-5f);
+  EXPECT_NEAR(ball.TransformAt(12.5f).Point(Vec3(0)).x, 0, 1e-5f);
+}
+
+}  // namespace
+}  // namespace rendernode::renderer
