@@ -49,7 +49,9 @@ std::unique_ptr<v1::RenderNode::Stub> Connect(const GlobalOptions& options) {
       grpc::CreateChannel(options.node, grpc::InsecureChannelCredentials()));
 }
 
-int ReportRpcError(const std::string& what, const grpc::Status& status, const GlobalOptions& options) {
+int ReportRpcError(const std::string& what,
+                   const grpc::Status& status,
+                   const GlobalOptions& options) {
   const bool unreachable = status.error_code() == grpc::StatusCode::UNAVAILABLE &&
                            status.error_message().find("draining") == std::string::npos;
   if (unreachable) {

@@ -28,7 +28,9 @@ struct GlobalOptions {
 std::unique_ptr<v1::RenderNode::Stub> Connect(const GlobalOptions& options);
 
 // Prints "error: ..." for a failed RPC and returns the matching exit code.
-int ReportRpcError(const std::string& what, const grpc::Status& status, const GlobalOptions& options);
+int ReportRpcError(const std::string& what,
+                   const grpc::Status& status,
+                   const GlobalOptions& options);
 
 // Draws a one-line progress bar on stderr (redrawn in place on a terminal, one line every few
 // seconds otherwise).

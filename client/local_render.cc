@@ -34,10 +34,13 @@ class LocalProgress final : public renderer::ProgressSink {
     }
     last_ = now;
     const double fraction =
-        (index_ + static_cast<double>(p.samples_done) / static_cast<double>(p.samples_total)) / count_;
+        (index_ + static_cast<double>(p.samples_done) / static_cast<double>(p.samples_total)) /
+        count_;
     constexpr int kWidth = 30;
     const int filled = static_cast<int>(std::lround(fraction * kWidth));
-    std::fprintf(stderr, tty_ ? "\r[%s%s] %5.1f%%  frame %d  tiles %d/%d   " : "[%s%s] %5.1f%%  frame %d  tiles %d/%d\n",
+    std::fprintf(stderr,
+                 tty_ ? "\r[%s%s] %5.1f%%  frame %d  tiles %d/%d   "
+                      : "[%s%s] %5.1f%%  frame %d  tiles %d/%d\n",
                  std::string(filled, '#').c_str(), std::string(kWidth - filled, '.').c_str(),
                  fraction * 100, p.frame, p.tiles_done, p.tiles_total);
     if (tty_ && p.tiles_done == p.tiles_total) {
@@ -78,11 +81,16 @@ int RenderLocally(const RenderOptions& o) {
     s.width = o.resolution->first;
     s.height = o.resolution->second;
   }
-  if (o.spp > 0) s.samples_per_pixel = o.spp;
-  if (o.max_depth > 0) s.max_depth = o.max_depth;
-  if (o.seed) s.seed = *o.seed;
-  if (o.filter == "gaussian") s.filter = renderer::PixelFilter::kGaussian;
-  if (o.filter == "box") s.filter = renderer::PixelFilter::kBox;
+  if (o.spp > 0)
+    s.samples_per_pixel = o.spp;
+  if (o.max_depth > 0)
+    s.max_depth = o.max_depth;
+  if (o.seed)
+    s.seed = *o.seed;
+  if (o.filter == "gaussian")
+    s.filter = renderer::PixelFilter::kGaussian;
+  if (o.filter == "box")
+    s.filter = renderer::PixelFilter::kBox;
   if (o.frames) {
     s.frame_start = o.frames->first;
     s.frame_end = o.frames->second;
@@ -95,7 +103,8 @@ int RenderLocally(const RenderOptions& o) {
     absl::StatusOr<renderer::FrameResult> result =
         renderer.RenderFrame(*scene, frame, s, &progress, nullptr);
     if (!result.ok()) {
-      std::fprintf(stderr, "error: frame %d: %s\n", frame, std::string(result.status().message()).c_str());
+      std::fprintf(stderr, "error: frame %d: %s\n", frame,
+                   std::string(result.status().message()).c_str());
       return 1;
     }
     const renderer::FrameOutputPaths paths =
@@ -105,10 +114,12 @@ int RenderLocally(const RenderOptions& o) {
       return 1;
     }
     const renderer::FrameStats& st = result->stats;
-    std::printf("  frame %d: done in %.2f s, %lld samples, %lld rays (%.2f Mrays/s), mean RGB %.4f %.4f %.4f\n",
-                frame, st.render_seconds, static_cast<long long>(st.samples),
-                static_cast<long long>(st.rays), st.rays / st.render_seconds / 1e6, st.mean_rgb.x,
-                st.mean_rgb.y, st.mean_rgb.z);
+    std::printf(
+        "  frame %d: done in %.2f s, %lld samples, %lld rays (%.2f Mrays/s), mean RGB %.4f %.4f "
+        "%.4f\n",
+        frame, st.render_seconds, static_cast<long long>(st.samples),
+        static_cast<long long>(st.rays), st.rays / st.render_seconds / 1e6, st.mean_rgb.x,
+        st.mean_rgb.y, st.mean_rgb.z);
     std::printf("    beauty %s\n    png    %s\n    aovs   %s\n", paths.beauty_exr.c_str(),
                 paths.beauty_png.c_str(), paths.aov_exr.c_str());
   }

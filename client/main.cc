@@ -91,8 +91,11 @@ int Submit(const rc::RenderOptions& o, const rc::GlobalOptions& g) {
 }
 
 template <typename Request, typename Response, typename Call>
-int Unary(const rc::GlobalOptions& g, const std::string& what, const Request& request,
-          Response* response, Call call) {
+int Unary(const rc::GlobalOptions& g,
+          const std::string& what,
+          const Request& request,
+          Response* response,
+          Call call) {
   auto stub = rc::Connect(g);
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
@@ -122,16 +125,23 @@ int main(int argc, char** argv) {
   bool local = false;
   auto* render_cmd = app.add_subcommand("render", "Render a scene and follow its progress");
   render_cmd->footer(kExitCodes);
-  render_cmd->add_option("scene", render.scene, "Scene JSON file")->required()->check(CLI::ExistingFile);
-  render_cmd->add_option("--frames", frames, "Frame range A-B, or one frame N (default: the scene's)");
+  render_cmd->add_option("scene", render.scene, "Scene JSON file")
+      ->required()
+      ->check(CLI::ExistingFile);
+  render_cmd->add_option("--frames", frames,
+                         "Frame range A-B, or one frame N (default: the scene's)");
   render_cmd->add_option("--spp", render.spp, "Samples per pixel (default: the scene's)")
       ->check(CLI::Range(1, 1 << 24));
   render_cmd->add_option("--resolution", resolution, "Image size WxH (default: the scene's)");
-  render_cmd->add_option("--max-depth", render.max_depth, "Maximum path depth (default: the scene's, else 16)")
+  render_cmd
+      ->add_option("--max-depth", render.max_depth,
+                   "Maximum path depth (default: the scene's, else 16)")
       ->check(CLI::Range(1, 1 << 16));
   render_cmd->add_option("--seed", render.seed, "Random seed (same seed, same image)");
-  render_cmd->add_option("--out", render.out, "Output directory (default: node's state dir; ./renders with --local)");
-  render_cmd->add_option("--filter", render.filter, "Pixel filter")->check(CLI::IsMember({"box", "gaussian"}));
+  render_cmd->add_option("--out", render.out,
+                         "Output directory (default: node's state dir; ./renders with --local)");
+  render_cmd->add_option("--filter", render.filter, "Pixel filter")
+      ->check(CLI::IsMember({"box", "gaussian"}));
   render_cmd->add_flag("--local", local, "Render in this process, without a daemon");
   render_cmd->add_option("--threads", render.threads, "Threads for --local (0 = all)")
       ->check(CLI::Range(0, 1024));
@@ -142,7 +152,9 @@ int main(int argc, char** argv) {
   auto* jobs_cmd = app.add_subcommand("jobs", "List jobs, newest first");
   jobs_cmd->add_option("--state", state_filter, "Only jobs in this state")
       ->check(CLI::IsMember({"queued", "running", "succeeded", "failed", "cancelled"}));
-  jobs_cmd->add_option("--limit", limit, "At most this many")->check(CLI::Range(1, 1 << 20))->capture_default_str();
+  jobs_cmd->add_option("--limit", limit, "At most this many")
+      ->check(CLI::Range(1, 1 << 20))
+      ->capture_default_str();
 
   std::string job_id;
   auto* job_cmd = app.add_subcommand("job", "Show a job with its frames, outputs and statistics");
@@ -198,9 +210,10 @@ int main(int argc, char** argv) {
     }
     std::printf("%-14s %-10s %-9s %-7s %s\n", "ID", "STATE", "FRAMES", "DONE", "SCENE");
     for (const v1::Job& j : response.jobs()) {
-      std::printf("%-14s %-10s %4d-%-4d %3d/%-3d %s\n", j.id().c_str(), rc::JobStateName(j.state()).c_str(),
-                  j.settings().frame_start(), j.settings().frame_end(), j.frames_done(),
-                  j.frames_total(), j.settings().scene_path().c_str());
+      std::printf("%-14s %-10s %4d-%-4d %3d/%-3d %s\n", j.id().c_str(),
+                  rc::JobStateName(j.state()).c_str(), j.settings().frame_start(),
+                  j.settings().frame_end(), j.frames_done(), j.frames_total(),
+                  j.settings().scene_path().c_str());
     }
     return rc::kExitOk;
   }
@@ -214,7 +227,8 @@ int main(int argc, char** argv) {
     } else {
       v1::CancelJobRequest request;
       request.set_job_id(job_id);
-      rc = Unary(global, "cancel job " + job_id, request, &response, &v1::RenderNode::Stub::CancelJob);
+      rc = Unary(global, "cancel job " + job_id, request, &response,
+                 &v1::RenderNode::Stub::CancelJob);
     }
     if (rc != rc::kExitOk) {
       return rc;
@@ -248,9 +262,10 @@ int main(int argc, char** argv) {
                 response.memory_available_bytes() / 1073741824.0,
                 response.memory_total_bytes() / 1073741824.0);
     std::printf("  queue %d job(s), running %s\n", response.queue_length(),
-                response.running_job_id().empty()
-                    ? "nothing"
-                    : (response.running_job_id() + " frame " + std::to_string(response.running_frame())).c_str());
+                response.running_job_id().empty() ? "nothing"
+                                                  : (response.running_job_id() + " frame " +
+                                                     std::to_string(response.running_frame()))
+                                                        .c_str());
     return rc::kExitOk;
   }
   return rc::kExitUsage;

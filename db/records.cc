@@ -45,9 +45,15 @@ std::optional<Enum> Parse(const std::array<std::pair<Enum, std::string_view>, N>
 
 }  // namespace
 
-std::string_view ToString(JobState state) { return Name(kJobStates, state); }
-std::string_view ToString(FrameState state) { return Name(kFrameStates, state); }
-std::optional<JobState> ParseJobState(std::string_view text) { return Parse(kJobStates, text); }
+std::string_view ToString(JobState state) {
+  return Name(kJobStates, state);
+}
+std::string_view ToString(FrameState state) {
+  return Name(kFrameStates, state);
+}
+std::optional<JobState> ParseJobState(std::string_view text) {
+  return Parse(kJobStates, text);
+}
 std::optional<FrameState> ParseFrameState(std::string_view text) {
   return Parse(kFrameStates, text);
 }

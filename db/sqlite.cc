@@ -8,9 +8,9 @@ namespace rendernode::db {
 
 absl::StatusOr<std::unique_ptr<Connection>> Connection::Open(const std::string& path) {
   sqlite3* db = nullptr;
-  const int rc = sqlite3_open_v2(path.c_str(), &db,
-                                 SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
-                                 nullptr);
+  const int rc =
+      sqlite3_open_v2(path.c_str(), &db,
+                      SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX, nullptr);
   if (rc != SQLITE_OK) {
     std::string msg = db ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
     sqlite3_close(db);
@@ -18,17 +18,19 @@ absl::StatusOr<std::unique_ptr<Connection>> Connection::Open(const std::string& 
   }
   std::unique_ptr<Connection> conn(new Connection(db));
   sqlite3_busy_timeout(db, 5000);
-  for (const char* pragma : {"PRAGMA journal_mode=WAL", "PRAGMA synchronous=FULL",
-                             "PRAGMA foreign_keys=ON"}) {
+  for (const char* pragma :
+       {"PRAGMA journal_mode=WAL", "PRAGMA synchronous=FULL", "PRAGMA foreign_keys=ON"}) {
     if (absl::Status s = conn->Exec(pragma); !s.ok()) {
-      return absl::UnavailableError(absl::StrCat("cannot configure database ", path, ": ",
-                                                 s.message()));
+      return absl::UnavailableError(
+          absl::StrCat("cannot configure database ", path, ": ", s.message()));
     }
   }
   return conn;
 }
 
-Connection::~Connection() { sqlite3_close_v2(db_); }
+Connection::~Connection() {
+  sqlite3_close_v2(db_);
+}
 
 absl::Status Connection::Error(std::string_view what) const {
   const int code = sqlite3_errcode(db_);
@@ -66,7 +68,9 @@ absl::StatusOr<Statement> Connection::Prepare(std::string_view sql) {
   return Statement(stmt, this);
 }
 
-int64_t Connection::Changes() const { return sqlite3_changes(db_); }
+int64_t Connection::Changes() const {
+  return sqlite3_changes(db_);
+}
 
 Statement::~Statement() {
   if (stmt_ != nullptr) {
@@ -120,8 +124,12 @@ absl::Status Statement::Run() {
   }
 }
 
-int64_t Statement::Int(int column) const { return sqlite3_column_int64(stmt_, column); }
-double Statement::Double(int column) const { return sqlite3_column_double(stmt_, column); }
+int64_t Statement::Int(int column) const {
+  return sqlite3_column_int64(stmt_, column);
+}
+double Statement::Double(int column) const {
+  return sqlite3_column_double(stmt_, column);
+}
 std::string Statement::Text(int column) const {
   const auto* text = sqlite3_column_text(stmt_, column);
   return text ? std::string(reinterpret_cast<const char*>(text)) : std::string();

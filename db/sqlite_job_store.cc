@@ -129,7 +129,8 @@ absl::StatusOr<std::unique_ptr<SqliteJobStore>> SqliteJobStore::Open(const std::
 }
 
 absl::StatusOr<int> SqliteJobStore::SchemaVersionLocked() {
-  RN_ASSIGN_OR_RETURN(Statement s, conn_->Prepare("SELECT COALESCE(MAX(version), 0) FROM schema_migrations"));
+  RN_ASSIGN_OR_RETURN(Statement s,
+                      conn_->Prepare("SELECT COALESCE(MAX(version), 0) FROM schema_migrations"));
   RN_ASSIGN_OR_RETURN(const bool row, s.Step());
   return row ? static_cast<int>(s.Int(0)) : 0;
 }
@@ -147,9 +148,9 @@ absl::Status SqliteJobStore::Migrate() {
   RN_ASSIGN_OR_RETURN(const int current, SchemaVersionLocked());
   const int latest = Migrations().back().version;
   if (current > latest) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("database schema version ", current, " is newer than this rendernoded (",
-                     latest, "); upgrade rendernoded"));
+    return absl::FailedPreconditionError(absl::StrCat("database schema version ", current,
+                                                      " is newer than this rendernoded (", latest,
+                                                      "); upgrade rendernoded"));
   }
   for (const Migration& m : Migrations()) {
     if (m.version <= current) {
@@ -158,8 +159,10 @@ absl::Status SqliteJobStore::Migrate() {
     Transaction tx(*conn_);
     RN_RETURN_IF_ERROR(tx.begin_status());
     RN_RETURN_IF_ERROR(conn_->Exec(m.sql));
-    RN_ASSIGN_OR_RETURN(Statement s, conn_->Prepare("INSERT INTO schema_migrations VALUES (?, ?, ?)"));
-    RN_RETURN_IF_ERROR(s.BindInt(1, m.version).Bind(2, std::string_view(m.name)).Bind(3, Now()).Run());
+    RN_ASSIGN_OR_RETURN(Statement s,
+                        conn_->Prepare("INSERT INTO schema_migrations VALUES (?, ?, ?)"));
+    RN_RETURN_IF_ERROR(
+        s.BindInt(1, m.version).Bind(2, std::string_view(m.name)).Bind(3, Now()).Run());
     RN_RETURN_IF_ERROR(tx.Commit());
   }
   return absl::OkStatus();
@@ -169,9 +172,9 @@ absl::Status SqliteJobStore::InsertJob(const JobRecord& j) {
   std::lock_guard lock(mu_);
   Transaction tx(*conn_);
   RN_RETURN_IF_ERROR(tx.begin_status());
-  RN_ASSIGN_OR_RETURN(Statement s,
-                      conn_->Prepare(absl::StrCat("INSERT INTO jobs (", kJobColumns,
-                                                  ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")));
+  RN_ASSIGN_OR_RETURN(
+      Statement s, conn_->Prepare(absl::StrCat("INSERT INTO jobs (", kJobColumns,
+                                               ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")));
   s.Bind(1, j.id).Bind(2, ToString(j.state)).Bind(3, j.name).Bind(4, j.scene_path);
   s.Bind(5, j.scene_hash).BindInt(6, j.frame_start).BindInt(7, j.frame_end).BindInt(8, j.width);
   s.BindInt(9, j.height).BindInt(10, j.samples_per_pixel).BindInt(11, j.max_depth);
@@ -205,8 +208,8 @@ absl::StatusOr<std::vector<JobRecord>> SqliteJobStore::QueryJobs(Statement& stmt
 
 absl::StatusOr<JobRecord> SqliteJobStore::GetJob(const std::string& id) {
   std::lock_guard lock(mu_);
-  RN_ASSIGN_OR_RETURN(Statement s,
-                      conn_->Prepare(absl::StrCat("SELECT ", kJobColumns, " FROM jobs WHERE id = ?")));
+  RN_ASSIGN_OR_RETURN(
+      Statement s, conn_->Prepare(absl::StrCat("SELECT ", kJobColumns, " FROM jobs WHERE id = ?")));
   s.Bind(1, id);
   RN_ASSIGN_OR_RETURN(std::vector<JobRecord> jobs, QueryJobs(s));
   if (jobs.empty()) {
@@ -229,9 +232,10 @@ absl::StatusOr<std::vector<JobRecord>> SqliteJobStore::ListJobs(int limit,
 
 absl::StatusOr<std::vector<JobRecord>> SqliteJobStore::QueuedJobs() {
   std::lock_guard lock(mu_);
-  RN_ASSIGN_OR_RETURN(Statement s, conn_->Prepare(absl::StrCat(
-                                       "SELECT ", kJobColumns,
-                                       " FROM jobs WHERE state = 'queued' ORDER BY created_at, rowid")));
+  RN_ASSIGN_OR_RETURN(
+      Statement s,
+      conn_->Prepare(absl::StrCat("SELECT ", kJobColumns,
+                                  " FROM jobs WHERE state = 'queued' ORDER BY created_at, rowid")));
   return QueryJobs(s);
 }
 
@@ -301,8 +305,8 @@ absl::StatusOr<int> SqliteJobStore::RecoverInterrupted() {
   std::lock_guard lock(mu_);
   Transaction tx(*conn_);
   RN_RETURN_IF_ERROR(tx.begin_status());
-  RN_RETURN_IF_ERROR(conn_->Exec(
-      "UPDATE frames SET state = 'pending', started_at = 0 WHERE state = 'running'"));
+  RN_RETURN_IF_ERROR(
+      conn_->Exec("UPDATE frames SET state = 'pending', started_at = 0 WHERE state = 'running'"));
   RN_RETURN_IF_ERROR(conn_->Exec("UPDATE jobs SET state = 'queued' WHERE state = 'running'"));
   const int requeued = static_cast<int>(conn_->Changes());
   RN_RETURN_IF_ERROR(tx.Commit());

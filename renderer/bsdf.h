@@ -17,8 +17,8 @@ namespace rendernode::renderer {
 
 struct BsdfSample {
   Vec3 wi;
-  Vec3 f;           // f(wo, wi); for delta lobes the delta's weight
-  float pdf = 0;    // solid-angle pdf, or the discrete lobe probability for delta lobes
+  Vec3 f;         // f(wo, wi); for delta lobes the delta's weight
+  float pdf = 0;  // solid-angle pdf, or the discrete lobe probability for delta lobes
   bool delta = false;
 };
 
@@ -41,7 +41,9 @@ class DiffuseBsdf final : public Bsdf {
   explicit DiffuseBsdf(const Vec3& albedo) : albedo_(albedo) {}
   Vec3 Eval(const Vec3& wo, const Vec3& wi) const override;
   float Pdf(const Vec3& wo, const Vec3& wi) const override;
-  std::optional<BsdfSample> Sample(const Vec3& wo, float u_lobe, std::array<float, 2> u) const override;
+  std::optional<BsdfSample> Sample(const Vec3& wo,
+                                   float u_lobe,
+                                   std::array<float, 2> u) const override;
   bool IsDelta() const override { return false; }
 
  private:
@@ -76,7 +78,9 @@ class ConductorBsdf final : public Bsdf {
   ConductorBsdf(const Vec3& f0, float alpha) : f0_(f0), distribution_(alpha) {}
   Vec3 Eval(const Vec3& wo, const Vec3& wi) const override;
   float Pdf(const Vec3& wo, const Vec3& wi) const override;
-  std::optional<BsdfSample> Sample(const Vec3& wo, float u_lobe, std::array<float, 2> u) const override;
+  std::optional<BsdfSample> Sample(const Vec3& wo,
+                                   float u_lobe,
+                                   std::array<float, 2> u) const override;
   bool IsDelta() const override { return distribution_.EffectivelySmooth(); }
 
  private:
@@ -94,7 +98,9 @@ class DielectricBsdf final : public Bsdf {
       : eta_(eta), distribution_(alpha), tint_(tint) {}
   Vec3 Eval(const Vec3& wo, const Vec3& wi) const override;
   float Pdf(const Vec3& wo, const Vec3& wi) const override;
-  std::optional<BsdfSample> Sample(const Vec3& wo, float u_lobe, std::array<float, 2> u) const override;
+  std::optional<BsdfSample> Sample(const Vec3& wo,
+                                   float u_lobe,
+                                   std::array<float, 2> u) const override;
   bool IsDelta() const override { return distribution_.EffectivelySmooth(); }
 
  private:
@@ -112,7 +118,9 @@ float FresnelDielectric(float cos_theta_i, float eta);
 // `etap` receives the relative index of refraction used.
 bool Refract(const Vec3& wi, Vec3 n, float eta, float* etap, Vec3* wt);
 
-inline Vec3 Reflect(const Vec3& wo, const Vec3& n) { return -wo + 2 * Dot(wo, n) * n; }
+inline Vec3 Reflect(const Vec3& wo, const Vec3& n) {
+  return -wo + 2 * Dot(wo, n) * n;
+}
 
 // Storage for one BSDF of any built-in kind, so the integrator needs no heap allocation.
 class AnyBsdf {

@@ -1,9 +1,9 @@
 #include "renderer/content_hash.h"
 
-#include <openssl/evp.h>
-
 #include <array>
 #include <cstdio>
+
+#include <openssl/evp.h>
 
 namespace rendernode::renderer {
 namespace {

@@ -1,10 +1,9 @@
 #include "renderer/embree_scene.h"
 
-#include <embree3/rtcore.h>
-
 #include <limits>
 
 #include <absl/strings/str_cat.h>
+#include <embree3/rtcore.h>
 
 #include "common/status_macros.h"
 
@@ -57,12 +56,12 @@ EmbreeScene::~EmbreeScene() {
 
 absl::Status EmbreeScene::Attach(Geometry geometry, EmbreeDevice& device) {
   RTCGeometry geom = rtcNewGeometry(device.get(), RTC_GEOMETRY_TYPE_TRIANGLE);
-  auto* vertices = static_cast<float*>(rtcSetNewGeometryBuffer(
-      geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float),
-      geometry.positions.size()));
-  auto* indices = static_cast<uint32_t*>(rtcSetNewGeometryBuffer(
-      geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(uint32_t),
-      geometry.triangles.size()));
+  auto* vertices = static_cast<float*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0,
+                                                               RTC_FORMAT_FLOAT3, 3 * sizeof(float),
+                                                               geometry.positions.size()));
+  auto* indices = static_cast<uint32_t*>(
+      rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+                              3 * sizeof(uint32_t), geometry.triangles.size()));
   if (vertices == nullptr || indices == nullptr) {
     rtcReleaseGeometry(geom);
     RN_RETURN_IF_ERROR(device.TakeError());
@@ -179,8 +178,8 @@ bool EmbreeScene::Intersect(const Vec3& origin,
   hit->ng = Normalize(Cross(p1 - p0, p2 - p0));
   hit->ns = hit->ng;
   if (!g.normals.empty()) {
-    const Vec3 ns = Normalize(g.normals[tri[0]] * b0 + g.normals[tri[1]] * b1 +
-                              g.normals[tri[2]] * b2);
+    const Vec3 ns =
+        Normalize(g.normals[tri[0]] * b0 + g.normals[tri[1]] * b1 + g.normals[tri[2]] * b2);
     if (IsFinite(ns) && Length(ns) > 0.5f) {
       hit->ns = Dot(ns, hit->ng) < 0 ? -ns : ns;
     }

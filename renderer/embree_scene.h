@@ -44,8 +44,8 @@ class EmbreeDevice {
 struct SurfaceHit {
   float t = 0;
   Vec3 p;
-  Vec3 ng;  // geometric normal, unit, from the triangle's counter-clockwise winding
-  Vec3 ns;  // shading normal, unit, on the same side as ng
+  Vec3 ng;             // geometric normal, unit, from the triangle's counter-clockwise winding
+  Vec3 ns;             // shading normal, unit, on the same side as ng
   float u = 0, v = 0;  // texture coordinates
   int object = -1;     // index into Scene::objects, or -1
   int light = -1;      // index into Scene::lights for emitters, or -1
@@ -58,8 +58,8 @@ class EmbreeScene {
   EmbreeScene& operator=(const EmbreeScene&) = delete;
 
   static absl::StatusOr<std::unique_ptr<EmbreeScene>> Build(const Scene& scene,
-                                                           float frame,
-                                                           EmbreeDevice& device);
+                                                            float frame,
+                                                            EmbreeDevice& device);
 
   // Closest hit along origin + t * dir for t in (0, t_max).
   bool Intersect(const Vec3& origin, const Vec3& dir, float t_max, SurfaceHit* hit) const;

@@ -30,12 +30,13 @@ absl::Status WriteAtomically(const std::string& path,
   // Same extension so OIIO picks the right writer.
   const fs::path target(path);
   const std::string tmp =
-      (target.parent_path() / absl::StrCat(".", target.stem().string(), ".tmp", getpid(),
-                                           target.extension().string()))
+      (target.parent_path() /
+       absl::StrCat(".", target.stem().string(), ".tmp", getpid(), target.extension().string()))
           .string();
   auto out = OIIO::ImageOutput::create(tmp);
   if (!out) {
-    return absl::UnavailableError(absl::StrCat("no image writer for ", path, ": ", OIIO::geterror()));
+    return absl::UnavailableError(
+        absl::StrCat("no image writer for ", path, ": ", OIIO::geterror()));
   }
   if (!out->open(tmp, spec) || !out->write_image(format, pixels) || !out->close()) {
     const std::string err = out->geterror();
@@ -45,7 +46,8 @@ absl::Status WriteAtomically(const std::string& path,
   fs::rename(tmp, target, ec);
   if (ec) {
     fs::remove(tmp, ec);
-    return absl::UnavailableError(absl::StrCat("cannot move ", tmp, " to ", path, ": ", ec.message()));
+    return absl::UnavailableError(
+        absl::StrCat("cannot move ", tmp, " to ", path, ": ", ec.message()));
   }
   return absl::OkStatus();
 }

@@ -8,8 +8,12 @@
 namespace rendernode::renderer {
 namespace {
 
-Vec3 QuadNormal(const Light& light) { return Normalize(Cross(light.edge_u, light.edge_v)); }
-float QuadArea(const Light& light) { return Length(Cross(light.edge_u, light.edge_v)); }
+Vec3 QuadNormal(const Light& light) {
+  return Normalize(Cross(light.edge_u, light.edge_v));
+}
+float QuadArea(const Light& light) {
+  return Length(Cross(light.edge_u, light.edge_v));
+}
 
 }  // namespace
 
@@ -36,8 +40,8 @@ std::optional<LightSample> SampleLight(const Light& light, const Vec3& p, std::a
         return std::nullopt;
       }
       const float dist = std::sqrt(dist2);
-      const Vec3 li = light.falloff == Falloff::kInverseSquare ? light.intensity / dist2
-                                                               : light.intensity;
+      const Vec3 li =
+          light.falloff == Falloff::kInverseSquare ? light.intensity / dist2 : light.intensity;
       return LightSample{d / dist, dist, li, 1, true};
     }
     case LightType::kQuad: {

@@ -11,11 +11,11 @@
 namespace rendernode::renderer {
 
 struct LightSample {
-  Vec3 wi;          // unit direction from the shading point toward the light
-  float distance;   // to the sampled point; infinity for the environment
-  Vec3 radiance;    // incident radiance (or intensity / r^2 for point lights)
-  float pdf;        // solid-angle pdf; 1 for delta lights
-  bool delta;       // point lights cannot be hit by BSDF sampling
+  Vec3 wi;         // unit direction from the shading point toward the light
+  float distance;  // to the sampled point; infinity for the environment
+  Vec3 radiance;   // incident radiance (or intensity / r^2 for point lights)
+  float pdf;       // solid-angle pdf; 1 for delta lights
+  bool delta;      // point lights cannot be hit by BSDF sampling
 };
 
 // Samples a point on `light` as seen from `p`. Empty when the light is invisible from p

@@ -27,8 +27,8 @@ Transform Transform::FromTRS(const Vec3& translate, const Quat& rotate, const Ve
   const Vec3 c1 = rotate.Rotate({0, scale.y, 0});
   const Vec3 c2 = rotate.Rotate({0, 0, scale.z});
   Transform t;
-  t.m = {c0.x, c1.x, c2.x, translate.x, c0.y, c1.y, c2.y, translate.y,
-         c0.z, c1.z, c2.z, translate.z};
+  t.m = {c0.x, c1.x,        c2.x, translate.x, c0.y, c1.y,
+         c2.y, translate.y, c0.z, c1.z,        c2.z, translate.z};
   return t;
 }
 

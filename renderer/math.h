@@ -42,32 +42,56 @@ struct Vec3 {
   }
 };
 
-constexpr Vec3 operator+(const Vec3& a, const Vec3& b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
-constexpr Vec3 operator-(const Vec3& a, const Vec3& b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
-constexpr Vec3 operator*(const Vec3& a, const Vec3& b) { return {a.x * b.x, a.y * b.y, a.z * b.z}; }
-constexpr Vec3 operator/(const Vec3& a, const Vec3& b) { return {a.x / b.x, a.y / b.y, a.z / b.z}; }
-constexpr Vec3 operator*(const Vec3& a, float s) { return {a.x * s, a.y * s, a.z * s}; }
-constexpr Vec3 operator*(float s, const Vec3& a) { return a * s; }
-constexpr Vec3 operator/(const Vec3& a, float s) { return a * (1.0f / s); }
+constexpr Vec3 operator+(const Vec3& a, const Vec3& b) {
+  return {a.x + b.x, a.y + b.y, a.z + b.z};
+}
+constexpr Vec3 operator-(const Vec3& a, const Vec3& b) {
+  return {a.x - b.x, a.y - b.y, a.z - b.z};
+}
+constexpr Vec3 operator*(const Vec3& a, const Vec3& b) {
+  return {a.x * b.x, a.y * b.y, a.z * b.z};
+}
+constexpr Vec3 operator/(const Vec3& a, const Vec3& b) {
+  return {a.x / b.x, a.y / b.y, a.z / b.z};
+}
+constexpr Vec3 operator*(const Vec3& a, float s) {
+  return {a.x * s, a.y * s, a.z * s};
+}
+constexpr Vec3 operator*(float s, const Vec3& a) {
+  return a * s;
+}
+constexpr Vec3 operator/(const Vec3& a, float s) {
+  return a * (1.0f / s);
+}
 
-constexpr float Dot(const Vec3& a, const Vec3& b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+constexpr float Dot(const Vec3& a, const Vec3& b) {
+  return a.x * b.x + a.y * b.y + a.z * b.z;
+}
 constexpr Vec3 Cross(const Vec3& a, const Vec3& b) {
   return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
 }
-inline float Length(const Vec3& a) { return std::sqrt(Dot(a, a)); }
+inline float Length(const Vec3& a) {
+  return std::sqrt(Dot(a, a));
+}
 inline Vec3 Normalize(const Vec3& a) {
   const float len = Length(a);
   return len > 0 ? a / len : a;
 }
-constexpr float MaxComponent(const Vec3& a) { return std::max(a.x, std::max(a.y, a.z)); }
+constexpr float MaxComponent(const Vec3& a) {
+  return std::max(a.x, std::max(a.y, a.z));
+}
 constexpr float Luminance(const Vec3& rgb) {
   return 0.2126f * rgb.x + 0.7152f * rgb.y + 0.0722f * rgb.z;
 }
-constexpr bool IsBlack(const Vec3& a) { return a.x == 0 && a.y == 0 && a.z == 0; }
+constexpr bool IsBlack(const Vec3& a) {
+  return a.x == 0 && a.y == 0 && a.z == 0;
+}
 inline bool IsFinite(const Vec3& a) {
   return std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z);
 }
-constexpr Vec3 Lerp(float t, const Vec3& a, const Vec3& b) { return a * (1 - t) + b * t; }
+constexpr Vec3 Lerp(float t, const Vec3& a, const Vec3& b) {
+  return a * (1 - t) + b * t;
+}
 inline Vec3 Min(const Vec3& a, const Vec3& b) {
   return {std::min(a.x, b.x), std::min(a.y, b.y), std::min(a.z, b.z)};
 }
@@ -83,7 +107,8 @@ struct Frame {
     const float sign = std::copysign(1.0f, n.z);
     const float a = -1.0f / (sign + n.z);
     const float b = n.x * n.y * a;
-    return {{1.0f + sign * n.x * n.x * a, sign * b, -sign * n.x}, {b, sign + n.y * n.y * a, -n.y}, n};
+    return {
+        {1.0f + sign * n.x * n.x * a, sign * b, -sign * n.x}, {b, sign + n.y * n.y * a, -n.y}, n};
   }
   Vec3 ToLocal(const Vec3& v) const { return {Dot(v, s), Dot(v, t), Dot(v, n)}; }
   Vec3 ToWorld(const Vec3& v) const { return s * v.x + t * v.y + n * v.z; }
@@ -114,7 +139,8 @@ struct Transform {
 
   static Transform FromTRS(const Vec3& translate, const Quat& rotate, const Vec3& scale);
   Vec3 Point(const Vec3& p) const {
-    return {m[0] * p.x + m[1] * p.y + m[2] * p.z + m[3], m[4] * p.x + m[5] * p.y + m[6] * p.z + m[7],
+    return {m[0] * p.x + m[1] * p.y + m[2] * p.z + m[3],
+            m[4] * p.x + m[5] * p.y + m[6] * p.z + m[7],
             m[8] * p.x + m[9] * p.y + m[10] * p.z + m[11]};
   }
   Vec3 Vector(const Vec3& v) const {

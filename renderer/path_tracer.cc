@@ -134,8 +134,8 @@ Vec3 PathTracer::Li(const Vec3& origin, const Vec3& dir, Pcg32& rng, int64_t* ra
     if (bounces >= settings_.max_depth) {
       break;
     }
-    const Material& material =
-        scene_.materials[static_cast<size_t>(scene_.objects[static_cast<size_t>(hit.object)].material)];
+    const Material& material = scene_.materials[static_cast<size_t>(
+        scene_.objects[static_cast<size_t>(hit.object)].material)];
     const bool transmissive = material.type == MaterialType::kDielectric;
     if (!transmissive && Dot(hit.ng, d) > 0) {
       // Opaque surfaces are two-sided: shade the side the ray arrives from.
@@ -175,7 +175,9 @@ Vec3 PathTracer::Li(const Vec3& origin, const Vec3& dir, Pcg32& rng, int64_t* ra
   return radiance;
 }
 
-PrimaryHit PathTracer::TracePrimary(const Vec3& origin, const Vec3& dir, const Vec3& forward) const {
+PrimaryHit PathTracer::TracePrimary(const Vec3& origin,
+                                    const Vec3& dir,
+                                    const Vec3& forward) const {
   PrimaryHit primary;
   SurfaceHit hit;
   if (!geometry_.Intersect(origin, dir, kInfinity, &hit)) {

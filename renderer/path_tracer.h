@@ -36,8 +36,13 @@ class PathTracer {
   AnyBsdf MakeBsdf(const Material& material, const SurfaceHit& hit) const;
   Vec3 BaseColor(const Material& material, const SurfaceHit& hit) const;
   // Next-event estimate at a surface point, MIS-weighted against BSDF sampling.
-  Vec3 SampleDirect(const Bsdf& bsdf, const Frame& frame, const Vec3& wo, const SurfaceHit& hit,
-                    bool transmissive, Pcg32& rng, int64_t* rays) const;
+  Vec3 SampleDirect(const Bsdf& bsdf,
+                    const Frame& frame,
+                    const Vec3& wo,
+                    const SurfaceHit& hit,
+                    bool transmissive,
+                    Pcg32& rng,
+                    int64_t* rays) const;
   Vec3 Offset(const SurfaceHit& hit, const Vec3& dir) const;
   float LightSelectPdf() const { return 1.0f / static_cast<float>(scene_.lights.size()); }
 

@@ -14,7 +14,8 @@ std::shared_ptr<Mesh> MakeSphere(float radius, int segments) {
     for (int s = 0; s <= sectors; ++s) {
       const float u = static_cast<float>(s) / static_cast<float>(sectors);
       const float phi = u * 2 * kPi;
-      const Vec3 n{std::sin(theta) * std::cos(phi), std::cos(theta), -std::sin(theta) * std::sin(phi)};
+      const Vec3 n{std::sin(theta) * std::cos(phi), std::cos(theta),
+                   -std::sin(theta) * std::sin(phi)};
       mesh->positions.push_back(n * radius);
       mesh->normals.push_back(n);
       mesh->uvs.push_back({u, 1.0f - v});
@@ -49,9 +50,10 @@ std::shared_ptr<Mesh> MakeBox(float size) {
   auto mesh = std::make_shared<Mesh>();
   const float h = size * 0.5f;
   // Each face: normal n and two tangents (u, v) with u x v = n, so winding is outward.
-  const Vec3 faces[6][3] = {{{1, 0, 0}, {0, 0, -1}, {0, 1, 0}},  {{-1, 0, 0}, {0, 0, 1}, {0, 1, 0}},
-                            {{0, 1, 0}, {1, 0, 0}, {0, 0, -1}},  {{0, -1, 0}, {1, 0, 0}, {0, 0, 1}},
-                            {{0, 0, 1}, {1, 0, 0}, {0, 1, 0}},   {{0, 0, -1}, {-1, 0, 0}, {0, 1, 0}}};
+  const Vec3 faces[6][3] = {
+      {{1, 0, 0}, {0, 0, -1}, {0, 1, 0}}, {{-1, 0, 0}, {0, 0, 1}, {0, 1, 0}},
+      {{0, 1, 0}, {1, 0, 0}, {0, 0, -1}}, {{0, -1, 0}, {1, 0, 0}, {0, 0, 1}},
+      {{0, 0, 1}, {1, 0, 0}, {0, 1, 0}},  {{0, 0, -1}, {-1, 0, 0}, {0, 1, 0}}};
   for (const auto& face : faces) {
     const Vec3& n = face[0];
     const Vec3& u = face[1];

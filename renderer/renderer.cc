@@ -1,9 +1,5 @@
 #include "renderer/renderer.h"
 
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
-#include <tbb/task_arena.h>
-
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -11,6 +7,9 @@
 #include <optional>
 
 #include <absl/strings/str_cat.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
 
 #include "common/status_macros.h"
 #include "renderer/embree_scene.h"
@@ -40,7 +39,8 @@ absl::Status ValidateSettings(const Scene& scene, const RenderSettings& s) {
         absl::StrCat("max depth must be at least 1, got ", s.max_depth));
   }
   if (s.tile_size < 1) {
-    return absl::InvalidArgumentError(absl::StrCat("tile size must be positive, got ", s.tile_size));
+    return absl::InvalidArgumentError(
+        absl::StrCat("tile size must be positive, got ", s.tile_size));
   }
   if (scene.camera.keys.empty()) {
     return absl::InvalidArgumentError(absl::StrCat(scene.path, ": the scene has no camera"));
@@ -113,14 +113,15 @@ struct TileCounters {
   int64_t nonfinite = 0;
 };
 
-void RenderPixel(const FrameContext& ctx, int x, int y, FrameImages* images, TileCounters* counters) {
+void RenderPixel(
+    const FrameContext& ctx, int x, int y, FrameImages* images, TileCounters* counters) {
   const RenderSettings& s = ctx.settings;
   Pcg32 rng = PixelRng(s.seed, ctx.frame, x, y);
   Vec3 sum(0);
   for (int i = 0; i < s.samples_per_pixel; ++i) {
     const auto offset = PixelOffset(s.filter, rng);
-    const Vec3 dir = ctx.current.Direction(static_cast<float>(x) + offset[0],
-                                           static_cast<float>(y) + offset[1]);
+    const Vec3 dir =
+        ctx.current.Direction(static_cast<float>(x) + offset[0], static_cast<float>(y) + offset[1]);
     Vec3 li = ctx.tracer.Li(ctx.current.pose.position, dir, rng, &counters->rays);
     if (!IsFinite(li)) {
       ++counters->nonfinite;
@@ -128,8 +129,8 @@ void RenderPixel(const FrameContext& ctx, int x, int y, FrameImages* images, Til
     }
     sum += li;
   }
-  const size_t index = static_cast<size_t>(y) * static_cast<size_t>(images->width) +
-                       static_cast<size_t>(x);
+  const size_t index =
+      static_cast<size_t>(y) * static_cast<size_t>(images->width) + static_cast<size_t>(x);
   images->beauty[index] = sum / static_cast<float>(s.samples_per_pixel);
 
   const float cx = static_cast<float>(x) + 0.5f;
@@ -147,7 +148,8 @@ void RenderPixel(const FrameContext& ctx, int x, int y, FrameImages* images, Til
     Vec3 previous_point = primary.position;
     if (primary.object >= 0) {
       const auto o = static_cast<size_t>(primary.object);
-      previous_point = ctx.previous_object_to_world[o].Point(ctx.world_to_object[o].Point(primary.position));
+      previous_point =
+          ctx.previous_object_to_world[o].Point(ctx.world_to_object[o].Point(primary.position));
     }
     const auto before = ctx.previous.Project(previous_point);
     if (before) {
@@ -211,7 +213,8 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
   images.object_id.assign(pixels, 0);
   images.velocity.assign(pixels, {0, 0});
 
-  const std::vector<TileRect> tiles = MakeTiles(settings.width, settings.height, settings.tile_size);
+  const std::vector<TileRect> tiles =
+      MakeTiles(settings.width, settings.height, settings.tile_size);
   const int64_t samples_total = static_cast<int64_t>(pixels) * settings.samples_per_pixel;
   if (progress != nullptr) {
     progress->OnFrameStarted(frame, static_cast<int>(tiles.size()), samples_total);
@@ -233,10 +236,14 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
     }
     rays += counters.rays;
     nonfinite += counters.nonfinite;
-    const int64_t tile_samples = static_cast<int64_t>(tile.x1 - tile.x0) * (tile.y1 - tile.y0) *
-                                 settings.samples_per_pixel;
-    TileProgress p{frame, tile, ++tiles_done, static_cast<int>(tiles.size()),
-                   samples_done += tile_samples, samples_total};
+    const int64_t tile_samples =
+        static_cast<int64_t>(tile.x1 - tile.x0) * (tile.y1 - tile.y0) * settings.samples_per_pixel;
+    TileProgress p{frame,
+                   tile,
+                   ++tiles_done,
+                   static_cast<int>(tiles.size()),
+                   samples_done += tile_samples,
+                   samples_total};
     if (progress != nullptr) {
       progress->OnTileDone(p);
     }
@@ -273,9 +280,8 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
   result.stats.render_seconds = SecondsSince(start);
   return result;
 } catch (const std::bad_alloc&) {
-  return absl::ResourceExhaustedError(
-      absl::StrCat("out of memory rendering frame ", frame, " at ", settings.width, "x",
-                   settings.height));
+  return absl::ResourceExhaustedError(absl::StrCat("out of memory rendering frame ", frame, " at ",
+                                                   settings.width, "x", settings.height));
 }
 
 }  // namespace rendernode::renderer

@@ -65,8 +65,8 @@ struct FrameImages {
 };
 
 struct FrameStats {
-  int64_t samples = 0;  // camera samples
-  int64_t rays = 0;     // all rays traced (camera, bounce, shadow, AOV)
+  int64_t samples = 0;            // camera samples
+  int64_t rays = 0;               // all rays traced (camera, bounce, shadow, AOV)
   int64_t nonfinite_samples = 0;  // discarded NaN/inf sample values
   double render_seconds = 0;
   double bvh_seconds = 0;

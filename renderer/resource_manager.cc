@@ -103,10 +103,9 @@ absl::StatusOr<ResourceManager::Key> ResourceManager::KeyFor(const std::string& 
   Key key;
   key.path = canonical.string();
   key.size = fs::file_size(canonical, ec);
-  key.mtime_ns = static_cast<int64_t>(
-      std::chrono::duration_cast<std::chrono::nanoseconds>(
-          fs::last_write_time(canonical, ec).time_since_epoch())
-          .count());
+  key.mtime_ns = static_cast<int64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                          fs::last_write_time(canonical, ec).time_since_epoch())
+                                          .count());
   return key;
 }
 
@@ -160,8 +159,8 @@ absl::StatusOr<std::shared_ptr<const Texture>> ResourceManager::LoadTexture(
         absl::StrCat(path, ": cannot decode image: ", input->geterror()));
   }
   const std::string colorspace = spec.get_string_attribute("oiio:ColorSpace");
-  const bool srgb = colorspace == "sRGB" ||
-                    (colorspace.empty() && spec.format.basetype == OIIO::TypeDesc::UINT8);
+  const bool srgb =
+      colorspace == "sRGB" || (colorspace.empty() && spec.format.basetype == OIIO::TypeDesc::UINT8);
   auto texture = std::make_shared<Texture>();
   texture->width = spec.width;
   texture->height = spec.height;

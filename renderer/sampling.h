@@ -49,16 +49,18 @@ class Pcg32 {
 // The random stream of one pixel of one frame: a pure function of (seed, frame, x, y), so the
 // image does not depend on the order or thread in which pixels are rendered.
 inline Pcg32 PixelRng(uint64_t seed, int frame, int x, int y) {
-  const uint64_t pixel = (static_cast<uint64_t>(static_cast<uint32_t>(y)) << 32) |
-                         static_cast<uint32_t>(x);
-  const uint64_t s = MixBits(seed ^ MixBits(static_cast<uint64_t>(static_cast<int64_t>(frame)) +
-                                            0x9e3779b97f4a7c15ULL));
+  const uint64_t pixel =
+      (static_cast<uint64_t>(static_cast<uint32_t>(y)) << 32) | static_cast<uint32_t>(x);
+  const uint64_t s = MixBits(
+      seed ^ MixBits(static_cast<uint64_t>(static_cast<int64_t>(frame)) + 0x9e3779b97f4a7c15ULL));
   return Pcg32(MixBits(s ^ pixel), MixBits(pixel + s));
 }
 
 // Cosine-weighted direction in the local frame (z up); pdf = cos(theta) / pi.
 Vec3 SampleCosineHemisphere(std::array<float, 2> u);
-inline float CosineHemispherePdf(float cos_theta) { return cos_theta > 0 ? cos_theta * kInvPi : 0; }
+inline float CosineHemispherePdf(float cos_theta) {
+  return cos_theta > 0 ? cos_theta * kInvPi : 0;
+}
 
 // Uniform direction on the unit sphere; pdf = 1 / (4 pi).
 Vec3 SampleUniformSphere(std::array<float, 2> u);

@@ -93,6 +93,8 @@ Transform InterpolateRigid(const std::vector<RigidKey>& keys, float frame) {
                             Lerp(t, a.scale, b.scale));
 }
 
-Transform Object::TransformAt(float frame) const { return InterpolateRigid(keys, frame); }
+Transform Object::TransformAt(float frame) const {
+  return InterpolateRigid(keys, frame);
+}
 
 }  // namespace rendernode::renderer

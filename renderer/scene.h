@@ -82,7 +82,7 @@ struct Object {
   std::string name;
   uint32_t id = 0;  // 1-based object id written to the id AOV; 0 is the background
   std::shared_ptr<const Mesh> mesh;
-  int material = 0;  // index into Scene::materials
+  int material = 0;            // index into Scene::materials
   std::vector<RigidKey> keys;  // sorted by frame, at least one
 
   Transform TransformAt(float frame) const;
@@ -110,7 +110,7 @@ struct Scene {
   std::string content_hash;  // SHA-256 (hex) of the scene file and every asset it loads
   std::string guid;
   std::string name;
-  RenderSettings settings;   // the scene's defaults
+  RenderSettings settings;  // the scene's defaults
   Camera camera;
   std::vector<Material> materials;
   std::vector<Object> objects;

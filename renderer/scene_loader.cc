@@ -103,7 +103,10 @@ class ObjectReader {
     return i;
   }
 
-  absl::StatusOr<Vec3> Vector(const std::string& key, std::optional<Vec3> def, double lo, double hi) {
+  absl::StatusOr<Vec3> Vector(const std::string& key,
+                              std::optional<Vec3> def,
+                              double lo,
+                              double hi) {
     if (!Has(key)) {
       return Missing(key, def);
     }
@@ -151,7 +154,9 @@ constexpr double kHuge = 1e9;
 
 class SceneParser {
  public:
-  SceneParser(std::string path, std::string base_dir, std::string text_hash,
+  SceneParser(std::string path,
+              std::string base_dir,
+              std::string text_hash,
               ResourceManager& resources)
       : path_(std::move(path)),
         base_dir_(std::move(base_dir)),
@@ -187,7 +192,9 @@ class SceneParser {
  private:
   using ElementParser = absl::Status (SceneParser::*)(const json&, const std::string&);
 
-  absl::Status ParseArray(ObjectReader& top, const std::string& key, bool required,
+  absl::Status ParseArray(ObjectReader& top,
+                          const std::string& key,
+                          bool required,
                           ElementParser parse) {
     if (!top.Has(key)) {
       return required ? top.Error(key, "required field is missing") : absl::OkStatus();

@@ -1,7 +1,6 @@
 #include "server/daemon.h"
 
 #include <fcntl.h>
-#include <sys/file.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -11,6 +10,7 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/server_builder.h>
+#include <sys/file.h>
 
 #include "common/status_macros.h"
 #include "db/sqlite_job_store.h"
@@ -48,7 +48,8 @@ absl::StatusOr<int> LockStateDir(const fs::path& dir) {
   const fs::path path = dir / "rendernoded.lock";
   const int fd = open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (fd < 0) {
-    return absl::UnavailableError(absl::StrCat("cannot open ", path.string(), ": ", strerror(errno)));
+    return absl::UnavailableError(
+        absl::StrCat("cannot open ", path.string(), ": ", strerror(errno)));
   }
   if (flock(fd, LOCK_EX | LOCK_NB) != 0) {
     close(fd);
@@ -109,7 +110,9 @@ absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) 
   return std::unique_ptr<Daemon>(new Daemon(std::move(impl)));
 }
 
-int Daemon::port() const { return impl_->port; }
+int Daemon::port() const {
+  return impl_->port;
+}
 
 void Daemon::Shutdown() {
   if (impl_->shut_down) {
@@ -123,6 +126,8 @@ void Daemon::Shutdown() {
   ServerLog()->info("stopped");
 }
 
-void Daemon::Wait() { impl_->server->Wait(); }
+void Daemon::Wait() {
+  impl_->server->Wait();
+}
 
 }  // namespace rendernode::server

@@ -22,8 +22,9 @@ namespace {
 
 std::string NewJobId() {
   std::random_device rd;
-  std::mt19937_64 gen((static_cast<uint64_t>(rd()) << 32) ^ rd() ^
-                      static_cast<uint64_t>(std::chrono::system_clock::now().time_since_epoch().count()));
+  std::mt19937_64 gen(
+      (static_cast<uint64_t>(rd()) << 32) ^ rd() ^
+      static_cast<uint64_t>(std::chrono::system_clock::now().time_since_epoch().count()));
   return absl::StrFormat("%012x", gen() & 0xffffffffffffULL);
 }
 
@@ -54,7 +55,8 @@ renderer::RenderSettings SettingsFor(const db::JobRecord& job) {
   s.samples_per_pixel = job.samples_per_pixel;
   s.max_depth = job.max_depth;
   s.seed = job.seed;
-  s.filter = job.filter == "gaussian" ? renderer::PixelFilter::kGaussian : renderer::PixelFilter::kBox;
+  s.filter =
+      job.filter == "gaussian" ? renderer::PixelFilter::kGaussian : renderer::PixelFilter::kBox;
   s.frame_start = job.frame_start;
   s.frame_end = job.frame_end;
   return s;
@@ -77,7 +79,9 @@ class JobManager::FrameProgress final : public renderer::ProgressSink {
   void Update(const LiveFrame& live) {
     {
       std::lock_guard lock(manager_.mu_);
-      if (manager_.running_ && live.tiles_done >= manager_.running_->live.tiles_done) {
+      // Tiles finish out of order across threads: never move progress backwards.
+      if (manager_.running_ && manager_.running_->live &&
+          live.tiles_done >= manager_.running_->live->tiles_done) {
         manager_.running_->live = live;
       }
     }
@@ -90,11 +94,13 @@ JobManager::JobManager(db::JobStore& store, renderer::ResourceManager& resources
     : store_(store),
       resources_(resources),
       config_(std::move(config)),
-      renderer_(std::make_unique<renderer::Renderer>(
-          renderer::RendererOptions{config_.render_threads})),
+      renderer_(
+          std::make_unique<renderer::Renderer>(renderer::RendererOptions{config_.render_threads})),
       started_(std::chrono::steady_clock::now()) {}
 
-JobManager::~JobManager() { Drain(); }
+JobManager::~JobManager() {
+  Drain();
+}
 
 double JobManager::Now() const {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
@@ -167,7 +173,8 @@ absl::Status JobManager::Validate(const JobRequest& r, db::JobRecord* job) {
         absl::StrCat("samples_per_pixel must be at least 1, got ", job->samples_per_pixel));
   }
   if (job->max_depth < 1) {
-    return absl::InvalidArgumentError(absl::StrCat("max_depth must be at least 1, got ", job->max_depth));
+    return absl::InvalidArgumentError(
+        absl::StrCat("max_depth must be at least 1, got ", job->max_depth));
   }
   if (job->frame_end < job->frame_start) {
     return absl::InvalidArgumentError(absl::StrCat("frame range ", job->frame_start, "-",
@@ -190,10 +197,9 @@ absl::Status JobManager::Validate(const JobRequest& r, db::JobRecord* job) {
   }
   const long long frames = static_cast<long long>(job->frame_end) - job->frame_start + 1;
   if (frames > limits.max_frames_per_job) {
-    return absl::ResourceExhaustedError(absl::StrCat("frame range ", job->frame_start, "-",
-                                                     job->frame_end, " has ", frames,
-                                                     " frames; this node's limit is ",
-                                                     limits.max_frames_per_job, " per job"));
+    return absl::ResourceExhaustedError(
+        absl::StrCat("frame range ", job->frame_start, "-", job->frame_end, " has ", frames,
+                     " frames; this node's limit is ", limits.max_frames_per_job, " per job"));
   }
   job->scene_path = scene_path;
   job->scene_hash = scene.content_hash;
@@ -266,9 +272,9 @@ absl::StatusOr<JobSnapshot> JobManager::Get(const std::string& id) {
     std::lock_guard lock(mu_);
     if (running_ && running_->job_id == id) {
       // Rate of this run: finished frames plus the current frame's samples, over wall time.
-      const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() -
-                                                           running_->started)
-                                 .count();
+      const double elapsed =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - running_->started)
+              .count();
       const double done_in_run = running_->frames_done_in_run + live_fraction;
       const double remaining = total - snap.frames_done - live_fraction;
       if (done_in_run > 0.01 && elapsed > 0) {
@@ -280,7 +286,7 @@ absl::StatusOr<JobSnapshot> JobManager::Get(const std::string& id) {
 }
 
 absl::StatusOr<std::vector<JobSnapshot>> JobManager::List(int limit,
-                                                         std::optional<db::JobState> state) {
+                                                          std::optional<db::JobState> state) {
   RN_ASSIGN_OR_RETURN(const std::vector<db::JobRecord> jobs, store_.ListJobs(limit, state));
   std::vector<JobSnapshot> result;
   for (const db::JobRecord& job : jobs) {
@@ -323,7 +329,7 @@ NodeSnapshot JobManager::Status() {
     s.draining = draining_;
     if (running_) {
       s.running_job_id = running_->job_id;
-      s.running_frame = running_->live.frame;
+      s.running_frame = running_->live ? running_->live->frame : 0;
     }
   }
   s.uptime_seconds =
@@ -346,6 +352,10 @@ absl::Status JobManager::Watch(const std::string& id,
     while (generation_ == snap.generation) {
       if (stop()) {
         return absl::CancelledError("watch cancelled by the client");
+      }
+      if (draining_ && !running_) {
+        return absl::UnavailableError(
+            absl::StrCat("the node is shutting down; job ", id, " resumes when it restarts"));
       }
       changed_.wait_for(lock, std::chrono::milliseconds(200));
     }
@@ -390,7 +400,7 @@ void JobManager::RunJob(const db::JobRecord& job) {
     if (!current.ok() || current->state != db::JobState::kQueued) {
       return;  // cancelled since it was read from the queue
     }
-    running_ = Running{job.id, cancel, {}, std::chrono::steady_clock::now(), 0, 0};
+    running_ = Running{job.id, cancel, std::nullopt, std::chrono::steady_clock::now(), 0, 0};
   }
   auto finish = [&](db::JobState state, const std::string& error) {
     const double now = Now();
@@ -425,8 +435,9 @@ void JobManager::RunJob(const db::JobRecord& job) {
     return;
   }
   if (scene->content_hash != job.scene_hash) {
-    JobsLog()->warn("[job {}] scene {} changed since the job was submitted; rendering it as it is now",
-                    job.id, job.scene_path);
+    JobsLog()->warn(
+        "[job {}] scene {} changed since the job was submitted; rendering it as it is now", job.id,
+        job.scene_path);
   }
   absl::StatusOr<std::vector<db::FrameRecord>> frames = store_.ListFrames(job.id);
   if (!frames.ok()) {
@@ -466,9 +477,10 @@ void JobManager::RunJob(const db::JobRecord& job) {
   if (requeue) {
     // Check whether the last frame finished anyway.
     auto now_frames = store_.ListFrames(job.id);
-    const bool all_done = now_frames.ok() && std::all_of(now_frames->begin(), now_frames->end(), [](const db::FrameRecord& f) {
-                            return f.state == db::FrameState::kDone;
-                          });
+    const bool all_done = now_frames.ok() && std::all_of(now_frames->begin(), now_frames->end(),
+                                                         [](const db::FrameRecord& f) {
+                                                           return f.state == db::FrameState::kDone;
+                                                         });
     if (!all_done) {
       finish(db::JobState::kQueued, "");
       return;
@@ -478,10 +490,11 @@ void JobManager::RunJob(const db::JobRecord& job) {
   finish(db::JobState::kSucceeded, "");
 }
 
-db::FrameRecord JobManager::RenderOneFrame(const db::JobRecord& job,
-                                           const renderer::Scene& scene,
-                                           db::FrameRecord frame,
-                                           const std::shared_ptr<renderer::CancellationToken>& cancel) {
+db::FrameRecord JobManager::RenderOneFrame(
+    const db::JobRecord& job,
+    const renderer::Scene& scene,
+    db::FrameRecord frame,
+    const std::shared_ptr<renderer::CancellationToken>& cancel) {
   frame.state = db::FrameState::kRunning;
   frame.started_at = Now();
   frame.error.clear();
@@ -504,8 +517,8 @@ db::FrameRecord JobManager::RenderOneFrame(const db::JobRecord& job,
       renderer_->RenderFrame(scene, frame.frame, settings, &progress, cancel.get());
   frame.finished_at = Now();
   if (!result.ok()) {
-    frame.state = absl::IsCancelled(result.status()) ? db::FrameState::kCancelled
-                                                     : db::FrameState::kFailed;
+    frame.state =
+        absl::IsCancelled(result.status()) ? db::FrameState::kCancelled : db::FrameState::kFailed;
     frame.error = std::string(result.status().message());
   } else {
     const renderer::FrameOutputPaths paths =

@@ -109,7 +109,7 @@ class JobManager {
   struct Running {
     std::string job_id;
     std::shared_ptr<renderer::CancellationToken> cancel;
-    LiveFrame live;
+    std::optional<LiveFrame> live;  // set once a frame starts rendering
     std::chrono::steady_clock::time_point started;
     double seconds_done = 0;  // render time of frames finished in this run
     int frames_done_in_run = 0;

@@ -23,7 +23,8 @@ int main(int argc, char** argv) {
   app.add_option("--threads", config.render_threads, "Render threads (0 = all cores)")
       ->check(CLI::Range(0, 1024))
       ->capture_default_str();
-  app.add_option("--max-spp", config.limits.max_samples_per_pixel, "Largest samples per pixel a job may ask for")
+  app.add_option("--max-spp", config.limits.max_samples_per_pixel,
+                 "Largest samples per pixel a job may ask for")
       ->check(CLI::Range(1, 1 << 30))
       ->capture_default_str();
   app.add_option("--max-width", config.limits.max_width, "Largest image width")
@@ -55,7 +56,8 @@ int main(int argc, char** argv) {
   std::thread waiter([&] {
     int sig = 0;
     sigwait(&signals, &sig);
-    rendernode::server::ServerLog()->info("received {}, draining", sig == SIGTERM ? "SIGTERM" : "SIGINT");
+    rendernode::server::ServerLog()->info("received {}, draining",
+                                          sig == SIGTERM ? "SIGTERM" : "SIGINT");
     (*daemon)->Shutdown();
   });
   (*daemon)->Wait();

@@ -21,7 +21,7 @@ struct Limits {
 
 struct NodeConfig {
   std::string listen = kDefaultListen;
-  std::string state_dir;  // database, outputs and logs live here
+  std::string state_dir;   // database, outputs and logs live here
   int render_threads = 0;  // 0 = all cores
   Limits limits;
 };

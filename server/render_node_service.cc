@@ -1,6 +1,5 @@
 #include "server/render_node_service.h"
 
-#include <sys/sysinfo.h>
 #include <unistd.h>
 
 #include <fstream>
@@ -8,6 +7,8 @@
 #include <new>
 #include <string>
 #include <thread>
+
+#include <sys/sysinfo.h>
 
 #include "server/logging.h"
 
@@ -122,8 +123,9 @@ std::vector<v1::JobEvent> Diff(const JobSnapshot& before, const JobSnapshot& aft
   if (after.live && after.live->frame != before_frame) {
     event(v1::JobEvent::KIND_FRAME_STARTED, after.live->frame);
   }
-  if (after.live && (!before.live || after.live->tiles_done != before.live->tiles_done ||
-                     after.live->frame != before.live->frame) &&
+  if (after.live &&
+      (!before.live || after.live->tiles_done != before.live->tiles_done ||
+       after.live->frame != before.live->frame) &&
       after.live->tiles_done > 0) {
     event(v1::JobEvent::KIND_TILE_DONE, after.live->frame);
   }

@@ -21,3 +21,45 @@ rendernode_add_test(renderer_tests
   SOURCES renderer/chi2.cc renderer/bsdf_test.cc renderer/integrator_test.cc
           renderer/scene_loader_test.cc renderer/outputs_test.cc
   LIBS rendernode::renderer GTest::gmock)
+
+rendernode_add_test(db_tests
+  SOURCES db/sqlite_job_store_test.cc
+  LIBS rendernode::db)
+
+rendernode_add_test(server_tests
+  SOURCES server/job_manager_test.cc
+  LIBS rendernode::server GTest::gmock)
+
+# Standard gRPC protocols the tests speak to the daemon (health, reflection).
+set(test_proto_dir ${CMAKE_CURRENT_SOURCE_DIR}/proto)
+set(test_gen_dir ${CMAKE_CURRENT_BINARY_DIR}/gen)
+set(test_proto_srcs)
+foreach(proto grpc/health/v1/health grpc/reflection/v1alpha/reflection)
+  get_filename_component(proto_subdir ${proto} DIRECTORY)
+  file(MAKE_DIRECTORY ${test_gen_dir}/${proto_subdir})
+  set(outputs ${test_gen_dir}/${proto}.pb.cc ${test_gen_dir}/${proto}.pb.h
+              ${test_gen_dir}/${proto}.grpc.pb.cc ${test_gen_dir}/${proto}.grpc.pb.h)
+  add_custom_command(
+    OUTPUT ${outputs}
+    COMMAND protobuf::protoc ARGS --proto_path=${test_proto_dir} --cpp_out=${test_gen_dir}
+            --grpc_out=${test_gen_dir} --plugin=protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>
+            ${test_proto_dir}/${proto}.proto
+    DEPENDS ${test_proto_dir}/${proto}.proto)
+  list(APPEND test_proto_srcs ${outputs})
+endforeach()
+add_library(rendernode_test_protos ${test_proto_srcs})
+target_include_directories(rendernode_test_protos PUBLIC ${test_gen_dir})
+target_link_libraries(rendernode_test_protos PUBLIC protobuf::libprotobuf gRPC::grpc++)
+
+rendernode_add_test(integration_tests
+  SOURCES integration/daemon_process.cc integration/daemon_test.cc integration/cli_test.cc
+  LIBS rendernode::proto rendernode_test_protos rendernode::renderer GTest::gmock)
+add_dependencies(integration_tests rendernoded rendernode)
+
+# Formatting is part of the suite: every C++ file must match .clang-format.
+find_program(CLANG_FORMAT clang-format)
+if(CLANG_FORMAT)
+  add_test(NAME format_check
+           COMMAND ${CMAKE_COMMAND} -DCLANG_FORMAT=${CLANG_FORMAT} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+                   -P ${PROJECT_SOURCE_DIR}/cmake/check_format.cmake)
+endif()

@@ -15,7 +15,8 @@ namespace rendernode::testing {
 class TempDir {
  public:
   TempDir() {
-    std::string pattern = (std::filesystem::temp_directory_path() / "rendernode-test-XXXXXX").string();
+    std::string pattern =
+        (std::filesystem::temp_directory_path() / "rendernode-test-XXXXXX").string();
     path_ = mkdtemp(pattern.data());
   }
   ~TempDir() {

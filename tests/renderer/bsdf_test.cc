@@ -30,7 +30,9 @@ struct Case {
   Vec3 wo;
 };
 
-void PrintTo(const Case& c, std::ostream* os) { *os << c.name; }
+void PrintTo(const Case& c, std::ostream* os) {
+  *os << c.name;
+}
 
 class BsdfSamplingTest : public ::testing::TestWithParam<Case> {};
 
@@ -96,20 +98,29 @@ std::vector<Case> Cases() {
   return {
       {"lambert_30", std::make_shared<DiffuseBsdf>(Vec3(0.5f)), Direction(30)},
       {"lambert_80", std::make_shared<DiffuseBsdf>(Vec3(0.9f)), Direction(80)},
-      {"conductor_r05_30", std::make_shared<ConductorBsdf>(Vec3(0.9f, 0.6f, 0.3f), 0.25f), Direction(30)},
+      {"conductor_r05_30", std::make_shared<ConductorBsdf>(Vec3(0.9f, 0.6f, 0.3f), 0.25f),
+       Direction(30)},
       {"conductor_r05_75", std::make_shared<ConductorBsdf>(Vec3(0.9f), 0.25f), Direction(75)},
       {"conductor_r03_45", std::make_shared<ConductorBsdf>(Vec3(0.95f), 0.09f), Direction(45)},
       {"conductor_r08_60", std::make_shared<ConductorBsdf>(Vec3(0.7f), 0.64f), Direction(60)},
-      {"dielectric_r05_out30", std::make_shared<DielectricBsdf>(1.5f, 0.25f, Vec3(1)), Direction(30)},
-      {"dielectric_r05_out70", std::make_shared<DielectricBsdf>(1.5f, 0.25f, Vec3(1)), Direction(70)},
-      {"dielectric_r03_out45", std::make_shared<DielectricBsdf>(1.33f, 0.09f, Vec3(1)), Direction(45)},
-      {"dielectric_r05_in20", std::make_shared<DielectricBsdf>(1.5f, 0.25f, Vec3(1)), -Direction(20)},
-      {"dielectric_r05_in60", std::make_shared<DielectricBsdf>(1.5f, 0.25f, Vec3(1)), -Direction(60)},
-      {"dielectric_r08_out50", std::make_shared<DielectricBsdf>(1.7f, 0.64f, Vec3(1)), Direction(50)},
+      {"dielectric_r05_out30", std::make_shared<DielectricBsdf>(1.5f, 0.25f, Vec3(1)),
+       Direction(30)},
+      {"dielectric_r05_out70", std::make_shared<DielectricBsdf>(1.5f, 0.25f, Vec3(1)),
+       Direction(70)},
+      {"dielectric_r03_out45", std::make_shared<DielectricBsdf>(1.33f, 0.09f, Vec3(1)),
+       Direction(45)},
+      {"dielectric_r05_in20", std::make_shared<DielectricBsdf>(1.5f, 0.25f, Vec3(1)),
+       -Direction(20)},
+      {"dielectric_r05_in60", std::make_shared<DielectricBsdf>(1.5f, 0.25f, Vec3(1)),
+       -Direction(60)},
+      {"dielectric_r08_out50", std::make_shared<DielectricBsdf>(1.7f, 0.64f, Vec3(1)),
+       Direction(50)},
   };
 }
 
-INSTANTIATE_TEST_SUITE_P(AllBsdfs, BsdfSamplingTest, ::testing::ValuesIn(Cases()),
+INSTANTIATE_TEST_SUITE_P(AllBsdfs,
+                         BsdfSamplingTest,
+                         ::testing::ValuesIn(Cases()),
                          [](const auto& test_info) { return test_info.param.name; });
 
 TEST(BsdfTest, ChiSquareRejectsAWrongPdf) {
@@ -140,7 +151,8 @@ TEST(BsdfTest, ReflectionLobesAreReciprocal) {
   for (int i = 0; i < 500; ++i) {
     const Vec3 a = SampleCosineHemisphere(rng.Next2D());
     const Vec3 b = SampleCosineHemisphere(rng.Next2D());
-    for (const Bsdf* bsdf : {static_cast<const Bsdf*>(&conductor), static_cast<const Bsdf*>(&dielectric)}) {
+    for (const Bsdf* bsdf :
+         {static_cast<const Bsdf*>(&conductor), static_cast<const Bsdf*>(&dielectric)}) {
       const Vec3 ab = bsdf->Eval(a, b);
       const Vec3 ba = bsdf->Eval(b, a);
       for (int k = 0; k < 3; ++k) {

@@ -34,9 +34,11 @@ double GammaQContinuedFraction(double a, double x) {
     const double an = -i * (i - a);
     b += 2;
     d = an * d + b;
-    if (std::abs(d) < kTiny) d = kTiny;
+    if (std::abs(d) < kTiny)
+      d = kTiny;
     c = b + an / c;
-    if (std::abs(c) < kTiny) c = kTiny;
+    if (std::abs(c) < kTiny)
+      c = kTiny;
     d = 1 / d;
     const double delta = d * c;
     h *= delta;
@@ -66,7 +68,8 @@ Chi2Result Chi2Test(const std::function<std::optional<Vec3>(renderer::Pcg32&)>& 
   auto cell_of = [&](const Vec3& w) {
     const double c = std::clamp(static_cast<double>(w.z), -1.0, 1.0);
     double phi = std::atan2(static_cast<double>(w.y), static_cast<double>(w.x));
-    if (phi < 0) phi += 2 * kPi;
+    if (phi < 0)
+      phi += 2 * kPi;
     const int ic = std::min(cos_bins - 1, static_cast<int>((c + 1) / 2 * cos_bins));
     const int ip = std::min(phi_bins - 1, static_cast<int>(phi / (2 * kPi) * phi_bins));
     return ic * phi_bins + ip;
@@ -104,7 +107,8 @@ Chi2Result Chi2Test(const std::function<std::optional<Vec3>(renderer::Pcg32&)>& 
   }
   // Pool cells with small expectations (in ascending order of expectation).
   std::vector<int> order(cells);
-  for (int i = 0; i < cells; ++i) order[i] = i;
+  for (int i = 0; i < cells; ++i)
+    order[i] = i;
   std::sort(order.begin(), order.end(), [&](int a, int b) { return expected[a] < expected[b]; });
   double pooled_obs = 0, pooled_exp = 0, chi2 = 0;
   int dof = -1;

@@ -17,8 +17,8 @@ struct Chi2Result {
   double p_value = 0;
   double statistic = 0;
   int dof = 0;
-  double sampled_fraction = 0;   // samples that produced a direction / samples drawn
-  double integrated_pdf = 0;     // integral of the pdf over the sphere
+  double sampled_fraction = 0;  // samples that produced a direction / samples drawn
+  double integrated_pdf = 0;    // integral of the pdf over the sphere
 };
 
 Chi2Result Chi2Test(const std::function<std::optional<renderer::Vec3>(renderer::Pcg32&)>& sample,

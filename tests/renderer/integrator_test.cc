@@ -40,7 +40,8 @@ double MeanOver(const FrameImages& images, int x0, int y0, int x1, int y1, int c
 std::string FurnaceScene(const std::string& material) {
   return R"({
     "camera": {"position": [0, 0, 4], "look_at": [0, 0, 0], "fov_y": 40},
-    "materials": [)" + material + R"(],
+    "materials": [)" +
+         material + R"(],
     "objects": [{"name": "ball", "primitive": {"type": "sphere", "radius": 1, "segments": 96},
                  "material": "m"}],
     "lights": [{"type": "environment", "radiance": [0.5, 0.5, 0.5]}]
@@ -49,8 +50,8 @@ std::string FurnaceScene(const std::string& material) {
 
 TEST(IntegratorTest, WhiteFurnaceDiffuse) {
   ResourceManager resources;
-  const Scene scene =
-      MustParse(FurnaceScene(R"({"name": "m", "type": "diffuse", "base_color": [1, 1, 1]})"), resources);
+  const Scene scene = MustParse(
+      FurnaceScene(R"({"name": "m", "type": "diffuse", "base_color": [1, 1, 1]})"), resources);
   RenderSettings s;
   s.width = s.height = 32;
   s.samples_per_pixel = 64;
@@ -79,8 +80,9 @@ TEST(IntegratorTest, AbsorbingFurnaceIsDarkerByTheAlbedo) {
   // A grey diffuse sphere (albedo a) under a uniform sky, seen from outside: the convex sphere
   // never sees itself, so every point reflects exactly a * L.
   ResourceManager resources;
-  const Scene scene = MustParse(
-      FurnaceScene(R"({"name": "m", "type": "diffuse", "base_color": [0.3, 0.6, 0.9]})"), resources);
+  const Scene scene =
+      MustParse(FurnaceScene(R"({"name": "m", "type": "diffuse", "base_color": [0.3, 0.6, 0.9]})"),
+                resources);
   RenderSettings s;
   s.width = s.height = 32;
   s.samples_per_pixel = 64;
@@ -109,7 +111,8 @@ TEST(IntegratorTest, PointLightIrradianceOnAPlaneIsAnalytic) {
     "materials": [{"name": "grey", "type": "diffuse", "base_color": [0.5, 0.5, 0.5]}],
     "objects": [{"name": "plane", "primitive": {"type": "plane", "size": 100}, "material": "grey"}],
     "lights": [{"type": "point", "position": [1, 2, 0.5], "intensity": [10, 10, 10]}]
-  })", resources);
+  })",
+                                resources);
   RenderSettings s;
   s.width = s.height = 48;
   s.samples_per_pixel = 64;
@@ -141,8 +144,8 @@ TEST(IntegratorTest, PointLightIrradianceOnAPlaneIsAnalytic) {
 
 // Irradiance at (x, 0, z) from a Lambertian rectangle [x0,x1] x [z0,z1] at height h facing
 // down with radiance L: E = L * pi * F, F from the corner form factor (odd in both arguments).
-double RectangleIrradiance(double L, double h, double x0, double x1, double z0, double z1,
-                           double x, double z) {
+double RectangleIrradiance(
+    double L, double h, double x0, double x1, double z0, double z1, double x, double z) {
   auto corner = [&](double a, double b) {
     const double X = a / h, Y = b / h;
     const double sx = std::sqrt(1 + X * X), sy = std::sqrt(1 + Y * Y);
@@ -164,7 +167,8 @@ TEST_P(AreaLightTest, QuadLightIrradianceIsAnalytic) {
     "objects": [{"name": "floor", "primitive": {"type": "plane", "size": 40}, "material": "grey"}],
     "lights": [{"type": "quad", "corner": [-0.5, 1, -0.4], "edge_u": [1, 0, 0],
                 "edge_v": [0, 0, 0.8], "radiance": [4, 4, 4]}]
-  })", resources);
+  })",
+                                resources);
   RenderSettings s;
   s.width = s.height = 24;
   s.max_depth = 1;
@@ -192,7 +196,8 @@ TEST_P(AreaLightTest, QuadLightIrradianceIsAnalytic) {
   EXPECT_NEAR(got / n, expected / n, 0.015 * expected / n);
 }
 
-INSTANTIATE_TEST_SUITE_P(BothEstimators, AreaLightTest,
+INSTANTIATE_TEST_SUITE_P(BothEstimators,
+                         AreaLightTest,
                          ::testing::Values(LightSampling::kMultipleImportance,
                                            LightSampling::kBsdfOnly));
 
@@ -201,7 +206,8 @@ TEST(IntegratorTest, CornellBoxAgreesWithAnIndependentEstimator) {
   // integral: region means of the Cornell box must agree. (This caught shadow rays that hit
   // the light they were aimed at, which made next-event estimation lose light.)
   ResourceManager resources;
-  absl::StatusOr<Scene> scene = LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources);
+  absl::StatusOr<Scene> scene =
+      LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources);
   ASSERT_TRUE(scene.ok()) << scene.status();
   RenderSettings s = scene->settings;
   s.width = s.height = 32;
@@ -236,7 +242,8 @@ TEST(IntegratorTest, CornellBoxAgreesWithAnIndependentEstimator) {
 
 TEST(IntegratorTest, DirectOnlyIsDarkerThanGlobalIllumination) {
   ResourceManager resources;
-  absl::StatusOr<Scene> scene = LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources);
+  absl::StatusOr<Scene> scene =
+      LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources);
   ASSERT_TRUE(scene.ok());
   RenderSettings s = scene->settings;
   s.width = s.height = 24;
@@ -251,7 +258,8 @@ TEST(IntegratorTest, DirectOnlyIsDarkerThanGlobalIllumination) {
 
 TEST(RendererTest, SameSeedIsBitIdenticalWhateverTheThreadCount) {
   ResourceManager resources;
-  absl::StatusOr<Scene> scene = LoadScene(testing::SourcePath("scenes/materials/scene.json"), resources);
+  absl::StatusOr<Scene> scene =
+      LoadScene(testing::SourcePath("scenes/materials/scene.json"), resources);
   ASSERT_TRUE(scene.ok()) << scene.status();
   RenderSettings s = scene->settings;
   s.width = 48;
@@ -338,10 +346,12 @@ TEST(RendererTest, RejectsSettingsThatCannotRender) {
   Renderer renderer;
   RenderSettings s;
   s.samples_per_pixel = 0;
-  EXPECT_TRUE(absl::IsInvalidArgument(renderer.RenderFrame(scene, 1, s, nullptr, nullptr).status()));
+  EXPECT_TRUE(
+      absl::IsInvalidArgument(renderer.RenderFrame(scene, 1, s, nullptr, nullptr).status()));
   s = RenderSettings{};
   s.width = 0;
-  EXPECT_TRUE(absl::IsInvalidArgument(renderer.RenderFrame(scene, 1, s, nullptr, nullptr).status()));
+  EXPECT_TRUE(
+      absl::IsInvalidArgument(renderer.RenderFrame(scene, 1, s, nullptr, nullptr).status()));
 }
 
 }  // namespace

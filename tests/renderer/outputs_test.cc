@@ -86,8 +86,9 @@ TEST(OutputsTest, WritesDecodableExrPngAndAovChannels) {
 
   absl::StatusOr<DecodedImage> aov = ReadImage(paths.aov_exr);
   ASSERT_TRUE(aov.ok());
-  const std::vector<std::string> expected = {"Z", "N.x", "N.y", "N.z", "albedo.R", "albedo.G",
-                                             "albedo.B", "id", "velocity.x", "velocity.y"};
+  const std::vector<std::string> expected = {"Z",          "N.x",       "N.y",      "N.z",
+                                             "albedo.R",   "albedo.G",  "albedo.B", "id",
+                                             "velocity.x", "velocity.y"};
   // OpenEXR keeps channels sorted by name, so look them up by name.
   EXPECT_THAT(aov->channel_names, ::testing::UnorderedElementsAreArray(expected));
   const auto channel = [&](const std::string& name) {

@@ -29,11 +29,15 @@ class SceneLoaderTest : public ::testing::Test {
     return LoadScene(path, resources_);
   }
   void SetUp() override {
-    dir_.Write("tri.obj", "o first\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\no second\nv 0 0 1\nv 1 0 1\nv 0 1 1\nf 4 5 6\n");
-    std::filesystem::copy_file(testing::SourcePath("scenes/materials/checker.png"), dir_.File("tex.png"));
+    dir_.Write("tri.obj",
+               "o first\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\no second\nv 0 0 1\nv 1 0 1\nv 0 1 "
+               "1\nf 4 5 6\n");
+    std::filesystem::copy_file(testing::SourcePath("scenes/materials/checker.png"),
+                               dir_.File("tex.png"));
   }
   // Expects `json` to fail with `code` and a message containing every fragment.
-  void ExpectError(const std::string& json, absl::StatusCode code,
+  void ExpectError(const std::string& json,
+                   absl::StatusCode code,
                    std::initializer_list<std::string> fragments) {
     absl::StatusOr<Scene> scene = Load(json);
     ASSERT_FALSE(scene.ok()) << json;
@@ -72,7 +76,8 @@ TEST_F(SceneLoaderTest, BundledScenesLoad) {
 }
 
 TEST_F(SceneLoaderTest, CornellBoxUsesTheMeasuredData) {
-  absl::StatusOr<Scene> scene = LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources_);
+  absl::StatusOr<Scene> scene =
+      LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources_);
   ASSERT_TRUE(scene.ok()) << scene.status();
   ASSERT_EQ(scene->lights.size(), 1u);
   const Light& light = scene->lights[0];
@@ -87,13 +92,18 @@ TEST_F(SceneLoaderTest, CornellBoxUsesTheMeasuredData) {
 }
 
 TEST_F(SceneLoaderTest, EveryElementHasADistinctGuid) {
-  absl::StatusOr<Scene> scene = LoadScene(testing::SourcePath("scenes/materials/scene.json"), resources_);
+  absl::StatusOr<Scene> scene =
+      LoadScene(testing::SourcePath("scenes/materials/scene.json"), resources_);
   ASSERT_TRUE(scene.ok());
   std::set<std::string> guids = {scene->guid, scene->camera.guid};
-  for (const auto& m : scene->materials) guids.insert(m.guid);
-  for (const auto& o : scene->objects) guids.insert(o.guid);
-  for (const auto& l : scene->lights) guids.insert(l.guid);
-  EXPECT_EQ(guids.size(), 2 + scene->materials.size() + scene->objects.size() + scene->lights.size());
+  for (const auto& m : scene->materials)
+    guids.insert(m.guid);
+  for (const auto& o : scene->objects)
+    guids.insert(o.guid);
+  for (const auto& l : scene->lights)
+    guids.insert(l.guid);
+  EXPECT_EQ(guids.size(),
+            2 + scene->materials.size() + scene->objects.size() + scene->lights.size());
   for (const std::string& g : guids) {
     EXPECT_EQ(g.size(), 36u) << g;
   }
@@ -106,16 +116,17 @@ TEST_F(SceneLoaderTest, MissingSceneFileIsNotFound) {
 }
 
 TEST_F(SceneLoaderTest, MalformedJsonNamesTheFile) {
-  ExpectError("{\"camera\": ", absl::StatusCode::kInvalidArgument, {"scene.json", "malformed JSON"});
+  ExpectError("{\"camera\": ", absl::StatusCode::kInvalidArgument,
+              {"scene.json", "malformed JSON"});
 }
 
 TEST_F(SceneLoaderTest, UnknownKeysAreNamedWithTheirPath) {
-  ExpectError(With("\"materials\"", "\"colour\": 1, \"materials\""), absl::StatusCode::kInvalidArgument,
-              {"colour", "unknown key"});
+  ExpectError(With("\"materials\"", "\"colour\": 1, \"materials\""),
+              absl::StatusCode::kInvalidArgument, {"colour", "unknown key"});
   ExpectError(With("\"type\": \"diffuse\"", "\"type\": \"diffuse\", \"roughnes\": 0.2"),
               absl::StatusCode::kInvalidArgument, {"materials[0].roughnes", "unknown key"});
-  ExpectError(With("\"fov_y\": 45", "\"fov_y\": 45, \"fov\": 3"), absl::StatusCode::kInvalidArgument,
-              {"camera.fov", "unknown key"});
+  ExpectError(With("\"fov_y\": 45", "\"fov_y\": 45, \"fov\": 3"),
+              absl::StatusCode::kInvalidArgument, {"camera.fov", "unknown key"});
   ExpectError(With("{\"type\": \"sphere\"}", "{\"type\": \"sphere\", \"radius\": 1, \"segs\": 3}"),
               absl::StatusCode::kInvalidArgument, {"objects[0].primitive.segs"});
 }
@@ -127,8 +138,8 @@ TEST_F(SceneLoaderTest, WrongTypesAndRangesNameFieldAndValue) {
               {"camera.fov_y", "190"});
   ExpectError(With("\"type\": \"diffuse\"", "\"type\": \"diffuse\", \"base_color\": [1, 2, 0]"),
               absl::StatusCode::kInvalidArgument, {"materials[0].base_color", "2"});
-  ExpectError(With("\"type\": \"diffuse\"", "\"type\": \"plastic\""), absl::StatusCode::kInvalidArgument,
-              {"materials[0].type", "plastic"});
+  ExpectError(With("\"type\": \"diffuse\"", "\"type\": \"plastic\""),
+              absl::StatusCode::kInvalidArgument, {"materials[0].type", "plastic"});
   ExpectError(With("\"camera\"", "\"render\": {\"spp\": 0}, \"camera\""),
               absl::StatusCode::kInvalidArgument, {"render.spp", "0"});
   ExpectError(With("\"camera\"", "\"render\": {\"resolution\": [0, 10]}, \"camera\""),
@@ -142,29 +153,34 @@ TEST_F(SceneLoaderTest, WrongTypesAndRangesNameFieldAndValue) {
 }
 
 TEST_F(SceneLoaderTest, MissingFieldsAreNamed) {
-  ExpectError(R"({"materials": [], "objects": []})", absl::StatusCode::kInvalidArgument, {"camera", "missing"});
+  ExpectError(R"({"materials": [], "objects": []})", absl::StatusCode::kInvalidArgument,
+              {"camera", "missing"});
   ExpectError(With("\"fov_y\": 45", "\"up\": [0, 1, 0]"), absl::StatusCode::kInvalidArgument,
               {"camera.fov_y", "missing"});
   ExpectError(With("\"material\": \"m\"", "\"material\": \"steel\""),
               absl::StatusCode::kInvalidArgument, {"objects[0].material", "steel"});
-  ExpectError(With("{\"name\": \"m\", \"type\": \"diffuse\"}",
-                   "{\"name\": \"m\", \"type\": \"diffuse\"}, {\"name\": \"m\", \"type\": \"diffuse\"}"),
-              absl::StatusCode::kInvalidArgument, {"materials[1].name", "duplicate"});
+  ExpectError(
+      With("{\"name\": \"m\", \"type\": \"diffuse\"}",
+           "{\"name\": \"m\", \"type\": \"diffuse\"}, {\"name\": \"m\", \"type\": \"diffuse\"}"),
+      absl::StatusCode::kInvalidArgument, {"materials[1].name", "duplicate"});
 }
 
 TEST_F(SceneLoaderTest, MissingAssetsAreNotFound) {
   ExpectError(With("\"primitive\": {\"type\": \"sphere\"}", "\"mesh\": \"missing.obj\""),
               absl::StatusCode::kNotFound, {"objects[0].mesh", "missing.obj"});
-  ExpectError(With("\"type\": \"diffuse\"", "\"type\": \"diffuse\", \"base_color_texture\": \"no.png\""),
-              absl::StatusCode::kNotFound, {"materials[0].base_color_texture", "no.png"});
-  ExpectError(With("\"primitive\": {\"type\": \"sphere\"}", "\"mesh\": \"tri.obj\", \"shape\": \"third\""),
-              absl::StatusCode::kNotFound, {"objects[0].shape", "third", "first, second"});
+  ExpectError(
+      With("\"type\": \"diffuse\"", "\"type\": \"diffuse\", \"base_color_texture\": \"no.png\""),
+      absl::StatusCode::kNotFound, {"materials[0].base_color_texture", "no.png"});
+  ExpectError(
+      With("\"primitive\": {\"type\": \"sphere\"}", "\"mesh\": \"tri.obj\", \"shape\": \"third\""),
+      absl::StatusCode::kNotFound, {"objects[0].shape", "third", "first, second"});
 }
 
 TEST_F(SceneLoaderTest, CorruptAssetsAreInvalid) {
   dir_.Write("bad.png", "this is not a png");
-  ExpectError(With("\"type\": \"diffuse\"", "\"type\": \"diffuse\", \"base_color_texture\": \"bad.png\""),
-              absl::StatusCode::kInvalidArgument, {"bad.png"});
+  ExpectError(
+      With("\"type\": \"diffuse\"", "\"type\": \"diffuse\", \"base_color_texture\": \"bad.png\""),
+      absl::StatusCode::kInvalidArgument, {"bad.png"});
 }
 
 TEST_F(SceneLoaderTest, KeyframesMustIncrease) {
@@ -174,8 +190,10 @@ TEST_F(SceneLoaderTest, KeyframesMustIncrease) {
 }
 
 TEST_F(SceneLoaderTest, ObjShapesAndTexturesAreLoadedOnce) {
-  const std::string json = With("\"objects\": [{\"name\": \"o\", \"primitive\": {\"type\": \"sphere\"}, \"material\": \"m\"}]",
-                                R"("objects": [{"name": "a", "mesh": "tri.obj", "shape": "first", "material": "t"},
+  const std::string json = With(
+      "\"objects\": [{\"name\": \"o\", \"primitive\": {\"type\": \"sphere\"}, \"material\": "
+      "\"m\"}]",
+      R"("objects": [{"name": "a", "mesh": "tri.obj", "shape": "first", "material": "t"},
                                   {"name": "b", "mesh": "tri.obj", "shape": "second", "material": "t"},
                                   {"name": "c", "mesh": "tri.obj", "material": "t"}])");
   const std::string with_texture =
@@ -191,7 +209,8 @@ TEST_F(SceneLoaderTest, ObjShapesAndTexturesAreLoadedOnce) {
   ASSERT_TRUE(second.ok());
   EXPECT_EQ(resources_.disk_loads(), loads);
   EXPECT_EQ(first->objects[0].mesh.get(), second->objects[0].mesh.get());
-  EXPECT_EQ(first->materials[1].base_color_texture.get(), second->materials[1].base_color_texture.get());
+  EXPECT_EQ(first->materials[1].base_color_texture.get(),
+            second->materials[1].base_color_texture.get());
 }
 
 TEST_F(SceneLoaderTest, TexturesAreLinearised) {
@@ -199,7 +218,8 @@ TEST_F(SceneLoaderTest, TexturesAreLinearised) {
   absl::StatusOr<std::shared_ptr<const Texture>> tex = resources_.LoadTexture(dir_.File("tex.png"));
   ASSERT_TRUE(tex.ok());
   float max_value = 0;
-  for (const Vec3& t : (*tex)->texels) max_value = std::max(max_value, t.x);
+  for (const Vec3& t : (*tex)->texels)
+    max_value = std::max(max_value, t.x);
   EXPECT_NEAR(max_value, std::pow((0.9f + 0.055f) / 1.055f, 2.4f), 0.01f);
 }
 
@@ -225,7 +245,8 @@ TEST(AnimationTest, RigidKeysInterpolateLinearlyAndBySlerp) {
 }
 
 TEST_F(SceneLoaderTest, FrameNOfAnAnimatedSceneIsWellDefined) {
-  absl::StatusOr<Scene> scene = LoadScene(testing::SourcePath("scenes/animated/scene.json"), resources_);
+  absl::StatusOr<Scene> scene =
+      LoadScene(testing::SourcePath("scenes/animated/scene.json"), resources_);
   ASSERT_TRUE(scene.ok()) << scene.status();
   EXPECT_EQ(scene->settings.frame_start, 1);
   EXPECT_EQ(scene->settings.frame_end, 24);

@@ -1,0 +1,180 @@
+#include "db/sqlite_job_store.h"
+
+#include <gtest/gtest.h>
+
+#include "db/sqlite.h"
+#include "tests/test_util.h"
+
+namespace rendernode::db {
+namespace {
+
+JobRecord MakeJob(const std::string& id, double created, int first = 1, int last = 3) {
+  JobRecord j;
+  j.id = id;
+  j.name = "shot " + id;
+  j.scene_path = "/shows/a/scene.json";
+  j.scene_hash = std::string(64, 'a');
+  j.frame_start = first;
+  j.frame_end = last;
+  j.width = 64;
+  j.height = 32;
+  j.samples_per_pixel = 16;
+  j.max_depth = 8;
+  j.seed = 1ull << 40;
+  j.filter = "box";
+  j.output_dir = "/tmp/out";
+  j.created_at = created;
+  return j;
+}
+
+TEST(SqliteJobStoreTest, MigratesAnEmptyDatabaseToTheLatestSchema) {
+  testing::TempDir dir;
+  const std::string path = dir.File("store.db");
+  {
+    auto store = SqliteJobStore::Open(path);
+    ASSERT_TRUE(store.ok()) << store.status();
+    EXPECT_EQ(*(*store)->SchemaVersion(), Migrations().back().version);
+  }
+  // Re-opening applies nothing twice and keeps the data.
+  auto store = SqliteJobStore::Open(path);
+  ASSERT_TRUE(store.ok()) << store.status();
+  EXPECT_EQ(*(*store)->SchemaVersion(), Migrations().back().version);
+  auto conn = Connection::Open(path);
+  ASSERT_TRUE(conn.ok());
+  auto stmt = (*conn)->Prepare("SELECT COUNT(*) FROM schema_migrations");
+  ASSERT_TRUE(stmt.ok());
+  ASSERT_TRUE(*stmt->Step());
+  EXPECT_EQ(stmt->Int(0), static_cast<int64_t>(Migrations().size()));
+  auto mode = (*conn)->Prepare("PRAGMA journal_mode");
+  ASSERT_TRUE(mode.ok());
+  ASSERT_TRUE(*mode->Step());
+  EXPECT_EQ(mode->Text(0), "wal");
+}
+
+TEST(SqliteJobStoreTest, RefusesADatabaseFromANewerVersion) {
+  testing::TempDir dir;
+  const std::string path = dir.File("store.db");
+  ASSERT_TRUE(SqliteJobStore::Open(path).ok());
+  {
+    auto conn = Connection::Open(path);
+    ASSERT_TRUE((*conn)->Exec("INSERT INTO schema_migrations VALUES (999, 'future', 0)").ok());
+  }
+  auto store = SqliteJobStore::Open(path);
+  EXPECT_TRUE(absl::IsFailedPrecondition(store.status())) << store.status();
+}
+
+TEST(SqliteJobStoreTest, StoresJobsFramesAndScenes) {
+  testing::TempDir dir;
+  auto store = *SqliteJobStore::Open(dir.File("store.db"));
+  ASSERT_TRUE(store->InsertJob(MakeJob("a", 100)).ok());
+  ASSERT_TRUE(store->InsertJob(MakeJob("b", 200, 5, 5)).ok());
+  EXPECT_TRUE(absl::IsAlreadyExists(store->InsertJob(MakeJob("a", 300))));
+
+  auto a = store->GetJob("a");
+  ASSERT_TRUE(a.ok());
+  EXPECT_EQ(a->seed, 1ull << 40);
+  EXPECT_EQ(a->state, JobState::kQueued);
+  EXPECT_TRUE(absl::IsNotFound(store->GetJob("zz").status()));
+
+  auto frames = store->ListFrames("a");
+  ASSERT_TRUE(frames.ok());
+  ASSERT_EQ(frames->size(), 3u);
+  EXPECT_EQ((*frames)[2].frame, 3);
+  EXPECT_EQ((*frames)[2].state, FrameState::kPending);
+
+  auto listed = store->ListJobs(10, std::nullopt);
+  ASSERT_TRUE(listed.ok());
+  ASSERT_EQ(listed->size(), 2u);
+  EXPECT_EQ((*listed)[0].id, "b");  // newest first
+  EXPECT_EQ(store->ListJobs(10, JobState::kRunning)->size(), 0u);
+  EXPECT_EQ(store->QueuedJobs()->front().id, "a");  // oldest first
+
+  auto scene = store->GetScene("/shows/a/scene.json");
+  ASSERT_TRUE(scene.ok() && scene->has_value());
+  EXPECT_EQ((*scene)->content_hash, std::string(64, 'a'));
+
+  FrameRecord f = (*frames)[0];
+  f.state = FrameState::kDone;
+  f.rays = 123456789012;
+  f.beauty_exr = "/tmp/out/x.exr";
+  ASSERT_TRUE(store->UpdateFrame(f).ok());
+  EXPECT_EQ(store->ListFrames("a")->front().rays, 123456789012);
+  f.frame = 99;
+  EXPECT_TRUE(absl::IsNotFound(store->UpdateFrame(f)));
+
+  ASSERT_TRUE(store->SetJobState("a", JobState::kFailed, "frame 2: boom", 500).ok());
+  a = store->GetJob("a");
+  EXPECT_EQ(a->state, JobState::kFailed);
+  EXPECT_EQ(a->error, "frame 2: boom");
+  EXPECT_DOUBLE_EQ(a->finished_at, 500);
+  EXPECT_TRUE(absl::IsNotFound(store->SetJobState("zz", JobState::kFailed, "", 1)));
+}
+
+TEST(SqliteJobStoreTest, RecoversJobsInterruptedByACrash) {
+  testing::TempDir dir;
+  const std::string path = dir.File("store.db");
+  {
+    auto store = *SqliteJobStore::Open(path);
+    ASSERT_TRUE(store->InsertJob(MakeJob("run", 1)).ok());
+    ASSERT_TRUE(store->InsertJob(MakeJob("wait", 2)).ok());
+    ASSERT_TRUE(store->InsertJob(MakeJob("done", 3, 1, 1)).ok());
+    ASSERT_TRUE(store->SetJobState("run", JobState::kRunning, "", 10).ok());
+    ASSERT_TRUE(store->SetJobState("done", JobState::kSucceeded, "", 10).ok());
+    auto frames = *store->ListFrames("run");
+    frames[0].state = FrameState::kDone;
+    frames[0].finished_at = 11;
+    frames[1].state = FrameState::kRunning;
+    ASSERT_TRUE(store->UpdateFrame(frames[0]).ok());
+    ASSERT_TRUE(store->UpdateFrame(frames[1]).ok());
+    // The process dies here: no clean shutdown, the connection is simply dropped.
+  }
+  auto store = *SqliteJobStore::Open(path);
+  auto requeued = store->RecoverInterrupted();
+  ASSERT_TRUE(requeued.ok());
+  EXPECT_EQ(*requeued, 1);
+  EXPECT_EQ(store->GetJob("run")->state, JobState::kQueued);
+  EXPECT_EQ(store->GetJob("wait")->state, JobState::kQueued);
+  EXPECT_EQ(store->GetJob("done")->state, JobState::kSucceeded);
+  auto frames = *store->ListFrames("run");
+  EXPECT_EQ(frames[0].state, FrameState::kDone);  // a finished frame stays finished
+  EXPECT_DOUBLE_EQ(frames[0].finished_at, 11);
+  EXPECT_EQ(frames[1].state, FrameState::kPending);
+  EXPECT_EQ(frames[2].state, FrameState::kPending);
+  const auto queued = *store->QueuedJobs();
+  ASSERT_EQ(queued.size(), 2u);
+  EXPECT_EQ(queued[0].id, "run");
+}
+
+TEST(SqliteJobStoreTest, CancelPendingFramesLeavesFinishedOnes) {
+  testing::TempDir dir;
+  auto store = *SqliteJobStore::Open(dir.File("store.db"));
+  ASSERT_TRUE(store->InsertJob(MakeJob("a", 1)).ok());
+  auto frames = *store->ListFrames("a");
+  frames[0].state = FrameState::kDone;
+  ASSERT_TRUE(store->UpdateFrame(frames[0]).ok());
+  ASSERT_TRUE(store->CancelPendingFrames("a", 5).ok());
+  frames = *store->ListFrames("a");
+  EXPECT_EQ(frames[0].state, FrameState::kDone);
+  EXPECT_EQ(frames[1].state, FrameState::kCancelled);
+  EXPECT_EQ(frames[2].state, FrameState::kCancelled);
+}
+
+TEST(SqliteJobStoreTest, UnopenableDatabaseIsUnavailable) {
+  auto store = SqliteJobStore::Open("/proc/rendernode/none/store.db");
+  EXPECT_TRUE(absl::IsUnavailable(store.status())) << store.status();
+}
+
+TEST(RecordsTest, StatesRoundTrip) {
+  for (JobState s : {JobState::kQueued, JobState::kRunning, JobState::kSucceeded, JobState::kFailed,
+                     JobState::kCancelled}) {
+    EXPECT_EQ(ParseJobState(ToString(s)), s);
+  }
+  for (FrameState s : {FrameState::kPending, FrameState::kRunning, FrameState::kDone,
+                       FrameState::kFailed, FrameState::kCancelled}) {
+    EXPECT_EQ(ParseFrameState(ToString(s)), s);
+  }
+  EXPECT_FALSE(ParseJobState("bogus").has_value());
+}
+
+}  // namespace
+}  // namespace rendernode::db

@@ -1,0 +1,112 @@
+// The rendernode CLI as a user runs it, against a real daemon and in --local mode.
+#include <signal.h>
+
+#include <filesystem>
+#include <regex>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "tests/integration/daemon_process.h"
+#include "tests/test_util.h"
+
+namespace rendernode::testing {
+namespace {
+
+using ::testing::HasSubstr;
+
+class CliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    daemon_ = std::make_unique<DaemonProcess>(dir_.File("state"));
+    ASSERT_TRUE(daemon_->Start()) << daemon_->log();
+  }
+  int Cli(const std::string& args, std::string* out) {
+    return RunCommand(
+        std::string(RENDERNODE_CLI_PATH) + " --node " + daemon_->address() + " " + args, out);
+  }
+
+  TempDir dir_;
+  std::unique_ptr<DaemonProcess> daemon_;
+};
+
+TEST_F(CliTest, RendersThroughTheDaemonAndPrintsOutputsAndStatistics) {
+  std::string out;
+  const std::string scene = SourcePath("scenes/cornell-box/scene.json");
+  ASSERT_EQ(
+      Cli("render " + scene + " --spp 4 --resolution 32x24 --seed 3 --out " + dir_.File("shots"),
+          &out),
+      0)
+      << out;
+  EXPECT_THAT(out, HasSubstr("succeeded"));
+  EXPECT_THAT(out, HasSubstr("Mrays/s"));
+  EXPECT_THAT(out, HasSubstr("mean RGB"));
+  EXPECT_TRUE(std::filesystem::exists(dir_.File("shots/cornell-box.0001.exr")));
+  EXPECT_TRUE(std::filesystem::exists(dir_.File("shots/cornell-box.0001.png")));
+  EXPECT_TRUE(std::filesystem::exists(dir_.File("shots/cornell-box.0001.aovs.exr")));
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(out, m, std::regex("submitted job ([0-9a-f]+)")));
+  const std::string id = m[1].str();
+
+  ASSERT_EQ(Cli("jobs", &out), 0);
+  EXPECT_THAT(out, HasSubstr(id));
+  ASSERT_EQ(Cli("job " + id, &out), 0);
+  EXPECT_THAT(out, HasSubstr("32x24"));
+  EXPECT_THAT(out, HasSubstr("seed 3"));
+  ASSERT_EQ(Cli("--json job " + id, &out), 0);
+  EXPECT_THAT(out, HasSubstr("\"state\": \"JOB_STATE_SUCCEEDED\""));
+  ASSERT_EQ(Cli("watch " + id, &out), 0);
+  ASSERT_EQ(Cli("status", &out), 0);
+  EXPECT_THAT(out, HasSubstr("cores"));
+  // Cancelling a finished job is refused by the node: a usage error.
+  EXPECT_EQ(Cli("cancel " + id, &out), 2);
+  EXPECT_THAT(out, HasSubstr("already ended"));
+}
+
+TEST_F(CliTest, ExitCodesDistinguishUsageRejectionAndConnectionErrors) {
+  std::string out;
+  const std::string scene = SourcePath("scenes/cornell-box/scene.json");
+  EXPECT_EQ(Cli("render " + scene + " --frames 5-2", &out), 2);
+  EXPECT_THAT(out, HasSubstr("--frames"));
+  EXPECT_EQ(Cli("render " + scene + " --resolution big", &out), 2);
+  EXPECT_EQ(Cli("render " + scene + " --spp 99999999", &out), 2);
+  EXPECT_EQ(Cli("frobnicate", &out), 2);
+  const std::string bad = dir_.Write(
+      "bad.json", R"({"camera": {"position": [0,0,1], "look_at": [0,0,0], "fov_y": 40, "bogus": 1},
+      "materials": [], "objects": []})");
+  EXPECT_EQ(Cli("render " + bad, &out), 2);
+  EXPECT_THAT(out, HasSubstr("camera.bogus: unknown key"));
+  EXPECT_EQ(RunCommand(std::string(RENDERNODE_CLI_PATH) + " --node 127.0.0.1:1 status", &out), 3);
+  EXPECT_THAT(out, HasSubstr("cannot reach rendernoded"));
+  EXPECT_EQ(Cli("render --help", &out), 0);
+  EXPECT_THAT(out, HasSubstr("--max-depth"));
+  EXPECT_THAT(out, HasSubstr("Exit codes"));
+}
+
+TEST_F(CliTest, ACancelledJobExitsWithJobFailure) {
+  std::string out;
+  const std::string scene = SourcePath("scenes/cornell-box/scene.json");
+  ASSERT_EQ(Cli("render " + scene + " --spp 1024 --resolution 256x256 --detach", &out), 0) << out;
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(out, m, std::regex("submitted job ([0-9a-f]+)")));
+  const std::string id = m[1].str();
+  ASSERT_EQ(Cli("cancel " + id, &out), 0) << out;
+  EXPECT_THAT(out, HasSubstr("cancelled"));
+  EXPECT_EQ(Cli("watch " + id, &out), 1);
+}
+
+TEST(CliLocalTest, RendersInProcessWithoutADaemon) {
+  TempDir dir;
+  std::string out;
+  const int code = RunCommand(
+      std::string(RENDERNODE_CLI_PATH) + " render " + SourcePath("scenes/animated/scene.json") +
+          " --local --frames 2-3 --spp 2 --resolution 40x20 --out " + dir.File("local"),
+      &out);
+  ASSERT_EQ(code, 0) << out;
+  EXPECT_TRUE(std::filesystem::exists(dir.File("local/animated.0002.exr")));
+  EXPECT_TRUE(std::filesystem::exists(dir.File("local/animated.0003.png")));
+  EXPECT_THAT(out, HasSubstr("frame 3: done"));
+}
+
+}  // namespace
+}  // namespace rendernode::testing

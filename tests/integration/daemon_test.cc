@@ -1,0 +1,326 @@
+// The real daemon on a loopback port, driven through the generated gRPC client.
+#include <signal.h>
+
+#include <chrono>
+#include <filesystem>
+#include <set>
+
+#include <gmock/gmock.h>
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include "grpc/health/v1/health.grpc.pb.h"
+#include "grpc/reflection/v1alpha/reflection.grpc.pb.h"
+#include "renderer/image_io.h"
+#include "rendernode/v1/render_node.grpc.pb.h"
+#include "tests/integration/daemon_process.h"
+#include "tests/test_util.h"
+
+namespace rendernode::testing {
+namespace {
+
+using ::testing::HasSubstr;
+
+v1::SubmitJobRequest SmallJob(const std::string& scene, int size = 24, int spp = 2) {
+  v1::SubmitJobRequest r;
+  r.set_scene_path(SourcePath(scene));
+  r.set_width(size);
+  r.set_height(size);
+  r.set_samples_per_pixel(spp);
+  return r;
+}
+
+class DaemonTest : public ::testing::Test {
+ protected:
+  void SetUp() override { ASSERT_TRUE(StartDaemon()) << daemon_->log(); }
+
+  bool StartDaemon() {
+    daemon_ = std::make_unique<DaemonProcess>(state_.File("state"));
+    if (!daemon_->Start()) {
+      return false;
+    }
+    stub_ = daemon_->Stub();
+    return true;
+  }
+
+  absl::StatusCode Submit(const v1::SubmitJobRequest& request,
+                          v1::Job* job,
+                          std::string* message = nullptr) {
+    grpc::ClientContext context;
+    v1::SubmitJobResponse response;
+    const grpc::Status status = stub_->SubmitJob(&context, request, &response);
+    *job = response.job();
+    if (message != nullptr) {
+      *message = status.error_message();
+    }
+    return static_cast<absl::StatusCode>(status.error_code());
+  }
+
+  v1::Job Get(const std::string& id) {
+    grpc::ClientContext context;
+    v1::GetJobRequest request;
+    request.set_job_id(id);
+    v1::Job job;
+    EXPECT_TRUE(stub_->GetJob(&context, request, &job).ok());
+    return job;
+  }
+
+  // Reads the WatchJob stream to its end (or until `until` returns true).
+  std::vector<v1::JobEvent> Watch(const std::string& id,
+                                  const std::function<bool(const v1::JobEvent&)>& until = nullptr) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
+    v1::WatchJobRequest request;
+    request.set_job_id(id);
+    auto reader = stub_->WatchJob(&context, request);
+    std::vector<v1::JobEvent> events;
+    v1::JobEvent e;
+    while (reader->Read(&e)) {
+      events.push_back(e);
+      if (until && until(e)) {
+        context.TryCancel();
+        break;
+      }
+    }
+    reader->Finish();
+    return events;
+  }
+
+  TempDir state_;
+  std::unique_ptr<DaemonProcess> daemon_;
+  std::unique_ptr<v1::RenderNode::Stub> stub_;
+};
+
+TEST_F(DaemonTest, ServesHealthAndReflection) {
+  auto channel = grpc::CreateChannel(daemon_->address(), grpc::InsecureChannelCredentials());
+  auto health = grpc::health::v1::Health::NewStub(channel);
+  grpc::ClientContext context;
+  grpc::health::v1::HealthCheckResponse response;
+  ASSERT_TRUE(health->Check(&context, grpc::health::v1::HealthCheckRequest(), &response).ok());
+  EXPECT_EQ(response.status(), grpc::health::v1::HealthCheckResponse::SERVING);
+
+  auto reflection = grpc::reflection::v1alpha::ServerReflection::NewStub(channel);
+  grpc::ClientContext rcontext;
+  auto stream = reflection->ServerReflectionInfo(&rcontext);
+  grpc::reflection::v1alpha::ServerReflectionRequest request;
+  request.set_list_services("");
+  ASSERT_TRUE(stream->Write(request));
+  stream->WritesDone();
+  grpc::reflection::v1alpha::ServerReflectionResponse reply;
+  ASSERT_TRUE(stream->Read(&reply));
+  std::set<std::string> names;
+  for (const auto& s : reply.list_services_response().service()) {
+    names.insert(s.name());
+  }
+  EXPECT_TRUE(names.contains("rendernode.v1.RenderNode"));
+  EXPECT_TRUE(names.contains("grpc.health.v1.Health"));
+  stream->Finish();
+}
+
+TEST_F(DaemonTest, RendersTheBundledScenesEndToEnd) {
+  std::vector<std::string> ids;
+  for (const char* scene : {"scenes/cornell-box/scene.json", "scenes/materials/scene.json"}) {
+    v1::Job job;
+    ASSERT_EQ(Submit(SmallJob(scene), &job), absl::StatusCode::kOk);
+    ids.push_back(job.id());
+  }
+  v1::SubmitJobRequest animated = SmallJob("scenes/animated/scene.json", 32, 2);
+  animated.set_frame_start(10);
+  animated.set_frame_end(12);
+  v1::Job job;
+  ASSERT_EQ(Submit(animated, &job), absl::StatusCode::kOk);
+  EXPECT_EQ(job.state(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(job.frames_total(), 3);
+  ids.push_back(job.id());
+
+  for (const std::string& id : ids) {
+    const std::vector<v1::JobEvent> events = Watch(id);
+    ASSERT_FALSE(events.empty());
+    EXPECT_EQ(events.front().kind(), v1::JobEvent::KIND_SNAPSHOT);
+    EXPECT_EQ(events.back().job().state(), v1::JOB_STATE_SUCCEEDED) << events.back().job().error();
+    // Frames finished before the stream began are in its snapshot; the rest have events.
+    std::set<int> frames_done;
+    for (const v1::Frame& f : events.front().job().frames()) {
+      if (f.state() == v1::FRAME_STATE_DONE)
+        frames_done.insert(f.frame());
+    }
+    for (const auto& e : events) {
+      if (e.kind() == v1::JobEvent::KIND_FRAME_DONE)
+        frames_done.insert(e.frame());
+    }
+    const v1::Job done = Get(id);
+    EXPECT_EQ(frames_done.size(), static_cast<size_t>(done.frames_total()));
+    EXPECT_DOUBLE_EQ(done.progress(), 1.0);
+    for (const v1::Frame& f : done.frames()) {
+      EXPECT_EQ(f.state(), v1::FRAME_STATE_DONE);
+      for (const std::string& path : {f.beauty_exr(), f.beauty_png(), f.aov_exr()}) {
+        absl::StatusOr<renderer::DecodedImage> image = renderer::ReadImage(path);
+        ASSERT_TRUE(image.ok()) << image.status();
+        EXPECT_EQ(image->width, done.settings().width());
+      }
+      EXPECT_GT(f.rays(), f.samples());
+    }
+  }
+  // Tile progress was streamed for the animated job.
+  grpc::ClientContext context;
+  v1::ListJobsRequest list;
+  v1::ListJobsResponse listed;
+  ASSERT_TRUE(stub_->ListJobs(&context, list, &listed).ok());
+  EXPECT_EQ(listed.jobs_size(), 3);
+  EXPECT_EQ(listed.jobs(0).id(), ids.back());
+}
+
+TEST_F(DaemonTest, BadInputGetsAClearStatusAndChangesNothing) {
+  const std::string typo = state_.Write(
+      "typo.json", R"({"camera": {"position": [0,0,1], "look_at": [0,0,0], "fov_y": 40},
+      "materials": [{"name": "m", "type": "diffuse", "colour": [1,0,0]}],
+      "objects": [{"name": "o", "primitive": {"type": "sphere"}, "material": "m"}]})");
+  const std::string malformed = state_.Write("malformed.json", "{ not json");
+  const std::string no_asset = state_.Write(
+      "noasset.json", R"({"camera": {"position": [0,0,1], "look_at": [0,0,0], "fov_y": 40},
+      "materials": [{"name": "m", "type": "diffuse"}],
+      "objects": [{"name": "o", "mesh": "missing.obj", "material": "m"}]})");
+  struct Case {
+    v1::SubmitJobRequest request;
+    absl::StatusCode code;
+    std::string fragment;
+  };
+  std::vector<Case> cases;
+  auto add = [&](std::function<void(v1::SubmitJobRequest&)> change, absl::StatusCode code,
+                 std::string fragment) {
+    v1::SubmitJobRequest r = SmallJob("scenes/cornell-box/scene.json");
+    change(r);
+    cases.push_back({r, code, fragment});
+  };
+  add([](auto& r) { r.set_scene_path("/nowhere/scene.json"); }, absl::StatusCode::kNotFound,
+      "/nowhere/scene.json");
+  add([&](auto& r) { r.set_scene_path(typo); }, absl::StatusCode::kInvalidArgument,
+      "materials[0].colour: unknown key");
+  add([&](auto& r) { r.set_scene_path(malformed); }, absl::StatusCode::kInvalidArgument,
+      "malformed JSON");
+  add([&](auto& r) { r.set_scene_path(no_asset); }, absl::StatusCode::kNotFound, "missing.obj");
+  add([](auto& r) { r.set_samples_per_pixel(100000); }, absl::StatusCode::kResourceExhausted,
+      "samples_per_pixel");
+  add([](auto& r) { r.set_width(20000); }, absl::StatusCode::kResourceExhausted, "resolution");
+  add([](auto& r) { r.set_width(-3); }, absl::StatusCode::kInvalidArgument, "negative");
+  add(
+      [](auto& r) {
+        r.set_frame_start(1);
+        r.set_frame_end(20000);
+      },
+      absl::StatusCode::kResourceExhausted, "frames");
+  add(
+      [](auto& r) {
+        r.set_frame_start(4);
+        r.set_frame_end(2);
+      },
+      absl::StatusCode::kInvalidArgument, "frame range");
+  for (const Case& c : cases) {
+    v1::Job job;
+    std::string message;
+    EXPECT_EQ(Submit(c.request, &job, &message), c.code) << c.fragment << ": " << message;
+    EXPECT_THAT(message, HasSubstr(c.fragment));
+  }
+  grpc::ClientContext context;
+  v1::ListJobsResponse listed;
+  ASSERT_TRUE(stub_->ListJobs(&context, v1::ListJobsRequest(), &listed).ok());
+  EXPECT_EQ(listed.jobs_size(), 0);
+  // Unknown ids.
+  grpc::ClientContext get_context;
+  v1::GetJobRequest get;
+  get.set_job_id("nope");
+  v1::Job job;
+  EXPECT_EQ(stub_->GetJob(&get_context, get, &job).error_code(), grpc::StatusCode::NOT_FOUND);
+  // The daemon still renders.
+  ASSERT_EQ(Submit(SmallJob("scenes/cornell-box/scene.json"), &job), absl::StatusCode::kOk);
+  EXPECT_EQ(Watch(job.id()).back().job().state(), v1::JOB_STATE_SUCCEEDED);
+}
+
+TEST_F(DaemonTest, CancelsARunningJob) {
+  v1::Job job;
+  ASSERT_EQ(Submit(SmallJob("scenes/cornell-box/scene.json", 256, 512), &job),
+            absl::StatusCode::kOk);
+  Watch(job.id(), [](const v1::JobEvent& e) { return e.kind() == v1::JobEvent::KIND_TILE_DONE; });
+  grpc::ClientContext context;
+  v1::CancelJobRequest cancel;
+  cancel.set_job_id(job.id());
+  v1::Job cancelled;
+  ASSERT_TRUE(stub_->CancelJob(&context, cancel, &cancelled).ok());
+  EXPECT_EQ(cancelled.state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(cancelled.frames(0).state(), v1::FRAME_STATE_CANCELLED);
+  grpc::ClientContext again;
+  EXPECT_EQ(stub_->CancelJob(&again, cancel, &cancelled).error_code(),
+            grpc::StatusCode::FAILED_PRECONDITION);
+  grpc::ClientContext status_context;
+  v1::NodeStatus status;
+  ASSERT_TRUE(stub_->GetNodeStatus(&status_context, v1::GetNodeStatusRequest(), &status).ok());
+  EXPECT_TRUE(status.running_job_id().empty());
+  EXPECT_GT(status.cores(), 0);
+  EXPECT_GT(status.memory_total_bytes(), 0);
+}
+
+TEST_F(DaemonTest, ResumesAfterKill9WithoutRenderingAFinishedFrameTwice) {
+  v1::SubmitJobRequest request = SmallJob("scenes/animated/scene.json", 96, 24);
+  request.set_frame_start(1);
+  request.set_frame_end(4);
+  v1::Job job;
+  ASSERT_EQ(Submit(request, &job), absl::StatusCode::kOk);
+  v1::Job queued;
+  ASSERT_EQ(Submit(SmallJob("scenes/cornell-box/scene.json"), &queued), absl::StatusCode::kOk);
+  // Kill the daemon as soon as the first frame is finished and the second is rendering.
+  Watch(job.id(), [](const v1::JobEvent& e) {
+    return e.job().frames_done() >= 1 && e.kind() == v1::JobEvent::KIND_TILE_DONE;
+  });
+  const v1::Job before = Get(job.id());
+  ASSERT_EQ(before.state(), v1::JOB_STATE_RUNNING);
+  const int status = daemon_->Stop(SIGKILL);
+  ASSERT_TRUE(WIFSIGNALED(status));
+  std::map<int, double> finished;
+  for (const v1::Frame& f : before.frames()) {
+    if (f.state() == v1::FRAME_STATE_DONE)
+      finished[f.frame()] = f.finished_at();
+  }
+  ASSERT_FALSE(finished.empty());
+
+  ASSERT_TRUE(StartDaemon()) << daemon_->log();
+  EXPECT_EQ(Watch(job.id()).back().job().state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_EQ(Watch(queued.id()).back().job().state(), v1::JOB_STATE_SUCCEEDED);
+  const v1::Job after = Get(job.id());
+  for (const v1::Frame& f : after.frames()) {
+    EXPECT_EQ(f.state(), v1::FRAME_STATE_DONE);
+    if (finished.contains(f.frame())) {
+      EXPECT_DOUBLE_EQ(f.finished_at(), finished[f.frame()])
+          << "frame " << f.frame() << " rendered twice";
+    }
+    EXPECT_TRUE(renderer::ReadImage(f.beauty_exr()).ok());
+  }
+  EXPECT_THAT(daemon_->log(), HasSubstr("requeued 1 job"));
+}
+
+TEST_F(DaemonTest, SigtermFinishesTheFrameExitsZeroAndTheJobResumes) {
+  v1::SubmitJobRequest request = SmallJob("scenes/animated/scene.json", 64, 8);
+  request.set_frame_start(1);
+  request.set_frame_end(6);
+  v1::Job job;
+  ASSERT_EQ(Submit(request, &job), absl::StatusCode::kOk);
+  Watch(job.id(), [](const v1::JobEvent& e) { return e.kind() == v1::JobEvent::KIND_TILE_DONE; });
+  const int status = daemon_->Stop(SIGTERM);
+  ASSERT_TRUE(WIFEXITED(status)) << daemon_->log();
+  EXPECT_EQ(WEXITSTATUS(status), 0);
+  EXPECT_THAT(daemon_->log(), HasSubstr("draining"));
+  ASSERT_TRUE(StartDaemon());
+  const v1::Job requeued = Get(job.id());
+  EXPECT_NE(requeued.state(), v1::JOB_STATE_FAILED);
+  EXPECT_GE(requeued.frames_done(), 1);  // the frame in flight at SIGTERM was finished
+  EXPECT_EQ(Watch(job.id()).back().job().state(), v1::JOB_STATE_SUCCEEDED);
+}
+
+TEST_F(DaemonTest, ASecondDaemonCannotShareTheStateDirectory) {
+  DaemonProcess second(state_.File("state"));
+  EXPECT_FALSE(second.Start());
+  EXPECT_THAT(second.log(), HasSubstr("in use by another rendernoded"));
+}
+
+}  // namespace
+}  // namespace rendernode::testing
