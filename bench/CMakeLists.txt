@@ -1,1 +1,8 @@
-# placeholder
+# Benchmarks print tables; they are programs, never timed tests.
+add_executable(render_bench render_bench.cc)
+target_compile_definitions(render_bench PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(render_bench PRIVATE rendernode::renderer rendernode::warnings)
+
+add_executable(estimator_agreement estimator_agreement.cc)
+target_compile_definitions(estimator_agreement PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(estimator_agreement PRIVATE rendernode::renderer rendernode::warnings)

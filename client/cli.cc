@@ -158,6 +158,7 @@ void PrintFrameStats(const v1::Frame& f) {
                 static_cast<long long>(f.rays()), mrays, f.mean_r(), f.mean_g(), f.mean_b());
     std::printf("    beauty %s\n    png    %s\n    aovs   %s\n", f.beauty_exr().c_str(),
                 f.beauty_png().c_str(), f.aov_exr().c_str());
+    std::fflush(stdout);  // keep the order with the progress bar on stderr
   } else if (!f.error().empty()) {
     std::printf(": %s\n", f.error().c_str());
   } else {
@@ -202,8 +203,10 @@ int FollowJob(v1::RenderNode::Stub& stub, const std::string& job_id, const Globa
     if (last.state() != v1::JOB_STATE_RUNNING) {
       label = JobStateName(last.state());
     } else {
-      label = absl::StrFormat("frame %d (%d/%d done)", event.frame(), last.frames_done(),
-                              last.frames_total());
+      label = event.frame() == 0 ? absl::StrFormat("starting (%d/%d frames done)",
+                                                   last.frames_done(), last.frames_total())
+                                 : absl::StrFormat("frame %d (%d/%d done)", event.frame(),
+                                                   last.frames_done(), last.frames_total());
       if (event.tiles_total() > 0) {
         label += absl::StrFormat("  tiles %d/%d", event.tiles_done(), event.tiles_total());
       }

@@ -122,6 +122,7 @@ int RenderLocally(const RenderOptions& o) {
         st.mean_rgb.y, st.mean_rgb.z);
     std::printf("    beauty %s\n    png    %s\n    aovs   %s\n", paths.beauty_exr.c_str(),
                 paths.beauty_png.c_str(), paths.aov_exr.c_str());
+    std::fflush(stdout);
   }
   return 0;
 }

@@ -80,6 +80,7 @@ int Submit(const rc::RenderOptions& o, const rc::GlobalOptions& g) {
                 job.settings().scene_path().c_str(), job.settings().frame_start(),
                 job.settings().frame_end(), job.settings().width(), job.settings().height(),
                 job.settings().samples_per_pixel(), job.settings().output_dir().c_str());
+    std::fflush(stdout);
   }
   if (o.detach) {
     if (g.json) {

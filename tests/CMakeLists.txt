@@ -63,3 +63,6 @@ if(CLANG_FORMAT)
            COMMAND ${CMAKE_COMMAND} -DCLANG_FORMAT=${CLANG_FORMAT} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
                    -P ${PROJECT_SOURCE_DIR}/cmake/check_format.cmake)
 endif()
+
+# The benchmark must keep working; a quick run checks that (its numbers are not asserted).
+add_test(NAME render_bench_runs COMMAND render_bench --quick)
