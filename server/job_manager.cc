@@ -235,12 +235,20 @@ absl::StatusOr<JobSnapshot> JobManager::Submit(const JobRequest& request) {
   RN_RETURN_IF_ERROR(store_.InsertJob(job));
   JobsLog()->info("[job {}] queued: {} frames {}-{} {}x{} {} spp", job.id, job.scene_path,
                   job.frame_start, job.frame_end, job.width, job.height, job.samples_per_pixel);
+  // The reply describes the job as it was queued, whatever the worker does with it meanwhile.
+  JobSnapshot snapshot;
+  snapshot.job = job;
+  for (int f = job.frame_start; f <= job.frame_end; ++f) {
+    db::FrameRecord& frame = snapshot.frames.emplace_back();
+    frame.job_id = job.id;
+    frame.frame = f;
+  }
   {
     std::lock_guard lock(mu_);
     work_hint_ = true;
   }
   Notify();
-  return Get(job.id);
+  return snapshot;
 }
 
 absl::StatusOr<JobSnapshot> JobManager::Get(const std::string& id) {
