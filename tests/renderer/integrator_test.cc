@@ -256,6 +256,31 @@ TEST(IntegratorTest, DirectOnlyIsDarkerThanGlobalIllumination) {
   EXPECT_GT(global, 1.15 * direct);
 }
 
+TEST(RendererTest, GaussianFilterReachesAcrossPixelBordersAndBoxDoesNot) {
+  // An emitter fills exactly the right half of the image (its edge on a pixel border, x = 8).
+  ResourceManager resources;
+  const Scene scene = MustParse(R"({
+    "camera": {"position": [0, 0, 1], "look_at": [0, 0, 0], "fov_y": 90},
+    "materials": [{"name": "m", "type": "diffuse"}],
+    "lights": [{"type": "quad", "corner": [0, -5, 0], "edge_u": [5, 0, 0], "edge_v": [0, 10, 0],
+                "radiance": [1, 1, 1]}]
+  })",
+                                resources);
+  RenderSettings s;
+  s.width = s.height = 16;
+  s.samples_per_pixel = 256;
+  const FrameResult box = MustRender(scene, s);
+  s.filter = PixelFilter::kGaussian;
+  const FrameResult gaussian = MustRender(scene, s);
+  const size_t left_of_edge = 8 * 16 + 7, right_of_edge = 8 * 16 + 8, far_left = 8 * 16 + 2;
+  EXPECT_EQ(box.images.beauty[left_of_edge].x, 0.0f);
+  EXPECT_EQ(box.images.beauty[right_of_edge].x, 1.0f);
+  // sigma 0.5 px: a pixel centre 0.5 px from the edge sees P(X > 0.5 sigma-units...) ~ 16%.
+  EXPECT_NEAR(gaussian.images.beauty[left_of_edge].x, 0.16, 0.05);
+  EXPECT_NEAR(gaussian.images.beauty[right_of_edge].x, 0.84, 0.05);
+  EXPECT_EQ(gaussian.images.beauty[far_left].x, 0.0f);  // truncated at 1.5 px
+}
+
 TEST(RendererTest, SameSeedIsBitIdenticalWhateverTheThreadCount) {
   ResourceManager resources;
   absl::StatusOr<Scene> scene =

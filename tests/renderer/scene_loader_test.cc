@@ -4,6 +4,7 @@
 #include <set>
 #include <string>
 
+#include <OpenImageIO/imageio.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -221,6 +222,36 @@ TEST_F(SceneLoaderTest, TexturesAreLinearised) {
   for (const Vec3& t : (*tex)->texels)
     max_value = std::max(max_value, t.x);
   EXPECT_NEAR(max_value, std::pow((0.9f + 0.055f) / 1.055f, 2.4f), 0.01f);
+}
+
+TEST_F(SceneLoaderTest, TexturesLoadFromEveryFormat) {
+  // The same 16x8 image (left half red, right half blue) written as EXR (linear float), TGA,
+  // JPEG and PNG.
+  for (const char* ext : {"exr", "tga", "jpg", "png"}) {
+    const std::string path = dir_.File(std::string("two.") + ext);
+    auto out = OIIO::ImageOutput::create(path);
+    ASSERT_TRUE(out) << ext;
+    const bool is_float = std::string(ext) == "exr";
+    OIIO::ImageSpec spec(16, 8, 3, is_float ? OIIO::TypeDesc::FLOAT : OIIO::TypeDesc::UINT8);
+    std::vector<float> pixels(16 * 8 * 3, 0.0f);
+    for (int i = 0; i < 16 * 8; ++i) {
+      pixels[3 * i + ((i % 16) < 8 ? 0 : 2)] = 1;
+    }
+    ASSERT_TRUE(out->open(path, spec));
+    ASSERT_TRUE(out->write_image(OIIO::TypeDesc::FLOAT, pixels.data()));
+    ASSERT_TRUE(out->close());
+    absl::StatusOr<std::shared_ptr<const Texture>> tex = resources_.LoadTexture(path);
+    ASSERT_TRUE(tex.ok()) << ext << ": " << tex.status();
+    EXPECT_EQ((*tex)->width, 16);
+    EXPECT_EQ((*tex)->height, 8);
+    const float tolerance = std::string(ext) == "jpg" ? 0.1f : 1e-3f;  // JPEG is lossy
+    const Vec3 red = (*tex)->texels[4 * 16 + 3];
+    const Vec3 blue = (*tex)->texels[4 * 16 + 12];
+    EXPECT_NEAR(red.x, 1, tolerance) << ext;
+    EXPECT_NEAR(red.z, 0, tolerance) << ext;
+    EXPECT_NEAR(blue.z, 1, tolerance) << ext;
+    EXPECT_NEAR(blue.x, 0, tolerance) << ext;
+  }
 }
 
 TEST(AnimationTest, RigidKeysInterpolateLinearlyAndBySlerp) {
