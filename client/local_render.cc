@@ -56,15 +56,6 @@ class LocalProgress final : public renderer::ProgressSink {
   std::chrono::steady_clock::time_point last_{};
 };
 
-std::string OutputStem(const std::string& scene_path) {
-  const fs::path p(scene_path);
-  std::string stem = p.stem().string();
-  if (stem == "scene" && !p.parent_path().filename().empty()) {
-    stem = p.parent_path().filename().string();
-  }
-  return stem;
-}
-
 }  // namespace
 
 int RenderLocally(const RenderOptions& o) {
@@ -108,7 +99,7 @@ int RenderLocally(const RenderOptions& o) {
       return 1;
     }
     const renderer::FrameOutputPaths paths =
-        renderer::OutputPathsFor(fs::absolute(out, ec).string(), OutputStem(path), frame);
+        renderer::OutputPathsFor(fs::absolute(out, ec).string(), renderer::OutputStem(path), frame);
     if (absl::Status st = renderer::WriteFrameOutputs(result->images, paths); !st.ok()) {
       std::fprintf(stderr, "error: frame %d: %s\n", frame, std::string(st.message()).c_str());
       return 1;

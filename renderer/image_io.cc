@@ -54,6 +54,15 @@ absl::Status WriteAtomically(const std::string& path,
 
 }  // namespace
 
+std::string OutputStem(const std::string& scene_path) {
+  const fs::path p(scene_path);
+  std::string stem = p.stem().string();
+  if (stem == "scene" && !p.parent_path().filename().empty()) {
+    stem = p.parent_path().filename().string();
+  }
+  return stem;
+}
+
 FrameOutputPaths OutputPathsFor(const std::string& dir, const std::string& stem, int frame) {
   const std::string base = (fs::path(dir) / absl::StrFormat("%s.%04d", stem, frame)).string();
   return {base + ".exr", base + ".png", base + ".aovs.exr"};

@@ -19,6 +19,10 @@ struct FrameOutputPaths {
   std::string aov_exr;     // Z, N.x N.y N.z, albedo.R/G/B, id, velocity.x velocity.y
 };
 
+// The name outputs of a scene start with: the scene file's stem, or its directory's name for a
+// file called scene.json (scenes/cornell-box/scene.json -> "cornell-box").
+std::string OutputStem(const std::string& scene_path);
+
 // Conventional paths for a frame: <dir>/<stem>.<frame, 4 digits>.{exr,png,aovs.exr}.
 FrameOutputPaths OutputPathsFor(const std::string& dir, const std::string& stem, int frame);
 

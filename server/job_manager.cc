@@ -28,16 +28,6 @@ std::string NewJobId() {
   return absl::StrFormat("%012x", gen() & 0xffffffffffffULL);
 }
 
-// Output files are named after the scene: its file stem, or its directory for "scene.json".
-std::string OutputStem(const std::string& scene_path) {
-  const fs::path p(scene_path);
-  std::string stem = p.stem().string();
-  if (stem == "scene" && p.has_parent_path() && !p.parent_path().filename().empty()) {
-    stem = p.parent_path().filename().string();
-  }
-  return stem;
-}
-
 // True if `dir` exists as a writable directory or could be created under a writable ancestor.
 bool CanCreateDirectory(const fs::path& dir) {
   std::error_code ec;
@@ -530,7 +520,7 @@ db::FrameRecord JobManager::RenderOneFrame(
     frame.error = std::string(result.status().message());
   } else {
     const renderer::FrameOutputPaths paths =
-        renderer::OutputPathsFor(job.output_dir, OutputStem(job.scene_path), frame.frame);
+        renderer::OutputPathsFor(job.output_dir, renderer::OutputStem(job.scene_path), frame.frame);
     if (absl::Status s = renderer::WriteFrameOutputs(result->images, paths); !s.ok()) {
       frame.state = db::FrameState::kFailed;
       frame.error = std::string(s.message());

@@ -13,7 +13,7 @@ inline constexpr const char* kDefaultListen = "127.0.0.1:50651";
 struct Limits {
   int max_width = 16384;
   int max_height = 16384;
-  long long max_pixels = 16384LL * 16384LL;
+  long long max_pixels = 8192LL * 8192LL;  // about 3.5 GB of frame buffers
   int max_samples_per_pixel = 65536;
   int max_depth = 1024;
   int max_frames_per_job = 10000;

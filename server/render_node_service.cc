@@ -166,6 +166,9 @@ void FillProgress(const JobSnapshot& snap, v1::JobEvent* e) {
   }
 }
 
+// Converts a manager result into the reply, or passes its error on.
+absl::Status Reply(const absl::StatusOr<JobSnapshot>& snap, v1::Job* job);
+
 }  // namespace
 
 void ToProto(const JobSnapshot& snap, v1::Job* job) {
@@ -212,6 +215,18 @@ void ToProto(const JobSnapshot& snap, v1::Job* job) {
   job->set_eta_seconds(snap.eta_seconds);
 }
 
+namespace {
+
+absl::Status Reply(const absl::StatusOr<JobSnapshot>& snap, v1::Job* job) {
+  if (!snap.ok()) {
+    return snap.status();
+  }
+  ToProto(*snap, job);
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
                                           const v1::SubmitJobRequest* request,
                                           v1::SubmitJobResponse* response) {
@@ -249,10 +264,8 @@ grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
     absl::StatusOr<JobSnapshot> snap = jobs_.Submit(r);
     if (!snap.ok()) {
       ServerLog()->warn("SubmitJob rejected {}: {}", r.scene_path, snap.status().ToString());
-      return snap.status();
     }
-    ToProto(*snap, response->mutable_job());
-    return absl::OkStatus();
+    return Reply(snap, response->mutable_job());
   });
 }
 
@@ -286,14 +299,7 @@ grpc::Status RenderNodeService::WatchJob(grpc::ServerContext* context,
 grpc::Status RenderNodeService::GetJob(grpc::ServerContext* context,
                                        const v1::GetJobRequest* request,
                                        v1::Job* response) {
-  return Guard("GetJob", [&]() -> absl::Status {
-    absl::StatusOr<JobSnapshot> snap = jobs_.Get(request->job_id());
-    if (!snap.ok()) {
-      return snap.status();
-    }
-    ToProto(*snap, response);
-    return absl::OkStatus();
-  });
+  return Guard("GetJob", [&] { return Reply(jobs_.Get(request->job_id()), response); });
 }
 
 grpc::Status RenderNodeService::ListJobs(grpc::ServerContext* context,
@@ -318,14 +324,7 @@ grpc::Status RenderNodeService::ListJobs(grpc::ServerContext* context,
 grpc::Status RenderNodeService::CancelJob(grpc::ServerContext* context,
                                           const v1::CancelJobRequest* request,
                                           v1::Job* response) {
-  return Guard("CancelJob", [&]() -> absl::Status {
-    absl::StatusOr<JobSnapshot> snap = jobs_.Cancel(request->job_id());
-    if (!snap.ok()) {
-      return snap.status();
-    }
-    ToProto(*snap, response);
-    return absl::OkStatus();
-  });
+  return Guard("CancelJob", [&] { return Reply(jobs_.Cancel(request->job_id()), response); });
 }
 
 grpc::Status RenderNodeService::GetNodeStatus(grpc::ServerContext* context,

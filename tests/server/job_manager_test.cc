@@ -38,6 +38,14 @@ class JobManagerTest : public ::testing::Test {
     return r;
   }
 
+  // A job that keeps the worker busy for a while (cancel it when done with it).
+  JobRequest Big() {
+    JobRequest r = Small();
+    r.width = r.height = 256;
+    r.samples_per_pixel = 256;
+    return r;
+  }
+
   // Follows the job to its end through Watch and returns its last snapshot.
   JobSnapshot WaitForEnd(const std::string& id) {
     JobSnapshot last;
@@ -140,10 +148,7 @@ TEST_F(JobManagerTest, BadRequestsAreRejectedAndStoreNothing) {
 
 TEST_F(JobManagerTest, AFailingFrameFailsTheJobAndTheManagerKeepsServing) {
   // Keep the worker busy, queue a job, then make its output directory unusable.
-  JobRequest big = Small();
-  big.width = big.height = 256;
-  big.samples_per_pixel = 256;
-  auto blocker = jobs_->Submit(big);
+  auto blocker = jobs_->Submit(Big());
   JobRequest r = Small();
   r.output_dir = dir_.File("out");
   auto doomed = jobs_->Submit(r);
@@ -160,10 +165,7 @@ TEST_F(JobManagerTest, AFailingFrameFailsTheJobAndTheManagerKeepsServing) {
 }
 
 TEST_F(JobManagerTest, CancelsQueuedAndRunningJobs) {
-  JobRequest big = Small();
-  big.width = big.height = 256;
-  big.samples_per_pixel = 256;
-  auto running = jobs_->Submit(big);
+  auto running = jobs_->Submit(Big());
   auto queued = jobs_->Submit(Small());
   ASSERT_TRUE(running.ok() && queued.ok());
   auto cancelled_queued = jobs_->Cancel(queued->job.id);
@@ -217,10 +219,7 @@ TEST_F(JobManagerTest, DrainFinishesTheRunningFrameAndRequeuesTheRest) {
 }
 
 TEST_F(JobManagerTest, StatusReportsQueueAndRunningJob) {
-  JobRequest big = Small();
-  big.width = big.height = 200;
-  big.samples_per_pixel = 64;
-  auto first = jobs_->Submit(big);
+  auto first = jobs_->Submit(Big());
   auto second = jobs_->Submit(Small());
   ASSERT_TRUE(first.ok() && second.ok());
   ASSERT_TRUE(
