@@ -94,6 +94,15 @@ void ProgressBar::Update(double fraction, const std::string& label) {
   drawn_ = true;
 }
 
+void ProgressBar::Clear() {
+  if (tty_ && drawn_) {
+    std::fprintf(stderr, "\r%-100s\r", "");
+    std::fflush(stderr);
+  }
+  drawn_ = false;
+  last_print_ = -1;
+}
+
 void ProgressBar::Finish() {
   if (tty_ && drawn_) {
     std::fprintf(stderr, "\n");
@@ -214,15 +223,15 @@ int FollowJob(v1::RenderNode::Stub& stub, const std::string& job_id, const Globa
         label += "  ETA " + FormatDuration(last.eta_seconds());
       }
     }
-    bar.Update(last.progress(), label);
     if (event.kind() == v1::JobEvent::KIND_FRAME_DONE && !options.json) {
-      bar.Finish();
+      bar.Clear();
       for (const v1::Frame& f : last.frames()) {
         if (f.frame() == event.frame()) {
           PrintFrameStats(f);
         }
       }
     }
+    bar.Update(last.progress(), label);
   }
   bar.Finish();
   const grpc::Status status = reader->Finish();

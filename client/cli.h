@@ -38,6 +38,8 @@ class ProgressBar {
  public:
   ProgressBar();
   void Update(double fraction, const std::string& label);
+  // Erases the bar (on a terminal) so other output can be printed; the next Update redraws it.
+  void Clear();
   void Finish();
 
  private:
