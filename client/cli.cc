@@ -85,6 +85,10 @@ void ProgressBar::Update(double fraction, const std::string& label) {
   const int filled = static_cast<int>(std::lround(fraction * kWidth));
   const std::string bar = std::string(filled, '#') + std::string(kWidth - filled, '.');
   const std::string line = absl::StrFormat("[%s] %5.1f%%  %s", bar, fraction * 100, label);
+  if (line == last_line_ && drawn_) {
+    return;
+  }
+  last_line_ = line;
   if (tty_) {
     std::fprintf(stderr, "\r%-100s", line.c_str());
   } else {
@@ -101,6 +105,7 @@ void ProgressBar::Clear() {
   }
   drawn_ = false;
   last_print_ = -1;
+  last_line_.clear();
 }
 
 void ProgressBar::Finish() {

@@ -46,6 +46,7 @@ class ProgressBar {
   bool tty_;
   double last_print_ = -1;
   bool drawn_ = false;
+  std::string last_line_;
 };
 
 std::string FormatDuration(double seconds);
