@@ -45,8 +45,10 @@ std::string CodeName(grpc::StatusCode code) {
 }  // namespace
 
 std::unique_ptr<v1::RenderNode::Stub> Connect(const GlobalOptions& options) {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(80 << 20);  // performance images come inline
   return v1::RenderNode::NewStub(
-      grpc::CreateChannel(options.node, grpc::InsecureChannelCredentials()));
+      grpc::CreateCustomChannel(options.node, grpc::InsecureChannelCredentials(), args));
 }
 
 int ReportRpcError(const std::string& what,
@@ -170,8 +172,9 @@ void PrintFrameStats(const v1::Frame& f) {
     std::printf(" in %.2f s, %lld samples, %lld rays (%.2f Mrays/s), mean RGB %.4f %.4f %.4f\n",
                 f.render_seconds(), static_cast<long long>(f.samples()),
                 static_cast<long long>(f.rays()), mrays, f.mean_r(), f.mean_g(), f.mean_b());
-    std::printf("    beauty %s\n    png    %s\n    aovs   %s\n", f.beauty_exr().c_str(),
-                f.beauty_png().c_str(), f.aov_exr().c_str());
+    std::printf("    beauty %s\n    png    %s\n    aovs   %s\n    pi     %s\n",
+                f.beauty_exr().c_str(), f.beauty_png().c_str(), f.aov_exr().c_str(),
+                f.performance_exr().c_str());
     std::fflush(stdout);  // keep the order with the progress bar on stderr
   } else if (!f.error().empty()) {
     std::printf(": %s\n", f.error().c_str());

@@ -100,7 +100,11 @@ int RenderLocally(const RenderOptions& o) {
     }
     const renderer::FrameOutputPaths paths =
         renderer::OutputPathsFor(fs::absolute(out, ec).string(), renderer::OutputStem(path), frame);
-    if (absl::Status st = renderer::WriteFrameOutputs(result->images, paths); !st.ok()) {
+    absl::Status written = renderer::WriteFrameOutputs(result->images, paths);
+    if (written.ok()) {
+      written = renderer::WritePerformanceImage(result->performance, paths.pi_exr);
+    }
+    if (const absl::Status& st = written; !st.ok()) {
       std::fprintf(stderr, "error: frame %d: %s\n", frame, std::string(st.message()).c_str());
       return 1;
     }
@@ -111,8 +115,9 @@ int RenderLocally(const RenderOptions& o) {
         frame, st.render_seconds, static_cast<long long>(st.samples),
         static_cast<long long>(st.rays), st.rays / st.render_seconds / 1e6, st.mean_rgb.x,
         st.mean_rgb.y, st.mean_rgb.z);
-    std::printf("    beauty %s\n    png    %s\n    aovs   %s\n", paths.beauty_exr.c_str(),
-                paths.beauty_png.c_str(), paths.aov_exr.c_str());
+    std::printf("    beauty %s\n    png    %s\n    aovs   %s\n    pi     %s\n",
+                paths.beauty_exr.c_str(), paths.beauty_png.c_str(), paths.aov_exr.c_str(),
+                paths.pi_exr.c_str());
     std::fflush(stdout);
   }
   return 0;

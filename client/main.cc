@@ -2,6 +2,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <regex>
 
@@ -165,6 +166,15 @@ int main(int argc, char** argv) {
   auto* cancel_cmd = app.add_subcommand("cancel", "Cancel a queued or running job");
   cancel_cmd->add_option("id", job_id, "Job id")->required();
   auto* status_cmd = app.add_subcommand("status", "Show the node's capacity and activity");
+  int pi_frame = 0;
+  bool pi_frame_set = false;
+  std::string pi_save;
+  auto* pi_cmd =
+      app.add_subcommand("pi", "Show where a frame's render time went (performance image)");
+  pi_cmd->add_option("id", job_id, "Job id")->required();
+  pi_cmd->add_option("--frame", pi_frame, "Frame (default: the job's first)")
+      ->each([&](const std::string&) { pi_frame_set = true; });
+  pi_cmd->add_option("--save", pi_save, "Also save the multi-channel EXR to this file");
 
   try {
     app.parse(argc, argv);
@@ -244,6 +254,50 @@ int main(int argc, char** argv) {
   if (watch_cmd->parsed()) {
     auto stub = rc::Connect(global);
     return rc::FollowJob(*stub, job_id, global);
+  }
+  if (pi_cmd->parsed()) {
+    if (!pi_frame_set) {
+      v1::GetJobRequest get;
+      get.set_job_id(job_id);
+      v1::Job job;
+      if (int rc = Unary(global, "get job " + job_id, get, &job, &v1::RenderNode::Stub::GetJob)) {
+        return rc;
+      }
+      pi_frame = job.settings().frame_start();
+    }
+    v1::GetPerformanceImageRequest request;
+    request.set_job_id(job_id);
+    request.set_frame(pi_frame);
+    request.set_include_exr(!pi_save.empty());
+    v1::PerformanceImage response;
+    if (int rc = Unary(global, "performance image of " + job_id, request, &response,
+                       &v1::RenderNode::Stub::GetPerformanceImage)) {
+      return rc;
+    }
+    if (!pi_save.empty()) {
+      std::ofstream out(pi_save, std::ios::binary);
+      if (!out.write(response.exr().data(), static_cast<std::streamsize>(response.exr().size()))) {
+        std::cerr << "error: cannot write " << pi_save << "\n";
+        return rc::kExitUsage;
+      }
+    }
+    if (global.json) {
+      response.clear_exr();
+      std::printf("%s\n", ToJson(response).c_str());
+      return rc::kExitOk;
+    }
+    std::printf("performance image of job %s frame %d (%dx%d): %s\n", job_id.c_str(), pi_frame,
+                response.width(), response.height(), response.path().c_str());
+    std::printf("  %-16s %14s %12s %12s %12s %12s\n", "channel", "sum", "mean", "p50", "p99",
+                "max");
+    for (const v1::PerformanceChannel& c : response.channels()) {
+      std::printf("  %-16s %14.6g %12.6g %12.6g %12.6g %12.6g\n", c.name().c_str(), c.sum(),
+                  c.mean(), c.p50(), c.p99(), c.max());
+    }
+    if (!pi_save.empty()) {
+      std::printf("saved %s\n", pi_save.c_str());
+    }
+    return rc::kExitOk;
   }
   if (status_cmd->parsed()) {
     v1::NodeStatus response;

@@ -43,6 +43,13 @@ class JobStore {
   // many jobs were requeued.
   virtual absl::StatusOr<int> RecoverInterrupted() = 0;
   virtual absl::StatusOr<std::optional<SceneRecord>> GetScene(const std::string& path) = 0;
+  // Replaces the performance-image summary of a frame.
+  virtual absl::Status SavePerformanceSummary(const std::string& job_id,
+                                              int frame,
+                                              const std::vector<PerformanceSummary>& channels) = 0;
+  // Empty if the frame has none (not rendered yet, or rendered before PIs were recorded).
+  virtual absl::StatusOr<std::vector<PerformanceSummary>> GetPerformanceSummary(
+      const std::string& job_id, int frame) = 0;
   virtual absl::StatusOr<int> SchemaVersion() = 0;
 };
 

@@ -54,8 +54,15 @@ struct FrameRecord {
   std::string beauty_exr;
   std::string beauty_png;
   std::string aov_exr;
+  std::string pi_exr;  // the performance image
   std::string error;
   double mean_r = 0, mean_g = 0, mean_b = 0;
+};
+
+// Summary of one performance-image channel of a frame (renderer/performance_image.h names).
+struct PerformanceSummary {
+  std::string channel;
+  double sum = 0, mean = 0, min = 0, max = 0, p50 = 0, p99 = 0;
 };
 
 struct SceneRecord {

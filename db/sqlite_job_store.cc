@@ -16,7 +16,7 @@ constexpr const char* kJobColumns =
 
 constexpr const char* kFrameColumns =
     "job_id, frame, state, started_at, finished_at, render_seconds, samples, rays, beauty_exr, "
-    "beauty_png, aov_exr, error, mean_r, mean_g, mean_b";
+    "beauty_png, aov_exr, error, mean_r, mean_g, mean_b, pi_exr";
 
 JobRecord ReadJob(const Statement& s) {
   JobRecord j;
@@ -58,6 +58,7 @@ FrameRecord ReadFrame(const Statement& s) {
   f.mean_r = s.Double(12);
   f.mean_g = s.Double(13);
   f.mean_b = s.Double(14);
+  f.pi_exr = s.Text(15);
   return f;
 }
 
@@ -115,6 +116,23 @@ CREATE TABLE frames (
   mean_g REAL NOT NULL DEFAULT 0,
   mean_b REAL NOT NULL DEFAULT 0,
   PRIMARY KEY (job_id, frame)
+);
+)sql"},
+      {2, "performance images",
+       R"sql(
+ALTER TABLE frames ADD COLUMN pi_exr TEXT NOT NULL DEFAULT '';
+CREATE TABLE frame_performance (
+  job_id TEXT NOT NULL,
+  frame INTEGER NOT NULL,
+  channel TEXT NOT NULL,
+  sum REAL NOT NULL,
+  mean REAL NOT NULL,
+  min REAL NOT NULL,
+  max REAL NOT NULL,
+  p50 REAL NOT NULL,
+  p99 REAL NOT NULL,
+  PRIMARY KEY (job_id, frame, channel),
+  FOREIGN KEY (job_id, frame) REFERENCES frames (job_id, frame) ON DELETE CASCADE
 );
 )sql"},
   };
@@ -281,11 +299,11 @@ absl::Status SqliteJobStore::UpdateFrame(const FrameRecord& f) {
       conn_->Prepare("UPDATE frames SET state = ?3, started_at = ?4, finished_at = ?5, "
                      "render_seconds = ?6, samples = ?7, rays = ?8, beauty_exr = ?9, "
                      "beauty_png = ?10, aov_exr = ?11, error = ?12, mean_r = ?13, mean_g = ?14, "
-                     "mean_b = ?15 WHERE job_id = ?1 AND frame = ?2"));
+                     "mean_b = ?15, pi_exr = ?16 WHERE job_id = ?1 AND frame = ?2"));
   s.Bind(1, f.job_id).BindInt(2, f.frame).Bind(3, ToString(f.state)).Bind(4, f.started_at);
   s.Bind(5, f.finished_at).Bind(6, f.render_seconds).Bind(7, f.samples).Bind(8, f.rays);
   s.Bind(9, f.beauty_exr).Bind(10, f.beauty_png).Bind(11, f.aov_exr).Bind(12, f.error);
-  s.Bind(13, f.mean_r).Bind(14, f.mean_g).Bind(15, f.mean_b);
+  s.Bind(13, f.mean_r).Bind(14, f.mean_g).Bind(15, f.mean_b).Bind(16, f.pi_exr);
   RN_RETURN_IF_ERROR(s.Run());
   if (conn_->Changes() == 0) {
     return absl::NotFoundError(absl::StrCat("no frame ", f.frame, " in job \"", f.job_id, "\""));
@@ -323,6 +341,43 @@ absl::StatusOr<std::optional<SceneRecord>> SqliteJobStore::GetScene(const std::s
     return std::optional<SceneRecord>();
   }
   return std::optional<SceneRecord>(SceneRecord{s.Text(0), s.Text(1), s.Double(2), s.Double(3)});
+}
+
+absl::Status SqliteJobStore::SavePerformanceSummary(
+    const std::string& job_id, int frame, const std::vector<PerformanceSummary>& channels) {
+  std::lock_guard lock(mu_);
+  Transaction tx(*conn_);
+  RN_RETURN_IF_ERROR(tx.begin_status());
+  RN_ASSIGN_OR_RETURN(
+      Statement clear,
+      conn_->Prepare("DELETE FROM frame_performance WHERE job_id = ? AND frame = ?"));
+  RN_RETURN_IF_ERROR(clear.Bind(1, job_id).BindInt(2, frame).Run());
+  RN_ASSIGN_OR_RETURN(Statement insert, conn_->Prepare("INSERT INTO frame_performance VALUES "
+                                                       "(?, ?, ?, ?, ?, ?, ?, ?, ?)"));
+  for (const PerformanceSummary& c : channels) {
+    insert.Reset().Bind(1, job_id).BindInt(2, frame).Bind(3, c.channel).Bind(4, c.sum);
+    insert.Bind(5, c.mean).Bind(6, c.min).Bind(7, c.max).Bind(8, c.p50).Bind(9, c.p99);
+    RN_RETURN_IF_ERROR(insert.Run());
+  }
+  return tx.Commit();
+}
+
+absl::StatusOr<std::vector<PerformanceSummary>> SqliteJobStore::GetPerformanceSummary(
+    const std::string& job_id, int frame) {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(Statement s, conn_->Prepare("SELECT channel, sum, mean, min, max, p50, p99 "
+                                                  "FROM frame_performance WHERE job_id = ? AND "
+                                                  "frame = ? ORDER BY rowid"));
+  s.Bind(1, job_id).BindInt(2, frame);
+  std::vector<PerformanceSummary> result;
+  for (;;) {
+    RN_ASSIGN_OR_RETURN(const bool row, s.Step());
+    if (!row) {
+      return result;
+    }
+    result.push_back(
+        {s.Text(0), s.Double(1), s.Double(2), s.Double(3), s.Double(4), s.Double(5), s.Double(6)});
+  }
 }
 
 }  // namespace rendernode::db

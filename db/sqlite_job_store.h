@@ -42,6 +42,11 @@ class SqliteJobStore final : public JobStore {
   absl::StatusOr<int> RecoverInterrupted() override;
   absl::StatusOr<std::optional<SceneRecord>> GetScene(const std::string& path) override;
   absl::StatusOr<int> SchemaVersion() override;
+  absl::Status SavePerformanceSummary(const std::string& job_id,
+                                      int frame,
+                                      const std::vector<PerformanceSummary>& channels) override;
+  absl::StatusOr<std::vector<PerformanceSummary>> GetPerformanceSummary(const std::string& job_id,
+                                                                        int frame) override;
 
  private:
   explicit SqliteJobStore(std::unique_ptr<Connection> conn) : conn_(std::move(conn)) {}

@@ -7,6 +7,7 @@ add_library(rendernode_renderer
     lights.cc
     math.cc
     path_tracer.cc
+    performance_image.cc
     primitives.cc
     renderer.cc
     resource_manager.cc

@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -65,7 +66,7 @@ std::string OutputStem(const std::string& scene_path) {
 
 FrameOutputPaths OutputPathsFor(const std::string& dir, const std::string& stem, int frame) {
   const std::string base = (fs::path(dir) / absl::StrFormat("%s.%04d", stem, frame)).string();
-  return {base + ".exr", base + ".png", base + ".aovs.exr"};
+  return {base + ".exr", base + ".png", base + ".aovs.exr", base + ".pi.exr"};
 }
 
 float LinearToSrgb(float v) {
@@ -119,6 +120,44 @@ absl::Status WriteFrameOutputs(const FrameImages& images, const FrameOutputPaths
   aov_spec.z_channel = 0;
   aov_spec.attribute("compression", "zip");
   return WriteAtomically(paths.aov_exr, aov_spec, aov.data(), OIIO::TypeDesc::FLOAT);
+}
+
+absl::Status WritePerformanceImage(const PerformanceImage& pi, const std::string& path) {
+  const size_t n = static_cast<size_t>(pi.width) * static_cast<size_t>(pi.height);
+  std::vector<float> interleaved(n * kPiChannelCount);
+  OIIO::ImageSpec spec(pi.width, pi.height, kPiChannelCount, OIIO::TypeDesc::FLOAT);
+  spec.channelnames.clear();
+  for (int c = 0; c < kPiChannelCount; ++c) {
+    spec.channelnames.emplace_back(PiChannelName(static_cast<PiChannel>(c)));
+    const std::vector<float>& channel = pi.channels[static_cast<size_t>(c)];
+    for (size_t i = 0; i < n; ++i) {
+      interleaved[i * kPiChannelCount + static_cast<size_t>(c)] = channel[i];
+    }
+  }
+  spec.attribute("compression", "zip");
+  spec.attribute("rendernode:content", "performance image");
+  return WriteAtomically(path, spec, interleaved.data(), OIIO::TypeDesc::FLOAT);
+}
+
+absl::StatusOr<PerformanceImage> ReadPerformanceImage(const std::string& path) {
+  RN_ASSIGN_OR_RETURN(const DecodedImage image, ReadImage(path));
+  PerformanceImage pi;
+  pi.Resize(image.width, image.height);
+  const size_t n = static_cast<size_t>(image.width) * static_cast<size_t>(image.height);
+  const size_t stride = image.channel_names.size();
+  for (int c = 0; c < kPiChannelCount; ++c) {
+    const std::string name(PiChannelName(static_cast<PiChannel>(c)));
+    const auto it = std::find(image.channel_names.begin(), image.channel_names.end(), name);
+    if (it == image.channel_names.end()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": not a performance image (no channel \"", name, "\")"));
+    }
+    const size_t k = static_cast<size_t>(it - image.channel_names.begin());
+    for (size_t i = 0; i < n; ++i) {
+      pi.channels[static_cast<size_t>(c)][i] = image.pixels[i * stride + k];
+    }
+  }
+  return pi;
 }
 
 absl::StatusOr<DecodedImage> ReadImage(const std::string& path) {

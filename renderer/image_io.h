@@ -17,18 +17,23 @@ struct FrameOutputPaths {
   std::string beauty_exr;  // float RGBA
   std::string beauty_png;  // 8-bit sRGB, clamped (exposure 1)
   std::string aov_exr;     // Z, N.x N.y N.z, albedo.R/G/B, id, velocity.x velocity.y
+  std::string pi_exr;      // the performance image: one float channel per PiChannel
 };
 
 // The name outputs of a scene start with: the scene file's stem, or its directory's name for a
 // file called scene.json (scenes/cornell-box/scene.json -> "cornell-box").
 std::string OutputStem(const std::string& scene_path);
 
-// Conventional paths for a frame: <dir>/<stem>.<frame, 4 digits>.{exr,png,aovs.exr}.
+// Conventional paths for a frame: <dir>/<stem>.<frame, 4 digits>.{exr,png,aovs.exr,pi.exr}.
 FrameOutputPaths OutputPathsFor(const std::string& dir, const std::string& stem, int frame);
 
 // Creates missing directories. INTERNAL/RESOURCE_EXHAUSTED-free: failures are UNAVAILABLE
 // (disk or permission problems the operator can fix) naming the file.
 absl::Status WriteFrameOutputs(const FrameImages& images, const FrameOutputPaths& paths);
+// Writes the performance image as a float EXR with channels named by PiChannelName.
+absl::Status WritePerformanceImage(const PerformanceImage& pi, const std::string& path);
+// Reads a performance image written by WritePerformanceImage (channels matched by name).
+absl::StatusOr<PerformanceImage> ReadPerformanceImage(const std::string& path);
 
 // sRGB transfer function of a linear value, clamped to [0, 1].
 float LinearToSrgb(float linear);

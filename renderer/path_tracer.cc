@@ -32,15 +32,23 @@ Vec3 PathTracer::Offset(const SurfaceHit& hit, const Vec3& dir) const {
   return hit.p + hit.ng * (Dot(dir, hit.ng) > 0 ? eps : -eps);
 }
 
-Vec3 PathTracer::BaseColor(const Material& material, const SurfaceHit& hit) const {
+Vec3 PathTracer::BaseColor(const Material& material,
+                           const SurfaceHit& hit,
+                           PathCounters* counters) const {
   if (material.base_color_texture != nullptr) {
+    if (counters != nullptr) {
+      ++counters->texture_samples;
+      counters->texel_bytes += 4 * static_cast<int64_t>(sizeof(Vec3));  // bilinear: 4 texels
+    }
     return material.base_color_texture->Sample(hit.u, hit.v);
   }
   return material.base_color;
 }
 
-AnyBsdf PathTracer::MakeBsdf(const Material& material, const SurfaceHit& hit) const {
-  const Vec3 color = BaseColor(material, hit);
+AnyBsdf PathTracer::MakeBsdf(const Material& material,
+                             const SurfaceHit& hit,
+                             PathCounters* counters) const {
+  const Vec3 color = BaseColor(material, hit, counters);
   const float alpha = material.roughness * material.roughness;
   switch (material.type) {
     case MaterialType::kDiffuse:
@@ -59,7 +67,7 @@ Vec3 PathTracer::SampleDirect(const Bsdf& bsdf,
                               const SurfaceHit& hit,
                               bool transmissive,
                               Pcg32& rng,
-                              int64_t* rays) const {
+                              PathCounters* counters) const {
   const size_t count = scene_.lights.size();
   const size_t index = std::min(count - 1, static_cast<size_t>(rng.NextFloat() * count));
   const Light& light = scene_.lights[index];
@@ -84,7 +92,7 @@ Vec3 PathTracer::SampleDirect(const Bsdf& bsdf,
     shadow_dir = to_light / length;
     t_max = length * (1 - 1e-4f);
   }
-  ++*rays;
+  ++counters->rays;
   if (geometry_.Occluded(origin, shadow_dir, t_max)) {
     return Vec3(0);
   }
@@ -96,7 +104,7 @@ Vec3 PathTracer::SampleDirect(const Bsdf& bsdf,
   return f * ls->radiance * (weight / light_pdf);
 }
 
-Vec3 PathTracer::Li(const Vec3& origin, const Vec3& dir, Pcg32& rng, int64_t* rays) const {
+Vec3 PathTracer::Li(const Vec3& origin, const Vec3& dir, Pcg32& rng, PathCounters* counters) const {
   const LightSampling mode = settings_.light_sampling;
   Vec3 radiance(0);
   Vec3 beta(1);
@@ -114,9 +122,11 @@ Vec3 PathTracer::Li(const Vec3& origin, const Vec3& dir, Pcg32& rng, int64_t* ra
     return mode == LightSampling::kLightOnly ? 0.0f : PowerHeuristic(prev_pdf, light_pdf);
   };
   for (int bounces = 0;; ++bounces) {
-    ++*rays;
+    ++counters->rays;
+    counters->max_depth = std::max(counters->max_depth, bounces);
     SurfaceHit hit;
     if (!geometry_.Intersect(o, d, kInfinity, &hit)) {
+      ++counters->misses;
       if (environment_ >= 0) {
         const float w = hit_weight(LightSelectPdf() * kUniformSpherePdf);
         radiance += beta * scene_.lights[static_cast<size_t>(environment_)].radiance * w;
@@ -144,10 +154,10 @@ Vec3 PathTracer::Li(const Vec3& origin, const Vec3& dir, Pcg32& rng, int64_t* ra
     }
     const Frame frame = Frame::FromNormal(hit.ns);
     const Vec3 wo = frame.ToLocal(-d);
-    const AnyBsdf any_bsdf = MakeBsdf(material, hit);
+    const AnyBsdf any_bsdf = MakeBsdf(material, hit, counters);
     const Bsdf& bsdf = any_bsdf.get();
     if (mode != LightSampling::kBsdfOnly && !bsdf.IsDelta() && !scene_.lights.empty()) {
-      radiance += beta * SampleDirect(bsdf, frame, wo, hit, transmissive, rng, rays);
+      radiance += beta * SampleDirect(bsdf, frame, wo, hit, transmissive, rng, counters);
     }
     const float u_lobe = rng.NextFloat();
     const auto sample = bsdf.Sample(wo, u_lobe, rng.Next2D());
@@ -191,7 +201,8 @@ PrimaryHit PathTracer::TracePrimary(const Vec3& origin,
     const Object& object = scene_.objects[static_cast<size_t>(hit.object)];
     primary.object = hit.object;
     primary.object_id = object.id;
-    primary.albedo = BaseColor(scene_.materials[static_cast<size_t>(object.material)], hit);
+    primary.albedo =
+        BaseColor(scene_.materials[static_cast<size_t>(object.material)], hit, nullptr);
   }
   return primary;
 }

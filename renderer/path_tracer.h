@@ -13,6 +13,15 @@
 
 namespace rendernode::renderer {
 
+// Work done by the integrator, accumulated over the samples of one pixel (the performance image).
+struct PathCounters {
+  int64_t rays = 0;             // rtcIntersect1 + rtcOccluded1 calls
+  int64_t misses = 0;           // intersection rays that hit nothing
+  int max_depth = 0;            // deepest path (bounces) of the pixel
+  int64_t texture_samples = 0;  // texture lookups
+  int64_t texel_bytes = 0;      // bytes of texel data those lookups read
+};
+
 // What the pixel-centre camera ray sees, for the AOVs.
 struct PrimaryHit {
   bool hit = false;
@@ -28,13 +37,13 @@ class PathTracer {
  public:
   PathTracer(const Scene& scene, const EmbreeScene& geometry, const RenderSettings& settings);
 
-  // Radiance arriving along the ray; `rays` counts every ray traced.
-  Vec3 Li(const Vec3& origin, const Vec3& dir, Pcg32& rng, int64_t* rays) const;
+  // Radiance arriving along the ray; `counters` accumulates the work it took.
+  Vec3 Li(const Vec3& origin, const Vec3& dir, Pcg32& rng, PathCounters* counters) const;
   PrimaryHit TracePrimary(const Vec3& origin, const Vec3& dir, const Vec3& forward) const;
 
  private:
-  AnyBsdf MakeBsdf(const Material& material, const SurfaceHit& hit) const;
-  Vec3 BaseColor(const Material& material, const SurfaceHit& hit) const;
+  AnyBsdf MakeBsdf(const Material& material, const SurfaceHit& hit, PathCounters* counters) const;
+  Vec3 BaseColor(const Material& material, const SurfaceHit& hit, PathCounters* counters) const;
   // Next-event estimate at a surface point, MIS-weighted against BSDF sampling.
   Vec3 SampleDirect(const Bsdf& bsdf,
                     const Frame& frame,
@@ -42,7 +51,7 @@ class PathTracer {
                     const SurfaceHit& hit,
                     bool transmissive,
                     Pcg32& rng,
-                    int64_t* rays) const;
+                    PathCounters* counters) const;
   Vec3 Offset(const SurfaceHit& hit, const Vec3& dir) const;
   float LightSelectPdf() const { return 1.0f / static_cast<float>(scene_.lights.size()); }
 

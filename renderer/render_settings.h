@@ -28,7 +28,8 @@ struct RenderSettings {
   int tile_size = 32;
   int frame_start = 1;
   int frame_end = 1;
-  int rr_start_depth = 3;  // Russian roulette starts after this many bounces
+  int rr_start_depth = 3;           // Russian roulette starts after this many bounces
+  bool capture_performance = true;  // record the performance image
 };
 
 std::string_view PixelFilterName(PixelFilter filter);

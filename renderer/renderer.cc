@@ -114,15 +114,18 @@ struct TileCounters {
 };
 
 void RenderPixel(
-    const FrameContext& ctx, int x, int y, FrameImages* images, TileCounters* counters) {
+    const FrameContext& ctx, int x, int y, FrameResult* result, TileCounters* counters) {
+  const auto start = Clock::now();
   const RenderSettings& s = ctx.settings;
+  FrameImages* images = &result->images;
   Pcg32 rng = PixelRng(s.seed, ctx.frame, x, y);
   Vec3 sum(0);
+  PathCounters work;
   for (int i = 0; i < s.samples_per_pixel; ++i) {
     const auto offset = PixelOffset(s.filter, rng);
     const Vec3 dir =
         ctx.current.Direction(static_cast<float>(x) + offset[0], static_cast<float>(y) + offset[1]);
-    Vec3 li = ctx.tracer.Li(ctx.current.pose.position, dir, rng, &counters->rays);
+    Vec3 li = ctx.tracer.Li(ctx.current.pose.position, dir, rng, &work);
     if (!IsFinite(li)) {
       ++counters->nonfinite;
       li = Vec3(0);
@@ -136,7 +139,7 @@ void RenderPixel(
   const float cx = static_cast<float>(x) + 0.5f;
   const float cy = static_cast<float>(y) + 0.5f;
   const Vec3 center_dir = ctx.current.Direction(cx, cy);
-  ++counters->rays;
+  ++work.rays;
   const PrimaryHit primary =
       ctx.tracer.TracePrimary(ctx.current.pose.position, center_dir, ctx.current.pose.forward);
   images->depth[index] = primary.hit ? primary.depth : std::numeric_limits<float>::infinity();
@@ -155,6 +158,18 @@ void RenderPixel(
     if (before) {
       images->velocity[index] = {cx - (*before)[0], cy - (*before)[1]};
     }
+  }
+  counters->rays += work.rays;
+  if (s.capture_performance) {
+    // Each pixel is written by exactly one thread: the PI needs no synchronisation.
+    PerformanceImage& pi = result->performance;
+    pi[PiChannel::kTime][index] = static_cast<float>(SecondsSince(start));
+    pi[PiChannel::kRays][index] = static_cast<float>(work.rays);
+    pi[PiChannel::kSamples][index] = static_cast<float>(s.samples_per_pixel);
+    pi[PiChannel::kMaxDepth][index] = static_cast<float>(work.max_depth);
+    pi[PiChannel::kTextureSamples][index] = static_cast<float>(work.texture_samples);
+    pi[PiChannel::kTexelBytes][index] = static_cast<float>(work.texel_bytes);
+    pi[PiChannel::kMisses][index] = static_cast<float>(work.misses);
   }
 }
 
@@ -212,6 +227,9 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
   images.albedo.assign(pixels, Vec3(0));
   images.object_id.assign(pixels, 0);
   images.velocity.assign(pixels, {0, 0});
+  if (settings.capture_performance) {
+    result.performance.Resize(settings.width, settings.height);
+  }
 
   const std::vector<TileRect> tiles =
       MakeTiles(settings.width, settings.height, settings.tile_size);
@@ -231,7 +249,7 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
     TileCounters counters;
     for (int y = tile.y0; y < tile.y1; ++y) {
       for (int x = tile.x0; x < tile.x1; ++x) {
-        RenderPixel(ctx, x, y, &images, &counters);
+        RenderPixel(ctx, x, y, &result, &counters);
       }
     }
     rays += counters.rays;

@@ -12,6 +12,7 @@
 #include <absl/status/statusor.h>
 
 #include "renderer/math.h"
+#include "renderer/performance_image.h"
 #include "renderer/render_settings.h"
 #include "renderer/scene.h"
 
@@ -76,6 +77,7 @@ struct FrameStats {
 
 struct FrameResult {
   FrameImages images;
+  PerformanceImage performance;  // empty unless RenderSettings::capture_performance
   FrameStats stats;
 };
 

@@ -97,6 +97,8 @@ absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) 
   grpc::ServerBuilder builder;
   builder.AddListeningPort(impl->config.listen, grpc::InsecureServerCredentials(), &impl->port);
   builder.RegisterService(impl->service.get());
+  builder.SetMaxSendMessageSize(
+      static_cast<int>(RenderNodeService::kMaxInlineExrBytes + (1 << 20)));
   impl->server = builder.BuildAndStart();
   if (impl->server == nullptr || impl->port == 0) {
     return absl::UnavailableError(absl::StrCat("cannot listen on ", impl->config.listen));

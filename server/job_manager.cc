@@ -11,6 +11,7 @@
 
 #include "common/status_macros.h"
 #include "renderer/image_io.h"
+#include "renderer/performance_image.h"
 #include "renderer/renderer.h"
 #include "renderer/resource_manager.h"
 #include "renderer/scene_loader.h"
@@ -488,6 +489,45 @@ void JobManager::RunJob(const db::JobRecord& job) {
   finish(db::JobState::kSucceeded, "");
 }
 
+void JobManager::RecordPerformance(const std::string& job_id,
+                                   int frame,
+                                   const renderer::PerformanceImage& pi) {
+  std::vector<db::PerformanceSummary> channels;
+  for (int c = 0; c < renderer::kPiChannelCount; ++c) {
+    const renderer::PiChannelStats st = renderer::Summarize(pi.channels[static_cast<size_t>(c)]);
+    channels.push_back({std::string(renderer::PiChannelName(static_cast<renderer::PiChannel>(c))),
+                        st.sum, st.mean, st.min, st.max, st.p50, st.p99});
+  }
+  if (absl::Status s = store_.SavePerformanceSummary(job_id, frame, channels); !s.ok()) {
+    // The PI file is written; only its summary is missing. The frame stays done.
+    JobsLog()->warn("[job {}] frame {}: cannot record the performance summary: {}", job_id, frame,
+                    s.ToString());
+  }
+}
+
+absl::StatusOr<FramePerformance> JobManager::GetPerformance(const std::string& job_id, int frame) {
+  RN_ASSIGN_OR_RETURN(const db::JobRecord job, store_.GetJob(job_id));
+  RN_ASSIGN_OR_RETURN(const std::vector<db::FrameRecord> frames, store_.ListFrames(job_id));
+  const auto it = std::find_if(frames.begin(), frames.end(),
+                               [&](const db::FrameRecord& f) { return f.frame == frame; });
+  if (it == frames.end()) {
+    return absl::NotFoundError(absl::StrCat("job ", job_id, " has no frame ", frame,
+                                            " (it renders ", job.frame_start, "-", job.frame_end,
+                                            ")"));
+  }
+  if (it->state != db::FrameState::kDone || it->pi_exr.empty()) {
+    return absl::FailedPreconditionError(absl::StrCat("frame ", frame, " of job ", job_id, " is ",
+                                                      std::string(db::ToString(it->state)),
+                                                      ": no performance image yet"));
+  }
+  FramePerformance result;
+  result.width = job.width;
+  result.height = job.height;
+  result.pi_exr = it->pi_exr;
+  RN_ASSIGN_OR_RETURN(result.channels, store_.GetPerformanceSummary(job_id, frame));
+  return result;
+}
+
 db::FrameRecord JobManager::RenderOneFrame(
     const db::JobRecord& job,
     const renderer::Scene& scene,
@@ -521,10 +561,15 @@ db::FrameRecord JobManager::RenderOneFrame(
   } else {
     const renderer::FrameOutputPaths paths =
         renderer::OutputPathsFor(job.output_dir, renderer::OutputStem(job.scene_path), frame.frame);
-    if (absl::Status s = renderer::WriteFrameOutputs(result->images, paths); !s.ok()) {
+    absl::Status written = renderer::WriteFrameOutputs(result->images, paths);
+    if (written.ok()) {
+      written = renderer::WritePerformanceImage(result->performance, paths.pi_exr);
+    }
+    if (!written.ok()) {
       frame.state = db::FrameState::kFailed;
-      frame.error = std::string(s.message());
+      frame.error = std::string(written.message());
     } else {
+      frame.pi_exr = paths.pi_exr;
       frame.state = db::FrameState::kDone;
       frame.beauty_exr = paths.beauty_exr;
       frame.beauty_png = paths.beauty_png;
@@ -542,6 +587,7 @@ db::FrameRecord JobManager::RenderOneFrame(
     frame.error = absl::StrCat("cannot record the frame: ", s.ToString());
   }
   if (frame.state == db::FrameState::kDone) {
+    RecordPerformance(job.id, frame.frame, result->performance);
     std::lock_guard lock(mu_);
     if (running_) {
       ++running_->frames_done_in_run;

@@ -29,6 +29,7 @@ class CancellationToken;
 class Renderer;
 class ResourceManager;
 struct Scene;
+struct PerformanceImage;
 }  // namespace rendernode::renderer
 
 namespace rendernode::server {
@@ -68,6 +69,14 @@ struct JobSnapshot {
   uint64_t generation = 0;  // increases with every change of any job
 };
 
+// The performance image of a finished frame: where it is and its per-channel summary.
+struct FramePerformance {
+  int width = 0;
+  int height = 0;
+  std::string pi_exr;
+  std::vector<db::PerformanceSummary> channels;
+};
+
 struct NodeSnapshot {
   int queue_length = 0;
   std::string running_job_id;
@@ -96,6 +105,8 @@ class JobManager {
   // FAILED_PRECONDITION if the job already ended. Waits (bounded) for a running frame to stop.
   absl::StatusOr<JobSnapshot> Cancel(const std::string& id);
   NodeSnapshot Status();
+  // NOT_FOUND for an unknown job or frame, FAILED_PRECONDITION if the frame is not done.
+  absl::StatusOr<FramePerformance> GetPerformance(const std::string& job_id, int frame);
 
   // Calls `on_change` with a snapshot now and after every change of the job, until the job
   // has ended (after its final snapshot), `on_change` returns false, or `stop()` is true
@@ -122,6 +133,9 @@ class JobManager {
                                  const renderer::Scene& scene,
                                  db::FrameRecord frame,
                                  const std::shared_ptr<renderer::CancellationToken>& cancel);
+  void RecordPerformance(const std::string& job_id,
+                         int frame,
+                         const renderer::PerformanceImage& pi);
   absl::Status Validate(const JobRequest& request, db::JobRecord* job);
   absl::StatusOr<JobSnapshot> SnapshotLocked(const std::string& id);
   void Notify();

@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <new>
@@ -204,6 +205,7 @@ void ToProto(const JobSnapshot& snap, v1::Job* job) {
     frame->set_beauty_exr(f.beauty_exr);
     frame->set_beauty_png(f.beauty_png);
     frame->set_aov_exr(f.aov_exr);
+    frame->set_performance_exr(f.pi_exr);
     frame->set_error(f.error);
     frame->set_mean_r(f.mean_r);
     frame->set_mean_g(f.mean_g);
@@ -344,6 +346,51 @@ grpc::Status RenderNodeService::GetNodeStatus(grpc::ServerContext* context,
     response->set_running_frame(node.running_frame);
     response->set_uptime_seconds(node.uptime_seconds);
     response->set_draining(node.draining);
+    return absl::OkStatus();
+  });
+}
+
+grpc::Status RenderNodeService::GetPerformanceImage(grpc::ServerContext* context,
+                                                    const v1::GetPerformanceImageRequest* request,
+                                                    v1::PerformanceImage* response) {
+  return Guard("GetPerformanceImage", [&]() -> absl::Status {
+    absl::StatusOr<FramePerformance> pi = jobs_.GetPerformance(request->job_id(), request->frame());
+    if (!pi.ok()) {
+      return pi.status();
+    }
+    response->set_job_id(request->job_id());
+    response->set_frame(request->frame());
+    response->set_width(pi->width);
+    response->set_height(pi->height);
+    response->set_path(pi->pi_exr);
+    for (const db::PerformanceSummary& c : pi->channels) {
+      v1::PerformanceChannel* channel = response->add_channels();
+      channel->set_name(c.channel);
+      channel->set_sum(c.sum);
+      channel->set_mean(c.mean);
+      channel->set_min(c.min);
+      channel->set_max(c.max);
+      channel->set_p50(c.p50);
+      channel->set_p99(c.p99);
+    }
+    if (request->include_exr()) {
+      std::error_code ec;
+      const auto size = std::filesystem::file_size(pi->pi_exr, ec);
+      if (ec) {
+        return absl::DataLossError("performance image " + pi->pi_exr +
+                                   " is missing: " + ec.message());
+      }
+      if (static_cast<int64_t>(size) > kMaxInlineExrBytes) {
+        return absl::ResourceExhaustedError("performance image " + pi->pi_exr + " is " +
+                                            std::to_string(size) + " bytes, over the reply limit");
+      }
+      std::ifstream in(pi->pi_exr, std::ios::binary);
+      std::string bytes(size, '\0');
+      if (!in.read(bytes.data(), static_cast<std::streamsize>(size))) {
+        return absl::DataLossError("cannot read performance image " + pi->pi_exr);
+      }
+      response->set_exr(std::move(bytes));
+    }
     return absl::OkStatus();
   });
 }

@@ -30,6 +30,12 @@ class RenderNodeService final : public v1::RenderNode::Service {
   grpc::Status GetNodeStatus(grpc::ServerContext* context,
                              const v1::GetNodeStatusRequest* request,
                              v1::NodeStatus* response) override;
+  grpc::Status GetPerformanceImage(grpc::ServerContext* context,
+                                   const v1::GetPerformanceImageRequest* request,
+                                   v1::PerformanceImage* response) override;
+
+  // Largest EXR GetPerformanceImage returns inline (the server's message limit is set above it).
+  static constexpr int64_t kMaxInlineExrBytes = 64 << 20;
 
  private:
   JobManager& jobs_;

@@ -159,6 +159,63 @@ TEST(SqliteJobStoreTest, CancelPendingFramesLeavesFinishedOnes) {
   EXPECT_EQ(frames[2].state, FrameState::kCancelled);
 }
 
+TEST(SqliteJobStoreTest, StoresPerformanceSummaries) {
+  testing::TempDir dir;
+  auto store = *SqliteJobStore::Open(dir.File("store.db"));
+  ASSERT_TRUE(store->InsertJob(MakeJob("a", 1)).ok());
+  EXPECT_TRUE(store->GetPerformanceSummary("a", 2)->empty());
+  ASSERT_TRUE(
+      store
+          ->SavePerformanceSummary(
+              "a", 2, {{"time", 1.5, 0.1, 0, 2, 0.1, 1.9}, {"rays", 1e6, 12, 1, 90, 10, 80}})
+          .ok());
+  // Saving again replaces, it does not append.
+  ASSERT_TRUE(
+      store
+          ->SavePerformanceSummary(
+              "a", 2, {{"time", 2.5, 0.2, 0, 3, 0.2, 2.9}, {"rays", 2e6, 24, 2, 91, 11, 81}})
+          .ok());
+  auto got = store->GetPerformanceSummary("a", 2);
+  ASSERT_TRUE(got.ok());
+  ASSERT_EQ(got->size(), 2u);
+  EXPECT_EQ((*got)[0].channel, "time");
+  EXPECT_DOUBLE_EQ((*got)[0].sum, 2.5);
+  EXPECT_DOUBLE_EQ((*got)[1].p99, 81);
+  // The frame's PI path is stored with the frame.
+  auto frames = *store->ListFrames("a");
+  frames[1].pi_exr = "/tmp/out/a.0002.pi.exr";
+  ASSERT_TRUE(store->UpdateFrame(frames[1]).ok());
+  EXPECT_EQ(store->ListFrames("a")->at(1).pi_exr, "/tmp/out/a.0002.pi.exr");
+  // A summary needs its frame.
+  EXPECT_FALSE(store->SavePerformanceSummary("a", 99, {{"time", 1, 1, 1, 1, 1, 1}}).ok());
+}
+
+TEST(SqliteJobStoreTest, MigratesAVersionOneDatabaseKeepingItsJobs) {
+  testing::TempDir dir;
+  const std::string path = dir.File("store.db");
+  {
+    // Build a version-1 database by hand, as the first release left it.
+    auto conn = *Connection::Open(path);
+    ASSERT_TRUE(conn->Exec("CREATE TABLE schema_migrations (version INTEGER PRIMARY KEY, name TEXT "
+                           "NOT NULL, applied_at REAL NOT NULL)")
+                    .ok());
+    ASSERT_TRUE(conn->Exec(Migrations()[0].sql).ok());
+    ASSERT_TRUE(conn->Exec("INSERT INTO schema_migrations VALUES (1, 'v1', 0)").ok());
+    ASSERT_TRUE(conn->Exec("INSERT INTO jobs (id, state, scene_path, scene_hash, frame_start, "
+                           "frame_end, width, height, samples_per_pixel, max_depth, seed, filter, "
+                           "output_dir, created_at) VALUES ('old', 'succeeded', '/s.json', 'h', 1, "
+                           "1, 8, 8, 1, 1, 0, 'box', '/o', 1)")
+                    .ok());
+    ASSERT_TRUE(
+        conn->Exec("INSERT INTO frames (job_id, frame, state) VALUES ('old', 1, 'done')").ok());
+  }
+  auto store = SqliteJobStore::Open(path);
+  ASSERT_TRUE(store.ok()) << store.status();
+  EXPECT_EQ(*(*store)->SchemaVersion(), 2);
+  EXPECT_EQ((*store)->GetJob("old")->state, JobState::kSucceeded);
+  EXPECT_EQ((*store)->ListFrames("old")->front().pi_exr, "");
+}
+
 TEST(SqliteJobStoreTest, UnopenableDatabaseIsUnavailable) {
   auto store = SqliteJobStore::Open("/proc/rendernode/none/store.db");
   EXPECT_TRUE(absl::IsUnavailable(store.status())) << store.status();

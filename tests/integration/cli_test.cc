@@ -56,6 +56,11 @@ TEST_F(CliTest, RendersThroughTheDaemonAndPrintsOutputsAndStatistics) {
   ASSERT_EQ(Cli("--json job " + id, &out), 0);
   EXPECT_THAT(out, HasSubstr("\"state\": \"JOB_STATE_SUCCEEDED\""));
   ASSERT_EQ(Cli("watch " + id, &out), 0);
+  ASSERT_EQ(Cli("pi " + id + " --save " + dir_.File("pi.exr"), &out), 0) << out;
+  EXPECT_THAT(out, HasSubstr("texel_bytes"));
+  EXPECT_THAT(out, HasSubstr("max_depth"));
+  EXPECT_TRUE(std::filesystem::exists(dir_.File("pi.exr")));
+  EXPECT_EQ(Cli("pi " + id + " --frame 9", &out), 2);
   ASSERT_EQ(Cli("status", &out), 0);
   EXPECT_THAT(out, HasSubstr("cores"));
   // Cancelling a finished job is refused by the node: a usage error.

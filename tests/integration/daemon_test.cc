@@ -171,6 +171,50 @@ TEST_F(DaemonTest, RendersTheBundledScenesEndToEnd) {
   EXPECT_EQ(listed.jobs(0).id(), ids.back());
 }
 
+TEST_F(DaemonTest, ServesTheRecordedPerformanceImage) {
+  v1::Job job;
+  ASSERT_EQ(Submit(SmallJob("scenes/materials/scene.json", 32, 4), &job), absl::StatusCode::kOk);
+  ASSERT_EQ(Watch(job.id()).back().job().state(), v1::JOB_STATE_SUCCEEDED);
+  const v1::Job done = Get(job.id());
+  grpc::ClientContext context;
+  v1::GetPerformanceImageRequest request;
+  request.set_job_id(job.id());
+  request.set_frame(1);
+  request.set_include_exr(true);
+  v1::PerformanceImage pi;
+  ASSERT_TRUE(stub_->GetPerformanceImage(&context, request, &pi).ok());
+  EXPECT_EQ(pi.width(), 32);
+  EXPECT_EQ(pi.path(), done.frames(0).performance_exr());
+  std::map<std::string, v1::PerformanceChannel> channels;
+  for (const auto& c : pi.channels())
+    channels[c.name()] = c;
+  ASSERT_EQ(channels.size(), 7u);
+  EXPECT_DOUBLE_EQ(channels["rays"].sum(), static_cast<double>(done.frames(0).rays()));
+  EXPECT_DOUBLE_EQ(channels["samples"].sum(), static_cast<double>(done.frames(0).samples()));
+  EXPECT_GT(channels["time"].sum(), 0);
+  // The inline EXR is the file on disk.
+  const std::string copy = state_.Write("copy.pi.exr", pi.exr());
+  absl::StatusOr<renderer::PerformanceImage> decoded = renderer::ReadPerformanceImage(copy);
+  ASSERT_TRUE(decoded.ok()) << decoded.status();
+  EXPECT_EQ(decoded->width, 32);
+
+  request.set_frame(7);
+  grpc::ClientContext missing;
+  EXPECT_EQ(stub_->GetPerformanceImage(&missing, request, &pi).error_code(),
+            grpc::StatusCode::NOT_FOUND);
+  // A frame not rendered yet has no performance image.
+  v1::Job queued;
+  ASSERT_EQ(Submit(SmallJob("scenes/cornell-box/scene.json", 256, 512), &queued),
+            absl::StatusCode::kOk);
+  v1::Job waiting;
+  ASSERT_EQ(Submit(SmallJob("scenes/cornell-box/scene.json"), &waiting), absl::StatusCode::kOk);
+  request.set_job_id(waiting.id());
+  request.set_frame(1);
+  grpc::ClientContext not_yet;
+  EXPECT_EQ(stub_->GetPerformanceImage(&not_yet, request, &pi).error_code(),
+            grpc::StatusCode::FAILED_PRECONDITION);
+}
+
 TEST_F(DaemonTest, BadInputGetsAClearStatusAndChangesNothing) {
   const std::string typo = state_.Write(
       "typo.json", R"({"camera": {"position": [0,0,1], "look_at": [0,0,0], "fov_y": 40},
