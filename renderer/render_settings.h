@@ -3,7 +3,12 @@
 #define RENDERNODE_RENDERER_RENDER_SETTINGS_H_
 
 #include <cstdint>
+#include <memory>
+#include <optional>
 #include <string_view>
+#include <vector>
+
+#include "renderer/tile.h"
 
 namespace rendernode::renderer {
 
@@ -16,6 +21,21 @@ enum class PixelFilter {
 // by BSDF sampling only) and kLightOnly (next-event estimation only, except after specular
 // bounces) are independent, higher-variance estimators kept for verification.
 enum class LightSampling { kMultipleImportance, kBsdfOnly, kLightOnly };
+
+// How a frame is cut into tasks for the render threads (thesis §3.1.4).
+enum class Subdivision {
+  kFixed,     // square buckets of tile_size
+  kQuadTree,  // quad-tree on the cost map: leaves of at most total / (8 * threads) cost
+  kKdTree,    // kd-tree on the cost map into as many equal-cost leaves as fixed buckets
+};
+
+// In which order the dynamic queue hands tasks out.
+enum class TileOrder {
+  kScan,            // row by row (the classic bucket order)
+  kCostDescending,  // most expensive first (LPT), by the cost map
+};
+
+std::string_view SubdivisionName(Subdivision subdivision);
 
 struct RenderSettings {
   int width = 512;
@@ -30,6 +50,13 @@ struct RenderSettings {
   int frame_end = 1;
   int rr_start_depth = 3;           // Russian roulette starts after this many bounces
   bool capture_performance = true;  // record the performance image
+  Subdivision subdivision = Subdivision::kFixed;
+  TileOrder tile_order = TileOrder::kScan;
+  // Predicted (or previously measured) cost of every pixel, row-major, width * height values.
+  // Required by the cost-driven subdivisions and order; ignored otherwise.
+  std::shared_ptr<const std::vector<float>> cost_map;
+  // Render only this rectangle of the frame (for splitting a frame over several nodes).
+  std::optional<TileRect> region;
 };
 
 std::string_view PixelFilterName(PixelFilter filter);

@@ -7,11 +7,11 @@
 #include <optional>
 
 #include <absl/strings/str_cat.h>
-#include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
 #include "common/status_macros.h"
+#include "renderer/cost_partition.h"
 #include "renderer/embree_scene.h"
 #include "renderer/path_tracer.h"
 #include "renderer/sampling.h"
@@ -173,17 +173,51 @@ void RenderPixel(
   }
 }
 
-std::vector<TileRect> MakeTiles(int width, int height, int tile) {
+}  // namespace
+
+absl::StatusOr<std::vector<TileRect>> PlanTiles(const RenderSettings& s, int threads) {
+  const TileRect frame{0, 0, s.width, s.height};
+  const TileRect region = s.region.value_or(frame);
+  if (region.empty() || region.x0 < 0 || region.y0 < 0 || region.x1 > s.width ||
+      region.y1 > s.height) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("region [", region.x0, ", ", region.x1, ") x [", region.y0, ", ", region.y1,
+                     ") is empty or outside the ", s.width, "x", s.height, " frame"));
+  }
+  const bool needs_costs =
+      s.subdivision != Subdivision::kFixed || s.tile_order == TileOrder::kCostDescending;
+  if (!needs_costs) {
+    return FixedTiles(region, s.tile_size);
+  }
+  const size_t pixels = static_cast<size_t>(s.width) * static_cast<size_t>(s.height);
+  if (s.cost_map == nullptr || s.cost_map->size() != pixels) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("the ", std::string(SubdivisionName(s.subdivision)),
+                     " subdivision and cost order need a cost map of ", pixels, " values, got ",
+                     s.cost_map ? s.cost_map->size() : 0));
+  }
+  const SummedAreaTable sat(s.width, s.height, *s.cost_map);
   std::vector<TileRect> tiles;
-  for (int y = 0; y < height; y += tile) {
-    for (int x = 0; x < width; x += tile) {
-      tiles.push_back({x, y, std::min(width, x + tile), std::min(height, y + tile)});
+  switch (s.subdivision) {
+    case Subdivision::kFixed:
+      tiles = FixedTiles(region, s.tile_size);
+      break;
+    case Subdivision::kQuadTree: {
+      constexpr int kTasksPerThread = 8;
+      const double max_leaf = sat.Sum(region) / (kTasksPerThread * std::max(1, threads));
+      tiles = QuadTreePartition(sat, region, max_leaf, 8);
+      break;
     }
+    case Subdivision::kKdTree:
+      tiles =
+          KdTreePartition(sat, region, static_cast<int>(FixedTiles(region, s.tile_size).size()));
+      break;
+  }
+  if (s.tile_order == TileOrder::kCostDescending) {
+    SortByDescendingCost(sat, &tiles);
   }
   return tiles;
 }
-
-}  // namespace
 
 Renderer::Renderer(RendererOptions options)
     : options_(options), device_(std::make_unique<EmbreeDevice>()) {}
@@ -196,6 +230,9 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
                                                   ProgressSink* progress,
                                                   const CancellationToken* cancel) try {
   RN_RETURN_IF_ERROR(ValidateSettings(scene, settings));
+  const int threads =
+      options_.threads > 0 ? options_.threads : tbb::this_task_arena::max_concurrency();
+  RN_ASSIGN_OR_RETURN(const std::vector<TileRect> tiles, PlanTiles(settings, threads));
   const auto start = Clock::now();
   const float f = static_cast<float>(frame);
   RN_ASSIGN_OR_RETURN(const std::unique_ptr<EmbreeScene> geometry,
@@ -231,9 +268,11 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
     result.performance.Resize(settings.width, settings.height);
   }
 
-  const std::vector<TileRect> tiles =
-      MakeTiles(settings.width, settings.height, settings.tile_size);
-  const int64_t samples_total = static_cast<int64_t>(pixels) * settings.samples_per_pixel;
+  int64_t region_pixels = 0;
+  for (const TileRect& t : tiles) {
+    region_pixels += t.area();
+  }
+  const int64_t samples_total = region_pixels * settings.samples_per_pixel;
   if (progress != nullptr) {
     progress->OnFrameStarted(frame, static_cast<int>(tiles.size()), samples_total);
   }
@@ -267,16 +306,16 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
     }
   };
 
-  tbb::task_arena arena(options_.threads > 0 ? options_.threads : tbb::task_arena::automatic);
+  // A dynamic queue: each thread takes the next tile in plan order, so the order (scan or
+  // most-expensive-first) is exactly the order work starts in.
+  std::atomic<size_t> next_tile{0};
+  tbb::task_arena arena(threads);
   arena.execute([&] {
-    tbb::parallel_for(
-        tbb::blocked_range<size_t>(0, tiles.size(), 1),
-        [&](const tbb::blocked_range<size_t>& range) {
-          for (size_t t = range.begin(); t != range.end(); ++t) {
-            render_tile(t);
-          }
-        },
-        tbb::simple_partitioner());
+    tbb::parallel_for(0, threads, [&](int) {
+      for (size_t t = next_tile++; t < tiles.size(); t = next_tile++) {
+        render_tile(t);
+      }
+    });
   });
   if (cancel != nullptr && cancel->IsCancelled()) {
     return absl::CancelledError(absl::StrCat("frame ", frame, " cancelled"));

@@ -15,6 +15,7 @@
 #include "renderer/performance_image.h"
 #include "renderer/render_settings.h"
 #include "renderer/scene.h"
+#include "renderer/tile.h"
 
 namespace rendernode::renderer {
 
@@ -28,10 +29,6 @@ class CancellationToken {
 
  private:
   std::atomic<bool> cancelled_{false};
-};
-
-struct TileRect {
-  int x0 = 0, y0 = 0, x1 = 0, y1 = 0;  // half-open pixel rectangle
 };
 
 struct TileProgress {
@@ -85,6 +82,10 @@ struct RendererOptions {
   int threads = 0;  // 0 = all hardware threads
 };
 
+// The tiles of a frame in the order a dynamic queue hands them to threads (see
+// RenderSettings::subdivision and ::tile_order). Exposed for tests and benchmarks.
+absl::StatusOr<std::vector<TileRect>> PlanTiles(const RenderSettings& settings, int threads);
+
 // Renders frames. Owns the Embree device; one Renderer may render many frames, one at a time
 // per call, from any thread.
 class Renderer {
@@ -95,8 +96,9 @@ class Renderer {
   Renderer& operator=(const Renderer&) = delete;
 
   // CANCELLED if `cancel` fired (partial images are discarded), INVALID_ARGUMENT for settings
-  // that cannot be rendered, INTERNAL for Embree failures, RESOURCE_EXHAUSTED on allocation
-  // failure. `progress` and `cancel` may be null.
+  // that cannot be rendered (bad region, cost map of the wrong size), INTERNAL for Embree
+  // failures, RESOURCE_EXHAUSTED on allocation failure. `progress` and `cancel` may be null.
+  // With a region, pixels outside it are left black (zero) in every output.
   absl::StatusOr<FrameResult> RenderFrame(const Scene& scene,
                                           int frame,
                                           const RenderSettings& settings,

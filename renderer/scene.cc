@@ -38,6 +38,18 @@ std::string_view PixelFilterName(PixelFilter filter) {
   return "box";
 }
 
+std::string_view SubdivisionName(Subdivision subdivision) {
+  switch (subdivision) {
+    case Subdivision::kFixed:
+      return "fixed";
+    case Subdivision::kQuadTree:
+      return "quadtree";
+    case Subdivision::kKdTree:
+      return "kdtree";
+  }
+  return "fixed";
+}
+
 Vec3 Texture::Sample(float u, float v) const {
   if (width == 0 || height == 0) {
     return Vec3(0);
