@@ -6,3 +6,7 @@ target_link_libraries(render_bench PRIVATE rendernode::renderer rendernode::warn
 add_executable(estimator_agreement estimator_agreement.cc)
 target_compile_definitions(estimator_agreement PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(estimator_agreement PRIVATE rendernode::renderer rendernode::warnings)
+
+add_executable(load_balance load_balance.cc)
+target_compile_definitions(load_balance PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(load_balance PRIVATE rendernode::renderer rendernode::warnings)

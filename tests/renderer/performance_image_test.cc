@@ -90,6 +90,34 @@ TEST(PerformanceImageTest, RoundTripsThroughExr) {
   EXPECT_TRUE(absl::IsInvalidArgument(ReadPerformanceImage(paths.beauty_exr).status()));
 }
 
+TEST(PerformanceImageTest, ASceneOfOnlyMissesCountsExactly) {
+  // Nothing to hit: every camera sample is one ray and one miss, plus the AOV ray per pixel.
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene = ParseScene(R"({
+    "camera": {"position": [0, 0, 0], "look_at": [0, 0, -1], "fov_y": 50},
+    "materials": [],
+    "lights": [{"type": "environment", "radiance": [0.5, 0.5, 0.5]}]
+  })",
+                                           "misses.json", ".", resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  RenderSettings s;
+  s.width = 20;
+  s.height = 10;
+  s.samples_per_pixel = 7;
+  Renderer renderer;
+  absl::StatusOr<FrameResult> r = renderer.RenderFrame(*scene, 1, s, nullptr, nullptr);
+  ASSERT_TRUE(r.ok()) << r.status();
+  const PerformanceImage& pi = r->performance;
+  for (size_t i = 0; i < 200; ++i) {
+    ASSERT_EQ(pi[PiChannel::kRays][i], 7 + 1);
+    ASSERT_EQ(pi[PiChannel::kMisses][i], 7);
+    ASSERT_EQ(pi[PiChannel::kMaxDepth][i], 0);
+    ASSERT_EQ(pi[PiChannel::kTextureSamples][i], 0);
+  }
+  EXPECT_EQ(r->stats.rays, 200 * 8);
+  EXPECT_NEAR(r->stats.mean_rgb.x, 0.5, 1e-6);
+}
+
 TEST(PerformanceImageTest, SummaryStatistics) {
   std::vector<float> v(100);
   for (int i = 0; i < 100; ++i)
