@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "renderer/cost_partition.h"
+#include "renderer/performance_warp.h"
 #include "renderer/renderer.h"
 #include "renderer/resource_manager.h"
 #include "renderer/scene_loader.h"
@@ -131,7 +132,7 @@ int main(int argc, char** argv) {
   ResourceManager resources;
   Renderer renderer(RendererOptions{2});
   std::printf("Parallel efficiency (1.00 = perfect); simulated from measured per-pixel times\n");
-  std::printf("%-12s %-10s %5s %10s %11s %10s %10s %10s %10s\n", "scene", "cost map", "P",
+  std::printf("%-12s %-11s %5s %10s %11s %10s %10s %10s %10s\n", "scene", "cost map", "P",
               "fixed64", "fixed32+LPT", "quad+LPT", "kd+LPT", "kd static", "px sorted");
   struct Measured {
     std::string name;
@@ -165,22 +166,43 @@ int main(int argc, char** argv) {
     if (c.name == "animated") {
       const FrameResult prev = Render(renderer, *scene, c.frame - 1, s);
       maps.emplace_back("prev frame", prev.performance[PiChannel::kTime]);
-      // Prediction quality of the previous frame's PI, per 32x32 tile.
-      const SummedAreaTable pred(s.width, s.height, maps.back().second);
-      const SummedAreaTable real(s.width, s.height, actual);
-      const auto tiles = FixedTiles({0, 0, s.width, s.height}, 32);
-      const std::vector<double> a = TileCosts(pred, tiles), b = TileCosts(real, tiles);
-      char row[256];
-      std::snprintf(row, sizeof(row),
-                    "%-12s %-26s Spearman %.3f  Pearson %.3f  frame-time error %+.1f%%",
-                    c.name.c_str(), "warm: previous frame's PI", Pearson(Ranks(a), Ranks(b)),
-                    Pearson(a, b), 100 * (pred.Total() - real.Total()) / real.Total());
-      prediction_rows.emplace_back(row);
+      // Eq. 7: the previous PI carried along this frame's velocity, from a cheap AOV preview.
+      RenderSettings preview = s;
+      preview.aovs_only = true;
+      const FrameResult aovs = Render(renderer, *scene, c.frame, preview);
+      const WarpedChannel warped =
+          WarpBackward(prev.performance[PiChannel::kTime], prev.images.object_id, aovs.images);
+      maps.emplace_back("prev warped", warped.values);
+      // The ceiling any prediction can reach: the same frame rendered again with another seed
+      // (Monte Carlo and timer noise).
+      RenderSettings reseeded = s;
+      reseeded.seed += 1;
+      maps.emplace_back("same, reseed",
+                        Render(renderer, *scene, c.frame, reseeded).performance[PiChannel::kTime]);
+      char note[200];
+      std::snprintf(note, sizeof(note),
+                    "%-12s warp: %.1f%% of pixels valid; AOV preview %.3f s vs frame %.3f s",
+                    c.name.c_str(), 100 * warped.valid_fraction, aovs.stats.render_seconds,
+                    truth.stats.render_seconds);
+      prediction_rows.emplace_back(note);
+      for (size_t m = 1; m < maps.size(); ++m) {
+        // Prediction quality per 32x32 tile.
+        const SummedAreaTable pred(s.width, s.height, maps[m].second);
+        const SummedAreaTable real(s.width, s.height, actual);
+        const auto tiles = FixedTiles({0, 0, s.width, s.height}, 32);
+        const std::vector<double> a = TileCosts(pred, tiles), b = TileCosts(real, tiles);
+        char row[256];
+        std::snprintf(row, sizeof(row),
+                      "%-12s warm, %-12s Spearman %.3f  Pearson %.3f  frame-time error %+.1f%%",
+                      c.name.c_str(), maps[m].first.c_str(), Pearson(Ranks(a), Ranks(b)),
+                      Pearson(a, b), 100 * (pred.Total() - real.Total()) / real.Total());
+        prediction_rows.emplace_back(row);
+      }
     }
     for (const auto& [map_name, predicted] : maps) {
       for (int p : {2, 24, 64, 128}) {
         const Efficiencies e = Simulate(s.width, s.height, predicted, actual, p);
-        std::printf("%-12s %-10s %5d %10.3f %11.3f %10.3f %10.3f %10.3f %10.3f\n", c.name.c_str(),
+        std::printf("%-12s %-11s %5d %10.3f %11.3f %10.3f %10.3f %10.3f %10.3f\n", c.name.c_str(),
                     map_name.c_str(), p, e.fixed64_scan, e.fixed32_lpt, e.quadtree_lpt,
                     e.kdtree_lpt, e.kdtree_static, e.sorted_pixels);
       }

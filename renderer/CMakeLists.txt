@@ -9,6 +9,7 @@ add_library(rendernode_renderer
     math.cc
     path_tracer.cc
     performance_image.cc
+    performance_warp.cc
     primitives.cc
     renderer.cc
     resource_manager.cc

@@ -121,7 +121,8 @@ void RenderPixel(
   Pcg32 rng = PixelRng(s.seed, ctx.frame, x, y);
   Vec3 sum(0);
   PathCounters work;
-  for (int i = 0; i < s.samples_per_pixel; ++i) {
+  const int samples = s.aovs_only ? 0 : s.samples_per_pixel;
+  for (int i = 0; i < samples; ++i) {
     const auto offset = PixelOffset(s.filter, rng);
     const Vec3 dir =
         ctx.current.Direction(static_cast<float>(x) + offset[0], static_cast<float>(y) + offset[1]);
@@ -165,7 +166,7 @@ void RenderPixel(
     PerformanceImage& pi = result->performance;
     pi[PiChannel::kTime][index] = static_cast<float>(SecondsSince(start));
     pi[PiChannel::kRays][index] = static_cast<float>(work.rays);
-    pi[PiChannel::kSamples][index] = static_cast<float>(s.samples_per_pixel);
+    pi[PiChannel::kSamples][index] = static_cast<float>(samples);
     pi[PiChannel::kMaxDepth][index] = static_cast<float>(work.max_depth);
     pi[PiChannel::kTextureSamples][index] = static_cast<float>(work.texture_samples);
     pi[PiChannel::kTexelBytes][index] = static_cast<float>(work.texel_bytes);
@@ -272,7 +273,7 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
   for (const TileRect& t : tiles) {
     region_pixels += t.area();
   }
-  const int64_t samples_total = region_pixels * settings.samples_per_pixel;
+  const int64_t samples_total = settings.aovs_only ? 0 : region_pixels * settings.samples_per_pixel;
   if (progress != nullptr) {
     progress->OnFrameStarted(frame, static_cast<int>(tiles.size()), samples_total);
   }
@@ -293,8 +294,7 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
     }
     rays += counters.rays;
     nonfinite += counters.nonfinite;
-    const int64_t tile_samples =
-        static_cast<int64_t>(tile.x1 - tile.x0) * (tile.y1 - tile.y0) * settings.samples_per_pixel;
+    const int64_t tile_samples = settings.aovs_only ? 0 : tile.area() * settings.samples_per_pixel;
     TileProgress p{frame,
                    tile,
                    ++tiles_done,
@@ -327,7 +327,7 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
     sum[1] += c.y;
     sum[2] += c.z;
   }
-  const double n = static_cast<double>(pixels);
+  const double n = static_cast<double>(pixels);  // of the whole frame
   result.stats.mean_rgb = Vec3(static_cast<float>(sum[0] / n), static_cast<float>(sum[1] / n),
                                static_cast<float>(sum[2] / n));
   result.stats.samples = samples_total;
