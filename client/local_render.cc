@@ -86,6 +86,9 @@ int RenderLocally(const RenderOptions& o) {
     s.frame_start = o.frames->first;
     s.frame_end = o.frames->second;
   }
+  if (o.region) {
+    s.region = renderer::TileRect{(*o.region)[0], (*o.region)[1], (*o.region)[2], (*o.region)[3]};
+  }
   const std::string out = o.out.empty() ? "renders" : o.out;
   renderer::Renderer renderer(renderer::RendererOptions{o.threads});
   const int count = s.frame_end - s.frame_start + 1;

@@ -2,6 +2,7 @@
 #ifndef RENDERNODE_CLIENT_LOCAL_RENDER_H_
 #define RENDERNODE_CLIENT_LOCAL_RENDER_H_
 
+#include <array>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -19,6 +20,8 @@ struct RenderOptions {
   std::string filter;  // "", "box" or "gaussian"
   int threads = 0;
   bool detach = false;
+  std::string subdivision;                   // "", "fixed", "quadtree" or "kdtree"
+  std::optional<std::array<int, 4>> region;  // x0, y0, x1, y1
 };
 
 // Returns a process exit code (see cli.h).

@@ -62,6 +62,18 @@ int Submit(const rc::RenderOptions& o, const rc::GlobalOptions& g) {
   if (!o.out.empty()) {
     request.set_output_dir(fs::absolute(o.out, ec).lexically_normal().string());
   }
+  if (o.region) {
+    v1::Region* region = request.mutable_region();
+    region->set_x0((*o.region)[0]);
+    region->set_y0((*o.region)[1]);
+    region->set_x1((*o.region)[2]);
+    region->set_y1((*o.region)[3]);
+  }
+  if (o.subdivision == "quadtree") {
+    request.set_subdivision(v1::SUBDIVISION_QUAD_TREE);
+  } else if (o.subdivision == "kdtree") {
+    request.set_subdivision(v1::SUBDIVISION_KD_TREE);
+  }
   if (o.filter == "box") {
     request.set_filter(v1::PIXEL_FILTER_BOX);
   } else if (o.filter == "gaussian") {
@@ -148,6 +160,27 @@ int main(int argc, char** argv) {
   render_cmd->add_option("--threads", render.threads, "Threads for --local (0 = all)")
       ->check(CLI::Range(0, 1024));
   render_cmd->add_flag("--detach", render.detach, "Submit and return without following");
+  std::string region_text;
+  render_cmd->add_option("--region", region_text, "Render only pixels x0,y0,x1,y1 (half-open)");
+  render_cmd
+      ->add_option("--subdivision", render.subdivision,
+                   "Tasks: fixed buckets in scan order, or quadtree / kdtree by predicted cost")
+      ->check(CLI::IsMember({"fixed", "quadtree", "kdtree"}));
+
+  std::string estimate_scene, estimate_resolution;
+  int estimate_frame = 0, estimate_spp = 0, estimate_split = 0;
+  auto* estimate_cmd =
+      app.add_subcommand("estimate", "Predict a frame's cost; split it for K nodes");
+  estimate_cmd->add_option("scene", estimate_scene, "Scene JSON file")
+      ->required()
+      ->check(CLI::ExistingFile);
+  estimate_cmd->add_option("--frame", estimate_frame, "Frame (default: the scene's first)");
+  estimate_cmd->add_option("--resolution", estimate_resolution,
+                           "Image size WxH (default: the scene's)");
+  estimate_cmd->add_option("--spp", estimate_spp, "Samples per pixel (default: the scene's)")
+      ->check(CLI::Range(1, 1 << 24));
+  estimate_cmd->add_option("--split", estimate_split, "Also split into K equal-cost regions")
+      ->check(CLI::Range(0, 4096));
 
   std::string state_filter;
   int limit = 20;
@@ -198,7 +231,57 @@ int main(int argc, char** argv) {
         return rc::kExitUsage;
       }
     }
+    if (!region_text.empty()) {
+      std::smatch m;
+      if (!std::regex_match(region_text, m, std::regex(R"((\d+),(\d+),(\d+),(\d+))"))) {
+        std::cerr << "error: --region: expected x0,y0,x1,y1, got \"" << region_text << "\"\n";
+        return rc::kExitUsage;
+      }
+      render.region = {std::stoi(m[1]), std::stoi(m[2]), std::stoi(m[3]), std::stoi(m[4])};
+    }
+    if (local && !render.subdivision.empty() && render.subdivision != "fixed") {
+      std::cerr << "error: --subdivision " << render.subdivision
+                << " needs the node's performance images; it is not available with --local\n";
+      return rc::kExitUsage;
+    }
     return local ? rc::RenderLocally(render) : Submit(render, global);
+  }
+  if (estimate_cmd->parsed()) {
+    v1::EstimateFrameRequest request;
+    std::error_code ec;
+    request.set_scene_path(fs::absolute(estimate_scene, ec).lexically_normal().string());
+    request.set_frame(estimate_frame);
+    request.set_samples_per_pixel(estimate_spp);
+    request.set_split(estimate_split);
+    if (!estimate_resolution.empty()) {
+      const auto wh = ParsePair(estimate_resolution, std::regex(R"((\d+)x(\d+))"));
+      if (!wh) {
+        std::cerr << "error: --resolution: expected WxH, got \"" << estimate_resolution << "\"\n";
+        return rc::kExitUsage;
+      }
+      request.set_width(wh->first);
+      request.set_height(wh->second);
+    }
+    v1::FrameEstimate response;
+    if (int rc = Unary(global, "estimate " + estimate_scene, request, &response,
+                       &v1::RenderNode::Stub::EstimateFrame)) {
+      return rc;
+    }
+    if (global.json) {
+      std::printf("%s\n", ToJson(response).c_str());
+      return rc::kExitOk;
+    }
+    std::printf("predicted %.3f CPU seconds (mean %.3g s/pixel, p99 %.3g, max %.3g)\n",
+                response.predicted_seconds(), response.mean_pixel_seconds(),
+                response.p99_pixel_seconds(), response.max_pixel_seconds());
+    std::printf("  from the %s; %.1f%% of pixels tracked\n", response.source().c_str(),
+                100 * response.valid_fraction());
+    for (int i = 0; i < response.regions_size(); ++i) {
+      const v1::PredictedRegion& r = response.regions(i);
+      std::printf("  region %d: --region %d,%d,%d,%d  predicted %.3f s\n", i, r.region().x0(),
+                  r.region().y0(), r.region().x1(), r.region().y1(), r.predicted_seconds());
+    }
+    return rc::kExitOk;
   }
   if (jobs_cmd->parsed()) {
     v1::ListJobsRequest request;

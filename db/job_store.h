@@ -43,6 +43,10 @@ class JobStore {
   // many jobs were requeued.
   virtual absl::StatusOr<int> RecoverInterrupted() = 0;
   virtual absl::StatusOr<std::optional<SceneRecord>> GetScene(const std::string& path) = 0;
+  // The done frame with a performance image of a scene (content hash) at this resolution whose
+  // frame number is nearest `frame` (most recent first on ties); empty if there is none.
+  virtual absl::StatusOr<std::optional<ReferenceFrame>> FindReferenceFrame(
+      const std::string& scene_hash, int width, int height, int frame) = 0;
   // Replaces the performance-image summary of a frame.
   virtual absl::Status SavePerformanceSummary(const std::string& job_id,
                                               int frame,

@@ -36,6 +36,9 @@ struct JobRecord {
   uint64_t seed = 0;
   std::string filter;  // "box" or "gaussian"
   std::string output_dir;
+  std::string subdivision = "fixed";  // "fixed", "quadtree" or "kdtree"
+  // Region of each frame to render, half-open; all zero means the whole frame.
+  int region_x0 = 0, region_y0 = 0, region_x1 = 0, region_y1 = 0;
   double created_at = 0;
   double started_at = 0;
   double finished_at = 0;
@@ -63,6 +66,15 @@ struct FrameRecord {
 struct PerformanceSummary {
   std::string channel;
   double sum = 0, mean = 0, min = 0, max = 0, p50 = 0, p99 = 0;
+};
+
+// A rendered frame whose performance image can predict another frame of the same scene.
+struct ReferenceFrame {
+  std::string job_id;
+  int frame = 0;
+  int samples_per_pixel = 0;
+  std::string pi_exr;
+  std::string aov_exr;
 };
 
 struct SceneRecord {

@@ -12,7 +12,7 @@ namespace {
 constexpr const char* kJobColumns =
     "id, state, name, scene_path, scene_hash, frame_start, frame_end, width, height, "
     "samples_per_pixel, max_depth, seed, filter, output_dir, created_at, started_at, "
-    "finished_at, error";
+    "finished_at, error, subdivision, region_x0, region_y0, region_x1, region_y1";
 
 constexpr const char* kFrameColumns =
     "job_id, frame, state, started_at, finished_at, render_seconds, samples, rays, beauty_exr, "
@@ -38,6 +38,11 @@ JobRecord ReadJob(const Statement& s) {
   j.started_at = s.Double(15);
   j.finished_at = s.Double(16);
   j.error = s.Text(17);
+  j.subdivision = s.Text(18);
+  j.region_x0 = static_cast<int>(s.Int(19));
+  j.region_y0 = static_cast<int>(s.Int(20));
+  j.region_x1 = static_cast<int>(s.Int(21));
+  j.region_y1 = static_cast<int>(s.Int(22));
   return j;
 }
 
@@ -135,6 +140,15 @@ CREATE TABLE frame_performance (
   FOREIGN KEY (job_id, frame) REFERENCES frames (job_id, frame) ON DELETE CASCADE
 );
 )sql"},
+      {3, "job subdivision and region",
+       R"sql(
+ALTER TABLE jobs ADD COLUMN subdivision TEXT NOT NULL DEFAULT 'fixed';
+ALTER TABLE jobs ADD COLUMN region_x0 INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE jobs ADD COLUMN region_y0 INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE jobs ADD COLUMN region_x1 INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE jobs ADD COLUMN region_y1 INTEGER NOT NULL DEFAULT 0;
+CREATE INDEX jobs_by_scene ON jobs (scene_hash, width, height);
+)sql"},
   };
   return kMigrations;
 }
@@ -191,13 +205,16 @@ absl::Status SqliteJobStore::InsertJob(const JobRecord& j) {
   Transaction tx(*conn_);
   RN_RETURN_IF_ERROR(tx.begin_status());
   RN_ASSIGN_OR_RETURN(
-      Statement s, conn_->Prepare(absl::StrCat("INSERT INTO jobs (", kJobColumns,
-                                               ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")));
+      Statement s,
+      conn_->Prepare(absl::StrCat("INSERT INTO jobs (", kJobColumns,
+                                  ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")));
   s.Bind(1, j.id).Bind(2, ToString(j.state)).Bind(3, j.name).Bind(4, j.scene_path);
   s.Bind(5, j.scene_hash).BindInt(6, j.frame_start).BindInt(7, j.frame_end).BindInt(8, j.width);
   s.BindInt(9, j.height).BindInt(10, j.samples_per_pixel).BindInt(11, j.max_depth);
   s.Bind(12, static_cast<int64_t>(j.seed)).Bind(13, j.filter).Bind(14, j.output_dir);
   s.Bind(15, j.created_at).Bind(16, j.started_at).Bind(17, j.finished_at).Bind(18, j.error);
+  s.Bind(19, j.subdivision).BindInt(20, j.region_x0).BindInt(21, j.region_y0);
+  s.BindInt(22, j.region_x1).BindInt(23, j.region_y1);
   RN_RETURN_IF_ERROR(s.Run());
   RN_ASSIGN_OR_RETURN(Statement row, conn_->Prepare("INSERT INTO frames (job_id, frame, state) "
                                                     "VALUES (?, ?, 'pending')"));
@@ -341,6 +358,24 @@ absl::StatusOr<std::optional<SceneRecord>> SqliteJobStore::GetScene(const std::s
     return std::optional<SceneRecord>();
   }
   return std::optional<SceneRecord>(SceneRecord{s.Text(0), s.Text(1), s.Double(2), s.Double(3)});
+}
+
+absl::StatusOr<std::optional<ReferenceFrame>> SqliteJobStore::FindReferenceFrame(
+    const std::string& scene_hash, int width, int height, int frame) {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(
+      Statement s,
+      conn_->Prepare("SELECT j.id, f.frame, j.samples_per_pixel, f.pi_exr, f.aov_exr FROM frames f "
+                     "JOIN jobs j ON j.id = f.job_id WHERE j.scene_hash = ?1 AND j.width = ?2 AND "
+                     "j.height = ?3 AND f.state = 'done' AND f.pi_exr != '' AND j.region_x1 = 0 "
+                     "ORDER BY ABS(f.frame - ?4), f.finished_at DESC LIMIT 1"));
+  s.Bind(1, scene_hash).BindInt(2, width).BindInt(3, height).BindInt(4, frame);
+  RN_ASSIGN_OR_RETURN(const bool row, s.Step());
+  if (!row) {
+    return std::optional<ReferenceFrame>();
+  }
+  return std::optional<ReferenceFrame>(ReferenceFrame{
+      s.Text(0), static_cast<int>(s.Int(1)), static_cast<int>(s.Int(2)), s.Text(3), s.Text(4)});
 }
 
 absl::Status SqliteJobStore::SavePerformanceSummary(

@@ -42,6 +42,10 @@ class SqliteJobStore final : public JobStore {
   absl::StatusOr<int> RecoverInterrupted() override;
   absl::StatusOr<std::optional<SceneRecord>> GetScene(const std::string& path) override;
   absl::StatusOr<int> SchemaVersion() override;
+  absl::StatusOr<std::optional<ReferenceFrame>> FindReferenceFrame(const std::string& scene_hash,
+                                                                   int width,
+                                                                   int height,
+                                                                   int frame) override;
   absl::Status SavePerformanceSummary(const std::string& job_id,
                                       int frame,
                                       const std::vector<PerformanceSummary>& channels) override;

@@ -10,6 +10,7 @@
 #include <spdlog/spdlog.h>
 
 #include "common/status_macros.h"
+#include "renderer/cost_partition.h"
 #include "renderer/image_io.h"
 #include "renderer/performance_image.h"
 #include "renderer/renderer.h"
@@ -50,6 +51,12 @@ renderer::RenderSettings SettingsFor(const db::JobRecord& job) {
       job.filter == "gaussian" ? renderer::PixelFilter::kGaussian : renderer::PixelFilter::kBox;
   s.frame_start = job.frame_start;
   s.frame_end = job.frame_end;
+  if (job.region_x1 > job.region_x0) {
+    s.region = renderer::TileRect{job.region_x0, job.region_y0, job.region_x1, job.region_y1};
+  }
+  s.subdivision = job.subdivision == "quadtree" ? renderer::Subdivision::kQuadTree
+                  : job.subdivision == "kdtree" ? renderer::Subdivision::kKdTree
+                                                : renderer::Subdivision::kFixed;
   return s;
 }
 
@@ -87,6 +94,7 @@ JobManager::JobManager(db::JobStore& store, renderer::ResourceManager& resources
       config_(std::move(config)),
       renderer_(
           std::make_unique<renderer::Renderer>(renderer::RendererOptions{config_.render_threads})),
+      estimator_(std::make_unique<CostEstimator>(store_, *renderer_)),
       started_(std::chrono::steady_clock::now()) {}
 
 JobManager::~JobManager() {
@@ -197,6 +205,19 @@ absl::Status JobManager::Validate(const JobRequest& r, db::JobRecord* job) {
   job->seed = r.seed.value_or(d.seed);
   job->filter = std::string(renderer::PixelFilterName(r.filter.value_or(d.filter)));
   job->name = r.name.empty() ? scene.name : r.name;
+  job->subdivision = std::string(renderer::SubdivisionName(r.subdivision));
+  if (r.region) {
+    const renderer::TileRect& g = *r.region;
+    if (g.empty() || g.x0 < 0 || g.y0 < 0 || g.x1 > job->width || g.y1 > job->height) {
+      return absl::InvalidArgumentError(absl::StrCat("region [", g.x0, ", ", g.x1, ") x [", g.y0,
+                                                     ", ", g.y1, ") is empty or outside the ",
+                                                     job->width, "x", job->height, " frame"));
+    }
+    job->region_x0 = g.x0;
+    job->region_y0 = g.y0;
+    job->region_x1 = g.x1;
+    job->region_y1 = g.y1;
+  }
   if (!r.output_dir.empty()) {
     const fs::path out = fs::absolute(r.output_dir, ec).lexically_normal();
     if (!CanCreateDirectory(out)) {
@@ -505,6 +526,37 @@ void JobManager::RecordPerformance(const std::string& job_id,
   }
 }
 
+absl::StatusOr<FrameEstimate> JobManager::Estimate(const JobRequest& request,
+                                                   int frame,
+                                                   int split) {
+  if (split < 0 || split > 4096) {
+    return absl::InvalidArgumentError(absl::StrCat("split must be in [0, 4096], got ", split));
+  }
+  db::JobRecord job;
+  RN_RETURN_IF_ERROR(Validate(request, &job));
+  RN_ASSIGN_OR_RETURN(const renderer::Scene scene, renderer::LoadScene(job.scene_path, resources_));
+  const renderer::RenderSettings settings = SettingsFor(job);
+  const int wanted = frame != 0 ? frame : job.frame_start;
+  RN_ASSIGN_OR_RETURN(const CostPrediction prediction,
+                      estimator_->Predict(scene, wanted, settings, /*warp=*/true));
+  const renderer::PiChannelStats stats = renderer::Summarize(*prediction.cost_map);
+  FrameEstimate estimate;
+  estimate.predicted_seconds = stats.sum;
+  estimate.mean_pixel_seconds = stats.mean;
+  estimate.max_pixel_seconds = stats.max;
+  estimate.p99_pixel_seconds = stats.p99;
+  estimate.source = prediction.source;
+  estimate.valid_fraction = prediction.valid_fraction;
+  if (split > 1) {
+    const renderer::SummedAreaTable sat(job.width, job.height, *prediction.cost_map);
+    for (const renderer::TileRect& r :
+         renderer::KdTreePartition(sat, {0, 0, job.width, job.height}, split)) {
+      estimate.regions.emplace_back(r, sat.Sum(r));
+    }
+  }
+  return estimate;
+}
+
 absl::StatusOr<FramePerformance> JobManager::GetPerformance(const std::string& job_id, int frame) {
   RN_ASSIGN_OR_RETURN(const db::JobRecord job, store_.GetJob(job_id));
   RN_ASSIGN_OR_RETURN(const std::vector<db::FrameRecord> frames, store_.ListFrames(job_id));
@@ -550,7 +602,23 @@ db::FrameRecord JobManager::RenderOneFrame(
   Notify();
   JobsLog()->info("[job {}] frame {} started", job.id, frame.frame);
   FrameProgress progress(*this);
-  const renderer::RenderSettings settings = SettingsFor(job);
+  renderer::RenderSettings settings = SettingsFor(job);
+  if (settings.subdivision != renderer::Subdivision::kFixed) {
+    // The nearest rendered frame's PI orders the tiles; the warp is skipped here because only
+    // the order matters and it would cost an extra pass (see bench/load_balance).
+    absl::StatusOr<CostPrediction> prediction =
+        estimator_->Predict(scene, frame.frame, settings, /*warp=*/false);
+    if (prediction.ok()) {
+      settings.cost_map = prediction->cost_map;
+      settings.tile_order = renderer::TileOrder::kCostDescending;
+      JobsLog()->info("[job {}] frame {}: {} tiles by cost from the {}", job.id, frame.frame,
+                      job.subdivision, prediction->source);
+    } else {
+      settings.subdivision = renderer::Subdivision::kFixed;
+      JobsLog()->info("[job {}] frame {}: fixed buckets ({})", job.id, frame.frame,
+                      std::string(prediction.status().message()));
+    }
+  }
   absl::StatusOr<renderer::FrameResult> result =
       renderer_->RenderFrame(scene, frame.frame, settings, &progress, cancel.get());
   frame.finished_at = Now();

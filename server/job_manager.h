@@ -22,6 +22,8 @@
 
 #include "db/job_store.h"
 #include "renderer/render_settings.h"
+#include "renderer/tile.h"
+#include "server/cost_estimator.h"
 #include "server/node_config.h"
 
 namespace rendernode::renderer {
@@ -47,6 +49,19 @@ struct JobRequest {
   std::string output_dir;
   std::optional<renderer::PixelFilter> filter;
   std::string name;
+  std::optional<renderer::TileRect> region;  // part of each frame to render
+  renderer::Subdivision subdivision = renderer::Subdivision::kFixed;
+};
+
+// A frame's predicted cost, and its split into equal-cost regions when asked.
+struct FrameEstimate {
+  double predicted_seconds = 0;  // CPU seconds, summed over pixels
+  double mean_pixel_seconds = 0;
+  double max_pixel_seconds = 0;
+  double p99_pixel_seconds = 0;
+  std::string source;
+  double valid_fraction = 1;
+  std::vector<std::pair<renderer::TileRect, double>> regions;  // region, predicted seconds
 };
 
 // Progress of the frame being rendered right now.
@@ -105,6 +120,10 @@ class JobManager {
   // FAILED_PRECONDITION if the job already ended. Waits (bounded) for a running frame to stop.
   absl::StatusOr<JobSnapshot> Cancel(const std::string& id);
   NodeSnapshot Status();
+  // Predicts the cost of frame `frame` of a scene (request fields as for Submit; the frame range
+  // is ignored) and splits it into `split` equal-cost regions when split > 1. Errors as Submit,
+  // plus FAILED_PRECONDITION when there is nothing to predict from (see CostEstimator).
+  absl::StatusOr<FrameEstimate> Estimate(const JobRequest& request, int frame, int split);
   // NOT_FOUND for an unknown job or frame, FAILED_PRECONDITION if the frame is not done.
   absl::StatusOr<FramePerformance> GetPerformance(const std::string& job_id, int frame);
 
@@ -145,6 +164,7 @@ class JobManager {
   renderer::ResourceManager& resources_;
   const NodeConfig config_;
   std::unique_ptr<renderer::Renderer> renderer_;
+  std::unique_ptr<CostEstimator> estimator_;
   const std::chrono::steady_clock::time_point started_;
 
   std::mutex mu_;

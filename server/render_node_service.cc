@@ -189,6 +189,16 @@ void ToProto(const JobSnapshot& snap, v1::Job* job) {
   s->set_output_dir(r.output_dir);
   s->set_filter(r.filter == "gaussian" ? v1::PIXEL_FILTER_GAUSSIAN : v1::PIXEL_FILTER_BOX);
   s->set_name(r.name);
+  s->set_subdivision(r.subdivision == "quadtree" ? v1::SUBDIVISION_QUAD_TREE
+                     : r.subdivision == "kdtree" ? v1::SUBDIVISION_KD_TREE
+                                                 : v1::SUBDIVISION_FIXED);
+  if (r.region_x1 > r.region_x0) {
+    v1::Region* region = s->mutable_region();
+    region->set_x0(r.region_x0);
+    region->set_y0(r.region_y0);
+    region->set_x1(r.region_x1);
+    region->set_y1(r.region_y1);
+  }
   job->set_created_at(r.created_at);
   job->set_started_at(r.started_at);
   job->set_finished_at(r.finished_at);
@@ -262,6 +272,24 @@ grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
         break;
       default:
         return absl::InvalidArgumentError("unknown pixel filter");
+    }
+    if (request->has_region()) {
+      const v1::Region& g = request->region();
+      r.region = renderer::TileRect{g.x0(), g.y0(), g.x1(), g.y1()};
+    }
+    switch (request->subdivision()) {
+      case v1::SUBDIVISION_UNSPECIFIED:
+      case v1::SUBDIVISION_FIXED:
+        r.subdivision = renderer::Subdivision::kFixed;
+        break;
+      case v1::SUBDIVISION_QUAD_TREE:
+        r.subdivision = renderer::Subdivision::kQuadTree;
+        break;
+      case v1::SUBDIVISION_KD_TREE:
+        r.subdivision = renderer::Subdivision::kKdTree;
+        break;
+      default:
+        return absl::InvalidArgumentError("unknown subdivision");
     }
     absl::StatusOr<JobSnapshot> snap = jobs_.Submit(r);
     if (!snap.ok()) {
@@ -346,6 +374,43 @@ grpc::Status RenderNodeService::GetNodeStatus(grpc::ServerContext* context,
     response->set_running_frame(node.running_frame);
     response->set_uptime_seconds(node.uptime_seconds);
     response->set_draining(node.draining);
+    return absl::OkStatus();
+  });
+}
+
+grpc::Status RenderNodeService::EstimateFrame(grpc::ServerContext* context,
+                                              const v1::EstimateFrameRequest* request,
+                                              v1::FrameEstimate* response) {
+  return Guard("EstimateFrame", [&]() -> absl::Status {
+    if (request->width() < 0 || request->height() < 0 || request->samples_per_pixel() < 0) {
+      return absl::InvalidArgumentError("width, height and samples_per_pixel must not be negative");
+    }
+    JobRequest r;
+    r.scene_path = request->scene_path();
+    r.width = request->width();
+    r.height = request->height();
+    r.samples_per_pixel = request->samples_per_pixel();
+    if (request->frame() != 0) {
+      r.frame_start = r.frame_end = request->frame();
+    }
+    absl::StatusOr<FrameEstimate> e = jobs_.Estimate(r, request->frame(), request->split());
+    if (!e.ok()) {
+      return e.status();
+    }
+    response->set_predicted_seconds(e->predicted_seconds);
+    response->set_mean_pixel_seconds(e->mean_pixel_seconds);
+    response->set_max_pixel_seconds(e->max_pixel_seconds);
+    response->set_p99_pixel_seconds(e->p99_pixel_seconds);
+    response->set_source(e->source);
+    response->set_valid_fraction(e->valid_fraction);
+    for (const auto& [rect, seconds] : e->regions) {
+      v1::PredictedRegion* out = response->add_regions();
+      out->mutable_region()->set_x0(rect.x0);
+      out->mutable_region()->set_y0(rect.y0);
+      out->mutable_region()->set_x1(rect.x1);
+      out->mutable_region()->set_y1(rect.y1);
+      out->set_predicted_seconds(seconds);
+    }
     return absl::OkStatus();
   });
 }

@@ -30,6 +30,9 @@ class RenderNodeService final : public v1::RenderNode::Service {
   grpc::Status GetNodeStatus(grpc::ServerContext* context,
                              const v1::GetNodeStatusRequest* request,
                              v1::NodeStatus* response) override;
+  grpc::Status EstimateFrame(grpc::ServerContext* context,
+                             const v1::EstimateFrameRequest* request,
+                             v1::FrameEstimate* response) override;
   grpc::Status GetPerformanceImage(grpc::ServerContext* context,
                                    const v1::GetPerformanceImageRequest* request,
                                    v1::PerformanceImage* response) override;

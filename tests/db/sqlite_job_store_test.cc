@@ -211,9 +211,36 @@ TEST(SqliteJobStoreTest, MigratesAVersionOneDatabaseKeepingItsJobs) {
   }
   auto store = SqliteJobStore::Open(path);
   ASSERT_TRUE(store.ok()) << store.status();
-  EXPECT_EQ(*(*store)->SchemaVersion(), 2);
+  EXPECT_EQ(*(*store)->SchemaVersion(), Migrations().back().version);
   EXPECT_EQ((*store)->GetJob("old")->state, JobState::kSucceeded);
+  EXPECT_EQ((*store)->GetJob("old")->subdivision, "fixed");
   EXPECT_EQ((*store)->ListFrames("old")->front().pi_exr, "");
+}
+
+TEST(SqliteJobStoreTest, FindsTheNearestRenderedFrameOfAScene) {
+  testing::TempDir dir;
+  auto store = *SqliteJobStore::Open(dir.File("store.db"));
+  JobRecord a = MakeJob("a", 1, 1, 10);
+  a.subdivision = "quadtree";
+  ASSERT_TRUE(store->InsertJob(a).ok());
+  EXPECT_EQ(store->GetJob("a")->subdivision, "quadtree");
+  EXPECT_FALSE(store->FindReferenceFrame(a.scene_hash, 64, 32, 5)->has_value());
+  auto frames = *store->ListFrames("a");
+  for (int i : {1, 7}) {
+    frames[static_cast<size_t>(i)].state = FrameState::kDone;
+    frames[static_cast<size_t>(i)].pi_exr = "/pi/" + std::to_string(i + 1);
+    frames[static_cast<size_t>(i)].aov_exr = "/aov/" + std::to_string(i + 1);
+    ASSERT_TRUE(store->UpdateFrame(frames[static_cast<size_t>(i)]).ok());
+  }
+  auto near6 = store->FindReferenceFrame(a.scene_hash, 64, 32, 6);
+  ASSERT_TRUE(near6.ok() && near6->has_value());
+  EXPECT_EQ((*near6)->frame, 8);
+  EXPECT_EQ((*near6)->pi_exr, "/pi/8");
+  EXPECT_EQ((*near6)->samples_per_pixel, 16);
+  EXPECT_EQ((*store->FindReferenceFrame(a.scene_hash, 64, 32, 3))->frame, 2);
+  // Another resolution or scene has no reference.
+  EXPECT_FALSE(store->FindReferenceFrame(a.scene_hash, 128, 32, 6)->has_value());
+  EXPECT_FALSE(store->FindReferenceFrame("other", 64, 32, 6)->has_value());
 }
 
 TEST(SqliteJobStoreTest, UnopenableDatabaseIsUnavailable) {

@@ -61,6 +61,12 @@ TEST_F(CliTest, RendersThroughTheDaemonAndPrintsOutputsAndStatistics) {
   EXPECT_THAT(out, HasSubstr("max_depth"));
   EXPECT_TRUE(std::filesystem::exists(dir_.File("pi.exr")));
   EXPECT_EQ(Cli("pi " + id + " --frame 9", &out), 2);
+  // The rendered frame makes the scene predictable at that resolution.
+  ASSERT_EQ(Cli("estimate " + scene + " --resolution 32x24 --spp 4 --split 2", &out), 0) << out;
+  EXPECT_THAT(out, HasSubstr("predicted"));
+  EXPECT_THAT(out, HasSubstr("region 1: --region"));
+  EXPECT_EQ(Cli("estimate " + scene + " --resolution 64x64", &out), 2);
+  EXPECT_THAT(out, HasSubstr("has been rendered at 64x64"));
   ASSERT_EQ(Cli("status", &out), 0);
   EXPECT_THAT(out, HasSubstr("cores"));
   // Cancelling a finished job is refused by the node: a usage error.

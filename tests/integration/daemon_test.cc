@@ -215,6 +215,85 @@ TEST_F(DaemonTest, ServesTheRecordedPerformanceImage) {
             grpc::StatusCode::FAILED_PRECONDITION);
 }
 
+TEST_F(DaemonTest, PredictsFramesFromPerformanceImagesAndSplitsThemForNodes) {
+  v1::EstimateFrameRequest estimate;
+  estimate.set_scene_path(SourcePath("scenes/animated/scene.json"));
+  estimate.set_frame(3);
+  estimate.set_width(48);
+  estimate.set_height(27);
+  estimate.set_samples_per_pixel(4);
+  estimate.set_split(4);
+  v1::FrameEstimate predicted;
+  {
+    grpc::ClientContext context;
+    EXPECT_EQ(stub_->EstimateFrame(&context, estimate, &predicted).error_code(),
+              grpc::StatusCode::FAILED_PRECONDITION);
+  }
+  // Render frames 1-2 with the cost-driven subdivision: frame 1 has nothing to predict from,
+  // frame 2 is ordered by frame 1's performance image.
+  v1::SubmitJobRequest request = SmallJob("scenes/animated/scene.json", 48, 4);
+  request.set_height(27);
+  request.set_frame_start(1);
+  request.set_frame_end(2);
+  request.set_subdivision(v1::SUBDIVISION_QUAD_TREE);
+  v1::Job job;
+  ASSERT_EQ(Submit(request, &job), absl::StatusCode::kOk);
+  EXPECT_EQ(job.settings().subdivision(), v1::SUBDIVISION_QUAD_TREE);
+  ASSERT_EQ(Watch(job.id()).back().job().state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_THAT(daemon_->log(), HasSubstr("frame 1: fixed buckets"));
+  EXPECT_THAT(daemon_->log(), HasSubstr("frame 2: quadtree tiles by cost"));
+
+  {
+    grpc::ClientContext context;
+    ASSERT_TRUE(stub_->EstimateFrame(&context, estimate, &predicted).ok());
+  }
+  EXPECT_GT(predicted.predicted_seconds(), 0);
+  EXPECT_THAT(predicted.source(), HasSubstr("frame 2, warped over 1 frame"));
+  EXPECT_GT(predicted.valid_fraction(), 0.8);
+  ASSERT_EQ(predicted.regions_size(), 4);
+  double sum = 0;
+  long long area = 0;
+  for (const auto& r : predicted.regions()) {
+    sum += r.predicted_seconds();
+    area += static_cast<long long>(r.region().x1() - r.region().x0()) *
+            (r.region().y1() - r.region().y0());
+    EXPECT_NEAR(r.predicted_seconds(), predicted.predicted_seconds() / 4,
+                0.15 * predicted.predicted_seconds());
+  }
+  EXPECT_NEAR(sum, predicted.predicted_seconds(), 1e-6 * sum);
+  EXPECT_EQ(area, 48 * 27);
+
+  // Render one of the regions, as one node of four would.
+  v1::SubmitJobRequest part = request;
+  part.set_frame_start(3);
+  part.set_frame_end(3);
+  *part.mutable_region() = predicted.regions(1).region();
+  ASSERT_EQ(Submit(part, &job), absl::StatusCode::kOk);
+  ASSERT_EQ(Watch(job.id()).back().job().state(), v1::JOB_STATE_SUCCEEDED);
+  const v1::Job done = Get(job.id());
+  absl::StatusOr<renderer::DecodedImage> beauty = renderer::ReadImage(done.frames(0).beauty_exr());
+  ASSERT_TRUE(beauty.ok());
+  const v1::Region& g = predicted.regions(1).region();
+  for (int y = 0; y < 27; ++y) {
+    for (int x = 0; x < 48; ++x) {
+      const bool inside = x >= g.x0() && x < g.x1() && y >= g.y0() && y < g.y1();
+      const float r = beauty->pixels[static_cast<size_t>(4 * (y * 48 + x))];
+      if (!inside) {
+        ASSERT_EQ(r, 0.0f) << x << "," << y;
+      }
+    }
+  }
+  EXPECT_EQ(done.frames(0).samples(),
+            static_cast<long long>(g.x1() - g.x0()) * (g.y1() - g.y0()) * 4);
+
+  v1::SubmitJobRequest outside = request;
+  outside.mutable_region()->set_x1(500);
+  outside.mutable_region()->set_y1(10);
+  std::string message;
+  EXPECT_EQ(Submit(outside, &job, &message), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(message, HasSubstr("region"));
+}
+
 TEST_F(DaemonTest, BadInputGetsAClearStatusAndChangesNothing) {
   const std::string typo = state_.Write(
       "typo.json", R"({"camera": {"position": [0,0,1], "look_at": [0,0,0], "fov_y": 40},
