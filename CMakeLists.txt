@@ -28,6 +28,7 @@ find_package(CLI11 CONFIG REQUIRED)
 find_package(OpenSSL REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(SQLITE3 REQUIRED IMPORTED_TARGET sqlite3)
+pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
 
 # Warnings as a usage requirement, never a global flag.
 add_library(rendernode_warnings INTERFACE)

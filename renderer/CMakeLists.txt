@@ -11,6 +11,7 @@ add_library(rendernode_renderer
     performance_image.cc
     performance_warp.cc
     primitives.cc
+    raster_counter.cc
     renderer.cc
     resource_manager.cc
     sampling.cc
@@ -22,4 +23,4 @@ target_link_libraries(rendernode_renderer
     PUBLIC rendernode::common absl::status absl::statusor
     PRIVATE rendernode::warnings embree TBB::tbb OpenImageIO::OpenImageIO
             tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json OpenSSL::Crypto
-            absl::strings absl::str_format)
+            absl::strings absl::str_format PkgConfig::OSMESA)
