@@ -2,6 +2,7 @@
 add_library(rendernode_renderer
     bsdf.cc
     content_hash.cc
+    cost_model.cc
     cost_partition.cc
     embree_scene.cc
     image_io.cc
