@@ -36,16 +36,16 @@ TEST(NnlsTest, RecoversKnownNonNegativeCoefficients) {
 
 class CostModelTest : public ::testing::Test {
  protected:
-  ComplexityFeatures Features(const std::string& scene_name, int frame = 1) {
+  ComplexityFeatures Features(const std::string& scene_name, int width = 64, int height = 48) {
     absl::StatusOr<Scene> scene =
         LoadScene(testing::SourcePath("scenes/" + scene_name + "/scene.json"), resources_);
     EXPECT_TRUE(scene.ok());
     scene_ = *scene;
     settings_ = scene_.settings;
-    settings_.width = 64;
-    settings_.height = 48;
+    settings_.width = width;
+    settings_.height = height;
     settings_.samples_per_pixel = 4;
-    absl::StatusOr<ComplexityFeatures> f = ComputeComplexity(scene_, frame, settings_, costs_);
+    absl::StatusOr<ComplexityFeatures> f = ComputeComplexity(scene_, 1, settings_, costs_);
     EXPECT_TRUE(f.ok()) << f.status();
     return f.ok() ? *f : ComplexityFeatures{};
   }
@@ -56,8 +56,8 @@ class CostModelTest : public ::testing::Test {
 };
 
 TEST_F(CostModelTest, FeaturesOfTheCornellBox) {
-  const ComplexityFeatures f = Features("cornell-box");
-  ASSERT_EQ(f.n_t.size(), 64u * 48);
+  const ComplexityFeatures f = Features("cornell-box", 48, 48);  // the box's square view
+  ASSERT_EQ(f.n_t.size(), 48u * 48);
   EXPECT_EQ(f.triangles, 2 * (5 + 5 + 5));  // 5 walls + 2 blocks of 5 quads
   EXPECT_GT(f.leaves, 0);
   // Nearly every pixel looks into the box (a thin border sees past its open front); the blocks
