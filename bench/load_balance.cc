@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "renderer/cost_model.h"
 #include "renderer/cost_partition.h"
 #include "renderer/performance_warp.h"
 #include "renderer/renderer.h"
@@ -145,6 +146,13 @@ int main(int argc, char** argv) {
   };
   std::vector<Split> splits;
   std::vector<std::string> prediction_rows;
+  struct ColdData {
+    std::string name;
+    ComplexityFeatures features;
+    std::vector<float> measured;
+  };
+  std::vector<ColdData> cold;
+  BuiltinMaterialCost material_costs;
   double overhead_with = 0, overhead_without = 0;
 
   for (const Case& c : cases) {
@@ -163,6 +171,13 @@ int main(int argc, char** argv) {
     const std::vector<float>& actual = truth.performance[PiChannel::kTime];
 
     std::vector<std::pair<std::string, std::vector<float>>> maps = {{"oracle", actual}};
+    absl::StatusOr<ComplexityFeatures> features =
+        ComputeComplexity(*scene, c.frame, s, material_costs);
+    if (!features.ok()) {
+      std::fprintf(stderr, "%s\n", features.status().ToString().c_str());
+      return 1;
+    }
+    cold.push_back({c.name, *std::move(features), actual});
     if (c.name == "animated") {
       const FrameResult prev = Render(renderer, *scene, c.frame - 1, s);
       maps.emplace_back("prev frame", prev.performance[PiChannel::kTime]);
@@ -264,7 +279,37 @@ int main(int argc, char** argv) {
   for (const std::string& row : prediction_rows) {
     std::printf("%s\n", row.c_str());
   }
-  std::printf("cold prediction (c0 from geometry and materials): not implemented yet\n");
+  prediction_rows.clear();
+  // Cold: c0 from geometry and materials, constants fitted (NNLS, 16x16 tiles) on the OTHER
+  // scenes of this run (leave-one-out: per-machine calibration, nothing known of this scene).
+  for (size_t held_out = 0; held_out < cold.size(); ++held_out) {
+    std::vector<std::vector<double>> rows;
+    std::vector<double> b;
+    for (size_t j = 0; j < cold.size(); ++j) {
+      if (j != held_out) {
+        TileFeatureRows(cold[j].features, cold[j].measured, 16, &rows, &b);
+      }
+    }
+    const CostConstants k = ConstantsFromCoefficients(NonNegativeLeastSquares(rows, b));
+    const ColdData& d = cold[held_out];
+    const std::vector<float> predicted = PredictCost(d.features, k);
+    const SummedAreaTable pred(d.features.width, d.features.height, predicted);
+    const SummedAreaTable real(d.features.width, d.features.height, d.measured);
+    const auto tiles = FixedTiles({0, 0, d.features.width, d.features.height}, 32);
+    const std::vector<double> a = TileCosts(pred, tiles), r = TileCosts(real, tiles);
+    char row[320];
+    std::snprintf(row, sizeof(row),
+                  "%-12s cold, leave-one-out Spearman %.3f  Pearson %.3f  frame-time error %+.1f%%"
+                  "  (features %.3f s, %d leaves; t_t %.3g, t_a %.3g, k_mat %.3g, t_sample %.3g s)",
+                  d.name.c_str(), Pearson(Ranks(a), Ranks(r)), Pearson(a, r),
+                  100 * (pred.Total() - real.Total()) / real.Total(), d.features.seconds,
+                  d.features.leaves, k.t_t, k.t_a, k.k_mat, k.t_sample);
+    prediction_rows.emplace_back(row);
+  }
+  for (const std::string& row : prediction_rows) {
+    if (row.find("cold") != std::string::npos)
+      std::printf("%s\n", row.c_str());
+  }
   std::printf(
       "\nPI capture overhead (all scenes, best of %d): %.3f s with, %.3f s without: %+.1f%%\n",
       quick ? 1 : 3, overhead_with, overhead_without,

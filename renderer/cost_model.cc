@@ -232,6 +232,7 @@ absl::StatusOr<ComplexityFeatures> ComputeComplexity(const Scene& scene,
   out.n_at.assign(pixels, 0);
   out.m.assign(pixels, 0);
   out.triangles = static_cast<int>(owners.size());
+  out.samples_per_pixel = settings.samples_per_pixel;
   if (owners.empty()) {
     return out;
   }
@@ -279,7 +280,8 @@ std::vector<float> PredictCost(const ComplexityFeatures& x, const CostConstants&
   std::vector<float> cost(x.n_t.size());
   for (size_t i = 0; i < cost.size(); ++i) {
     const double g = c.t_t * (x.n_t[i] + x.n_at[i]) + c.t_a * x.n_a[i];  // Eq. 4
-    cost[i] = static_cast<float>(c.k_geo * g + c.k_mat * x.m[i]);        // Eq. 1
+    cost[i] = static_cast<float>(c.k_geo * g + c.k_mat * x.m[i] +        // Eq. 1
+                                 c.t_sample * x.samples_per_pixel);      // every sample's base
   }
   return cost;
 }
@@ -290,7 +292,7 @@ std::vector<double> NonNegativeLeastSquares(const std::vector<std::vector<double
   std::vector<double> best(n, 0.0);
   double best_residual = std::numeric_limits<double>::infinity();
   // The NNLS optimum is the unconstrained optimum on some subset of the variables with all
-  // its coefficients non-negative: try every subset (n <= 3 here).
+  // its coefficients non-negative: try every subset (n <= 4 here).
   for (unsigned mask = 0; mask < (1u << n); ++mask) {
     std::vector<size_t> vars;
     for (size_t j = 0; j < n; ++j) {
@@ -331,6 +333,40 @@ std::vector<double> NonNegativeLeastSquares(const std::vector<std::vector<double
   return best;
 }
 
+void TileFeatureRows(const ComplexityFeatures& x,
+                     const std::vector<float>& measured,
+                     int tile,
+                     std::vector<std::vector<double>>* rows,
+                     std::vector<double>* b) {
+  for (int ty = 0; ty < x.height; ty += tile) {
+    for (int tx = 0; tx < x.width; tx += tile) {
+      double tri = 0, leaves = 0, mat = 0, samples = 0, time = 0;
+      for (int y = ty; y < std::min(x.height, ty + tile); ++y) {
+        for (int px = tx; px < std::min(x.width, tx + tile); ++px) {
+          const size_t i = static_cast<size_t>(y) * x.width + px;
+          tri += x.n_t[i] + x.n_at[i];
+          leaves += x.n_a[i];
+          mat += x.m[i];
+          samples += x.samples_per_pixel;
+          time += measured[i];
+        }
+      }
+      rows->push_back({tri, leaves, mat, samples});
+      b->push_back(time);
+    }
+  }
+}
+
+CostConstants ConstantsFromCoefficients(const std::vector<double>& beta) {
+  CostConstants c;
+  c.k_geo = 1;
+  c.t_t = beta[0];
+  c.t_a = beta[1];
+  c.k_mat = beta[2];
+  c.t_sample = beta[3];
+  return c;
+}
+
 absl::StatusOr<CostConstants> FitCostConstants(const ComplexityFeatures& x,
                                                const std::vector<float>& measured,
                                                int tile) {
@@ -340,29 +376,8 @@ absl::StatusOr<CostConstants> FitCostConstants(const ComplexityFeatures& x,
   }
   std::vector<std::vector<double>> rows;
   std::vector<double> b;
-  for (int ty = 0; ty < x.height; ty += tile) {
-    for (int tx = 0; tx < x.width; tx += tile) {
-      double tri = 0, leaves = 0, mat = 0, time = 0;
-      for (int y = ty; y < std::min(x.height, ty + tile); ++y) {
-        for (int px = tx; px < std::min(x.width, tx + tile); ++px) {
-          const size_t i = static_cast<size_t>(y) * x.width + px;
-          tri += x.n_t[i] + x.n_at[i];
-          leaves += x.n_a[i];
-          mat += x.m[i];
-          time += measured[i];
-        }
-      }
-      rows.push_back({tri, leaves, mat});
-      b.push_back(time);
-    }
-  }
-  const std::vector<double> beta = NonNegativeLeastSquares(rows, b);
-  CostConstants c;
-  c.k_geo = 1;
-  c.t_t = beta[0];
-  c.t_a = beta[1];
-  c.k_mat = beta[2];
-  return c;
+  TileFeatureRows(x, measured, tile, &rows, &b);
+  return ConstantsFromCoefficients(NonNegativeLeastSquares(rows, b));
 }
 
 CostConstants ThesisUpdate(const CostConstants& old,

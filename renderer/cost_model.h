@@ -46,6 +46,7 @@ struct ComplexityFeatures {
   std::vector<float> n_a;   // leaves covering the pixel
   std::vector<float> n_at;  // sum of leaf triangles per leaf footprint pixel
   std::vector<float> m;     // material complexity, ray-equivalents x samples per pixel
+  int samples_per_pixel = 1;
   int triangles = 0;
   int leaves = 0;
   double seconds = 0;  // time it took to compute them
@@ -59,20 +60,23 @@ absl::StatusOr<ComplexityFeatures> ComputeComplexity(const Scene& scene,
                                                      const MaterialCostModel& materials);
 
 // Constants of Eq. 1 and 4; c0 in seconds. t_t and t_a start at the thesis' 1 us and 20 us.
+// t_sample extends Eq. 1 with the cost every camera sample has whatever it sees (its primary
+// ray, film update): without it pixels that see only the background are predicted free.
 struct CostConstants {
   double k_geo = 1.0;
   double k_mat = 1e-6;
   double t_t = 1e-6;
   double t_a = 20e-6;
+  double t_sample = 1e-7;
 };
 
 // c0 per pixel (Eq. 1).
 std::vector<float> PredictCost(const ComplexityFeatures& features, const CostConstants& constants);
 
 // The sound update: non-negative least squares of measured per-tile time on the per-tile sums
-// of (n_t + n_at, n_a, M). It calibrates t_t, t_a (seconds per operation, with k_geo = 1) and
-// k_mat. `measured` is a per-pixel time map of the same size (the PI's time channel).
-// INVALID_ARGUMENT for mismatched sizes.
+// of (n_t + n_at, n_a, M, samples). It calibrates t_t, t_a (seconds per operation, with
+// k_geo = 1), k_mat and t_sample. `measured` is a per-pixel time map of the same size (the PI's
+// time channel). INVALID_ARGUMENT for mismatched sizes.
 absl::StatusOr<CostConstants> FitCostConstants(const ComplexityFeatures& features,
                                                const std::vector<float>& measured,
                                                int tile = 16);
@@ -84,7 +88,17 @@ CostConstants ThesisUpdate(const CostConstants& old,
                            const ComplexityFeatures& features,
                            double measured_seconds);
 
-// Solves min |A x - b| subject to x >= 0 for up to 3 unknowns (exact, by active sets).
+// Per-tile sums of the fit's features (n_t + n_at, n_a, M, samples) and of `measured`.
+void TileFeatureRows(const ComplexityFeatures& features,
+                     const std::vector<float>& measured,
+                     int tile,
+                     std::vector<std::vector<double>>* rows,
+                     std::vector<double>* b);
+
+// Constants from NNLS coefficients in TileFeatureRows order.
+CostConstants ConstantsFromCoefficients(const std::vector<double>& beta);
+
+// Solves min |A x - b| subject to x >= 0 for a few unknowns (exact, by trying every active set).
 std::vector<double> NonNegativeLeastSquares(const std::vector<std::vector<double>>& rows,
                                             const std::vector<double>& b);
 

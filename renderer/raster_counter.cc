@@ -228,16 +228,26 @@ absl::StatusOr<RasterCounter::Result> RasterCounter::Draw(const std::vector<floa
   const GLsizei count = static_cast<GLsizei>(vertices.size() / 4);
   Result result;
   if (per_primitive != nullptr) {
+    // One query per primitive, all issued before any result is read: no pipeline stall.
     const GLsizei primitives = count / vertices_per_primitive;
     per_primitive->assign(static_cast<size_t>(primitives), 0);
+    std::vector<GLuint> queries(static_cast<size_t>(primitives));
+    if (primitives > 0) {
+      glGenQueries(primitives, queries.data());
+    }
     for (GLsizei i = 0; i < primitives; ++i) {
-      glBeginQuery(GL_SAMPLES_PASSED, gl_->query);
+      glBeginQuery(GL_SAMPLES_PASSED, queries[static_cast<size_t>(i)]);
       glDrawArrays(GL_TRIANGLES, i * vertices_per_primitive, vertices_per_primitive);
       glEndQuery(GL_SAMPLES_PASSED);
+    }
+    for (GLsizei i = 0; i < primitives; ++i) {
       GLuint samples = 0;
-      glGetQueryObjectuiv(gl_->query, GL_QUERY_RESULT, &samples);
+      glGetQueryObjectuiv(queries[static_cast<size_t>(i)], GL_QUERY_RESULT, &samples);
       (*per_primitive)[static_cast<size_t>(i)] = samples;
       result.samples_passed += samples;
+    }
+    if (primitives > 0) {
+      glDeleteQueries(primitives, queries.data());
     }
   } else {
     glBeginQuery(GL_SAMPLES_PASSED, gl_->query);

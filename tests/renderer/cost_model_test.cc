@@ -18,7 +18,7 @@ TEST(NnlsTest, RecoversKnownNonNegativeCoefficients) {
   std::vector<std::vector<double>> rows;
   std::vector<double> b;
   for (int i = 0; i < 200; ++i) {
-    rows.push_back({u(gen), u(gen), u(gen)});
+    rows.push_back({u(gen), u(gen), u(gen)});  // three unknowns
     b.push_back(2 * rows.back()[0] + 0.5 * rows.back()[1] + 3 * rows.back()[2]);
   }
   const std::vector<double> x = NonNegativeLeastSquares(rows, b);
@@ -90,12 +90,14 @@ TEST_F(CostModelTest, TheFitRecoversConstantsFromSyntheticTimes) {
   truth.t_t = 3e-6;
   truth.t_a = 7e-6;
   truth.k_mat = 2e-7;
+  truth.t_sample = 5e-7;
   const std::vector<float> measured = PredictCost(f, truth);
   absl::StatusOr<CostConstants> fit = FitCostConstants(f, measured);
   ASSERT_TRUE(fit.ok());
   EXPECT_NEAR(fit->t_t, truth.t_t, 0.02 * truth.t_t);
   EXPECT_NEAR(fit->t_a, truth.t_a, 0.02 * truth.t_a);
   EXPECT_NEAR(fit->k_mat, truth.k_mat, 0.02 * truth.k_mat);
+  EXPECT_NEAR(fit->t_sample, truth.t_sample, 0.02 * truth.t_sample);
   EXPECT_FALSE(FitCostConstants(f, std::vector<float>(3, 1.0f)).ok());
 }
 
