@@ -199,6 +199,14 @@ int main(int argc, char** argv) {
   auto* cancel_cmd = app.add_subcommand("cancel", "Cancel a queued or running job");
   cancel_cmd->add_option("id", job_id, "Job id")->required();
   auto* status_cmd = app.add_subcommand("status", "Show the node's capacity and activity");
+  std::string constants_scene;
+  std::vector<std::string> constants_set;
+  auto* constants_cmd =
+      app.add_subcommand("constants", "Show (or override) the node's cost-model constants");
+  constants_cmd->add_option("scene", constants_scene, "Scene JSON (default: the node's default)")
+      ->check(CLI::ExistingFile);
+  constants_cmd->add_option("--set", constants_set,
+                            "Override: NAME=VALUE for t_t, t_a, k_geo, k_mat, t_sample (seconds)");
   int pi_frame = 0;
   bool pi_frame_set = false;
   std::string pi_save;
@@ -379,6 +387,74 @@ int main(int argc, char** argv) {
     }
     if (!pi_save.empty()) {
       std::printf("saved %s\n", pi_save.c_str());
+    }
+    return rc::kExitOk;
+  }
+  if (constants_cmd->parsed()) {
+    std::error_code ec;
+    const std::string scene_path =
+        constants_scene.empty() ? ""
+                                : fs::absolute(constants_scene, ec).lexically_normal().string();
+    v1::GetCostConstantsRequest get;
+    get.set_scene_path(scene_path);
+    v1::CostConstants current;
+    if (int rc = Unary(global, "cost constants", get, &current,
+                       &v1::RenderNode::Stub::GetCostConstants)) {
+      return rc;
+    }
+    if (!constants_set.empty()) {
+      v1::SetCostConstantsRequest set;
+      set.set_scene_path(scene_path);
+      v1::CostConstants* c = set.mutable_constants();
+      *c = current;
+      c->clear_history();
+      for (const std::string& item : constants_set) {
+        const size_t eq = item.find('=');
+        const std::string name = item.substr(0, eq);
+        double value = 0;
+        try {
+          value = std::stod(item.substr(eq == std::string::npos ? item.size() : eq + 1));
+        } catch (const std::exception&) {
+          std::cerr << "error: --set " << item << ": expected NAME=NUMBER\n";
+          return rc::kExitUsage;
+        }
+        if (name == "t_t")
+          c->set_t_t(value);
+        else if (name == "t_a")
+          c->set_t_a(value);
+        else if (name == "k_geo")
+          c->set_k_geo(value);
+        else if (name == "k_mat")
+          c->set_k_mat(value);
+        else if (name == "t_sample")
+          c->set_t_sample(value);
+        else {
+          std::cerr << "error: --set: unknown constant \"" << name
+                    << "\" (t_t, t_a, k_geo, k_mat, t_sample)\n";
+          return rc::kExitUsage;
+        }
+      }
+      if (int rc = Unary(global, "set cost constants", set, &current,
+                         &v1::RenderNode::Stub::SetCostConstants)) {
+        return rc;
+      }
+    }
+    if (global.json) {
+      std::printf("%s\n", ToJson(current).c_str());
+      return rc::kExitOk;
+    }
+    std::printf(
+        "cost constants (%s%s): t_t %.4g s  t_a %.4g s  k_geo %.4g  k_mat %.4g s  t_sample %.4g "
+        "s\n",
+        current.source().c_str(),
+        current.job_id().empty()
+            ? ""
+            : (", job " + current.job_id() + " frame " + std::to_string(current.frame())).c_str(),
+        current.t_t(), current.t_a(), current.k_geo(), current.k_mat(), current.t_sample());
+    for (const v1::CostConstants& h : current.history()) {
+      std::printf("  %-8s job %-14s frame %4d: t_t %.4g t_a %.4g k_mat %.4g t_sample %.4g\n",
+                  h.source().c_str(), h.job_id().c_str(), h.frame(), h.t_t(), h.t_a(), h.k_mat(),
+                  h.t_sample());
     }
     return rc::kExitOk;
   }

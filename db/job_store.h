@@ -47,6 +47,14 @@ class JobStore {
   // frame number is nearest `frame` (most recent first on ties); empty if there is none.
   virtual absl::StatusOr<std::optional<ReferenceFrame>> FindReferenceFrame(
       const std::string& scene_hash, int width, int height, int frame) = 0;
+  // Current constants of a scene on a machine (scene_hash "" = machine default), if any.
+  virtual absl::StatusOr<std::optional<CostConstantsRecord>> GetCostConstants(
+      const std::string& scene_hash, const std::string& machine) = 0;
+  // Replaces the current constants and appends them to the history.
+  virtual absl::Status SaveCostConstants(const CostConstantsRecord& constants) = 0;
+  // Newest first.
+  virtual absl::StatusOr<std::vector<CostConstantsRecord>> CostConstantsHistory(
+      const std::string& scene_hash, const std::string& machine, int limit) = 0;
   // Replaces the performance-image summary of a frame.
   virtual absl::Status SavePerformanceSummary(const std::string& job_id,
                                               int frame,

@@ -77,6 +77,18 @@ struct ReferenceFrame {
   std::string aov_exr;
 };
 
+// Cost-model constants (renderer/cost_model.h) for one scene on one machine; scene_hash empty
+// means the machine-wide default.
+struct CostConstantsRecord {
+  std::string scene_hash;
+  std::string machine;
+  double t_t = 0, t_a = 0, k_geo = 0, k_mat = 0, t_sample = 0;
+  std::string source;  // "fit" (from a rendered frame) or "manager" (set through the API)
+  std::string job_id;  // the frame the fit came from, if any
+  int frame = 0;
+  double updated_at = 0;
+};
+
 struct SceneRecord {
   std::string path;
   std::string content_hash;

@@ -149,6 +149,24 @@ ALTER TABLE jobs ADD COLUMN region_x1 INTEGER NOT NULL DEFAULT 0;
 ALTER TABLE jobs ADD COLUMN region_y1 INTEGER NOT NULL DEFAULT 0;
 CREATE INDEX jobs_by_scene ON jobs (scene_hash, width, height);
 )sql"},
+      {4, "cost-model constants",
+       R"sql(
+CREATE TABLE cost_constants_history (
+  id INTEGER PRIMARY KEY AUTOINCREMENT,
+  scene_hash TEXT NOT NULL,
+  machine TEXT NOT NULL,
+  t_t REAL NOT NULL,
+  t_a REAL NOT NULL,
+  k_geo REAL NOT NULL,
+  k_mat REAL NOT NULL,
+  t_sample REAL NOT NULL,
+  source TEXT NOT NULL CHECK (source IN ('fit', 'manager')),
+  job_id TEXT NOT NULL DEFAULT '',
+  frame INTEGER NOT NULL DEFAULT 0,
+  updated_at REAL NOT NULL
+);
+CREATE INDEX cost_constants_by_scene ON cost_constants_history (scene_hash, machine, id);
+)sql"},
   };
   return kMigrations;
 }
@@ -376,6 +394,67 @@ absl::StatusOr<std::optional<ReferenceFrame>> SqliteJobStore::FindReferenceFrame
   }
   return std::optional<ReferenceFrame>(ReferenceFrame{
       s.Text(0), static_cast<int>(s.Int(1)), static_cast<int>(s.Int(2)), s.Text(3), s.Text(4)});
+}
+
+namespace {
+
+constexpr const char* kConstantColumns =
+    "scene_hash, machine, t_t, t_a, k_geo, k_mat, t_sample, source, job_id, frame, updated_at";
+
+CostConstantsRecord ReadConstants(const Statement& s) {
+  CostConstantsRecord c;
+  c.scene_hash = s.Text(0);
+  c.machine = s.Text(1);
+  c.t_t = s.Double(2);
+  c.t_a = s.Double(3);
+  c.k_geo = s.Double(4);
+  c.k_mat = s.Double(5);
+  c.t_sample = s.Double(6);
+  c.source = s.Text(7);
+  c.job_id = s.Text(8);
+  c.frame = static_cast<int>(s.Int(9));
+  c.updated_at = s.Double(10);
+  return c;
+}
+
+}  // namespace
+
+absl::StatusOr<std::vector<CostConstantsRecord>> SqliteJobStore::CostConstantsHistory(
+    const std::string& scene_hash, const std::string& machine, int limit) {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(Statement s, conn_->Prepare(absl::StrCat(
+                                       "SELECT ", kConstantColumns,
+                                       " FROM cost_constants_history WHERE scene_hash = ? AND "
+                                       "machine = ? ORDER BY id DESC LIMIT ?")));
+  s.Bind(1, scene_hash).Bind(2, machine).BindInt(3, limit);
+  std::vector<CostConstantsRecord> out;
+  for (;;) {
+    RN_ASSIGN_OR_RETURN(const bool row, s.Step());
+    if (!row)
+      return out;
+    out.push_back(ReadConstants(s));
+  }
+}
+
+absl::StatusOr<std::optional<CostConstantsRecord>> SqliteJobStore::GetCostConstants(
+    const std::string& scene_hash, const std::string& machine) {
+  RN_ASSIGN_OR_RETURN(std::vector<CostConstantsRecord> newest,
+                      CostConstantsHistory(scene_hash, machine, 1));
+  if (newest.empty()) {
+    return std::optional<CostConstantsRecord>();
+  }
+  return std::optional<CostConstantsRecord>(std::move(newest.front()));
+}
+
+absl::Status SqliteJobStore::SaveCostConstants(const CostConstantsRecord& c) {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(Statement s, conn_->Prepare(absl::StrCat(
+                                       "INSERT INTO cost_constants_history (", kConstantColumns,
+                                       ") VALUES (?,?,?,?,?,?,?,?,?,?,?)")));
+  s.Bind(1, c.scene_hash).Bind(2, c.machine).Bind(3, c.t_t).Bind(4, c.t_a).Bind(5, c.k_geo);
+  s.Bind(6, c.k_mat).Bind(7, c.t_sample).Bind(8, c.source).Bind(9, c.job_id).BindInt(10, c.frame);
+  s.Bind(11, c.updated_at);
+  return s.Run();
 }
 
 absl::Status SqliteJobStore::SavePerformanceSummary(

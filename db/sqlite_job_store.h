@@ -46,6 +46,11 @@ class SqliteJobStore final : public JobStore {
                                                                    int width,
                                                                    int height,
                                                                    int frame) override;
+  absl::StatusOr<std::optional<CostConstantsRecord>> GetCostConstants(
+      const std::string& scene_hash, const std::string& machine) override;
+  absl::Status SaveCostConstants(const CostConstantsRecord& constants) override;
+  absl::StatusOr<std::vector<CostConstantsRecord>> CostConstantsHistory(
+      const std::string& scene_hash, const std::string& machine, int limit) override;
   absl::Status SavePerformanceSummary(const std::string& job_id,
                                       int frame,
                                       const std::vector<PerformanceSummary>& channels) override;

@@ -1,11 +1,15 @@
 #include "server/cost_estimator.h"
 
+#include <unistd.h>
+
 #include <algorithm>
+#include <chrono>
 
 #include <absl/strings/str_cat.h>
 #include <absl/strings/str_format.h>
 
 #include "common/status_macros.h"
+#include "renderer/cost_model.h"
 #include "renderer/image_io.h"
 #include "renderer/performance_image.h"
 #include "renderer/performance_warp.h"
@@ -83,6 +87,86 @@ absl::StatusOr<CostPrediction> CostEstimator::Predict(const renderer::Scene& sce
       "performance image of job %s frame %d%s, samples scaled x%.3g", ref->job_id, ref->frame,
       warp && distance != 0 ? absl::StrFormat(", warped over %d frame(s)", distance) : "", scale);
   return prediction;
+}
+
+std::string CostEstimator::Machine() {
+  char host[256] = {};
+  gethostname(host, sizeof(host) - 1);
+  return host;
+}
+
+absl::StatusOr<db::CostConstantsRecord> CostEstimator::Constants(const std::string& scene_hash) {
+  const std::string machine = Machine();
+  for (const std::string& key : {scene_hash, std::string()}) {
+    RN_ASSIGN_OR_RETURN(std::optional<db::CostConstantsRecord> found,
+                        store_.GetCostConstants(key, machine));
+    if (found) {
+      return *found;
+    }
+  }
+  const renderer::CostConstants defaults;
+  db::CostConstantsRecord c;
+  c.machine = machine;
+  c.t_t = defaults.t_t;
+  c.t_a = defaults.t_a;
+  c.k_geo = defaults.k_geo;
+  c.k_mat = defaults.k_mat;
+  c.t_sample = defaults.t_sample;
+  c.source = "default";
+  return c;
+}
+
+absl::StatusOr<CostPrediction> CostEstimator::PredictCold(
+    const renderer::Scene& scene, int frame, const renderer::RenderSettings& settings) {
+  RN_ASSIGN_OR_RETURN(const db::CostConstantsRecord c, Constants(scene.content_hash));
+  const renderer::BuiltinMaterialCost materials;
+  RN_ASSIGN_OR_RETURN(const renderer::ComplexityFeatures features,
+                      renderer::ComputeComplexity(scene, frame, settings, materials));
+  renderer::CostConstants k;
+  k.t_t = c.t_t;
+  k.t_a = c.t_a;
+  k.k_geo = c.k_geo;
+  k.k_mat = c.k_mat;
+  k.t_sample = c.t_sample;
+  CostPrediction prediction;
+  prediction.cost_map =
+      std::make_shared<const std::vector<float>>(renderer::PredictCost(features, k));
+  prediction.source = absl::StrFormat(
+      "cold model (geometry and materials: %d triangles, %d BVH leaves) with %s constants%s",
+      features.triangles, features.leaves, c.source,
+      c.scene_hash.empty() && c.source != "default" ? " of this machine" : "");
+  return prediction;
+}
+
+absl::Status CostEstimator::Learn(const renderer::Scene& scene,
+                                  int frame,
+                                  const renderer::RenderSettings& settings,
+                                  const std::vector<float>& measured_time,
+                                  const std::string& job_id) {
+  const renderer::BuiltinMaterialCost materials;
+  renderer::RenderSettings full = settings;
+  full.region.reset();
+  RN_ASSIGN_OR_RETURN(const renderer::ComplexityFeatures features,
+                      renderer::ComputeComplexity(scene, frame, full, materials));
+  RN_ASSIGN_OR_RETURN(const renderer::CostConstants k,
+                      renderer::FitCostConstants(features, measured_time));
+  db::CostConstantsRecord c;
+  c.machine = Machine();
+  c.t_t = k.t_t;
+  c.t_a = k.t_a;
+  c.k_geo = k.k_geo;
+  c.k_mat = k.k_mat;
+  c.t_sample = k.t_sample;
+  c.source = "fit";
+  c.job_id = job_id;
+  c.frame = frame;
+  c.updated_at =
+      std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+  for (const std::string& key : {scene.content_hash, std::string()}) {
+    c.scene_hash = key;
+    RN_RETURN_IF_ERROR(store_.SaveCostConstants(c));
+  }
+  return absl::OkStatus();
 }
 
 }  // namespace rendernode::server

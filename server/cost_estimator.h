@@ -43,6 +43,24 @@ class CostEstimator {
                                          const renderer::RenderSettings& settings,
                                          bool warp);
 
+  // Cold prediction c0 (Eq. 1) from geometry and materials, with the scene's constants on this
+  // machine, else the machine's, else the thesis' initial values.
+  absl::StatusOr<CostPrediction> PredictCold(const renderer::Scene& scene,
+                                             int frame,
+                                             const renderer::RenderSettings& settings);
+
+  // After a frame: fits the constants on its measured PI (NNLS) and records them for the scene
+  // and as the machine's default.
+  absl::Status Learn(const renderer::Scene& scene,
+                     int frame,
+                     const renderer::RenderSettings& settings,
+                     const std::vector<float>& measured_time,
+                     const std::string& job_id);
+
+  // The constants in force for a scene (scene_hash "" = machine default) and where from.
+  absl::StatusOr<db::CostConstantsRecord> Constants(const std::string& scene_hash);
+  static std::string Machine();
+
  private:
   db::JobStore& store_;
   renderer::Renderer& renderer_;

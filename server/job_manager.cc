@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include <random>
 
@@ -537,8 +538,11 @@ absl::StatusOr<FrameEstimate> JobManager::Estimate(const JobRequest& request,
   RN_ASSIGN_OR_RETURN(const renderer::Scene scene, renderer::LoadScene(job.scene_path, resources_));
   const renderer::RenderSettings settings = SettingsFor(job);
   const int wanted = frame != 0 ? frame : job.frame_start;
-  RN_ASSIGN_OR_RETURN(const CostPrediction prediction,
-                      estimator_->Predict(scene, wanted, settings, /*warp=*/true));
+  absl::StatusOr<CostPrediction> warm = estimator_->Predict(scene, wanted, settings, /*warp=*/true);
+  if (!warm.ok() && absl::IsFailedPrecondition(warm.status())) {
+    warm = estimator_->PredictCold(scene, wanted, settings);  // nothing rendered yet
+  }
+  RN_ASSIGN_OR_RETURN(const CostPrediction prediction, std::move(warm));
   const renderer::PiChannelStats stats = renderer::Summarize(*prediction.cost_map);
   FrameEstimate estimate;
   estimate.predicted_seconds = stats.sum;
@@ -555,6 +559,36 @@ absl::StatusOr<FrameEstimate> JobManager::Estimate(const JobRequest& request,
     }
   }
   return estimate;
+}
+
+absl::StatusOr<db::CostConstantsRecord> JobManager::GetCostConstants(
+    const std::string& scene_path) {
+  std::string hash;
+  if (!scene_path.empty()) {
+    RN_ASSIGN_OR_RETURN(const renderer::Scene scene, renderer::LoadScene(scene_path, resources_));
+    hash = scene.content_hash;
+  }
+  return estimator_->Constants(hash);
+}
+
+absl::Status JobManager::SetCostConstants(const std::string& scene_path,
+                                          db::CostConstantsRecord constants) {
+  for (double v :
+       {constants.t_t, constants.t_a, constants.k_geo, constants.k_mat, constants.t_sample}) {
+    if (!(v >= 0) || !std::isfinite(v)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("cost constants must be finite and non-negative, got ", v));
+    }
+  }
+  constants.scene_hash.clear();
+  if (!scene_path.empty()) {
+    RN_ASSIGN_OR_RETURN(const renderer::Scene scene, renderer::LoadScene(scene_path, resources_));
+    constants.scene_hash = scene.content_hash;
+  }
+  constants.machine = CostEstimator::Machine();
+  constants.source = "manager";
+  constants.updated_at = Now();
+  return store_.SaveCostConstants(constants);
 }
 
 absl::StatusOr<FramePerformance> JobManager::GetPerformance(const std::string& job_id, int frame) {
@@ -656,6 +690,16 @@ db::FrameRecord JobManager::RenderOneFrame(
   }
   if (frame.state == db::FrameState::kDone) {
     RecordPerformance(job.id, frame.frame, result->performance);
+    if (!settings.region) {
+      // Thesis §3.1.1: the constants are updated after every frame from its measured cost.
+      if (absl::Status s =
+              estimator_->Learn(scene, frame.frame, settings,
+                                result->performance[renderer::PiChannel::kTime], job.id);
+          !s.ok()) {
+        JobsLog()->warn("[job {}] frame {}: cost constants not updated: {}", job.id, frame.frame,
+                        s.ToString());
+      }
+    }
     std::lock_guard lock(mu_);
     if (running_) {
       ++running_->frames_done_in_run;

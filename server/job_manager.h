@@ -124,6 +124,14 @@ class JobManager {
   // is ignored) and splits it into `split` equal-cost regions when split > 1. Errors as Submit,
   // plus FAILED_PRECONDITION when there is nothing to predict from (see CostEstimator).
   absl::StatusOr<FrameEstimate> Estimate(const JobRequest& request, int frame, int split);
+  // The cost-model constants in force for a scene on this machine (empty path: the machine's
+  // default), and a manager's override (INVALID_ARGUMENT for negative or non-finite values).
+  absl::StatusOr<db::CostConstantsRecord> GetCostConstants(const std::string& scene_path);
+  absl::Status SetCostConstants(const std::string& scene_path, db::CostConstantsRecord constants);
+  absl::StatusOr<std::vector<db::CostConstantsRecord>> CostConstantsHistory(
+      const std::string& scene_hash, int limit) {
+    return store_.CostConstantsHistory(scene_hash, CostEstimator::Machine(), limit);
+  }
   // NOT_FOUND for an unknown job or frame, FAILED_PRECONDITION if the frame is not done.
   absl::StatusOr<FramePerformance> GetPerformance(const std::string& job_id, int frame);
 

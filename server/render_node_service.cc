@@ -415,6 +415,65 @@ grpc::Status RenderNodeService::EstimateFrame(grpc::ServerContext* context,
   });
 }
 
+namespace {
+
+void ToProto(const db::CostConstantsRecord& c, v1::CostConstants* out) {
+  out->set_t_t(c.t_t);
+  out->set_t_a(c.t_a);
+  out->set_k_geo(c.k_geo);
+  out->set_k_mat(c.k_mat);
+  out->set_t_sample(c.t_sample);
+  out->set_source(c.source);
+  out->set_job_id(c.job_id);
+  out->set_frame(c.frame);
+  out->set_updated_at(c.updated_at);
+}
+
+}  // namespace
+
+grpc::Status RenderNodeService::GetCostConstants(grpc::ServerContext* context,
+                                                 const v1::GetCostConstantsRequest* request,
+                                                 v1::CostConstants* response) {
+  return Guard("GetCostConstants", [&]() -> absl::Status {
+    absl::StatusOr<db::CostConstantsRecord> c = jobs_.GetCostConstants(request->scene_path());
+    if (!c.ok()) {
+      return c.status();
+    }
+    ToProto(*c, response);
+    absl::StatusOr<std::vector<db::CostConstantsRecord>> history =
+        jobs_.CostConstantsHistory(c->scene_hash, 20);
+    if (history.ok()) {
+      for (const db::CostConstantsRecord& h : *history) {
+        ToProto(h, response->add_history());
+      }
+    }
+    return absl::OkStatus();
+  });
+}
+
+grpc::Status RenderNodeService::SetCostConstants(grpc::ServerContext* context,
+                                                 const v1::SetCostConstantsRequest* request,
+                                                 v1::CostConstants* response) {
+  return Guard("SetCostConstants", [&]() -> absl::Status {
+    const v1::CostConstants& in = request->constants();
+    db::CostConstantsRecord c;
+    c.t_t = in.t_t();
+    c.t_a = in.t_a();
+    c.k_geo = in.k_geo();
+    c.k_mat = in.k_mat();
+    c.t_sample = in.t_sample();
+    if (absl::Status s = jobs_.SetCostConstants(request->scene_path(), c); !s.ok()) {
+      return s;
+    }
+    absl::StatusOr<db::CostConstantsRecord> now = jobs_.GetCostConstants(request->scene_path());
+    if (!now.ok()) {
+      return now.status();
+    }
+    ToProto(*now, response);
+    return absl::OkStatus();
+  });
+}
+
 grpc::Status RenderNodeService::GetPerformanceImage(grpc::ServerContext* context,
                                                     const v1::GetPerformanceImageRequest* request,
                                                     v1::PerformanceImage* response) {

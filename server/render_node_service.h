@@ -33,6 +33,12 @@ class RenderNodeService final : public v1::RenderNode::Service {
   grpc::Status EstimateFrame(grpc::ServerContext* context,
                              const v1::EstimateFrameRequest* request,
                              v1::FrameEstimate* response) override;
+  grpc::Status GetCostConstants(grpc::ServerContext* context,
+                                const v1::GetCostConstantsRequest* request,
+                                v1::CostConstants* response) override;
+  grpc::Status SetCostConstants(grpc::ServerContext* context,
+                                const v1::SetCostConstantsRequest* request,
+                                v1::CostConstants* response) override;
   grpc::Status GetPerformanceImage(grpc::ServerContext* context,
                                    const v1::GetPerformanceImageRequest* request,
                                    v1::PerformanceImage* response) override;

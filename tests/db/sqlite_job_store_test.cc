@@ -243,6 +243,34 @@ TEST(SqliteJobStoreTest, FindsTheNearestRenderedFrameOfAScene) {
   EXPECT_FALSE(store->FindReferenceFrame("other", 64, 32, 6)->has_value());
 }
 
+TEST(SqliteJobStoreTest, KeepsCostConstantsWithTheirHistory) {
+  testing::TempDir dir;
+  auto store = *SqliteJobStore::Open(dir.File("store.db"));
+  EXPECT_FALSE(store->GetCostConstants("h", "node1")->has_value());
+  CostConstantsRecord c;
+  c.scene_hash = "h";
+  c.machine = "node1";
+  c.t_t = 1e-6;
+  c.source = "fit";
+  c.job_id = "a";
+  c.frame = 3;
+  ASSERT_TRUE(store->SaveCostConstants(c).ok());
+  c.t_t = 2e-6;
+  c.source = "manager";
+  ASSERT_TRUE(store->SaveCostConstants(c).ok());
+  c.source = "guess";
+  EXPECT_FALSE(store->SaveCostConstants(c).ok());  // the schema checks the source
+  auto now = store->GetCostConstants("h", "node1");
+  ASSERT_TRUE(now.ok() && now->has_value());
+  EXPECT_DOUBLE_EQ((*now)->t_t, 2e-6);
+  EXPECT_EQ((*now)->source, "manager");
+  const auto history = *store->CostConstantsHistory("h", "node1", 10);
+  ASSERT_EQ(history.size(), 2u);
+  EXPECT_EQ(history[1].source, "fit");
+  EXPECT_EQ(history[1].frame, 3);
+  EXPECT_FALSE(store->GetCostConstants("h", "node2")->has_value());  // per machine
+}
+
 TEST(SqliteJobStoreTest, UnopenableDatabaseIsUnavailable) {
   auto store = SqliteJobStore::Open("/proc/rendernode/none/store.db");
   EXPECT_TRUE(absl::IsUnavailable(store.status())) << store.status();

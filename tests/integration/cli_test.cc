@@ -65,8 +65,15 @@ TEST_F(CliTest, RendersThroughTheDaemonAndPrintsOutputsAndStatistics) {
   ASSERT_EQ(Cli("estimate " + scene + " --resolution 32x24 --spp 4 --split 2", &out), 0) << out;
   EXPECT_THAT(out, HasSubstr("predicted"));
   EXPECT_THAT(out, HasSubstr("region 1: --region"));
-  EXPECT_EQ(Cli("estimate " + scene + " --resolution 64x64", &out), 2);
-  EXPECT_THAT(out, HasSubstr("has been rendered at 64x64"));
+  EXPECT_THAT(out, HasSubstr("performance image of job"));
+  // At a resolution never rendered, the cold model answers.
+  ASSERT_EQ(Cli("estimate " + scene + " --resolution 64x64", &out), 0) << out;
+  EXPECT_THAT(out, HasSubstr("cold model"));
+  ASSERT_EQ(Cli("constants " + scene, &out), 0) << out;
+  EXPECT_THAT(out, HasSubstr("fit"));
+  ASSERT_EQ(Cli("constants --set t_t=1e-6 --set k_mat=2e-9", &out), 0) << out;
+  EXPECT_THAT(out, HasSubstr("manager"));
+  EXPECT_EQ(Cli("constants --set speed=3", &out), 2);
   ASSERT_EQ(Cli("status", &out), 0);
   EXPECT_THAT(out, HasSubstr("cores"));
   // Cancelling a finished job is refused by the node: a usage error.

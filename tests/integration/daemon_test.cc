@@ -225,9 +225,13 @@ TEST_F(DaemonTest, PredictsFramesFromPerformanceImagesAndSplitsThemForNodes) {
   estimate.set_split(4);
   v1::FrameEstimate predicted;
   {
+    // Nothing rendered yet: the cold model answers, with the thesis' initial constants.
     grpc::ClientContext context;
-    EXPECT_EQ(stub_->EstimateFrame(&context, estimate, &predicted).error_code(),
-              grpc::StatusCode::FAILED_PRECONDITION);
+    ASSERT_TRUE(stub_->EstimateFrame(&context, estimate, &predicted).ok());
+    EXPECT_THAT(predicted.source(), HasSubstr("cold model"));
+    EXPECT_THAT(predicted.source(), HasSubstr("default constants"));
+    EXPECT_GT(predicted.predicted_seconds(), 0);
+    EXPECT_EQ(predicted.regions_size(), 4);
   }
   // Render frames 1-2 with the cost-driven subdivision: frame 1 has nothing to predict from,
   // frame 2 is ordered by frame 1's performance image.
@@ -243,6 +247,19 @@ TEST_F(DaemonTest, PredictsFramesFromPerformanceImagesAndSplitsThemForNodes) {
   EXPECT_THAT(daemon_->log(), HasSubstr("frame 1: fixed buckets"));
   EXPECT_THAT(daemon_->log(), HasSubstr("frame 2: quadtree tiles by cost"));
 
+  // Every rendered frame refits the constants of the scene and of the machine.
+  v1::GetCostConstantsRequest get;
+  get.set_scene_path(SourcePath("scenes/animated/scene.json"));
+  v1::CostConstants constants;
+  {
+    grpc::ClientContext context;
+    ASSERT_TRUE(stub_->GetCostConstants(&context, get, &constants).ok());
+  }
+  EXPECT_EQ(constants.source(), "fit");
+  EXPECT_EQ(constants.job_id(), job.id());
+  EXPECT_EQ(constants.frame(), 2);
+  EXPECT_GE(constants.history_size(), 2);
+  EXPECT_GT(constants.t_t() + constants.t_a() + constants.k_mat() + constants.t_sample(), 0);
   {
     grpc::ClientContext context;
     ASSERT_TRUE(stub_->EstimateFrame(&context, estimate, &predicted).ok());
@@ -292,6 +309,33 @@ TEST_F(DaemonTest, PredictsFramesFromPerformanceImagesAndSplitsThemForNodes) {
   std::string message;
   EXPECT_EQ(Submit(outside, &job, &message), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(message, HasSubstr("region"));
+}
+
+TEST_F(DaemonTest, AManagerCanReadAndOverrideTheCostConstants) {
+  v1::SetCostConstantsRequest set;
+  set.mutable_constants()->set_t_t(2e-6);
+  set.mutable_constants()->set_t_a(3e-6);
+  set.mutable_constants()->set_k_geo(1);
+  set.mutable_constants()->set_k_mat(4e-9);
+  set.mutable_constants()->set_t_sample(5e-7);
+  v1::CostConstants now;
+  {
+    grpc::ClientContext context;
+    ASSERT_TRUE(stub_->SetCostConstants(&context, set, &now).ok());
+  }
+  EXPECT_EQ(now.source(), "manager");
+  EXPECT_DOUBLE_EQ(now.t_t(), 2e-6);
+  {
+    grpc::ClientContext context;
+    v1::CostConstants got;
+    ASSERT_TRUE(stub_->GetCostConstants(&context, v1::GetCostConstantsRequest(), &got).ok());
+    EXPECT_DOUBLE_EQ(got.t_sample(), 5e-7);
+    EXPECT_EQ(got.source(), "manager");
+  }
+  set.mutable_constants()->set_k_mat(-1);
+  grpc::ClientContext bad;
+  EXPECT_EQ(stub_->SetCostConstants(&bad, set, &now).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
 }
 
 TEST_F(DaemonTest, BadInputGetsAClearStatusAndChangesNothing) {
