@@ -9,6 +9,7 @@ add_library(rendernode_renderer
     lights.cc
     math.cc
     path_tracer.cc
+    performance_blend.cc
     performance_image.cc
     performance_warp.cc
     primitives.cc

@@ -75,6 +75,7 @@ absl::StatusOr<CostPrediction> CostEstimator::Predict(const renderer::Scene& sce
     const renderer::WarpedChannel warped = renderer::WarpBackward(costs, ids, aovs.images);
     costs = warped.values;
     prediction.valid_fraction = warped.valid_fraction;
+    prediction.valid = warped.valid;
   }
   // Time per pixel grows linearly with its samples.
   const float scale = static_cast<float>(settings.samples_per_pixel) /
@@ -82,6 +83,7 @@ absl::StatusOr<CostPrediction> CostEstimator::Predict(const renderer::Scene& sce
   for (float& c : costs) {
     c *= scale;
   }
+  prediction.frame_distance = distance;
   prediction.cost_map = std::make_shared<const std::vector<float>>(std::move(costs));
   prediction.source = absl::StrFormat(
       "performance image of job %s frame %d%s, samples scaled x%.3g", ref->job_id, ref->frame,

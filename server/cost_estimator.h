@@ -28,6 +28,8 @@ struct CostPrediction {
   std::shared_ptr<const std::vector<float>> cost_map;  // predicted CPU seconds per pixel
   std::string source;                                  // human-readable provenance
   double valid_fraction = 1;                           // pixels not disoccluded by the warp
+  std::vector<uint8_t> valid;                          // per pixel; empty when not warped
+  int frame_distance = 0;                              // to the reference frame (warm only)
 };
 
 class CostEstimator {

@@ -13,6 +13,7 @@
 #include "common/status_macros.h"
 #include "renderer/cost_partition.h"
 #include "renderer/image_io.h"
+#include "renderer/performance_blend.h"
 #include "renderer/performance_image.h"
 #include "renderer/renderer.h"
 #include "renderer/resource_manager.h"
@@ -539,10 +540,27 @@ absl::StatusOr<FrameEstimate> JobManager::Estimate(const JobRequest& request,
   const renderer::RenderSettings settings = SettingsFor(job);
   const int wanted = frame != 0 ? frame : job.frame_start;
   absl::StatusOr<CostPrediction> warm = estimator_->Predict(scene, wanted, settings, /*warp=*/true);
-  if (!warm.ok() && absl::IsFailedPrecondition(warm.status())) {
-    warm = estimator_->PredictCold(scene, wanted, settings);  // nothing rendered yet
+  if (!warm.ok() && !absl::IsFailedPrecondition(warm.status())) {
+    return warm.status();
   }
-  RN_ASSIGN_OR_RETURN(const CostPrediction prediction, std::move(warm));
+  absl::StatusOr<CostPrediction> cold = estimator_->PredictCold(scene, wanted, settings);
+  CostPrediction prediction;
+  if (warm.ok() && cold.ok()) {
+    // Eq. 8: the cold c0 where the warp has no trusted reference, the reference elsewhere.
+    const renderer::PerformanceReference ref{warm->cost_map.get(),
+                                             warm->valid.empty() ? nullptr : &warm->valid,
+                                             static_cast<double>(warm->frame_distance)};
+    prediction = *warm;
+    prediction.cost_map = std::make_shared<const std::vector<float>>(
+        renderer::BlendPredictions(*cold->cost_map, {ref}, renderer::BlendConstants{}));
+    prediction.source = warm->source + ", blended with the cold model (Eq. 8)";
+  } else if (warm.ok()) {
+    prediction = *std::move(warm);
+  } else if (cold.ok()) {
+    prediction = *std::move(cold);  // nothing rendered yet
+  } else {
+    return cold.status();
+  }
   const renderer::PiChannelStats stats = renderer::Summarize(*prediction.cost_map);
   FrameEstimate estimate;
   estimate.predicted_seconds = stats.sum;
