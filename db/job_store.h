@@ -55,6 +55,10 @@ class JobStore {
   // Newest first.
   virtual absl::StatusOr<std::vector<CostConstantsRecord>> CostConstantsHistory(
       const std::string& scene_hash, const std::string& machine, int limit) = 0;
+  // Replaces the complexity summary (and compressed cost map) of a frame.
+  virtual absl::Status SaveFrameComplexity(const FrameComplexityRecord& record) = 0;
+  virtual absl::StatusOr<std::optional<FrameComplexityRecord>> GetFrameComplexity(
+      const std::string& job_id, int frame) = 0;
   // Replaces the performance-image summary of a frame.
   virtual absl::Status SavePerformanceSummary(const std::string& job_id,
                                               int frame,

@@ -89,6 +89,20 @@ struct CostConstantsRecord {
   double updated_at = 0;
 };
 
+// What the cost model saw in a rendered frame, and what it predicted before the frame's fit.
+struct FrameComplexityRecord {
+  std::string job_id;
+  int frame = 0;
+  int triangles = 0;
+  int leaves = 0;
+  double mean_n_t = 0, max_n_t = 0, mean_n_a = 0, mean_m = 0;
+  double predicted_seconds = 0;  // c0 summed, with the constants in force before this frame
+  double measured_seconds = 0;   // the PI's time channel summed
+  double feature_seconds = 0;    // time spent computing the features
+  int width = 0, height = 0;
+  std::string cost_map;  // zlib-compressed float32 c0 map, row-major (may be empty)
+};
+
 struct SceneRecord {
   std::string path;
   std::string content_hash;

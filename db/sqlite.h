@@ -54,6 +54,7 @@ class Statement {
   Statement& Bind(int index, double value);
   Statement& Bind(int index, std::string_view value);
   Statement& BindInt(int index, int value) { return Bind(index, static_cast<int64_t>(value)); }
+  Statement& BindBlob(int index, std::string_view bytes);
 
   // true if a row is available, false when done.
   absl::StatusOr<bool> Step();
@@ -62,6 +63,7 @@ class Statement {
   int64_t Int(int column) const;
   double Double(int column) const;
   std::string Text(int column) const;
+  std::string Blob(int column) const;
 
  private:
   friend class Connection;

@@ -167,6 +167,27 @@ CREATE TABLE cost_constants_history (
 );
 CREATE INDEX cost_constants_by_scene ON cost_constants_history (scene_hash, machine, id);
 )sql"},
+      {5, "frame complexity and cost maps",
+       R"sql(
+CREATE TABLE frame_complexity (
+  job_id TEXT NOT NULL,
+  frame INTEGER NOT NULL,
+  triangles INTEGER NOT NULL,
+  leaves INTEGER NOT NULL,
+  mean_n_t REAL NOT NULL,
+  max_n_t REAL NOT NULL,
+  mean_n_a REAL NOT NULL,
+  mean_m REAL NOT NULL,
+  predicted_seconds REAL NOT NULL,
+  measured_seconds REAL NOT NULL,
+  feature_seconds REAL NOT NULL,
+  width INTEGER NOT NULL,
+  height INTEGER NOT NULL,
+  cost_map BLOB,
+  PRIMARY KEY (job_id, frame),
+  FOREIGN KEY (job_id, frame) REFERENCES frames (job_id, frame) ON DELETE CASCADE
+);
+)sql"},
   };
   return kMigrations;
 }
@@ -455,6 +476,45 @@ absl::Status SqliteJobStore::SaveCostConstants(const CostConstantsRecord& c) {
   s.Bind(6, c.k_mat).Bind(7, c.t_sample).Bind(8, c.source).Bind(9, c.job_id).BindInt(10, c.frame);
   s.Bind(11, c.updated_at);
   return s.Run();
+}
+
+absl::Status SqliteJobStore::SaveFrameComplexity(const FrameComplexityRecord& r) {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(Statement s, conn_->Prepare("INSERT OR REPLACE INTO frame_complexity VALUES "
+                                                  "(?,?,?,?,?,?,?,?,?,?,?,?,?,?)"));
+  s.Bind(1, r.job_id).BindInt(2, r.frame).BindInt(3, r.triangles).BindInt(4, r.leaves);
+  s.Bind(5, r.mean_n_t).Bind(6, r.max_n_t).Bind(7, r.mean_n_a).Bind(8, r.mean_m);
+  s.Bind(9, r.predicted_seconds).Bind(10, r.measured_seconds).Bind(11, r.feature_seconds);
+  s.BindInt(12, r.width).BindInt(13, r.height).BindBlob(14, r.cost_map);
+  return s.Run();
+}
+
+absl::StatusOr<std::optional<FrameComplexityRecord>> SqliteJobStore::GetFrameComplexity(
+    const std::string& job_id, int frame) {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(Statement s, conn_->Prepare("SELECT * FROM frame_complexity WHERE job_id = ? "
+                                                  "AND frame = ?"));
+  s.Bind(1, job_id).BindInt(2, frame);
+  RN_ASSIGN_OR_RETURN(const bool row, s.Step());
+  if (!row) {
+    return std::optional<FrameComplexityRecord>();
+  }
+  FrameComplexityRecord r;
+  r.job_id = s.Text(0);
+  r.frame = static_cast<int>(s.Int(1));
+  r.triangles = static_cast<int>(s.Int(2));
+  r.leaves = static_cast<int>(s.Int(3));
+  r.mean_n_t = s.Double(4);
+  r.max_n_t = s.Double(5);
+  r.mean_n_a = s.Double(6);
+  r.mean_m = s.Double(7);
+  r.predicted_seconds = s.Double(8);
+  r.measured_seconds = s.Double(9);
+  r.feature_seconds = s.Double(10);
+  r.width = static_cast<int>(s.Int(11));
+  r.height = static_cast<int>(s.Int(12));
+  r.cost_map = s.Blob(13);
+  return std::optional<FrameComplexityRecord>(std::move(r));
 }
 
 absl::Status SqliteJobStore::SavePerformanceSummary(

@@ -51,6 +51,9 @@ class SqliteJobStore final : public JobStore {
   absl::Status SaveCostConstants(const CostConstantsRecord& constants) override;
   absl::StatusOr<std::vector<CostConstantsRecord>> CostConstantsHistory(
       const std::string& scene_hash, const std::string& machine, int limit) override;
+  absl::Status SaveFrameComplexity(const FrameComplexityRecord& record) override;
+  absl::StatusOr<std::optional<FrameComplexityRecord>> GetFrameComplexity(const std::string& job_id,
+                                                                          int frame) override;
   absl::Status SavePerformanceSummary(const std::string& job_id,
                                       int frame,
                                       const std::vector<PerformanceSummary>& channels) override;

@@ -10,7 +10,7 @@ packages=(
   libopenimageio-dev openimageio-tools
   libopencv-dev libosmesa6-dev
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
-  libsqlite3-dev libabsl-dev libssl-dev
+  libsqlite3-dev libabsl-dev libssl-dev zlib1g-dev
   libspdlog-dev libfmt-dev libcli11-dev nlohmann-json3-dev
   libtinyobjloader-dev libtinygltf-dev libzip-dev libtomlplusplus-dev
   libgtest-dev libgmock-dev libbenchmark-dev

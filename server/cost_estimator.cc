@@ -1,6 +1,7 @@
 #include "server/cost_estimator.h"
 
 #include <unistd.h>
+#include <zlib.h>
 
 #include <algorithm>
 #include <chrono>
@@ -91,6 +92,31 @@ absl::StatusOr<CostPrediction> CostEstimator::Predict(const renderer::Scene& sce
   return prediction;
 }
 
+std::string CostEstimator::CompressMap(const std::vector<float>& values) {
+  const auto* src = reinterpret_cast<const Bytef*>(values.data());
+  const uLong size = static_cast<uLong>(values.size() * sizeof(float));
+  uLongf bound = compressBound(size);
+  std::string out(bound, '\0');
+  if (compress2(reinterpret_cast<Bytef*>(out.data()), &bound, src, size, Z_BEST_SPEED) != Z_OK) {
+    return std::string();
+  }
+  out.resize(bound);
+  return out;
+}
+
+absl::StatusOr<std::vector<float>> CostEstimator::DecompressMap(const std::string& bytes,
+                                                                size_t count) {
+  std::vector<float> values(count);
+  uLongf size = static_cast<uLongf>(count * sizeof(float));
+  if (uncompress(reinterpret_cast<Bytef*>(values.data()), &size,
+                 reinterpret_cast<const Bytef*>(bytes.data()),
+                 static_cast<uLong>(bytes.size())) != Z_OK ||
+      size != count * sizeof(float)) {
+    return absl::DataLossError("stored cost map is corrupt");
+  }
+  return values;
+}
+
 std::string CostEstimator::Machine() {
   char host[256] = {};
   gethostname(host, sizeof(host) - 1);
@@ -150,6 +176,35 @@ absl::Status CostEstimator::Learn(const renderer::Scene& scene,
   full.region.reset();
   RN_ASSIGN_OR_RETURN(const renderer::ComplexityFeatures features,
                       renderer::ComputeComplexity(scene, frame, full, materials));
+  // What the model predicted before learning from this frame.
+  RN_ASSIGN_OR_RETURN(const db::CostConstantsRecord before, Constants(scene.content_hash));
+  renderer::CostConstants old;
+  old.t_t = before.t_t;
+  old.t_a = before.t_a;
+  old.k_geo = before.k_geo;
+  old.k_mat = before.k_mat;
+  old.t_sample = before.t_sample;
+  const std::vector<float> predicted = renderer::PredictCost(features, old);
+  db::FrameComplexityRecord record;
+  record.job_id = job_id;
+  record.frame = frame;
+  record.triangles = features.triangles;
+  record.leaves = features.leaves;
+  record.width = features.width;
+  record.height = features.height;
+  record.feature_seconds = features.seconds;
+  const double n = static_cast<double>(std::max<size_t>(1, features.n_t.size()));
+  for (size_t i = 0; i < features.n_t.size(); ++i) {
+    record.mean_n_t += features.n_t[i] / n;
+    record.max_n_t = std::max<double>(record.max_n_t, features.n_t[i]);
+    record.mean_n_a += features.n_a[i] / n;
+    record.mean_m += features.m[i] / n;
+    record.predicted_seconds += predicted[i];
+    record.measured_seconds += measured_time[i];
+  }
+  record.cost_map = CompressMap(predicted);
+  RN_RETURN_IF_ERROR(store_.SaveFrameComplexity(record));
+
   RN_ASSIGN_OR_RETURN(const renderer::CostConstants k,
                       renderer::FitCostConstants(features, measured_time));
   db::CostConstantsRecord c;

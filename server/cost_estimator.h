@@ -51,13 +51,18 @@ class CostEstimator {
                                              int frame,
                                              const renderer::RenderSettings& settings);
 
-  // After a frame: fits the constants on its measured PI (NNLS) and records them for the scene
-  // and as the machine's default.
+  // After a frame: records what the cold model predicted for it (summary and compressed c0
+  // map, with the constants in force before), then fits the constants on its measured PI (NNLS)
+  // and records them for the scene and as the machine's default.
   absl::Status Learn(const renderer::Scene& scene,
                      int frame,
                      const renderer::RenderSettings& settings,
                      const std::vector<float>& measured_time,
                      const std::string& job_id);
+
+  // zlib-compressed float32 maps, as stored in frame_complexity.cost_map.
+  static std::string CompressMap(const std::vector<float>& values);
+  static absl::StatusOr<std::vector<float>> DecompressMap(const std::string& bytes, size_t count);
 
   // The constants in force for a scene (scene_hash "" = machine default) and where from.
   absl::StatusOr<db::CostConstantsRecord> Constants(const std::string& scene_hash);

@@ -88,6 +88,21 @@ TEST_F(JobManagerTest, RendersEveryFrameAndRecordsIt) {
     EXPECT_GT(f.mean_r, 0);
   }
   EXPECT_THAT(done.frames[0].beauty_exr, HasSubstr("animated.0003.exr"));
+  // The cost model recorded each frame: features, its prediction and the compressed c0 map.
+  auto complexity = store_->GetFrameComplexity(done.job.id, 4);
+  ASSERT_TRUE(complexity.ok() && complexity->has_value());
+  EXPECT_GT((*complexity)->triangles, 0);
+  EXPECT_GT((*complexity)->leaves, 0);
+  EXPECT_GT((*complexity)->predicted_seconds, 0);
+  EXPECT_GT((*complexity)->measured_seconds, 0);
+  absl::StatusOr<std::vector<float>> map =
+      CostEstimator::DecompressMap((*complexity)->cost_map, 24 * 24);
+  ASSERT_TRUE(map.ok()) << map.status();
+  double sum = 0;
+  for (float v : *map)
+    sum += v;
+  EXPECT_NEAR(sum, (*complexity)->predicted_seconds, 1e-6 + 1e-4 * sum);
+  EXPECT_FALSE(CostEstimator::DecompressMap("garbage", 10).ok());
   EXPECT_THAT(done.frames[0].beauty_exr,
               HasSubstr(dir_.path().string() + "/outputs/" + done.job.id));
 }
