@@ -12,6 +12,7 @@ add_library(rendernode_renderer
     performance_blend.cc
     performance_image.cc
     performance_warp.cc
+    optical_flow.cc
     primitives.cc
     raster_counter.cc
     renderer.cc
@@ -25,4 +26,5 @@ target_link_libraries(rendernode_renderer
     PUBLIC rendernode::common absl::status absl::statusor
     PRIVATE rendernode::warnings embree TBB::tbb OpenImageIO::OpenImageIO
             tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json OpenSSL::Crypto
-            absl::strings absl::str_format PkgConfig::OSMESA)
+            absl::strings absl::str_format PkgConfig::OSMESA
+            opencv_core opencv_imgproc opencv_video)

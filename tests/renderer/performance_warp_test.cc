@@ -1,7 +1,10 @@
 #include "renderer/performance_warp.h"
 
+#include <cmath>
+
 #include <gtest/gtest.h>
 
+#include "renderer/optical_flow.h"
 #include "renderer/scene_loader.h"
 #include "tests/test_util.h"
 
@@ -57,6 +60,55 @@ TEST(PerformanceWarpTest, DisocclusionsAreRejected) {
   EXPECT_EQ(warped.valid[4], 0);
   EXPECT_EQ(warped.valid[3], 1);
   EXPECT_EQ(warped.valid[5], 1);
+}
+
+TEST(OpticalFlowTest, RecoversAKnownTranslationAndWarpsWithIt) {
+  // A smooth random texture, shifted 3 px right and 2 px down between the frames.
+  const int w = 96, h = 64;
+  auto texture = [](float x, float y) {
+    return 0.5f + 0.2f * std::sin(0.37f * x) * std::cos(0.23f * y) +
+           0.15f * std::sin(0.11f * x + 0.29f * y) + 0.1f * std::cos(0.53f * y - 0.17f * x);
+  };
+  std::vector<float> previous(static_cast<size_t>(w) * h), current(previous.size());
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      previous[static_cast<size_t>(y * w + x)] =
+          texture(static_cast<float>(x), static_cast<float>(y));
+      current[static_cast<size_t>(y * w + x)] =
+          texture(static_cast<float>(x - 3), static_cast<float>(y - 2));
+    }
+  }
+  absl::StatusOr<DenseFlow> flow = LucasKanadeFlow(previous, current, w, h);
+  ASSERT_TRUE(flow.ok()) << flow.status();
+  EXPECT_GT(flow->tracked_features, 20);
+  // Away from the borders, the field is the known motion.
+  for (int y = 16; y < h - 16; y += 8) {
+    for (int x = 16; x < w - 16; x += 8) {
+      const auto v = flow->velocity[static_cast<size_t>(y * w + x)];
+      EXPECT_NEAR(v[0], 3, 0.3) << x << "," << y;
+      EXPECT_NEAR(v[1], 2, 0.3) << x << "," << y;
+    }
+  }
+  // Warping the previous image with it reproduces the current one.
+  FrameImages aovs;
+  aovs.width = w;
+  aovs.height = h;
+  aovs.velocity = flow->velocity;
+  aovs.object_id.assign(previous.size(), 0);
+  const WarpedChannel warped =
+      WarpBackward(previous, std::vector<uint32_t>(previous.size(), 0), aovs);
+  double err = 0;
+  int n = 0;
+  for (int y = 16; y < h - 16; ++y) {
+    for (int x = 16; x < w - 16; ++x) {
+      err += std::abs(warped.values[static_cast<size_t>(y * w + x)] -
+                      current[static_cast<size_t>(y * w + x)]);
+      ++n;
+    }
+  }
+  EXPECT_LT(err / n, 0.02);
+  EXPECT_FALSE(
+      LucasKanadeFlow(std::vector<float>(w * h, 0.5f), std::vector<float>(w * h, 0.5f), w, h).ok());
 }
 
 TEST(PerformanceWarpTest, AnAovPreviewMatchesTheFullRendersAovs) {
