@@ -307,8 +307,32 @@ int main(int argc, char** argv) {
     prediction_rows.emplace_back(row);
   }
   for (const std::string& row : prediction_rows) {
-    if (row.find("cold") != std::string::npos)
+    if (row.find("cold") != std::string::npos) {
       std::printf("%s\n", row.c_str());
+    }
+  }
+  // Schedules planned on the cold, leave-one-out prediction (what a node knows of a new scene).
+  std::printf("\nParallel efficiency with the cold leave-one-out prediction as the cost map\n");
+  std::printf("%-12s %5s %10s %11s %10s %10s %10s %10s\n", "scene", "P", "fixed64", "fixed32+LPT",
+              "quad+LPT", "kd+LPT", "kd static", "px sorted");
+  for (size_t held_out = 0; held_out < cold.size(); ++held_out) {
+    std::vector<std::vector<double>> rows;
+    std::vector<double> b;
+    for (size_t j = 0; j < cold.size(); ++j) {
+      if (j != held_out) {
+        TileFeatureRows(cold[j].features, cold[j].measured, 16, &rows, &b);
+      }
+    }
+    const CostConstants k = ConstantsFromCoefficients(NonNegativeLeastSquares(rows, b));
+    const ColdData& d = cold[held_out];
+    const std::vector<float> predicted = PredictCost(d.features, k);
+    for (int p : {2, 24, 64, 128}) {
+      const Efficiencies e =
+          Simulate(d.features.width, d.features.height, predicted, d.measured, p);
+      std::printf("%-12s %5d %10.3f %11.3f %10.3f %10.3f %10.3f %10.3f\n", d.name.c_str(), p,
+                  e.fixed64_scan, e.fixed32_lpt, e.quadtree_lpt, e.kdtree_lpt, e.kdtree_static,
+                  e.sorted_pixels);
+    }
   }
   std::printf(
       "\nPI capture overhead (all scenes, best of %d): %.3f s with, %.3f s without: %+.1f%%\n",

@@ -163,8 +163,9 @@ int main(int argc, char** argv) {
   std::string region_text;
   render_cmd->add_option("--region", region_text, "Render only pixels x0,y0,x1,y1 (half-open)");
   render_cmd
-      ->add_option("--subdivision", render.subdivision,
-                   "Tasks: fixed buckets in scan order, or quadtree / kdtree by predicted cost")
+      ->add_option(
+          "--subdivision", render.subdivision,
+          "Tasks: quadtree (default) / kdtree by predicted cost, or fixed buckets in scan order")
       ->check(CLI::IsMember({"fixed", "quadtree", "kdtree"}));
 
   std::string estimate_scene, estimate_resolution;

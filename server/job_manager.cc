@@ -660,6 +660,9 @@ db::FrameRecord JobManager::RenderOneFrame(
     // the order matters and it would cost an extra pass (see bench/load_balance).
     absl::StatusOr<CostPrediction> prediction =
         estimator_->Predict(scene, frame.frame, settings, /*warp=*/false);
+    if (!prediction.ok() && absl::IsFailedPrecondition(prediction.status())) {
+      prediction = estimator_->PredictCold(scene, frame.frame, settings);  // first frame
+    }
     if (prediction.ok()) {
       settings.cost_map = prediction->cost_map;
       settings.tile_order = renderer::TileOrder::kCostDescending;

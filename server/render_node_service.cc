@@ -278,10 +278,10 @@ grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
       r.region = renderer::TileRect{g.x0(), g.y0(), g.x1(), g.y1()};
     }
     switch (request->subdivision()) {
-      case v1::SUBDIVISION_UNSPECIFIED:
       case v1::SUBDIVISION_FIXED:
         r.subdivision = renderer::Subdivision::kFixed;
         break;
+      case v1::SUBDIVISION_UNSPECIFIED:  // the default
       case v1::SUBDIVISION_QUAD_TREE:
         r.subdivision = renderer::Subdivision::kQuadTree;
         break;

@@ -233,8 +233,8 @@ TEST_F(DaemonTest, PredictsFramesFromPerformanceImagesAndSplitsThemForNodes) {
     EXPECT_GT(predicted.predicted_seconds(), 0);
     EXPECT_EQ(predicted.regions_size(), 4);
   }
-  // Render frames 1-2 with the cost-driven subdivision: frame 1 has nothing to predict from,
-  // frame 2 is ordered by frame 1's performance image.
+  // Render frames 1-2 with the cost-driven subdivision: frame 1 is ordered by the cold model,
+  // frame 2 by frame 1's performance image.
   v1::SubmitJobRequest request = SmallJob("scenes/animated/scene.json", 48, 4);
   request.set_height(27);
   request.set_frame_start(1);
@@ -244,7 +244,7 @@ TEST_F(DaemonTest, PredictsFramesFromPerformanceImagesAndSplitsThemForNodes) {
   ASSERT_EQ(Submit(request, &job), absl::StatusCode::kOk);
   EXPECT_EQ(job.settings().subdivision(), v1::SUBDIVISION_QUAD_TREE);
   ASSERT_EQ(Watch(job.id()).back().job().state(), v1::JOB_STATE_SUCCEEDED);
-  EXPECT_THAT(daemon_->log(), HasSubstr("frame 1: fixed buckets"));
+  EXPECT_THAT(daemon_->log(), HasSubstr("frame 1: quadtree tiles by cost from the cold model"));
   EXPECT_THAT(daemon_->log(), HasSubstr("frame 2: quadtree tiles by cost"));
 
   // Every rendered frame refits the constants of the scene and of the machine.
