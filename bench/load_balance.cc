@@ -282,7 +282,7 @@ int main(int argc, char** argv) {
   prediction_rows.clear();
   // Cold: c0 from geometry and materials, constants fitted (NNLS, 16x16 tiles) on the OTHER
   // scenes of this run (leave-one-out: per-machine calibration, nothing known of this scene).
-  for (size_t held_out = 0; held_out < cold.size(); ++held_out) {
+  auto leave_one_out = [&](size_t held_out) {
     std::vector<std::vector<double>> rows;
     std::vector<double> b;
     for (size_t j = 0; j < cold.size(); ++j) {
@@ -290,7 +290,10 @@ int main(int argc, char** argv) {
         TileFeatureRows(cold[j].features, cold[j].measured, 16, &rows, &b);
       }
     }
-    const CostConstants k = ConstantsFromCoefficients(NonNegativeLeastSquares(rows, b));
+    return ConstantsFromCoefficients(NonNegativeLeastSquares(rows, b));
+  };
+  for (size_t held_out = 0; held_out < cold.size(); ++held_out) {
+    const CostConstants k = leave_one_out(held_out);
     const ColdData& d = cold[held_out];
     const std::vector<float> predicted = PredictCost(d.features, k);
     const SummedAreaTable pred(d.features.width, d.features.height, predicted);
@@ -316,14 +319,7 @@ int main(int argc, char** argv) {
   std::printf("%-12s %5s %10s %11s %10s %10s %10s %10s\n", "scene", "P", "fixed64", "fixed32+LPT",
               "quad+LPT", "kd+LPT", "kd static", "px sorted");
   for (size_t held_out = 0; held_out < cold.size(); ++held_out) {
-    std::vector<std::vector<double>> rows;
-    std::vector<double> b;
-    for (size_t j = 0; j < cold.size(); ++j) {
-      if (j != held_out) {
-        TileFeatureRows(cold[j].features, cold[j].measured, 16, &rows, &b);
-      }
-    }
-    const CostConstants k = ConstantsFromCoefficients(NonNegativeLeastSquares(rows, b));
+    const CostConstants k = leave_one_out(held_out);
     const ColdData& d = cold[held_out];
     const std::vector<float> predicted = PredictCost(d.features, k);
     for (int p : {2, 24, 64, 128}) {

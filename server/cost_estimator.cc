@@ -37,6 +37,31 @@ absl::StatusOr<std::vector<uint32_t>> ReadObjectIds(const std::string& aov_exr) 
   return ids;
 }
 
+renderer::CostConstants ToModel(const db::CostConstantsRecord& c) {
+  renderer::CostConstants k;
+  k.t_t = c.t_t;
+  k.t_a = c.t_a;
+  k.k_geo = c.k_geo;
+  k.k_mat = c.k_mat;
+  k.t_sample = c.t_sample;
+  return k;
+}
+
+// The model's constants as a record of `machine` from `source` (scene, job and time unset).
+db::CostConstantsRecord ToRecord(const renderer::CostConstants& k,
+                                 const std::string& machine,
+                                 const std::string& source) {
+  db::CostConstantsRecord c;
+  c.machine = machine;
+  c.t_t = k.t_t;
+  c.t_a = k.t_a;
+  c.k_geo = k.k_geo;
+  c.k_mat = k.k_mat;
+  c.t_sample = k.t_sample;
+  c.source = source;
+  return c;
+}
+
 }  // namespace
 
 absl::StatusOr<CostPrediction> CostEstimator::Predict(const renderer::Scene& scene,
@@ -132,16 +157,7 @@ absl::StatusOr<db::CostConstantsRecord> CostEstimator::Constants(const std::stri
       return *found;
     }
   }
-  const renderer::CostConstants defaults;
-  db::CostConstantsRecord c;
-  c.machine = machine;
-  c.t_t = defaults.t_t;
-  c.t_a = defaults.t_a;
-  c.k_geo = defaults.k_geo;
-  c.k_mat = defaults.k_mat;
-  c.t_sample = defaults.t_sample;
-  c.source = "default";
-  return c;
+  return ToRecord(renderer::CostConstants{}, machine, "default");
 }
 
 absl::StatusOr<CostPrediction> CostEstimator::PredictCold(
@@ -150,12 +166,7 @@ absl::StatusOr<CostPrediction> CostEstimator::PredictCold(
   const renderer::BuiltinMaterialCost materials;
   RN_ASSIGN_OR_RETURN(const renderer::ComplexityFeatures features,
                       renderer::ComputeComplexity(scene, frame, settings, materials));
-  renderer::CostConstants k;
-  k.t_t = c.t_t;
-  k.t_a = c.t_a;
-  k.k_geo = c.k_geo;
-  k.k_mat = c.k_mat;
-  k.t_sample = c.t_sample;
+  const renderer::CostConstants k = ToModel(c);
   CostPrediction prediction;
   prediction.cost_map =
       std::make_shared<const std::vector<float>>(renderer::PredictCost(features, k));
@@ -178,13 +189,7 @@ absl::Status CostEstimator::Learn(const renderer::Scene& scene,
                       renderer::ComputeComplexity(scene, frame, full, materials));
   // What the model predicted before learning from this frame.
   RN_ASSIGN_OR_RETURN(const db::CostConstantsRecord before, Constants(scene.content_hash));
-  renderer::CostConstants old;
-  old.t_t = before.t_t;
-  old.t_a = before.t_a;
-  old.k_geo = before.k_geo;
-  old.k_mat = before.k_mat;
-  old.t_sample = before.t_sample;
-  const std::vector<float> predicted = renderer::PredictCost(features, old);
+  const std::vector<float> predicted = renderer::PredictCost(features, ToModel(before));
   db::FrameComplexityRecord record;
   record.job_id = job_id;
   record.frame = frame;
@@ -207,14 +212,7 @@ absl::Status CostEstimator::Learn(const renderer::Scene& scene,
 
   RN_ASSIGN_OR_RETURN(const renderer::CostConstants k,
                       renderer::FitCostConstants(features, measured_time));
-  db::CostConstantsRecord c;
-  c.machine = Machine();
-  c.t_t = k.t_t;
-  c.t_a = k.t_a;
-  c.k_geo = k.k_geo;
-  c.k_mat = k.k_mat;
-  c.t_sample = k.t_sample;
-  c.source = "fit";
+  db::CostConstantsRecord c = ToRecord(k, Machine(), "fit");
   c.job_id = job_id;
   c.frame = frame;
   c.updated_at =
