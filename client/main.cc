@@ -73,6 +73,10 @@ int Submit(const rc::RenderOptions& o, const rc::GlobalOptions& g) {
     request.set_subdivision(v1::SUBDIVISION_QUAD_TREE);
   } else if (o.subdivision == "kdtree") {
     request.set_subdivision(v1::SUBDIVISION_KD_TREE);
+  } else if (o.subdivision == "pixels") {
+    request.set_subdivision(v1::SUBDIVISION_SORTED_PIXELS);
+  } else if (o.subdivision == "fixed") {
+    request.set_subdivision(v1::SUBDIVISION_FIXED);
   }
   if (o.filter == "box") {
     request.set_filter(v1::PIXEL_FILTER_BOX);
@@ -166,7 +170,7 @@ int main(int argc, char** argv) {
       ->add_option(
           "--subdivision", render.subdivision,
           "Tasks: quadtree (default) / kdtree by predicted cost, or fixed buckets in scan order")
-      ->check(CLI::IsMember({"fixed", "quadtree", "kdtree"}));
+      ->check(CLI::IsMember({"fixed", "quadtree", "kdtree", "pixels"}));
 
   std::string estimate_scene, estimate_resolution;
   int estimate_frame = 0, estimate_spp = 0, estimate_split = 0;

@@ -24,9 +24,10 @@ enum class LightSampling { kMultipleImportance, kBsdfOnly, kLightOnly };
 
 // How a frame is cut into tasks for the render threads (thesis §3.1.4).
 enum class Subdivision {
-  kFixed,     // square buckets of tile_size
-  kQuadTree,  // quad-tree on the cost map: leaves of at most total / (8 * threads) cost
-  kKdTree,    // kd-tree on the cost map into as many equal-cost leaves as fixed buckets
+  kFixed,         // square buckets of tile_size
+  kQuadTree,      // quad-tree on the cost map: leaves of at most total / (8 * threads) cost
+  kKdTree,        // kd-tree on the cost map into as many equal-cost leaves as fixed buckets
+  kSortedPixels,  // single pixels, most expensive first (no spatial coherence; for comparison)
 };
 
 // In which order the dynamic queue hands tasks out.

@@ -213,6 +213,9 @@ absl::StatusOr<std::vector<TileRect>> PlanTiles(const RenderSettings& s, int thr
       tiles =
           KdTreePartition(sat, region, static_cast<int>(FixedTiles(region, s.tile_size).size()));
       break;
+    case Subdivision::kSortedPixels:
+      tiles = FixedTiles(region, 1);
+      break;
   }
   if (s.tile_order == TileOrder::kCostDescending) {
     SortByDescendingCost(sat, &tiles);

@@ -46,6 +46,8 @@ std::string_view SubdivisionName(Subdivision subdivision) {
       return "quadtree";
     case Subdivision::kKdTree:
       return "kdtree";
+    case Subdivision::kSortedPixels:
+      return "pixels";
   }
   return "fixed";
 }

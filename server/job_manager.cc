@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <atomic>
 #include <cmath>
 #include <filesystem>
 #include <random>
@@ -58,6 +59,7 @@ renderer::RenderSettings SettingsFor(const db::JobRecord& job) {
   }
   s.subdivision = job.subdivision == "quadtree" ? renderer::Subdivision::kQuadTree
                   : job.subdivision == "kdtree" ? renderer::Subdivision::kKdTree
+                  : job.subdivision == "pixels" ? renderer::Subdivision::kSortedPixels
                                                 : renderer::Subdivision::kFixed;
   return s;
 }
@@ -72,6 +74,14 @@ class JobManager::FrameProgress final : public renderer::ProgressSink {
     Update(LiveFrame{frame, 0, tiles_total, 0, samples_total});
   }
   void OnTileDone(const renderer::TileProgress& p) override {
+    // Publish at most ~200 steps a frame: with single-pixel tasks there are millions of tiles.
+    const int step =
+        static_cast<int>(static_cast<int64_t>(p.tiles_done) * 200 / std::max(1, p.tiles_total));
+    int published = published_step_.load();
+    if (p.tiles_done != p.tiles_total &&
+        (step <= published || !published_step_.compare_exchange_strong(published, step))) {
+      return;
+    }
     Update(LiveFrame{p.frame, p.tiles_done, p.tiles_total, p.samples_done, p.samples_total});
   }
 
@@ -88,6 +98,7 @@ class JobManager::FrameProgress final : public renderer::ProgressSink {
     manager_.Notify();
   }
   JobManager& manager_;
+  std::atomic<int> published_step_{-1};
 };
 
 JobManager::JobManager(db::JobStore& store, renderer::ResourceManager& resources, NodeConfig config)

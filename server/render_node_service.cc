@@ -191,6 +191,7 @@ void ToProto(const JobSnapshot& snap, v1::Job* job) {
   s->set_name(r.name);
   s->set_subdivision(r.subdivision == "quadtree" ? v1::SUBDIVISION_QUAD_TREE
                      : r.subdivision == "kdtree" ? v1::SUBDIVISION_KD_TREE
+                     : r.subdivision == "pixels" ? v1::SUBDIVISION_SORTED_PIXELS
                                                  : v1::SUBDIVISION_FIXED);
   if (r.region_x1 > r.region_x0) {
     v1::Region* region = s->mutable_region();
@@ -287,6 +288,9 @@ grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
         break;
       case v1::SUBDIVISION_KD_TREE:
         r.subdivision = renderer::Subdivision::kKdTree;
+        break;
+      case v1::SUBDIVISION_SORTED_PIXELS:
+        r.subdivision = renderer::Subdivision::kSortedPixels;
         break;
       default:
         return absl::InvalidArgumentError("unknown subdivision");

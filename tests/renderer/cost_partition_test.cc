@@ -162,7 +162,8 @@ class CostDrivenRenderTest : public ::testing::Test {
 TEST_F(CostDrivenRenderTest, EverySubdivisionAndOrderGivesTheSameImage) {
   const FrameResult reference = Render(settings_);
   auto costs = std::make_shared<std::vector<float>>(reference.performance[PiChannel::kTime]);
-  for (Subdivision sub : {Subdivision::kFixed, Subdivision::kQuadTree, Subdivision::kKdTree}) {
+  for (Subdivision sub : {Subdivision::kFixed, Subdivision::kQuadTree, Subdivision::kKdTree,
+                          Subdivision::kSortedPixels}) {
     for (TileOrder order : {TileOrder::kScan, TileOrder::kCostDescending}) {
       RenderSettings s = settings_;
       s.subdivision = sub;
