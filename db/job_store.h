@@ -45,8 +45,23 @@ class JobStore {
   virtual absl::StatusOr<std::optional<SceneRecord>> GetScene(const std::string& path) = 0;
   // The done frame with a performance image of a scene (content hash) at this resolution whose
   // frame number is nearest `frame` (most recent first on ties); empty if there is none.
+  // `exclude_job`/`exclude_frame` name a frame that must not be returned (the one just
+  // rendered, when measuring how well others predict it).
   virtual absl::StatusOr<std::optional<ReferenceFrame>> FindReferenceFrame(
-      const std::string& scene_hash, int width, int height, int frame) = 0;
+      const std::string& scene_hash,
+      int width,
+      int height,
+      int frame,
+      const std::string& exclude_job = "",
+      int exclude_frame = 0) = 0;
+  // Measured agreement (correlation) of a warped reference PI with a frame's own PI, by frame
+  // distance, for fitting k_img (Eq. 8).
+  virtual absl::Status SaveReuseAgreement(const std::string& scene_hash,
+                                          const std::string& machine,
+                                          int distance,
+                                          double agreement) = 0;
+  virtual absl::StatusOr<std::vector<std::pair<double, double>>> ReuseAgreements(
+      const std::string& scene_hash, const std::string& machine, int limit) = 0;
   // Current constants of a scene on a machine (scene_hash "" = machine default), if any.
   virtual absl::StatusOr<std::optional<CostConstantsRecord>> GetCostConstants(
       const std::string& scene_hash, const std::string& machine) = 0;

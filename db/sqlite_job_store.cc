@@ -188,6 +188,17 @@ CREATE TABLE frame_complexity (
   FOREIGN KEY (job_id, frame) REFERENCES frames (job_id, frame) ON DELETE CASCADE
 );
 )sql"},
+      {6, "performance-image reuse agreement",
+       R"sql(
+CREATE TABLE reuse_agreement (
+  id INTEGER PRIMARY KEY AUTOINCREMENT,
+  scene_hash TEXT NOT NULL,
+  machine TEXT NOT NULL,
+  distance INTEGER NOT NULL,
+  agreement REAL NOT NULL
+);
+CREATE INDEX reuse_agreement_by_scene ON reuse_agreement (scene_hash, machine, id);
+)sql"},
   };
   return kMigrations;
 }
@@ -400,15 +411,22 @@ absl::StatusOr<std::optional<SceneRecord>> SqliteJobStore::GetScene(const std::s
 }
 
 absl::StatusOr<std::optional<ReferenceFrame>> SqliteJobStore::FindReferenceFrame(
-    const std::string& scene_hash, int width, int height, int frame) {
+    const std::string& scene_hash,
+    int width,
+    int height,
+    int frame,
+    const std::string& exclude_job,
+    int exclude_frame) {
   std::lock_guard lock(mu_);
   RN_ASSIGN_OR_RETURN(
       Statement s,
       conn_->Prepare("SELECT j.id, f.frame, j.samples_per_pixel, f.pi_exr, f.aov_exr FROM frames f "
                      "JOIN jobs j ON j.id = f.job_id WHERE j.scene_hash = ?1 AND j.width = ?2 AND "
                      "j.height = ?3 AND f.state = 'done' AND f.pi_exr != '' AND j.region_x1 = 0 "
+                     "AND NOT (f.job_id = ?5 AND f.frame = ?6) "
                      "ORDER BY ABS(f.frame - ?4), f.finished_at DESC LIMIT 1"));
   s.Bind(1, scene_hash).BindInt(2, width).BindInt(3, height).BindInt(4, frame);
+  s.Bind(5, exclude_job).BindInt(6, exclude_frame);
   RN_ASSIGN_OR_RETURN(const bool row, s.Step());
   if (!row) {
     return std::optional<ReferenceFrame>();
@@ -476,6 +494,33 @@ absl::Status SqliteJobStore::SaveCostConstants(const CostConstantsRecord& c) {
   s.Bind(6, c.k_mat).Bind(7, c.t_sample).Bind(8, c.source).Bind(9, c.job_id).BindInt(10, c.frame);
   s.Bind(11, c.updated_at);
   return s.Run();
+}
+
+absl::Status SqliteJobStore::SaveReuseAgreement(const std::string& scene_hash,
+                                                const std::string& machine,
+                                                int distance,
+                                                double agreement) {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(Statement s,
+                      conn_->Prepare("INSERT INTO reuse_agreement (scene_hash, "
+                                     "machine, distance, agreement) VALUES (?,?,?,?)"));
+  return s.Bind(1, scene_hash).Bind(2, machine).BindInt(3, distance).Bind(4, agreement).Run();
+}
+
+absl::StatusOr<std::vector<std::pair<double, double>>> SqliteJobStore::ReuseAgreements(
+    const std::string& scene_hash, const std::string& machine, int limit) {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(Statement s, conn_->Prepare("SELECT distance, agreement FROM reuse_agreement "
+                                                  "WHERE scene_hash = ? AND machine = ? ORDER BY "
+                                                  "id DESC LIMIT ?"));
+  s.Bind(1, scene_hash).Bind(2, machine).BindInt(3, limit);
+  std::vector<std::pair<double, double>> out;
+  for (;;) {
+    RN_ASSIGN_OR_RETURN(const bool row, s.Step());
+    if (!row)
+      return out;
+    out.emplace_back(static_cast<double>(s.Int(0)), s.Double(1));
+  }
 }
 
 absl::Status SqliteJobStore::SaveFrameComplexity(const FrameComplexityRecord& r) {

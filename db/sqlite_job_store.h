@@ -42,10 +42,19 @@ class SqliteJobStore final : public JobStore {
   absl::StatusOr<int> RecoverInterrupted() override;
   absl::StatusOr<std::optional<SceneRecord>> GetScene(const std::string& path) override;
   absl::StatusOr<int> SchemaVersion() override;
-  absl::StatusOr<std::optional<ReferenceFrame>> FindReferenceFrame(const std::string& scene_hash,
-                                                                   int width,
-                                                                   int height,
-                                                                   int frame) override;
+  absl::StatusOr<std::optional<ReferenceFrame>> FindReferenceFrame(
+      const std::string& scene_hash,
+      int width,
+      int height,
+      int frame,
+      const std::string& exclude_job = "",
+      int exclude_frame = 0) override;
+  absl::Status SaveReuseAgreement(const std::string& scene_hash,
+                                  const std::string& machine,
+                                  int distance,
+                                  double agreement) override;
+  absl::StatusOr<std::vector<std::pair<double, double>>> ReuseAgreements(
+      const std::string& scene_hash, const std::string& machine, int limit) override;
   absl::StatusOr<std::optional<CostConstantsRecord>> GetCostConstants(
       const std::string& scene_hash, const std::string& machine) override;
   absl::Status SaveCostConstants(const CostConstantsRecord& constants) override;

@@ -12,6 +12,7 @@
 #include "common/status_macros.h"
 #include "renderer/cost_model.h"
 #include "renderer/image_io.h"
+#include "renderer/performance_blend.h"
 #include "renderer/performance_image.h"
 #include "renderer/performance_warp.h"
 #include "renderer/renderer.h"
@@ -115,6 +116,42 @@ absl::StatusOr<CostPrediction> CostEstimator::Predict(const renderer::Scene& sce
       "performance image of job %s frame %d%s, samples scaled x%.3g", ref->job_id, ref->frame,
       warp && distance != 0 ? absl::StrFormat(", warped over %d frame(s)", distance) : "", scale);
   return prediction;
+}
+
+absl::Status CostEstimator::MeasureReuse(const renderer::Scene& scene,
+                                         int frame,
+                                         const renderer::RenderSettings& settings,
+                                         const renderer::FrameImages& images,
+                                         const std::vector<float>& measured_time,
+                                         const std::string& job_id) {
+  RN_ASSIGN_OR_RETURN(const std::optional<db::ReferenceFrame> ref,
+                      store_.FindReferenceFrame(scene.content_hash, settings.width, settings.height,
+                                                frame, job_id, frame));
+  if (!ref || ref->frame == frame) {
+    return absl::OkStatus();  // nothing to compare with, or no motion to learn from
+  }
+  absl::StatusOr<renderer::PerformanceImage> pi = renderer::ReadPerformanceImage(ref->pi_exr);
+  if (!pi.ok()) {
+    return absl::DataLossError(
+        absl::StrCat("reference performance image unreadable: ", pi.status().message()));
+  }
+  RN_ASSIGN_OR_RETURN(const std::vector<uint32_t> ids, ReadObjectIds(ref->aov_exr));
+  const int distance = frame - ref->frame;
+  renderer::FrameImages moved = images;
+  for (auto& v : moved.velocity) {
+    v = {v[0] * static_cast<float>(distance), v[1] * static_cast<float>(distance)};
+  }
+  const renderer::WarpedChannel warped =
+      renderer::WarpBackward((*pi)[renderer::PiChannel::kTime], ids, moved);
+  const double agreement = renderer::Agreement(warped.values, measured_time, &warped.valid);
+  return store_.SaveReuseAgreement(scene.content_hash, Machine(), std::abs(distance), agreement);
+}
+
+double CostEstimator::KImg(const std::string& scene_hash) {
+  absl::StatusOr<std::vector<std::pair<double, double>>> pairs =
+      store_.ReuseAgreements(scene_hash, Machine(), 200);
+  const double fitted = pairs.ok() ? renderer::FitKImg(*pairs) : 0;
+  return fitted > 0 ? fitted : renderer::BlendConstants{}.k_img;
 }
 
 std::string CostEstimator::CompressMap(const std::vector<float>& values) {

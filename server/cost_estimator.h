@@ -19,6 +19,7 @@
 
 namespace rendernode::renderer {
 class Renderer;
+struct FrameImages;
 struct Scene;
 }  // namespace rendernode::renderer
 
@@ -59,6 +60,17 @@ class CostEstimator {
                      const renderer::RenderSettings& settings,
                      const std::vector<float>& measured_time,
                      const std::string& job_id);
+
+  // After a frame: measures how well the nearest other rendered frame's PI, warped along this
+  // frame's motion, agrees with this frame's PI (correlation), and records it by distance.
+  absl::Status MeasureReuse(const renderer::Scene& scene,
+                            int frame,
+                            const renderer::RenderSettings& settings,
+                            const renderer::FrameImages& images,
+                            const std::vector<float>& measured_time,
+                            const std::string& job_id);
+  // k_img of Eq. 8 for a scene, fitted to the recorded agreements (default 0.1 without data).
+  double KImg(const std::string& scene_hash);
 
   // zlib-compressed float32 maps, as stored in frame_complexity.cost_map.
   static std::string CompressMap(const std::vector<float>& values);

@@ -561,10 +561,12 @@ absl::StatusOr<FrameEstimate> JobManager::Estimate(const JobRequest& request,
     const renderer::PerformanceReference ref{warm->cost_map.get(),
                                              warm->valid.empty() ? nullptr : &warm->valid,
                                              static_cast<double>(warm->frame_distance)};
+    const double k_img = estimator_->KImg(scene.content_hash);
     prediction = *warm;
     prediction.cost_map = std::make_shared<const std::vector<float>>(
-        renderer::BlendPredictions(*cold->cost_map, {ref}, renderer::BlendConstants{}));
-    prediction.source = warm->source + ", blended with the cold model (Eq. 8)";
+        renderer::BlendPredictions(*cold->cost_map, {ref}, renderer::BlendConstants{1.0, k_img}));
+    prediction.source = absl::StrCat(warm->source, ", blended with the cold model (Eq. 8, k_img ",
+                                     absl::StrFormat("%.3g", k_img), ")");
   } else if (warm.ok()) {
     prediction = *std::move(warm);
   } else if (cold.ok()) {
@@ -723,6 +725,13 @@ db::FrameRecord JobManager::RenderOneFrame(
   if (frame.state == db::FrameState::kDone) {
     RecordPerformance(job.id, frame.frame, result->performance);
     if (!settings.region) {
+      if (absl::Status s =
+              estimator_->MeasureReuse(scene, frame.frame, settings, result->images,
+                                       result->performance[renderer::PiChannel::kTime], job.id);
+          !s.ok()) {
+        JobsLog()->warn("[job {}] frame {}: reuse agreement not measured: {}", job.id, frame.frame,
+                        s.ToString());
+      }
       // Thesis §3.1.1: the constants are updated after every frame from its measured cost.
       if (absl::Status s =
               estimator_->Learn(scene, frame.frame, settings,

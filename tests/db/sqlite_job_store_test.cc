@@ -51,6 +51,23 @@ TEST(SqliteJobStoreTest, MigratesAnEmptyDatabaseToTheLatestSchema) {
   EXPECT_EQ(mode->Text(0), "wal");
 }
 
+TEST(SqliteJobStoreTest, MigrationsAreNumberedInOrder) {
+  for (size_t i = 0; i < Migrations().size(); ++i) {
+    EXPECT_EQ(Migrations()[i].version, static_cast<int>(i + 1));
+  }
+}
+
+TEST(SqliteJobStoreTest, RecordsReuseAgreements) {
+  testing::TempDir dir;
+  auto store = *SqliteJobStore::Open(dir.File("store.db"));
+  ASSERT_TRUE(store->SaveReuseAgreement("h", "m", 1, 0.9).ok());
+  ASSERT_TRUE(store->SaveReuseAgreement("h", "m", 2, 0.8).ok());
+  ASSERT_TRUE(store->SaveReuseAgreement("other", "m", 1, 0.1).ok());
+  const auto pairs = *store->ReuseAgreements("h", "m", 10);
+  ASSERT_EQ(pairs.size(), 2u);
+  EXPECT_EQ(pairs[0], std::make_pair(2.0, 0.8));  // newest first
+}
+
 TEST(SqliteJobStoreTest, RefusesADatabaseFromANewerVersion) {
   testing::TempDir dir;
   const std::string path = dir.File("store.db");
@@ -238,6 +255,8 @@ TEST(SqliteJobStoreTest, FindsTheNearestRenderedFrameOfAScene) {
   EXPECT_EQ((*near6)->pi_exr, "/pi/8");
   EXPECT_EQ((*near6)->samples_per_pixel, 16);
   EXPECT_EQ((*store->FindReferenceFrame(a.scene_hash, 64, 32, 3))->frame, 2);
+  // The frame itself can be excluded (when measuring how well others predict it).
+  EXPECT_EQ((*store->FindReferenceFrame(a.scene_hash, 64, 32, 2, "a", 2))->frame, 8);
   // Another resolution or scene has no reference.
   EXPECT_FALSE(store->FindReferenceFrame(a.scene_hash, 128, 32, 6)->has_value());
   EXPECT_FALSE(store->FindReferenceFrame("other", 64, 32, 6)->has_value());

@@ -266,6 +266,9 @@ TEST_F(DaemonTest, PredictsFramesFromPerformanceImagesAndSplitsThemForNodes) {
   }
   EXPECT_GT(predicted.predicted_seconds(), 0);
   EXPECT_THAT(predicted.source(), HasSubstr("frame 2, warped over 1 frame"));
+  // Frame 2 measured how well frame 1's warped PI predicted it: k_img is fitted, not default.
+  EXPECT_THAT(predicted.source(), HasSubstr("k_img"));
+  EXPECT_THAT(predicted.source(), ::testing::Not(HasSubstr("k_img 0.1)")));
   EXPECT_GT(predicted.valid_fraction(), 0.8);
   ASSERT_EQ(predicted.regions_size(), 4);
   double sum = 0;
