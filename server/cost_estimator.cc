@@ -65,28 +65,72 @@ db::CostConstantsRecord ToRecord(const renderer::CostConstants& k,
 
 }  // namespace
 
-absl::StatusOr<CostPrediction> CostEstimator::Predict(const renderer::Scene& scene,
-                                                      int frame,
-                                                      const renderer::RenderSettings& settings,
-                                                      bool warp) {
-  RN_ASSIGN_OR_RETURN(
-      const std::optional<db::ReferenceFrame> ref,
-      store_.FindReferenceFrame(scene.content_hash, settings.width, settings.height, frame));
-  if (!ref) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "no frame of ", scene.path, " has been rendered at ", settings.width, "x", settings.height,
-        " yet, and cold prediction from geometry and materials is not available"));
-  }
-  absl::StatusOr<renderer::PerformanceImage> pi = renderer::ReadPerformanceImage(ref->pi_exr);
+absl::StatusOr<ReferenceMap> CostEstimator::LoadReference(const db::ReferenceFrame& ref,
+                                                          int frame,
+                                                          const renderer::RenderSettings& settings,
+                                                          const renderer::FrameImages* aovs) {
+  absl::StatusOr<renderer::PerformanceImage> pi = renderer::ReadPerformanceImage(ref.pi_exr);
   if (!pi.ok()) {
     return absl::DataLossError(
         absl::StrCat("reference performance image unreadable: ", pi.status().message()));
   }
   std::vector<float> costs = std::move((*pi)[renderer::PiChannel::kTime]);
-  CostPrediction prediction;
-  const int distance = frame - ref->frame;
-  if (warp && distance != 0) {
-    RN_ASSIGN_OR_RETURN(const std::vector<uint32_t> ids, ReadObjectIds(ref->aov_exr));
+  ReferenceMap out;
+  out.frame_distance = frame - ref.frame;
+  if (aovs != nullptr && out.frame_distance != 0) {
+    RN_ASSIGN_OR_RETURN(const std::vector<uint32_t> ids, ReadObjectIds(ref.aov_exr));
+    renderer::FrameImages moved = *aovs;
+    const float d = static_cast<float>(out.frame_distance);
+    for (auto& v : moved.velocity) {
+      v = {v[0] * d, v[1] * d};
+    }
+    renderer::WarpedChannel warped = renderer::WarpBackward(costs, ids, moved);
+    costs = std::move(warped.values);
+    out.valid = std::move(warped.valid);
+  }
+  // Time per pixel grows linearly with its samples.
+  const float scale = static_cast<float>(settings.samples_per_pixel) /
+                      static_cast<float>(std::max(1, ref.samples_per_pixel));
+  for (float& c : costs) {
+    c *= scale;
+  }
+  out.cost = std::make_shared<const std::vector<float>>(std::move(costs));
+  out.source = absl::StrFormat(
+      "job %s frame %d%s", ref.job_id, ref.frame,
+      out.valid.empty() ? "" : absl::StrFormat(" warped over %d frame(s)", out.frame_distance));
+  if (scale != 1) {
+    absl::StrAppend(&out.source, absl::StrFormat(" (samples x%.3g)", scale));
+  }
+  return out;
+}
+
+absl::StatusOr<CostPrediction> CostEstimator::Predict(const renderer::Scene& scene,
+                                                      int frame,
+                                                      const renderer::RenderSettings& settings,
+                                                      bool warp) {
+  std::vector<db::ReferenceFrame> refs;
+  RN_ASSIGN_OR_RETURN(
+      const std::optional<db::ReferenceFrame> nearest,
+      store_.FindReferenceFrame(scene.content_hash, settings.width, settings.height, frame));
+  if (!nearest) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "no frame of ", scene.path, " has been rendered at ", settings.width, "x", settings.height,
+        " yet, and cold prediction from geometry and materials is not available"));
+  }
+  refs.push_back(*nearest);
+  if (warp) {
+    // A second reference (the next nearest, often on the other side of the frame).
+    RN_ASSIGN_OR_RETURN(
+        const std::optional<db::ReferenceFrame> second,
+        store_.FindReferenceFrame(scene.content_hash, settings.width, settings.height, frame,
+                                  nearest->job_id, nearest->frame));
+    if (second && second->frame != nearest->frame) {
+      refs.push_back(*second);
+    }
+  }
+  std::optional<renderer::FrameResult> aovs;
+  if (warp && std::any_of(refs.begin(), refs.end(),
+                          [&](const db::ReferenceFrame& r) { return r.frame != frame; })) {
     renderer::RenderSettings preview = settings;
     preview.aovs_only = true;
     preview.capture_performance = false;
@@ -94,27 +138,27 @@ absl::StatusOr<CostPrediction> CostEstimator::Predict(const renderer::Scene& sce
     preview.subdivision = renderer::Subdivision::kFixed;
     preview.tile_order = renderer::TileOrder::kScan;
     preview.cost_map.reset();
-    RN_ASSIGN_OR_RETURN(renderer::FrameResult aovs,
-                        renderer_.RenderFrame(scene, frame, preview, nullptr, nullptr));
-    for (auto& v : aovs.images.velocity) {
-      v = {v[0] * static_cast<float>(distance), v[1] * static_cast<float>(distance)};
-    }
-    const renderer::WarpedChannel warped = renderer::WarpBackward(costs, ids, aovs.images);
-    costs = warped.values;
-    prediction.valid_fraction = warped.valid_fraction;
-    prediction.valid = warped.valid;
+    RN_ASSIGN_OR_RETURN(aovs, renderer_.RenderFrame(scene, frame, preview, nullptr, nullptr));
   }
-  // Time per pixel grows linearly with its samples.
-  const float scale = static_cast<float>(settings.samples_per_pixel) /
-                      static_cast<float>(std::max(1, ref->samples_per_pixel));
-  for (float& c : costs) {
-    c *= scale;
+  CostPrediction prediction;
+  for (const db::ReferenceFrame& ref : refs) {
+    RN_ASSIGN_OR_RETURN(ReferenceMap map,
+                        LoadReference(ref, frame, settings, aovs ? &aovs->images : nullptr));
+    prediction.references.push_back(std::move(map));
   }
-  prediction.frame_distance = distance;
-  prediction.cost_map = std::make_shared<const std::vector<float>>(std::move(costs));
-  prediction.source = absl::StrFormat(
-      "performance image of job %s frame %d%s, samples scaled x%.3g", ref->job_id, ref->frame,
-      warp && distance != 0 ? absl::StrFormat(", warped over %d frame(s)", distance) : "", scale);
+  const ReferenceMap& first = prediction.references.front();
+  prediction.cost_map = first.cost;
+  prediction.valid = first.valid;
+  prediction.frame_distance = first.frame_distance;
+  if (!first.valid.empty()) {
+    prediction.valid_fraction =
+        static_cast<double>(std::count(first.valid.begin(), first.valid.end(), 1)) /
+        static_cast<double>(first.valid.size());
+  }
+  prediction.source = "performance image of " + first.source;
+  for (size_t k = 1; k < prediction.references.size(); ++k) {
+    absl::StrAppend(&prediction.source, " and of ", prediction.references[k].source);
+  }
   return prediction;
 }
 

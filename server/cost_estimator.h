@@ -25,12 +25,23 @@ struct Scene;
 
 namespace rendernode::server {
 
+// One rendered frame's PI carried into the wanted frame.
+struct ReferenceMap {
+  std::shared_ptr<const std::vector<float>> cost;  // seconds per pixel, spp-scaled
+  std::vector<uint8_t> valid;                      // empty: all valid (not warped)
+  int frame_distance = 0;
+  std::string source;
+};
+
 struct CostPrediction {
   std::shared_ptr<const std::vector<float>> cost_map;  // predicted CPU seconds per pixel
   std::string source;                                  // human-readable provenance
   double valid_fraction = 1;                           // pixels not disoccluded by the warp
   std::vector<uint8_t> valid;                          // per pixel; empty when not warped
   int frame_distance = 0;                              // to the reference frame (warm only)
+  // Warm with warping: the nearest rendered frames (up to two, e.g. one before and one after),
+  // nearest first; cost_map/valid/frame_distance above describe the first.
+  std::vector<ReferenceMap> references;
 };
 
 class CostEstimator {
@@ -81,6 +92,11 @@ class CostEstimator {
   static std::string Machine();
 
  private:
+  absl::StatusOr<ReferenceMap> LoadReference(const db::ReferenceFrame& ref,
+                                             int frame,
+                                             const renderer::RenderSettings& settings,
+                                             const renderer::FrameImages* aovs);
+
   db::JobStore& store_;
   renderer::Renderer& renderer_;
 };

@@ -558,13 +558,15 @@ absl::StatusOr<FrameEstimate> JobManager::Estimate(const JobRequest& request,
   CostPrediction prediction;
   if (warm.ok() && cold.ok()) {
     // Eq. 8: the cold c0 where the warp has no trusted reference, the reference elsewhere.
-    const renderer::PerformanceReference ref{warm->cost_map.get(),
-                                             warm->valid.empty() ? nullptr : &warm->valid,
-                                             static_cast<double>(warm->frame_distance)};
+    std::vector<renderer::PerformanceReference> refs;
+    for (const ReferenceMap& r : warm->references) {
+      refs.push_back({r.cost.get(), r.valid.empty() ? nullptr : &r.valid,
+                      static_cast<double>(r.frame_distance)});
+    }
     const double k_img = estimator_->KImg(scene.content_hash);
     prediction = *warm;
     prediction.cost_map = std::make_shared<const std::vector<float>>(
-        renderer::BlendPredictions(*cold->cost_map, {ref}, renderer::BlendConstants{1.0, k_img}));
+        renderer::BlendPredictions(*cold->cost_map, refs, renderer::BlendConstants{1.0, k_img}));
     prediction.source = absl::StrCat(warm->source, ", blended with the cold model (Eq. 8, k_img ",
                                      absl::StrFormat("%.3g", k_img), ")");
   } else if (warm.ok()) {

@@ -265,7 +265,8 @@ TEST_F(DaemonTest, PredictsFramesFromPerformanceImagesAndSplitsThemForNodes) {
     ASSERT_TRUE(stub_->EstimateFrame(&context, estimate, &predicted).ok());
   }
   EXPECT_GT(predicted.predicted_seconds(), 0);
-  EXPECT_THAT(predicted.source(), HasSubstr("frame 2, warped over 1 frame"));
+  EXPECT_THAT(predicted.source(), HasSubstr("frame 2 warped over 1 frame"));
+  EXPECT_THAT(predicted.source(), HasSubstr("and of job " + job.id() + " frame 1 warped over 2"));
   // Frame 2 measured how well frame 1's warped PI predicted it: k_img is fitted, not default.
   EXPECT_THAT(predicted.source(), HasSubstr("k_img"));
   EXPECT_THAT(predicted.source(), ::testing::Not(HasSubstr("k_img 0.1)")));
