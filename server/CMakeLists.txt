@@ -1,5 +1,6 @@
 # rendernoded: the gRPC service (thin adapter), the job manager (domain core) and wiring.
 add_library(rendernode_server
+    config_file.cc
     cost_estimator.cc
     daemon.cc
     job_manager.cc
@@ -11,7 +12,8 @@ target_include_directories(rendernode_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(rendernode_server PRIVATE RENDERNODE_VERSION="${PROJECT_VERSION}")
 target_link_libraries(rendernode_server
     PUBLIC rendernode::proto rendernode::db rendernode::renderer spdlog::spdlog
-    PRIVATE rendernode::warnings gRPC::grpc++_reflection absl::strings absl::str_format ZLIB::ZLIB)
+    PRIVATE rendernode::warnings gRPC::grpc++_reflection absl::strings absl::str_format ZLIB::ZLIB
+            tomlplusplus::tomlplusplus)
 
 add_executable(rendernoded main.cc)
 target_link_libraries(rendernoded PRIVATE rendernode::server rendernode::warnings CLI11::CLI11)

@@ -30,7 +30,7 @@ rendernode_add_test(db_tests
   LIBS rendernode::db)
 
 rendernode_add_test(server_tests
-  SOURCES server/job_manager_test.cc
+  SOURCES server/job_manager_test.cc server/config_file_test.cc
   LIBS rendernode::server GTest::gmock)
 
 # Standard gRPC protocols the tests speak to the daemon (health, reflection).

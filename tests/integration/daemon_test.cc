@@ -487,6 +487,26 @@ TEST_F(DaemonTest, SigtermFinishesTheFrameExitsZeroAndTheJobResumes) {
   EXPECT_EQ(Watch(job.id()).back().job().state(), v1::JOB_STATE_SUCCEEDED);
 }
 
+TEST(DaemonConfigTest, TheConfigurationFileSetsTheLimits) {
+  TempDir dir;
+  const std::string config =
+      dir.Write("node.toml", "threads = 1\n[limits]\nmax_samples_per_pixel = 8\n");
+  DaemonProcess daemon(dir.File("state"), {"--config", config});
+  ASSERT_TRUE(daemon.Start()) << daemon.log();
+  auto stub = daemon.Stub();
+  v1::SubmitJobRequest request = SmallJob("scenes/cornell-box/scene.json", 16, 16);
+  grpc::ClientContext context;
+  v1::SubmitJobResponse response;
+  const grpc::Status status = stub->SubmitJob(&context, request, &response);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(status.error_message(), HasSubstr("limit of 8"));
+  // A typo in the file stops the daemon with a message naming the key.
+  const std::string bad = dir.Write("bad.toml", "[limits]\nmax_spp = 8\n");
+  DaemonProcess refused(dir.File("state2"), {"--config", bad});
+  EXPECT_FALSE(refused.Start());
+  EXPECT_THAT(refused.log(), HasSubstr("limits.max_spp: unknown key"));
+}
+
 TEST_F(DaemonTest, ASecondDaemonCannotShareTheStateDirectory) {
   DaemonProcess second(state_.File("state"));
   EXPECT_FALSE(second.Start());

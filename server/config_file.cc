@@ -1,0 +1,151 @@
+#include "server/config_file.h"
+
+#include <charconv>
+#include <fstream>
+#include <sstream>
+
+#include <absl/strings/str_cat.h>
+#include <toml++/toml.h>
+
+namespace rendernode::server {
+namespace {
+
+absl::Status Error(const std::string& path, const std::string& key, const std::string& what) {
+  return absl::InvalidArgumentError(absl::StrCat(path, ": ", key, ": ", what));
+}
+
+absl::Status ReadString(const toml::table& t,
+                        const std::string& key,
+                        const std::string& path,
+                        const std::string& prefix,
+                        std::string* out) {
+  const toml::node* node = t.get(key);
+  if (node == nullptr)
+    return absl::OkStatus();
+  if (const auto* v = node->as_string()) {
+    *out = v->get();
+    return absl::OkStatus();
+  }
+  return Error(path, prefix + key, "expected a string");
+}
+
+template <typename Int>
+absl::Status ReadInt(const toml::table& t,
+                     const std::string& key,
+                     const std::string& path,
+                     const std::string& prefix,
+                     long long lo,
+                     long long hi,
+                     Int* out) {
+  const toml::node* node = t.get(key);
+  if (node == nullptr)
+    return absl::OkStatus();
+  const auto* v = node->as_integer();
+  if (v == nullptr) {
+    return Error(path, prefix + key, "expected an integer");
+  }
+  const long long value = v->get();
+  if (value < lo || value > hi) {
+    return Error(path, prefix + key,
+                 absl::StrCat("value ", value, " is outside [", lo, ", ", hi, "]"));
+  }
+  *out = static_cast<Int>(value);
+  return absl::OkStatus();
+}
+
+absl::Status CheckKeys(const toml::table& t,
+                       std::initializer_list<std::string_view> known,
+                       const std::string& path,
+                       const std::string& prefix) {
+  for (const auto& [key, value] : t) {
+    bool ok = false;
+    for (std::string_view k : known)
+      ok = ok || key.str() == k;
+    if (!ok) {
+      return Error(path, prefix + std::string(key.str()), "unknown key");
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status ApplyConfigText(const std::string& text, const std::string& path, NodeConfig* c) {
+  toml::table root;
+  try {
+    root = toml::parse(text, path);
+  } catch (const toml::parse_error& e) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ":", e.source().begin.line, ":",
+                                                   e.source().begin.column, ": ",
+                                                   std::string(e.description())));
+  }
+  if (absl::Status s = CheckKeys(root, {"listen", "state_dir", "threads", "limits"}, path, "");
+      !s.ok()) {
+    return s;
+  }
+  for (absl::Status s : {ReadString(root, "listen", path, "", &c->listen),
+                         ReadString(root, "state_dir", path, "", &c->state_dir),
+                         ReadInt(root, "threads", path, "", 0, 1024, &c->render_threads)}) {
+    if (!s.ok())
+      return s;
+  }
+  if (const toml::node* limits_node = root.get("limits")) {
+    const toml::table* limits = limits_node->as_table();
+    if (limits == nullptr) {
+      return Error(path, "limits", "expected a table");
+    }
+    Limits& l = c->limits;
+    const std::string p = "limits.";
+    if (absl::Status s = CheckKeys(*limits,
+                                   {"max_width", "max_height", "max_pixels",
+                                    "max_samples_per_pixel", "max_depth", "max_frames_per_job"},
+                                   path, p);
+        !s.ok()) {
+      return s;
+    }
+    for (absl::Status s :
+         {ReadInt(*limits, "max_width", path, p, 1, 1 << 20, &l.max_width),
+          ReadInt(*limits, "max_height", path, p, 1, 1 << 20, &l.max_height),
+          ReadInt(*limits, "max_pixels", path, p, 1, 1LL << 40, &l.max_pixels),
+          ReadInt(*limits, "max_samples_per_pixel", path, p, 1, 1 << 24, &l.max_samples_per_pixel),
+          ReadInt(*limits, "max_depth", path, p, 1, 1 << 16, &l.max_depth),
+          ReadInt(*limits, "max_frames_per_job", path, p, 1, 1 << 24, &l.max_frames_per_job)}) {
+      if (!s.ok())
+        return s;
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ApplyConfigFile(const std::string& path, NodeConfig* config) {
+  std::ifstream in(path);
+  if (!in) {
+    return absl::NotFoundError(absl::StrCat("configuration file not found: ", path));
+  }
+  std::ostringstream text;
+  text << in.rdbuf();
+  return ApplyConfigText(text.str(), path, config);
+}
+
+absl::Status ApplyEnvironment(const std::function<const char*(const char*)>& getenv,
+                              NodeConfig* config) {
+  if (const char* v = getenv("RENDERNODE_LISTEN"); v != nullptr && *v != '\0') {
+    config->listen = v;
+  }
+  if (const char* v = getenv("RENDERNODE_STATE_DIR"); v != nullptr && *v != '\0') {
+    config->state_dir = v;
+  }
+  if (const char* v = getenv("RENDERNODE_THREADS"); v != nullptr && *v != '\0') {
+    int threads = -1;
+    const char* end = v + std::char_traits<char>::length(v);
+    const auto [ptr, ec] = std::from_chars(v, end, threads);
+    if (ec != std::errc() || ptr != end || threads < 0 || threads > 1024) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("RENDERNODE_THREADS: expected an integer in [0, 1024], got \"", v, "\""));
+    }
+    config->render_threads = threads;
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace rendernode::server

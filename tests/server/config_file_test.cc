@@ -1,0 +1,83 @@
+#include "server/config_file.h"
+
+#include <map>
+#include <string>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "tests/test_util.h"
+
+namespace rendernode::server {
+namespace {
+
+using ::testing::HasSubstr;
+
+TEST(ConfigFileTest, TheExampleDocumentsTheDefaults) {
+  NodeConfig config;
+  config.listen = "changed";
+  config.limits.max_depth = 3;
+  ASSERT_TRUE(
+      ApplyConfigFile(testing::SourcePath("deploy/rendernoded.example.toml"), &config).ok());
+  const NodeConfig defaults;
+  EXPECT_EQ(config.listen, defaults.listen);
+  EXPECT_EQ(config.state_dir, defaults.state_dir);
+  EXPECT_EQ(config.render_threads, defaults.render_threads);
+  EXPECT_EQ(config.limits.max_width, defaults.limits.max_width);
+  EXPECT_EQ(config.limits.max_height, defaults.limits.max_height);
+  EXPECT_EQ(config.limits.max_pixels, defaults.limits.max_pixels);
+  EXPECT_EQ(config.limits.max_samples_per_pixel, defaults.limits.max_samples_per_pixel);
+  EXPECT_EQ(config.limits.max_depth, defaults.limits.max_depth);
+  EXPECT_EQ(config.limits.max_frames_per_job, defaults.limits.max_frames_per_job);
+}
+
+TEST(ConfigFileTest, AppliesOnlyWhatTheFileSets) {
+  NodeConfig config;
+  ASSERT_TRUE(ApplyConfigText("threads = 3\n[limits]\nmax_depth = 9\n", "n.toml", &config).ok());
+  EXPECT_EQ(config.render_threads, 3);
+  EXPECT_EQ(config.limits.max_depth, 9);
+  EXPECT_EQ(config.listen, NodeConfig{}.listen);
+}
+
+TEST(ConfigFileTest, BadFilesNameTheKey) {
+  struct Case {
+    std::string text, fragment;
+  };
+  for (const Case& c : std::vector<Case>{
+           {"lisen = \"x\"", "n.toml: lisen: unknown key"},
+           {"[limits]\nmax_spp = 4", "n.toml: limits.max_spp: unknown key"},
+           {"threads = \"four\"", "threads: expected an integer"},
+           {"threads = 5000", "threads: value 5000 is outside"},
+           {"listen = 3", "listen: expected a string"},
+           {"limits = 3", "limits: expected a table"},
+           {"threads = = 2", "n.toml:1:"},
+       }) {
+    NodeConfig config;
+    const absl::Status s = ApplyConfigText(c.text, "n.toml", &config);
+    EXPECT_TRUE(absl::IsInvalidArgument(s)) << c.text << ": " << s;
+    EXPECT_THAT(std::string(s.message()), HasSubstr(c.fragment)) << c.text;
+  }
+  NodeConfig config;
+  EXPECT_TRUE(absl::IsNotFound(ApplyConfigFile("/nonexistent/rendernoded.toml", &config)));
+}
+
+TEST(ConfigFileTest, TheEnvironmentOverridesTheFile) {
+  std::map<std::string, std::string> env = {{"RENDERNODE_LISTEN", "127.0.0.1:7"},
+                                            {"RENDERNODE_THREADS", "2"}};
+  auto getenv = [&](const char* name) -> const char* {
+    auto it = env.find(name);
+    return it == env.end() ? nullptr : it->second.c_str();
+  };
+  NodeConfig config;
+  ASSERT_TRUE(ApplyConfigText("listen = \"0.0.0.0:1\"\nthreads = 1", "n.toml", &config).ok());
+  ASSERT_TRUE(ApplyEnvironment(getenv, &config).ok());
+  EXPECT_EQ(config.listen, "127.0.0.1:7");
+  EXPECT_EQ(config.render_threads, 2);
+  env["RENDERNODE_THREADS"] = "lots";
+  const absl::Status bad = ApplyEnvironment(getenv, &config);
+  EXPECT_TRUE(absl::IsInvalidArgument(bad));
+  EXPECT_THAT(std::string(bad.message()), HasSubstr("RENDERNODE_THREADS"));
+}
+
+}  // namespace
+}  // namespace rendernode::server
