@@ -20,7 +20,9 @@ struct RenderOptions {
   std::string filter;  // "", "box" or "gaussian"
   int threads = 0;
   bool detach = false;
-  std::string subdivision;                   // "", "fixed", "quadtree" or "kdtree"
+  std::string subdivision;  // "", "fixed", "quadtree", "kdtree" or "pixels"
+  int priority = 0;
+  double deadline = 0;
   std::optional<std::array<int, 4>> region;  // x0, y0, x1, y1
 };
 

@@ -62,6 +62,8 @@ int Submit(const rc::RenderOptions& o, const rc::GlobalOptions& g) {
   if (!o.out.empty()) {
     request.set_output_dir(fs::absolute(o.out, ec).lexically_normal().string());
   }
+  request.set_priority(o.priority);
+  request.set_deadline(o.deadline);
   if (o.region) {
     v1::Region* region = request.mutable_region();
     region->set_x0((*o.region)[0]);
@@ -164,6 +166,11 @@ int main(int argc, char** argv) {
   render_cmd->add_option("--threads", render.threads, "Threads for --local (0 = all)")
       ->check(CLI::Range(0, 1024));
   render_cmd->add_flag("--detach", render.detach, "Submit and return without following");
+  render_cmd->add_option("--priority", render.priority, "Higher runs first (-1000..1000)")
+      ->check(CLI::Range(-1000, 1000));
+  render_cmd
+      ->add_option("--deadline", render.deadline, "When the job should be done (Unix seconds)")
+      ->check(CLI::NonNegativeNumber);
   std::string region_text;
   render_cmd->add_option("--region", region_text, "Render only pixels x0,y0,x1,y1 (half-open)");
   render_cmd

@@ -36,7 +36,9 @@ struct JobRecord {
   uint64_t seed = 0;
   std::string filter;  // "box" or "gaussian"
   std::string output_dir;
-  std::string subdivision = "fixed";  // "fixed", "quadtree" or "kdtree"
+  std::string subdivision = "fixed";  // "fixed", "quadtree", "kdtree" or "pixels"
+  int priority = 0;                   // higher runs first; equal priorities run in submission order
+  double deadline = 0;                // Unix seconds the job should be done by; 0 = none
   // Region of each frame to render, half-open; all zero means the whole frame.
   int region_x0 = 0, region_y0 = 0, region_x1 = 0, region_y1 = 0;
   double created_at = 0;

@@ -12,7 +12,8 @@ namespace {
 constexpr const char* kJobColumns =
     "id, state, name, scene_path, scene_hash, frame_start, frame_end, width, height, "
     "samples_per_pixel, max_depth, seed, filter, output_dir, created_at, started_at, "
-    "finished_at, error, subdivision, region_x0, region_y0, region_x1, region_y1";
+    "finished_at, error, subdivision, region_x0, region_y0, region_x1, region_y1, priority, "
+    "deadline";
 
 constexpr const char* kFrameColumns =
     "job_id, frame, state, started_at, finished_at, render_seconds, samples, rays, beauty_exr, "
@@ -43,6 +44,8 @@ JobRecord ReadJob(const Statement& s) {
   j.region_y0 = static_cast<int>(s.Int(20));
   j.region_x1 = static_cast<int>(s.Int(21));
   j.region_y1 = static_cast<int>(s.Int(22));
+  j.priority = static_cast<int>(s.Int(23));
+  j.deadline = s.Double(24);
   return j;
 }
 
@@ -199,6 +202,12 @@ CREATE TABLE reuse_agreement (
 );
 CREATE INDEX reuse_agreement_by_scene ON reuse_agreement (scene_hash, machine, id);
 )sql"},
+      {7, "job priority and deadline",
+       R"sql(
+ALTER TABLE jobs ADD COLUMN priority INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE jobs ADD COLUMN deadline REAL NOT NULL DEFAULT 0;
+CREATE INDEX jobs_queue ON jobs (state, priority DESC, created_at);
+)sql"},
   };
   return kMigrations;
 }
@@ -257,14 +266,14 @@ absl::Status SqliteJobStore::InsertJob(const JobRecord& j) {
   RN_ASSIGN_OR_RETURN(
       Statement s,
       conn_->Prepare(absl::StrCat("INSERT INTO jobs (", kJobColumns,
-                                  ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")));
+                                  ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")));
   s.Bind(1, j.id).Bind(2, ToString(j.state)).Bind(3, j.name).Bind(4, j.scene_path);
   s.Bind(5, j.scene_hash).BindInt(6, j.frame_start).BindInt(7, j.frame_end).BindInt(8, j.width);
   s.BindInt(9, j.height).BindInt(10, j.samples_per_pixel).BindInt(11, j.max_depth);
   s.Bind(12, static_cast<int64_t>(j.seed)).Bind(13, j.filter).Bind(14, j.output_dir);
   s.Bind(15, j.created_at).Bind(16, j.started_at).Bind(17, j.finished_at).Bind(18, j.error);
   s.Bind(19, j.subdivision).BindInt(20, j.region_x0).BindInt(21, j.region_y0);
-  s.BindInt(22, j.region_x1).BindInt(23, j.region_y1);
+  s.BindInt(22, j.region_x1).BindInt(23, j.region_y1).BindInt(24, j.priority).Bind(25, j.deadline);
   RN_RETURN_IF_ERROR(s.Run());
   RN_ASSIGN_OR_RETURN(Statement row, conn_->Prepare("INSERT INTO frames (job_id, frame, state) "
                                                     "VALUES (?, ?, 'pending')"));
@@ -319,8 +328,9 @@ absl::StatusOr<std::vector<JobRecord>> SqliteJobStore::QueuedJobs() {
   std::lock_guard lock(mu_);
   RN_ASSIGN_OR_RETURN(
       Statement s,
-      conn_->Prepare(absl::StrCat("SELECT ", kJobColumns,
-                                  " FROM jobs WHERE state = 'queued' ORDER BY created_at, rowid")));
+      conn_->Prepare(absl::StrCat(
+          "SELECT ", kJobColumns,
+          " FROM jobs WHERE state = 'queued' ORDER BY priority DESC, created_at, rowid")));
   return QueryJobs(s);
 }
 

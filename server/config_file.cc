@@ -96,10 +96,11 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
     }
     Limits& l = c->limits;
     const std::string p = "limits.";
-    if (absl::Status s = CheckKeys(*limits,
-                                   {"max_width", "max_height", "max_pixels",
-                                    "max_samples_per_pixel", "max_depth", "max_frames_per_job"},
-                                   path, p);
+    if (absl::Status s =
+            CheckKeys(*limits,
+                      {"max_width", "max_height", "max_pixels", "max_samples_per_pixel",
+                       "max_depth", "max_frames_per_job", "max_queue_length"},
+                      path, p);
         !s.ok()) {
       return s;
     }
@@ -109,7 +110,8 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
           ReadInt(*limits, "max_pixels", path, p, 1, 1LL << 40, &l.max_pixels),
           ReadInt(*limits, "max_samples_per_pixel", path, p, 1, 1 << 24, &l.max_samples_per_pixel),
           ReadInt(*limits, "max_depth", path, p, 1, 1 << 16, &l.max_depth),
-          ReadInt(*limits, "max_frames_per_job", path, p, 1, 1 << 24, &l.max_frames_per_job)}) {
+          ReadInt(*limits, "max_frames_per_job", path, p, 1, 1 << 24, &l.max_frames_per_job),
+          ReadInt(*limits, "max_queue_length", path, p, 1, 1 << 24, &l.max_queue_length)}) {
       if (!s.ok())
         return s;
     }

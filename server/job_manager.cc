@@ -219,6 +219,16 @@ absl::Status JobManager::Validate(const JobRequest& r, db::JobRecord* job) {
   job->filter = std::string(renderer::PixelFilterName(r.filter.value_or(d.filter)));
   job->name = r.name.empty() ? scene.name : r.name;
   job->subdivision = std::string(renderer::SubdivisionName(r.subdivision));
+  if (r.priority < -1000 || r.priority > 1000) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("priority must be in [-1000, 1000], got ", r.priority));
+  }
+  if (!(r.deadline >= 0) || !std::isfinite(r.deadline)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("deadline must be a Unix time, got ", r.deadline));
+  }
+  job->priority = r.priority;
+  job->deadline = r.deadline;
   if (r.region) {
     const renderer::TileRect& g = *r.region;
     if (g.empty() || g.x0 < 0 || g.y0 < 0 || g.x1 > job->width || g.y1 > job->height) {
@@ -251,6 +261,11 @@ absl::StatusOr<JobSnapshot> JobManager::Submit(const JobRequest& request) {
   }
   db::JobRecord job;
   RN_RETURN_IF_ERROR(Validate(request, &job));
+  RN_ASSIGN_OR_RETURN(const std::vector<db::JobRecord> queued, store_.QueuedJobs());
+  if (static_cast<int>(queued.size()) >= config_.limits.max_queue_length) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "the queue is full (", config_.limits.max_queue_length, " jobs waiting); try again later"));
+  }
   job.id = NewJobId();
   job.state = db::JobState::kQueued;
   job.created_at = Now();

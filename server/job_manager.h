@@ -51,6 +51,8 @@ struct JobRequest {
   std::string name;
   std::optional<renderer::TileRect> region;  // part of each frame to render
   renderer::Subdivision subdivision = renderer::Subdivision::kFixed;
+  int priority = 0;
+  double deadline = 0;
 };
 
 // A frame's predicted cost, and its split into equal-cost regions when asked.

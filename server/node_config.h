@@ -17,6 +17,7 @@ struct Limits {
   int max_samples_per_pixel = 65536;
   int max_depth = 1024;
   int max_frames_per_job = 10000;
+  int max_queue_length = 1000;  // queued jobs (not counting the running one)
 };
 
 struct NodeConfig {

@@ -189,6 +189,8 @@ void ToProto(const JobSnapshot& snap, v1::Job* job) {
   s->set_output_dir(r.output_dir);
   s->set_filter(r.filter == "gaussian" ? v1::PIXEL_FILTER_GAUSSIAN : v1::PIXEL_FILTER_BOX);
   s->set_name(r.name);
+  s->set_priority(r.priority);
+  s->set_deadline(r.deadline);
   s->set_subdivision(r.subdivision == "quadtree" ? v1::SUBDIVISION_QUAD_TREE
                      : r.subdivision == "kdtree" ? v1::SUBDIVISION_KD_TREE
                      : r.subdivision == "pixels" ? v1::SUBDIVISION_SORTED_PIXELS
@@ -295,6 +297,8 @@ grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
       default:
         return absl::InvalidArgumentError("unknown subdivision");
     }
+    r.priority = request->priority();
+    r.deadline = request->deadline();
     absl::StatusOr<JobSnapshot> snap = jobs_.Submit(r);
     if (!snap.ok()) {
       ServerLog()->warn("SubmitJob rejected {}: {}", r.scene_path, snap.status().ToString());

@@ -29,6 +29,7 @@ TEST(ConfigFileTest, TheExampleDocumentsTheDefaults) {
   EXPECT_EQ(config.limits.max_samples_per_pixel, defaults.limits.max_samples_per_pixel);
   EXPECT_EQ(config.limits.max_depth, defaults.limits.max_depth);
   EXPECT_EQ(config.limits.max_frames_per_job, defaults.limits.max_frames_per_job);
+  EXPECT_EQ(config.limits.max_queue_length, defaults.limits.max_queue_length);
 }
 
 TEST(ConfigFileTest, AppliesOnlyWhatTheFileSets) {

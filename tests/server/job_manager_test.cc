@@ -25,6 +25,7 @@ class JobManagerTest : public ::testing::Test {
     config.limits.max_frames_per_job = 10;
     config.limits.max_width = 512;
     config.limits.max_height = 512;
+    config.limits.max_queue_length = 3;
     jobs_ = std::make_unique<JobManager>(*store_, resources_, config);
     ASSERT_TRUE(jobs_->Start().ok());
   }
@@ -231,6 +232,43 @@ TEST_F(JobManagerTest, DrainFinishesTheRunningFrameAndRequeuesTheRest) {
   }
   EXPECT_GE(done, 1);  // the frame in flight was finished, not dropped
   EXPECT_LT(done, 6);
+}
+
+TEST_F(JobManagerTest, HigherPriorityRunsFirstAndTheQueueIsBounded) {
+  auto blocker = jobs_->Submit(Big());
+  ASSERT_TRUE(blocker.ok());
+  ASSERT_TRUE(
+      jobs_
+          ->Watch(
+              blocker->job.id, [](const JobSnapshot& s) { return !s.live; }, [] { return false; })
+          .ok());
+  JobRequest low = Small();
+  low.priority = -5;
+  JobRequest high = Small();
+  high.priority = 7;
+  high.deadline = 2e9;
+  auto first = jobs_->Submit(low);
+  auto second = jobs_->Submit(high);
+  auto third = jobs_->Submit(Small());
+  ASSERT_TRUE(first.ok() && second.ok() && third.ok());
+  EXPECT_EQ(second->job.deadline, 2e9);
+  // Three waiting: the fourth is refused and nothing is stored.
+  const absl::StatusOr<JobSnapshot> refused = jobs_->Submit(Small());
+  EXPECT_TRUE(absl::IsResourceExhausted(refused.status())) << refused.status();
+  EXPECT_THAT(std::string(refused.status().message()), HasSubstr("queue is full"));
+  EXPECT_EQ(store_->ListJobs(100, std::nullopt)->size(), 4u);
+  JobRequest bad = Small();
+  bad.priority = 5000;
+  EXPECT_TRUE(absl::IsInvalidArgument(jobs_->Submit(bad).status()));
+  const std::vector<db::JobRecord> order = *store_->QueuedJobs();
+  ASSERT_EQ(order.size(), 3u);
+  EXPECT_EQ(order[0].id, second->job.id);  // priority 7
+  EXPECT_EQ(order[1].id, third->job.id);   // priority 0
+  EXPECT_EQ(order[2].id, first->job.id);   // priority -5
+  ASSERT_TRUE(jobs_->Cancel(blocker->job.id).ok());
+  const JobSnapshot high_done = WaitForEnd(second->job.id);
+  const JobSnapshot low_done = WaitForEnd(first->job.id);
+  EXPECT_LT(high_done.job.finished_at, low_done.job.started_at);
 }
 
 TEST_F(JobManagerTest, StatusReportsQueueAndRunningJob) {
