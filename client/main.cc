@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <regex>
 
 #include <CLI/CLI.hpp>
@@ -211,6 +212,17 @@ int main(int argc, char** argv) {
   auto* cancel_cmd = app.add_subcommand("cancel", "Cancel a queued or running job");
   cancel_cmd->add_option("id", job_id, "Job id")->required();
   auto* status_cmd = app.add_subcommand("status", "Show the node's capacity and activity");
+  int fetch_frame = 0;
+  bool fetch_frame_set = false;
+  std::string fetch_kind = "beauty", fetch_out;
+  auto* fetch_cmd = app.add_subcommand("fetch", "Download an output file of a finished frame");
+  fetch_cmd->add_option("id", job_id, "Job id")->required();
+  fetch_cmd->add_option("--frame", fetch_frame, "Frame (default: the job's first)")
+      ->each([&](const std::string&) { fetch_frame_set = true; });
+  fetch_cmd->add_option("--kind", fetch_kind, "Which file")
+      ->check(CLI::IsMember({"beauty", "png", "aovs", "pi"}))
+      ->capture_default_str();
+  fetch_cmd->add_option("--out", fetch_out, "Where to write it (default: its name, here)");
   std::string constants_scene;
   std::vector<std::string> constants_set;
   auto* constants_cmd =
@@ -469,6 +481,54 @@ int main(int argc, char** argv) {
                   h.t_sample());
     }
     return rc::kExitOk;
+  }
+  if (fetch_cmd->parsed()) {
+    if (!fetch_frame_set) {
+      v1::GetJobRequest get;
+      get.set_job_id(job_id);
+      v1::Job job;
+      if (int rc = Unary(global, "get job " + job_id, get, &job, &v1::RenderNode::Stub::GetJob)) {
+        return rc;
+      }
+      fetch_frame = job.settings().frame_start();
+    }
+    const std::map<std::string, v1::OutputKind> kinds = {{"beauty", v1::OUTPUT_KIND_BEAUTY_EXR},
+                                                         {"png", v1::OUTPUT_KIND_BEAUTY_PNG},
+                                                         {"aovs", v1::OUTPUT_KIND_AOVS},
+                                                         {"pi", v1::OUTPUT_KIND_PERFORMANCE}};
+    v1::FetchOutputRequest request;
+    request.set_job_id(job_id);
+    request.set_frame(fetch_frame);
+    request.set_kind(kinds.at(fetch_kind));
+    auto stub = rc::Connect(global);
+    grpc::ClientContext context;
+    auto reader = stub->FetchOutput(&context, request);
+    v1::OutputChunk chunk;
+    std::ofstream out;
+    std::string target = fetch_out;
+    int64_t written = 0, total = 0;
+    while (reader->Read(&chunk)) {
+      if (!out.is_open()) {
+        if (target.empty())
+          target = chunk.file_name();
+        total = chunk.total_size();
+        out.open(target, std::ios::binary | std::ios::trunc);
+        if (!out) {
+          std::cerr << "error: cannot write " << target << "\n";
+          context.TryCancel();
+          return rc::kExitUsage;
+        }
+      }
+      out.write(chunk.data().data(), static_cast<std::streamsize>(chunk.data().size()));
+      written += static_cast<int64_t>(chunk.data().size());
+    }
+    const grpc::Status status = reader->Finish();
+    if (!status.ok()) {
+      return rc::ReportRpcError("fetch " + job_id, status, global);
+    }
+    std::printf("wrote %s (%lld of %lld bytes)\n", target.c_str(), static_cast<long long>(written),
+                static_cast<long long>(total));
+    return written == total ? rc::kExitOk : rc::kExitJobFailed;
   }
   if (status_cmd->parsed()) {
     v1::NodeStatus response;

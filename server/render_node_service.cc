@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -438,6 +439,78 @@ void ToProto(const db::CostConstantsRecord& c, v1::CostConstants* out) {
 }
 
 }  // namespace
+
+grpc::Status RenderNodeService::FetchOutput(grpc::ServerContext* context,
+                                            const v1::FetchOutputRequest* request,
+                                            grpc::ServerWriter<v1::OutputChunk>* writer) {
+  return Guard("FetchOutput", [&]() -> absl::Status {
+    absl::StatusOr<JobSnapshot> snap = jobs_.Get(request->job_id());
+    if (!snap.ok()) {
+      return snap.status();
+    }
+    const auto frame =
+        std::find_if(snap->frames.begin(), snap->frames.end(),
+                     [&](const db::FrameRecord& f) { return f.frame == request->frame(); });
+    if (frame == snap->frames.end()) {
+      return absl::NotFoundError("job " + request->job_id() + " has no frame " +
+                                 std::to_string(request->frame()));
+    }
+    if (frame->state != db::FrameState::kDone) {
+      return absl::FailedPreconditionError("frame " + std::to_string(frame->frame) + " is " +
+                                           std::string(db::ToString(frame->state)));
+    }
+    std::string path;
+    switch (request->kind()) {
+      case v1::OUTPUT_KIND_UNSPECIFIED:
+      case v1::OUTPUT_KIND_BEAUTY_EXR:
+        path = frame->beauty_exr;
+        break;
+      case v1::OUTPUT_KIND_BEAUTY_PNG:
+        path = frame->beauty_png;
+        break;
+      case v1::OUTPUT_KIND_AOVS:
+        path = frame->aov_exr;
+        break;
+      case v1::OUTPUT_KIND_PERFORMANCE:
+        path = frame->pi_exr;
+        break;
+      default:
+        return absl::InvalidArgumentError("unknown output kind");
+    }
+    std::ifstream in(path, std::ios::binary);
+    std::error_code ec;
+    const auto size = std::filesystem::file_size(path, ec);
+    if (!in || ec) {
+      return absl::DataLossError("output file " + path + " is missing");
+    }
+    constexpr size_t kChunk = 1 << 20;
+    std::string buffer(kChunk, '\0');
+    int64_t offset = 0;
+    bool first = true;
+    while (first || offset < static_cast<int64_t>(size)) {
+      in.read(buffer.data(), static_cast<std::streamsize>(kChunk));
+      const std::streamsize got = in.gcount();
+      if (got <= 0 && !first) {
+        return absl::DataLossError("output file " + path + " shrank while being sent");
+      }
+      v1::OutputChunk chunk;
+      if (first) {
+        chunk.set_file_name(std::filesystem::path(path).filename().string());
+        chunk.set_total_size(static_cast<int64_t>(size));
+      }
+      chunk.set_offset(offset);
+      chunk.set_data(buffer.data(), static_cast<size_t>(std::max<std::streamsize>(0, got)));
+      if (!writer->Write(chunk)) {
+        return absl::CancelledError("the client went away");
+      }
+      offset += got;
+      first = false;
+      if (got <= 0)
+        break;
+    }
+    return absl::OkStatus();
+  });
+}
 
 grpc::Status RenderNodeService::GetCostConstants(grpc::ServerContext* context,
                                                  const v1::GetCostConstantsRequest* request,

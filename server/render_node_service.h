@@ -33,6 +33,9 @@ class RenderNodeService final : public v1::RenderNode::Service {
   grpc::Status EstimateFrame(grpc::ServerContext* context,
                              const v1::EstimateFrameRequest* request,
                              v1::FrameEstimate* response) override;
+  grpc::Status FetchOutput(grpc::ServerContext* context,
+                           const v1::FetchOutputRequest* request,
+                           grpc::ServerWriter<v1::OutputChunk>* writer) override;
   grpc::Status GetCostConstants(grpc::ServerContext* context,
                                 const v1::GetCostConstantsRequest* request,
                                 v1::CostConstants* response) override;

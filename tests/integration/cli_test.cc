@@ -2,6 +2,8 @@
 #include <signal.h>
 
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <regex>
 
 #include <gmock/gmock.h>
@@ -56,6 +58,17 @@ TEST_F(CliTest, RendersThroughTheDaemonAndPrintsOutputsAndStatistics) {
   ASSERT_EQ(Cli("--json job " + id, &out), 0);
   EXPECT_THAT(out, HasSubstr("\"state\": \"JOB_STATE_SUCCEEDED\""));
   ASSERT_EQ(Cli("watch " + id, &out), 0);
+  ASSERT_EQ(Cli("fetch " + id + " --kind png --out " + dir_.File("fetched.png"), &out), 0) << out;
+  {
+    std::ifstream a(dir_.File("fetched.png"), std::ios::binary),
+        b(dir_.File("shots/cornell-box.0001.png"), std::ios::binary);
+    const std::string fetched((std::istreambuf_iterator<char>(a)), {}),
+        original((std::istreambuf_iterator<char>(b)), {});
+    EXPECT_FALSE(fetched.empty());
+    EXPECT_EQ(fetched, original);
+  }
+  EXPECT_EQ(Cli("fetch " + id + " --frame 4", &out), 2);
+  EXPECT_THAT(out, HasSubstr("has no frame 4"));
   ASSERT_EQ(Cli("pi " + id + " --save " + dir_.File("pi.exr"), &out), 0) << out;
   EXPECT_THAT(out, HasSubstr("texel_bytes"));
   EXPECT_THAT(out, HasSubstr("max_depth"));
