@@ -51,6 +51,12 @@ std::unique_ptr<v1::RenderNode::Stub> Connect(const GlobalOptions& options) {
       grpc::CreateCustomChannel(options.node, grpc::InsecureChannelCredentials(), args));
 }
 
+void Authorize(grpc::ClientContext* context, const GlobalOptions& options) {
+  if (!options.token.empty()) {
+    context->AddMetadata("authorization", "Bearer " + options.token);
+  }
+}
+
 int ReportRpcError(const std::string& what,
                    const grpc::Status& status,
                    const GlobalOptions& options) {
@@ -208,6 +214,7 @@ void PrintJob(const v1::Job& job, bool verbose) {
 
 int FollowJob(v1::RenderNode::Stub& stub, const std::string& job_id, const GlobalOptions& options) {
   grpc::ClientContext context;
+  Authorize(&context, options);
   v1::WatchJobRequest request;
   request.set_job_id(job_id);
   auto reader = stub.WatchJob(&context, request);

@@ -23,7 +23,11 @@ enum ExitCode : int {
 struct GlobalOptions {
   std::string node = "127.0.0.1:50651";
   bool json = false;
+  std::string token;  // bearer token for nodes that require one
 };
+
+// Adds the bearer token (if any) to a call.
+void Authorize(grpc::ClientContext* context, const GlobalOptions& options);
 
 std::unique_ptr<v1::RenderNode::Stub> Connect(const GlobalOptions& options);
 

@@ -88,6 +88,7 @@ int Submit(const rc::RenderOptions& o, const rc::GlobalOptions& g) {
   }
   auto stub = rc::Connect(g);
   grpc::ClientContext context;
+  rc::Authorize(&context, g);
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
   v1::SubmitJobResponse response;
   const grpc::Status status = stub->SubmitJob(&context, request, &response);
@@ -119,6 +120,7 @@ int Unary(const rc::GlobalOptions& g,
           Call call) {
   auto stub = rc::Connect(g);
   grpc::ClientContext context;
+  rc::Authorize(&context, g);
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
   const grpc::Status status = ((*stub).*call)(&context, request, response);
   if (!status.ok()) {
@@ -140,6 +142,11 @@ int main(int argc, char** argv) {
   app.add_option("--node", global.node, "Node address host:port (env RENDERNODE_NODE)")
       ->capture_default_str();
   app.add_flag("--json", global.json, "Machine-readable JSON output");
+  if (const char* token = std::getenv("RENDERNODE_TOKEN"); token != nullptr) {
+    global.token = token;
+  }
+  app.add_option("--token", global.token,
+                 "Bearer token for nodes that require one (env RENDERNODE_TOKEN)");
 
   rc::RenderOptions render;
   std::string frames, resolution;
@@ -502,6 +509,7 @@ int main(int argc, char** argv) {
     request.set_kind(kinds.at(fetch_kind));
     auto stub = rc::Connect(global);
     grpc::ClientContext context;
+    rc::Authorize(&context, global);
     auto reader = stub->FetchOutput(&context, request);
     v1::OutputChunk chunk;
     std::ofstream out;

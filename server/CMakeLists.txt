@@ -1,5 +1,6 @@
 # rendernoded: the gRPC service (thin adapter), the job manager (domain core) and wiring.
 add_library(rendernode_server
+    auth.cc
     config_file.cc
     cost_estimator.cc
     daemon.cc

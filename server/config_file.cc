@@ -79,7 +79,8 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
                                                    e.source().begin.column, ": ",
                                                    std::string(e.description())));
   }
-  if (absl::Status s = CheckKeys(root, {"listen", "state_dir", "threads", "limits"}, path, "");
+  if (absl::Status s =
+          CheckKeys(root, {"listen", "state_dir", "threads", "limits", "security"}, path, "");
       !s.ok()) {
     return s;
   }
@@ -114,6 +115,29 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
           ReadInt(*limits, "max_queue_length", path, p, 1, 1 << 24, &l.max_queue_length)}) {
       if (!s.ok())
         return s;
+    }
+  }
+  if (const toml::node* security_node = root.get("security")) {
+    const toml::table* security = security_node->as_table();
+    if (security == nullptr) {
+      return Error(path, "security", "expected a table");
+    }
+    if (absl::Status s = CheckKeys(*security, {"tokens"}, path, "security."); !s.ok()) {
+      return s;
+    }
+    if (const toml::node* tokens = security->get("tokens")) {
+      const toml::array* list = tokens->as_array();
+      if (list == nullptr) {
+        return Error(path, "security.tokens", "expected an array of strings");
+      }
+      c->auth_tokens.clear();
+      for (const toml::node& t : *list) {
+        const auto* v = t.as_string();
+        if (v == nullptr || v->get().size() < 16) {
+          return Error(path, "security.tokens", "every token must be a string of 16+ characters");
+        }
+        c->auth_tokens.push_back(v->get());
+      }
     }
   }
   return absl::OkStatus();

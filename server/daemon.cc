@@ -15,6 +15,7 @@
 #include "common/status_macros.h"
 #include "db/sqlite_job_store.h"
 #include "renderer/resource_manager.h"
+#include "server/auth.h"
 #include "server/job_manager.h"
 #include "server/logging.h"
 #include "server/render_node_service.h"
@@ -28,6 +29,7 @@ struct Daemon::Impl {
   std::unique_ptr<db::SqliteJobStore> store;
   std::unique_ptr<renderer::ResourceManager> resources;
   std::unique_ptr<JobManager> jobs;
+  std::unique_ptr<Authenticator> auth;
   std::unique_ptr<RenderNodeService> service;
   std::unique_ptr<grpc::Server> server;
   int port = 0;
@@ -73,6 +75,11 @@ Daemon::~Daemon() {
 }
 
 absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) {
+  if (!IsLoopbackListen(config.listen) && config.auth_tokens.empty()) {
+    return absl::FailedPreconditionError(
+        "listening on " + config.listen +
+        " (beyond loopback) requires [security] tokens in the configuration file");
+  }
   auto impl = std::make_unique<Impl>();
   impl->config = config;
   if (impl->config.state_dir.empty()) {
@@ -90,7 +97,8 @@ absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) 
   RN_ASSIGN_OR_RETURN(impl->store, db::SqliteJobStore::Open((state / "rendernode.db").string()));
   impl->resources = std::make_unique<renderer::ResourceManager>();
   impl->jobs = std::make_unique<JobManager>(*impl->store, *impl->resources, impl->config);
-  impl->service = std::make_unique<RenderNodeService>(*impl->jobs);
+  impl->auth = std::make_unique<Authenticator>(impl->config.auth_tokens);
+  impl->service = std::make_unique<RenderNodeService>(*impl->jobs, *impl->auth);
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();

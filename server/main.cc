@@ -38,7 +38,8 @@ int main(int argc, char** argv) {
       "the file.");
   app.add_option("--config", config_path, "TOML configuration file (env RENDERNODE_CONFIG)");
   app.add_option("--listen", listen,
-                 "Address to serve on, host:port (port 0 = any); default " + defaults.listen);
+                 "Address to serve on, host:port (port 0 = any); default " + defaults.listen)
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
   app.add_option("--state-dir", state_dir,
                  "Directory for the database, outputs and the lock file (default: " +
                      rendernode::server::DefaultStateDir() + ")");

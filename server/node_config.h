@@ -3,6 +3,7 @@
 #define RENDERNODE_SERVER_NODE_CONFIG_H_
 
 #include <string>
+#include <vector>
 
 namespace rendernode::server {
 
@@ -25,6 +26,7 @@ struct NodeConfig {
   std::string state_dir;   // database, outputs and logs live here
   int render_threads = 0;  // 0 = all cores
   Limits limits;
+  std::vector<std::string> auth_tokens;  // non-empty: every RPC needs one of them
 };
 
 // $XDG_STATE_HOME/rendernode, else $HOME/.local/state/rendernode, else /tmp/rendernode-$UID.

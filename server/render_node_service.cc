@@ -28,9 +28,16 @@ grpc::Status ToGrpc(const absl::Status& s) {
   return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()));
 }
 
-// Runs a handler body, translating escaped exceptions exactly once.
+// Authenticates, runs a handler body, and translates escaped exceptions exactly once.
 template <typename Body>
-grpc::Status Guard(const char* rpc, Body&& body) {
+grpc::Status Guard(const Authenticator& auth,
+                   const grpc::ServerContext* context,
+                   const char* rpc,
+                   Body&& body) {
+  if (absl::Status s = auth.Check(*context); !s.ok()) {
+    ServerLog()->warn("{} refused from {}: {}", rpc, context->peer(), std::string(s.message()));
+    return ToGrpc(s);
+  }
   try {
     return ToGrpc(body());
   } catch (const std::bad_alloc&) {
@@ -246,7 +253,7 @@ absl::Status Reply(const absl::StatusOr<JobSnapshot>& snap, v1::Job* job) {
 grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
                                           const v1::SubmitJobRequest* request,
                                           v1::SubmitJobResponse* response) {
-  return Guard("SubmitJob", [&]() -> absl::Status {
+  return Guard(auth_, context, "SubmitJob", [&]() -> absl::Status {
     if (request->width() < 0 || request->height() < 0 || request->samples_per_pixel() < 0 ||
         request->max_depth() < 0) {
       return absl::InvalidArgumentError(
@@ -311,7 +318,7 @@ grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
 grpc::Status RenderNodeService::WatchJob(grpc::ServerContext* context,
                                          const v1::WatchJobRequest* request,
                                          grpc::ServerWriter<v1::JobEvent>* writer) {
-  return Guard("WatchJob", [&]() -> absl::Status {
+  return Guard(auth_, context, "WatchJob", [&]() -> absl::Status {
     std::optional<JobSnapshot> previous;
     return jobs_.Watch(
         request->job_id(),
@@ -338,13 +345,14 @@ grpc::Status RenderNodeService::WatchJob(grpc::ServerContext* context,
 grpc::Status RenderNodeService::GetJob(grpc::ServerContext* context,
                                        const v1::GetJobRequest* request,
                                        v1::Job* response) {
-  return Guard("GetJob", [&] { return Reply(jobs_.Get(request->job_id()), response); });
+  return Guard(auth_, context, "GetJob",
+               [&] { return Reply(jobs_.Get(request->job_id()), response); });
 }
 
 grpc::Status RenderNodeService::ListJobs(grpc::ServerContext* context,
                                          const v1::ListJobsRequest* request,
                                          v1::ListJobsResponse* response) {
-  return Guard("ListJobs", [&]() -> absl::Status {
+  return Guard(auth_, context, "ListJobs", [&]() -> absl::Status {
     if (request->page_size() < 0) {
       return absl::InvalidArgumentError("page_size must not be negative");
     }
@@ -363,13 +371,14 @@ grpc::Status RenderNodeService::ListJobs(grpc::ServerContext* context,
 grpc::Status RenderNodeService::CancelJob(grpc::ServerContext* context,
                                           const v1::CancelJobRequest* request,
                                           v1::Job* response) {
-  return Guard("CancelJob", [&] { return Reply(jobs_.Cancel(request->job_id()), response); });
+  return Guard(auth_, context, "CancelJob",
+               [&] { return Reply(jobs_.Cancel(request->job_id()), response); });
 }
 
 grpc::Status RenderNodeService::GetNodeStatus(grpc::ServerContext* context,
                                               const v1::GetNodeStatusRequest* request,
                                               v1::NodeStatus* response) {
-  return Guard("GetNodeStatus", [&]() -> absl::Status {
+  return Guard(auth_, context, "GetNodeStatus", [&]() -> absl::Status {
     char host[256] = {};
     gethostname(host, sizeof(host) - 1);
     response->set_hostname(host);
@@ -390,7 +399,7 @@ grpc::Status RenderNodeService::GetNodeStatus(grpc::ServerContext* context,
 grpc::Status RenderNodeService::EstimateFrame(grpc::ServerContext* context,
                                               const v1::EstimateFrameRequest* request,
                                               v1::FrameEstimate* response) {
-  return Guard("EstimateFrame", [&]() -> absl::Status {
+  return Guard(auth_, context, "EstimateFrame", [&]() -> absl::Status {
     if (request->width() < 0 || request->height() < 0 || request->samples_per_pixel() < 0) {
       return absl::InvalidArgumentError("width, height and samples_per_pixel must not be negative");
     }
@@ -443,7 +452,7 @@ void ToProto(const db::CostConstantsRecord& c, v1::CostConstants* out) {
 grpc::Status RenderNodeService::FetchOutput(grpc::ServerContext* context,
                                             const v1::FetchOutputRequest* request,
                                             grpc::ServerWriter<v1::OutputChunk>* writer) {
-  return Guard("FetchOutput", [&]() -> absl::Status {
+  return Guard(auth_, context, "FetchOutput", [&]() -> absl::Status {
     absl::StatusOr<JobSnapshot> snap = jobs_.Get(request->job_id());
     if (!snap.ok()) {
       return snap.status();
@@ -515,7 +524,7 @@ grpc::Status RenderNodeService::FetchOutput(grpc::ServerContext* context,
 grpc::Status RenderNodeService::GetCostConstants(grpc::ServerContext* context,
                                                  const v1::GetCostConstantsRequest* request,
                                                  v1::CostConstants* response) {
-  return Guard("GetCostConstants", [&]() -> absl::Status {
+  return Guard(auth_, context, "GetCostConstants", [&]() -> absl::Status {
     absl::StatusOr<db::CostConstantsRecord> c = jobs_.GetCostConstants(request->scene_path());
     if (!c.ok()) {
       return c.status();
@@ -535,7 +544,7 @@ grpc::Status RenderNodeService::GetCostConstants(grpc::ServerContext* context,
 grpc::Status RenderNodeService::SetCostConstants(grpc::ServerContext* context,
                                                  const v1::SetCostConstantsRequest* request,
                                                  v1::CostConstants* response) {
-  return Guard("SetCostConstants", [&]() -> absl::Status {
+  return Guard(auth_, context, "SetCostConstants", [&]() -> absl::Status {
     const v1::CostConstants& in = request->constants();
     db::CostConstantsRecord c;
     c.t_t = in.t_t();
@@ -558,7 +567,7 @@ grpc::Status RenderNodeService::SetCostConstants(grpc::ServerContext* context,
 grpc::Status RenderNodeService::GetPerformanceImage(grpc::ServerContext* context,
                                                     const v1::GetPerformanceImageRequest* request,
                                                     v1::PerformanceImage* response) {
-  return Guard("GetPerformanceImage", [&]() -> absl::Status {
+  return Guard(auth_, context, "GetPerformanceImage", [&]() -> absl::Status {
     absl::StatusOr<FramePerformance> pi = jobs_.GetPerformance(request->job_id(), request->frame());
     if (!pi.ok()) {
       return pi.status();

@@ -4,13 +4,14 @@
 #define RENDERNODE_SERVER_RENDER_NODE_SERVICE_H_
 
 #include "rendernode/v1/render_node.grpc.pb.h"
+#include "server/auth.h"
 #include "server/job_manager.h"
 
 namespace rendernode::server {
 
 class RenderNodeService final : public v1::RenderNode::Service {
  public:
-  explicit RenderNodeService(JobManager& jobs) : jobs_(jobs) {}
+  RenderNodeService(JobManager& jobs, const Authenticator& auth) : jobs_(jobs), auth_(auth) {}
 
   grpc::Status SubmitJob(grpc::ServerContext* context,
                          const v1::SubmitJobRequest* request,
@@ -51,6 +52,7 @@ class RenderNodeService final : public v1::RenderNode::Service {
 
  private:
   JobManager& jobs_;
+  const Authenticator& auth_;
 };
 
 // Proto view of a job snapshot (exposed for tests and the CLI's --local mode).

@@ -507,6 +507,47 @@ TEST(DaemonConfigTest, TheConfigurationFileSetsTheLimits) {
   EXPECT_THAT(refused.log(), HasSubstr("limits.max_spp: unknown key"));
 }
 
+TEST(DaemonAuthTest, TokensAreRequiredWhenConfiguredAndBeyondLoopback) {
+  TempDir dir;
+  const std::string config =
+      dir.Write("node.toml", "[security]\ntokens = [\"correct-horse-battery-staple\"]\n");
+  DaemonProcess daemon(dir.File("state"), {"--config", config});
+  ASSERT_TRUE(daemon.Start()) << daemon.log();
+  auto stub = daemon.Stub();
+  auto submit = [&](const std::string& token) {
+    grpc::ClientContext context;
+    if (!token.empty())
+      context.AddMetadata("authorization", "Bearer " + token);
+    v1::SubmitJobResponse response;
+    return stub->SubmitJob(&context, SmallJob("scenes/cornell-box/scene.json"), &response);
+  };
+  EXPECT_EQ(submit("").error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_EQ(submit("wrong-horse-battery-staple").error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  {
+    // Refused calls changed nothing.
+    grpc::ClientContext context;
+    context.AddMetadata("authorization", "Bearer correct-horse-battery-staple");
+    v1::ListJobsResponse listed;
+    ASSERT_TRUE(stub->ListJobs(&context, v1::ListJobsRequest(), &listed).ok());
+    EXPECT_EQ(listed.jobs_size(), 0);
+  }
+  EXPECT_TRUE(submit("correct-horse-battery-staple").ok());
+  std::string out;
+  EXPECT_EQ(RunCommand(std::string(RENDERNODE_CLI_PATH) + " --node " + daemon.address() + " status",
+                       &out),
+            2);
+  EXPECT_THAT(out, HasSubstr("unauthenticated"));
+  EXPECT_EQ(RunCommand(std::string(RENDERNODE_CLI_PATH) + " --node " + daemon.address() +
+                           " --token correct-horse-battery-staple status",
+                       &out),
+            0)
+      << out;
+  // Beyond loopback without tokens the daemon refuses to start.
+  DaemonProcess open_node(dir.File("state2"), {"--listen", "0.0.0.0:0"});
+  EXPECT_FALSE(open_node.Start());
+  EXPECT_THAT(open_node.log(), HasSubstr("requires [security] tokens"));
+}
+
 TEST_F(DaemonTest, ASecondDaemonCannotShareTheStateDirectory) {
   DaemonProcess second(state_.File("state"));
   EXPECT_FALSE(second.Start());

@@ -6,6 +6,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "server/auth.h"
 #include "tests/test_util.h"
 
 namespace rendernode::server {
@@ -60,6 +61,30 @@ TEST(ConfigFileTest, BadFilesNameTheKey) {
   }
   NodeConfig config;
   EXPECT_TRUE(absl::IsNotFound(ApplyConfigFile("/nonexistent/rendernoded.toml", &config)));
+}
+
+TEST(ConfigFileTest, ReadsTokensAndRejectsWeakOnes) {
+  NodeConfig config;
+  ASSERT_TRUE(ApplyConfigText("[security]\ntokens = [\"0123456789abcdef\", \"fedcba9876543210xy\"]",
+                              "n.toml", &config)
+                  .ok());
+  EXPECT_EQ(config.auth_tokens.size(), 2u);
+  const absl::Status weak = ApplyConfigText("[security]\ntokens = [\"short\"]", "n.toml", &config);
+  EXPECT_THAT(std::string(weak.message()), HasSubstr("security.tokens"));
+  EXPECT_FALSE(ApplyConfigText("[security]\ntoken = \"x\"", "n.toml", &config).ok());
+}
+
+TEST(AuthTest, ConstantTimeCompareAndLoopbackDetection) {
+  EXPECT_TRUE(ConstantTimeEquals("abc", "abc"));
+  EXPECT_FALSE(ConstantTimeEquals("abc", "abd"));
+  EXPECT_FALSE(ConstantTimeEquals("abc", "abcd"));
+  EXPECT_TRUE(IsLoopbackListen("127.0.0.1:50651"));
+  EXPECT_TRUE(IsLoopbackListen("127.3.2.1:0"));
+  EXPECT_TRUE(IsLoopbackListen("localhost:1"));
+  EXPECT_TRUE(IsLoopbackListen("[::1]:5"));
+  EXPECT_FALSE(IsLoopbackListen("0.0.0.0:50651"));
+  EXPECT_FALSE(IsLoopbackListen("[::]:50651"));
+  EXPECT_FALSE(IsLoopbackListen("10.1.2.3:50651"));
 }
 
 TEST(ConfigFileTest, TheEnvironmentOverridesTheFile) {
