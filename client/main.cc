@@ -219,6 +219,10 @@ int main(int argc, char** argv) {
   auto* cancel_cmd = app.add_subcommand("cancel", "Cancel a queued or running job");
   cancel_cmd->add_option("id", job_id, "Job id")->required();
   auto* status_cmd = app.add_subcommand("status", "Show the node's capacity and activity");
+  bool follow = false;
+  auto* logs_cmd = app.add_subcommand("logs", "Print a job's log");
+  logs_cmd->add_option("id", job_id, "Job id")->required();
+  logs_cmd->add_flag("-f,--follow", follow, "Keep printing until the job ends");
   int fetch_frame = 0;
   bool fetch_frame_set = false;
   std::string fetch_kind = "beauty", fetch_out;
@@ -488,6 +492,22 @@ int main(int argc, char** argv) {
                   h.t_sample());
     }
     return rc::kExitOk;
+  }
+  if (logs_cmd->parsed()) {
+    v1::StreamLogRequest request;
+    request.set_job_id(job_id);
+    request.set_follow(follow);
+    auto stub = rc::Connect(global);
+    grpc::ClientContext context;
+    rc::Authorize(&context, global);
+    auto reader = stub->StreamLog(&context, request);
+    v1::LogLine line;
+    while (reader->Read(&line)) {
+      std::printf("%s\n", line.text().c_str());
+      std::fflush(stdout);
+    }
+    const grpc::Status status = reader->Finish();
+    return status.ok() ? rc::kExitOk : rc::ReportRpcError("logs " + job_id, status, global);
   }
   if (fetch_cmd->parsed()) {
     if (!fetch_frame_set) {

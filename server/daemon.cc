@@ -98,7 +98,9 @@ absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) 
   impl->resources = std::make_unique<renderer::ResourceManager>();
   impl->jobs = std::make_unique<JobManager>(*impl->store, *impl->resources, impl->config);
   impl->auth = std::make_unique<Authenticator>(impl->config.auth_tokens);
-  impl->service = std::make_unique<RenderNodeService>(*impl->jobs, *impl->auth);
+  AttachJobLogFiles((state / "logs").string(), 8u << 20);  // 8 MiB per job
+  impl->service =
+      std::make_unique<RenderNodeService>(*impl->jobs, *impl->auth, (state / "logs").string());
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();

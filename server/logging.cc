@@ -1,5 +1,11 @@
 #include "server/logging.h"
 
+#include <filesystem>
+#include <fstream>
+#include <mutex>
+#include <set>
+
+#include <spdlog/sinks/base_sink.h>
 #include <spdlog/sinks/stdout_sinks.h>
 
 namespace rendernode::server {
@@ -23,6 +29,63 @@ std::shared_ptr<spdlog::logger> JobsLog() {
 std::shared_ptr<spdlog::logger> ServerLog() {
   static const auto logger = Make("server");
   return logger;
+}
+
+namespace {
+
+// Routes job lines to per-job files, by the "[job ID]" prefix of the message.
+class JobFileSink final : public spdlog::sinks::base_sink<std::mutex> {
+ public:
+  JobFileSink(std::string dir, uint64_t cap) : dir_(std::move(dir)), cap_(cap) {}
+
+ protected:
+  void sink_it_(const spdlog::details::log_msg& msg) override {
+    const std::string_view payload(msg.payload.data(), msg.payload.size());
+    constexpr std::string_view kPrefix = "[job ";
+    if (payload.substr(0, kPrefix.size()) != kPrefix)
+      return;
+    const size_t end = payload.find(']');
+    if (end == std::string_view::npos)
+      return;
+    const std::string id(payload.substr(kPrefix.size(), end - kPrefix.size()));
+    if (id.empty() || id.find('/') != std::string::npos)
+      return;
+    if (truncated_.contains(id))
+      return;
+    const std::string path = JobLogPath(dir_, id);
+    std::error_code ec;
+    const uint64_t size =
+        std::filesystem::exists(path, ec) ? std::filesystem::file_size(path, ec) : 0;
+    spdlog::memory_buf_t line;
+    formatter_->format(msg, line);
+    std::ofstream out(path, std::ios::app | std::ios::binary);
+    if (size + line.size() > cap_) {
+      out << "[log truncated: it reached the " << cap_ << "-byte cap]\n";
+      truncated_.insert(id);
+      return;
+    }
+    out.write(line.data(), static_cast<std::streamsize>(line.size()));
+  }
+  void flush_() override {}
+
+ private:
+  std::string dir_;
+  uint64_t cap_;
+  std::set<std::string> truncated_;
+};
+
+}  // namespace
+
+std::string JobLogPath(const std::string& dir, const std::string& job_id) {
+  return (std::filesystem::path(dir) / (job_id + ".log")).string();
+}
+
+void AttachJobLogFiles(const std::string& dir, uint64_t cap_bytes) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  auto sink = std::make_shared<JobFileSink>(dir, cap_bytes);
+  sink->set_pattern("%Y-%m-%dT%H:%M:%S.%e %l %v");
+  JobsLog()->sinks().push_back(std::move(sink));
 }
 
 }  // namespace rendernode::server

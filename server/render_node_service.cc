@@ -449,6 +449,56 @@ void ToProto(const db::CostConstantsRecord& c, v1::CostConstants* out) {
 
 }  // namespace
 
+grpc::Status RenderNodeService::StreamLog(grpc::ServerContext* context,
+                                          const v1::StreamLogRequest* request,
+                                          grpc::ServerWriter<v1::LogLine>* writer) {
+  return Guard(auth_, context, "StreamLog", [&]() -> absl::Status {
+    absl::StatusOr<JobSnapshot> snap = jobs_.Get(request->job_id());
+    if (!snap.ok()) {
+      return snap.status();
+    }
+    std::ifstream in;
+    std::string partial;
+    for (;;) {
+      if (!in.is_open()) {
+        in.open(JobLogPath(log_dir_, request->job_id()), std::ios::binary);
+      }
+      bool ended = false;
+      if (request->follow()) {
+        absl::StatusOr<JobSnapshot> now = jobs_.Get(request->job_id());
+        ended = !now.ok() || db::IsTerminal(now->job.state);
+      }
+      std::string chunk;
+      if (in.is_open()) {
+        in.clear();
+        char buf[4096];
+        while (in.read(buf, sizeof(buf)) || in.gcount() > 0) {
+          chunk.append(buf, static_cast<size_t>(in.gcount()));
+        }
+      }
+      partial += chunk;
+      size_t start = 0;
+      for (size_t nl = partial.find('\n'); nl != std::string::npos;
+           nl = partial.find('\n', start)) {
+        v1::LogLine line;
+        line.set_text(partial.substr(start, nl - start));
+        if (!writer->Write(line)) {
+          return absl::CancelledError("the client went away");
+        }
+        start = nl + 1;
+      }
+      partial.erase(0, start);
+      if (!request->follow() || ended) {
+        return absl::OkStatus();
+      }
+      if (context->IsCancelled()) {
+        return absl::CancelledError("the client went away");
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));  // tail the file
+    }
+  });
+}
+
 grpc::Status RenderNodeService::FetchOutput(grpc::ServerContext* context,
                                             const v1::FetchOutputRequest* request,
                                             grpc::ServerWriter<v1::OutputChunk>* writer) {

@@ -11,7 +11,9 @@ namespace rendernode::server {
 
 class RenderNodeService final : public v1::RenderNode::Service {
  public:
-  RenderNodeService(JobManager& jobs, const Authenticator& auth) : jobs_(jobs), auth_(auth) {}
+  // `log_dir` holds the per-job log files (see AttachJobLogFiles).
+  RenderNodeService(JobManager& jobs, const Authenticator& auth, std::string log_dir)
+      : jobs_(jobs), auth_(auth), log_dir_(std::move(log_dir)) {}
 
   grpc::Status SubmitJob(grpc::ServerContext* context,
                          const v1::SubmitJobRequest* request,
@@ -34,6 +36,9 @@ class RenderNodeService final : public v1::RenderNode::Service {
   grpc::Status EstimateFrame(grpc::ServerContext* context,
                              const v1::EstimateFrameRequest* request,
                              v1::FrameEstimate* response) override;
+  grpc::Status StreamLog(grpc::ServerContext* context,
+                         const v1::StreamLogRequest* request,
+                         grpc::ServerWriter<v1::LogLine>* writer) override;
   grpc::Status FetchOutput(grpc::ServerContext* context,
                            const v1::FetchOutputRequest* request,
                            grpc::ServerWriter<v1::OutputChunk>* writer) override;
@@ -53,6 +58,7 @@ class RenderNodeService final : public v1::RenderNode::Service {
  private:
   JobManager& jobs_;
   const Authenticator& auth_;
+  std::string log_dir_;
 };
 
 // Proto view of a job snapshot (exposed for tests and the CLI's --local mode).

@@ -58,6 +58,11 @@ TEST_F(CliTest, RendersThroughTheDaemonAndPrintsOutputsAndStatistics) {
   ASSERT_EQ(Cli("--json job " + id, &out), 0);
   EXPECT_THAT(out, HasSubstr("\"state\": \"JOB_STATE_SUCCEEDED\""));
   ASSERT_EQ(Cli("watch " + id, &out), 0);
+  ASSERT_EQ(Cli("logs " + id, &out), 0) << out;
+  EXPECT_THAT(out, HasSubstr("[job " + id + "] queued"));
+  EXPECT_THAT(out, HasSubstr("[job " + id + "] succeeded"));
+  EXPECT_EQ(out.find("listening on port"), std::string::npos);  // only this job's lines
+  EXPECT_EQ(Cli("logs nosuchjob", &out), 2);
   ASSERT_EQ(Cli("fetch " + id + " --kind png --out " + dir_.File("fetched.png"), &out), 0) << out;
   {
     std::ifstream a(dir_.File("fetched.png"), std::ios::binary),
@@ -123,6 +128,9 @@ TEST_F(CliTest, ACancelledJobExitsWithJobFailure) {
   const std::string id = m[1].str();
   ASSERT_EQ(Cli("cancel " + id, &out), 0) << out;
   EXPECT_THAT(out, HasSubstr("cancelled"));
+  // Following the log of an ended job prints it and returns.
+  ASSERT_EQ(Cli("logs --follow " + id, &out), 0) << out;
+  EXPECT_THAT(out, HasSubstr("[job " + id + "] cancelled"));
   EXPECT_EQ(Cli("watch " + id, &out), 1);
 }
 
