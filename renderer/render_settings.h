@@ -37,6 +37,8 @@ enum class TileOrder {
 };
 
 std::string_view SubdivisionName(Subdivision subdivision);
+// Inverse of SubdivisionName; unknown names are the fixed buckets.
+Subdivision ParseSubdivision(std::string_view name);
 
 struct RenderSettings {
   int width = 512;

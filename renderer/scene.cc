@@ -52,6 +52,15 @@ std::string_view SubdivisionName(Subdivision subdivision) {
   return "fixed";
 }
 
+Subdivision ParseSubdivision(std::string_view name) {
+  for (Subdivision s : {Subdivision::kQuadTree, Subdivision::kKdTree, Subdivision::kSortedPixels}) {
+    if (name == SubdivisionName(s)) {
+      return s;
+    }
+  }
+  return Subdivision::kFixed;
+}
+
 Vec3 Texture::Sample(float u, float v) const {
   if (width == 0 || height == 0) {
     return Vec3(0);

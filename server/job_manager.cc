@@ -57,10 +57,7 @@ renderer::RenderSettings SettingsFor(const db::JobRecord& job) {
   if (job.region_x1 > job.region_x0) {
     s.region = renderer::TileRect{job.region_x0, job.region_y0, job.region_x1, job.region_y1};
   }
-  s.subdivision = job.subdivision == "quadtree" ? renderer::Subdivision::kQuadTree
-                  : job.subdivision == "kdtree" ? renderer::Subdivision::kKdTree
-                  : job.subdivision == "pixels" ? renderer::Subdivision::kSortedPixels
-                                                : renderer::Subdivision::kFixed;
+  s.subdivision = renderer::ParseSubdivision(job.subdivision);
   return s;
 }
 

@@ -199,10 +199,20 @@ void ToProto(const JobSnapshot& snap, v1::Job* job) {
   s->set_name(r.name);
   s->set_priority(r.priority);
   s->set_deadline(r.deadline);
-  s->set_subdivision(r.subdivision == "quadtree" ? v1::SUBDIVISION_QUAD_TREE
-                     : r.subdivision == "kdtree" ? v1::SUBDIVISION_KD_TREE
-                     : r.subdivision == "pixels" ? v1::SUBDIVISION_SORTED_PIXELS
-                                                 : v1::SUBDIVISION_FIXED);
+  switch (renderer::ParseSubdivision(r.subdivision)) {
+    case renderer::Subdivision::kFixed:
+      s->set_subdivision(v1::SUBDIVISION_FIXED);
+      break;
+    case renderer::Subdivision::kQuadTree:
+      s->set_subdivision(v1::SUBDIVISION_QUAD_TREE);
+      break;
+    case renderer::Subdivision::kKdTree:
+      s->set_subdivision(v1::SUBDIVISION_KD_TREE);
+      break;
+    case renderer::Subdivision::kSortedPixels:
+      s->set_subdivision(v1::SUBDIVISION_SORTED_PIXELS);
+      break;
+  }
   if (r.region_x1 > r.region_x0) {
     v1::Region* region = s->mutable_region();
     region->set_x0(r.region_x0);
