@@ -1,6 +1,7 @@
 # The renderer library: scene, integrator, outputs. No gRPC and no SQLite in here.
 add_library(rendernode_renderer
     bsdf.cc
+    checkpoint.cc
     content_hash.cc
     cost_model.cc
     cost_partition.cc
@@ -26,5 +27,5 @@ target_link_libraries(rendernode_renderer
     PUBLIC rendernode::common absl::status absl::statusor
     PRIVATE rendernode::warnings embree TBB::tbb OpenImageIO::OpenImageIO
             tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json OpenSSL::Crypto
-            absl::strings absl::str_format PkgConfig::OSMESA
+            absl::strings absl::str_format PkgConfig::OSMESA ZLIB::ZLIB
             opencv_core opencv_imgproc opencv_video)

@@ -63,6 +63,9 @@ struct RenderSettings {
   // Trace only the pixel-centre rays of the AOVs (depth, normal, albedo, id, velocity): a cheap
   // preview of a frame used to predict its cost before rendering it. Beauty stays black.
   bool aovs_only = false;
+  // Samples of every pixel per pass (0: all in one pass). A frame rendered in passes can stop
+  // between them and continue from its Accumulation; the image does not depend on the pass size.
+  int samples_per_pass = 0;
 };
 
 std::string_view PixelFilterName(PixelFilter filter);

@@ -113,16 +113,28 @@ struct TileCounters {
   int64_t nonfinite = 0;
 };
 
-void RenderPixel(
-    const FrameContext& ctx, int x, int y, FrameResult* result, TileCounters* counters) {
+// Renders samples [first, last) of pixel (x, y) into the accumulation. The final pass also
+// resolves the beauty and traces the pixel-centre ray of the AOVs.
+void RenderPixel(const FrameContext& ctx,
+                 int x,
+                 int y,
+                 int first,
+                 int last,
+                 bool final_pass,
+                 Accumulation* acc,
+                 FrameImages* images,
+                 TileCounters* counters) {
   const auto start = Clock::now();
   const RenderSettings& s = ctx.settings;
-  FrameImages* images = &result->images;
+  const size_t index =
+      static_cast<size_t>(y) * static_cast<size_t>(images->width) + static_cast<size_t>(x);
   Pcg32 rng = PixelRng(s.seed, ctx.frame, x, y);
-  Vec3 sum(0);
+  if (first > 0) {
+    rng.set_state(acc->rng_state[index]);
+  }
+  Vec3 sum = acc->radiance_sum[index];
   PathCounters work;
-  const int samples = s.aovs_only ? 0 : s.samples_per_pixel;
-  for (int i = 0; i < samples; ++i) {
+  for (int i = first; i < last; ++i) {
     const auto offset = PixelOffset(s.filter, rng);
     const Vec3 dir =
         ctx.current.Direction(static_cast<float>(x) + offset[0], static_cast<float>(y) + offset[1]);
@@ -133,44 +145,46 @@ void RenderPixel(
     }
     sum += li;
   }
-  const size_t index =
-      static_cast<size_t>(y) * static_cast<size_t>(images->width) + static_cast<size_t>(x);
-  images->beauty[index] = sum / static_cast<float>(s.samples_per_pixel);
+  acc->radiance_sum[index] = sum;
+  acc->rng_state[index] = rng.state();
 
-  const float cx = static_cast<float>(x) + 0.5f;
-  const float cy = static_cast<float>(y) + 0.5f;
-  const Vec3 center_dir = ctx.current.Direction(cx, cy);
-  ++work.rays;
-  const PrimaryHit primary =
-      ctx.tracer.TracePrimary(ctx.current.pose.position, center_dir, ctx.current.pose.forward);
-  images->depth[index] = primary.hit ? primary.depth : std::numeric_limits<float>::infinity();
-  images->normal[index] = primary.normal;
-  images->albedo[index] = primary.albedo;
-  images->object_id[index] = primary.object_id;
-  images->velocity[index] = {0, 0};
-  if (primary.hit) {
-    Vec3 previous_point = primary.position;
-    if (primary.object >= 0) {
-      const auto o = static_cast<size_t>(primary.object);
-      previous_point =
-          ctx.previous_object_to_world[o].Point(ctx.world_to_object[o].Point(primary.position));
-    }
-    const auto before = ctx.previous.Project(previous_point);
-    if (before) {
-      images->velocity[index] = {cx - (*before)[0], cy - (*before)[1]};
+  if (final_pass) {
+    const float cx = static_cast<float>(x) + 0.5f;
+    const float cy = static_cast<float>(y) + 0.5f;
+    const Vec3 center_dir = ctx.current.Direction(cx, cy);
+    ++work.rays;
+    const PrimaryHit primary =
+        ctx.tracer.TracePrimary(ctx.current.pose.position, center_dir, ctx.current.pose.forward);
+    images->depth[index] = primary.hit ? primary.depth : std::numeric_limits<float>::infinity();
+    images->normal[index] = primary.normal;
+    images->albedo[index] = primary.albedo;
+    images->object_id[index] = primary.object_id;
+    images->velocity[index] = {0, 0};
+    if (primary.hit) {
+      Vec3 previous_point = primary.position;
+      if (primary.object >= 0) {
+        const auto o = static_cast<size_t>(primary.object);
+        previous_point =
+            ctx.previous_object_to_world[o].Point(ctx.world_to_object[o].Point(primary.position));
+      }
+      const auto before = ctx.previous.Project(previous_point);
+      if (before) {
+        images->velocity[index] = {cx - (*before)[0], cy - (*before)[1]};
+      }
     }
   }
   counters->rays += work.rays;
   if (s.capture_performance) {
     // Each pixel is written by exactly one thread: the PI needs no synchronisation.
-    PerformanceImage& pi = result->performance;
-    pi[PiChannel::kTime][index] = static_cast<float>(SecondsSince(start));
-    pi[PiChannel::kRays][index] = static_cast<float>(work.rays);
-    pi[PiChannel::kSamples][index] = static_cast<float>(samples);
-    pi[PiChannel::kMaxDepth][index] = static_cast<float>(work.max_depth);
-    pi[PiChannel::kTextureSamples][index] = static_cast<float>(work.texture_samples);
-    pi[PiChannel::kTexelBytes][index] = static_cast<float>(work.texel_bytes);
-    pi[PiChannel::kMisses][index] = static_cast<float>(work.misses);
+    PerformanceImage& pi = acc->performance;
+    pi[PiChannel::kTime][index] += static_cast<float>(SecondsSince(start));
+    pi[PiChannel::kRays][index] += static_cast<float>(work.rays);
+    pi[PiChannel::kSamples][index] += static_cast<float>(last - first);
+    pi[PiChannel::kMaxDepth][index] =
+        std::max(pi[PiChannel::kMaxDepth][index], static_cast<float>(work.max_depth));
+    pi[PiChannel::kTextureSamples][index] += static_cast<float>(work.texture_samples);
+    pi[PiChannel::kTexelBytes][index] += static_cast<float>(work.texel_bytes);
+    pi[PiChannel::kMisses][index] += static_cast<float>(work.misses);
   }
 }
 
@@ -232,7 +246,8 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
                                                   int frame,
                                                   const RenderSettings& settings,
                                                   ProgressSink* progress,
-                                                  const CancellationToken* cancel) try {
+                                                  const CancellationToken* cancel,
+                                                  const Accumulation* resume) try {
   RN_RETURN_IF_ERROR(ValidateSettings(scene, settings));
   const int threads =
       options_.threads > 0 ? options_.threads : tbb::this_task_arena::max_concurrency();
@@ -258,71 +273,119 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
     ctx.previous_object_to_world.push_back(scene.objects[i].TransformAt(f - 1));
   }
 
+  const size_t pixels = static_cast<size_t>(settings.width) * static_cast<size_t>(settings.height);
+  Accumulation acc;
+  if (resume != nullptr) {
+    if (resume->width != settings.width || resume->height != settings.height ||
+        resume->frame != frame || resume->samples_done < 0 ||
+        resume->samples_done >= settings.samples_per_pixel ||
+        resume->radiance_sum.size() != pixels || resume->rng_state.size() != pixels ||
+        (settings.capture_performance && (resume->performance.width != settings.width ||
+                                          resume->performance.height != settings.height))) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "cannot continue frame ", frame, " at ", settings.width, "x", settings.height, ", ",
+          settings.samples_per_pixel, " spp from a state of frame ", resume->frame, " at ",
+          resume->width, "x", resume->height, " with ", resume->samples_done, " samples done"));
+    }
+    acc = *resume;
+  } else {
+    acc.width = settings.width;
+    acc.height = settings.height;
+    acc.frame = frame;
+    acc.radiance_sum.assign(pixels, Vec3(0));
+    acc.rng_state.assign(pixels, 0);
+    if (settings.capture_performance) {
+      acc.performance.Resize(settings.width, settings.height);
+    }
+  }
+
   FrameImages& images = result.images;
   images.width = settings.width;
   images.height = settings.height;
-  const size_t pixels = static_cast<size_t>(settings.width) * static_cast<size_t>(settings.height);
-  images.beauty.assign(pixels, Vec3(0));
   images.depth.assign(pixels, 0);
   images.normal.assign(pixels, Vec3(0));
   images.albedo.assign(pixels, Vec3(0));
   images.object_id.assign(pixels, 0);
   images.velocity.assign(pixels, {0, 0});
-  if (settings.capture_performance) {
-    result.performance.Resize(settings.width, settings.height);
-  }
 
   int64_t region_pixels = 0;
   for (const TileRect& t : tiles) {
     region_pixels += t.area();
   }
-  const int64_t samples_total = settings.aovs_only ? 0 : region_pixels * settings.samples_per_pixel;
+  const int spp = settings.aovs_only ? 0 : settings.samples_per_pixel;
+  const int per_pass = settings.samples_per_pass > 0 ? settings.samples_per_pass : std::max(1, spp);
+  const int first_pass_start = acc.samples_done;
+  const int passes_left = std::max(1, (spp - first_pass_start + per_pass - 1) / per_pass);
+  const int tiles_total = static_cast<int>(tiles.size()) * passes_left;
+  const int64_t samples_total = region_pixels * spp;
   if (progress != nullptr) {
-    progress->OnFrameStarted(frame, static_cast<int>(tiles.size()), samples_total);
+    progress->OnFrameStarted(frame, tiles_total, samples_total);
   }
   std::atomic<int> tiles_done{0};
-  std::atomic<int64_t> samples_done{0};
+  std::atomic<int64_t> samples_done{region_pixels * first_pass_start};
   std::atomic<int64_t> rays{0};
   std::atomic<int64_t> nonfinite{0};
-  auto render_tile = [&](size_t t) {
-    if (cancel != nullptr && cancel->IsCancelled()) {
-      return;  // checked between tiles
-    }
-    const TileRect& tile = tiles[t];
-    TileCounters counters;
-    for (int y = tile.y0; y < tile.y1; ++y) {
-      for (int x = tile.x0; x < tile.x1; ++x) {
-        RenderPixel(ctx, x, y, &result, &counters);
+  for (int pass = 0; pass < passes_left; ++pass) {
+    const int first = first_pass_start + pass * per_pass;
+    const int last = std::min(spp, first + per_pass);
+    const bool final_pass = pass == passes_left - 1;
+    const auto pass_start = Clock::now();
+    auto render_tile = [&](size_t t) {
+      if (cancel != nullptr && cancel->IsCancelled()) {
+        return;  // checked between tiles
       }
-    }
-    rays += counters.rays;
-    nonfinite += counters.nonfinite;
-    const int64_t tile_samples = settings.aovs_only ? 0 : tile.area() * settings.samples_per_pixel;
-    TileProgress p{frame,
-                   tile,
-                   ++tiles_done,
-                   static_cast<int>(tiles.size()),
-                   samples_done += tile_samples,
-                   samples_total};
-    if (progress != nullptr) {
-      progress->OnTileDone(p);
-    }
-  };
-
-  // A dynamic queue: each thread takes the next tile in plan order, so the order (scan or
-  // most-expensive-first) is exactly the order work starts in.
-  std::atomic<size_t> next_tile{0};
-  tbb::task_arena arena(threads);
-  arena.execute([&] {
-    tbb::parallel_for(0, threads, [&](int) {
-      for (size_t t = next_tile++; t < tiles.size(); t = next_tile++) {
-        render_tile(t);
+      const TileRect& tile = tiles[t];
+      TileCounters counters;
+      for (int y = tile.y0; y < tile.y1; ++y) {
+        for (int x = tile.x0; x < tile.x1; ++x) {
+          RenderPixel(ctx, x, y, first, last, final_pass, &acc, &images, &counters);
+        }
       }
+      rays += counters.rays;
+      nonfinite += counters.nonfinite;
+      TileProgress p{frame,
+                     tile,
+                     ++tiles_done,
+                     tiles_total,
+                     samples_done += tile.area() * (last - first),
+                     samples_total};
+      if (progress != nullptr) {
+        progress->OnTileDone(p);
+      }
+    };
+    int pass_threads = progress != nullptr ? progress->PassThreads() : 0;
+    if (pass_threads <= 0) {
+      pass_threads = threads;
+    }
+    // A dynamic queue: each thread takes the next tile in plan order, so the order (scan or
+    // most-expensive-first) is exactly the order work starts in.
+    std::atomic<size_t> next_tile{0};
+    tbb::task_arena arena(pass_threads);
+    arena.execute([&] {
+      tbb::parallel_for(0, pass_threads, [&](int) {
+        for (size_t t = next_tile++; t < tiles.size(); t = next_tile++) {
+          render_tile(t);
+        }
+      });
     });
-  });
-  if (cancel != nullptr && cancel->IsCancelled()) {
-    return absl::CancelledError(absl::StrCat("frame ", frame, " cancelled"));
+    if (cancel != nullptr && cancel->IsCancelled()) {
+      return absl::CancelledError(absl::StrCat("frame ", frame, " cancelled"));
+    }
+    acc.samples_done = last;
+    acc.rays += rays.exchange(0);
+    acc.nonfinite_samples += nonfinite.exchange(0);
+    acc.render_seconds += SecondsSince(pass_start);
+    if (!final_pass && progress != nullptr && !progress->OnPassDone(acc)) {
+      return absl::AbortedError(absl::StrCat("frame ", frame, " stopped after ", last, " of ", spp,
+                                             " samples per pixel"));
+    }
   }
+
+  images.beauty = std::move(acc.radiance_sum);
+  for (Vec3& c : images.beauty) {
+    c = c / static_cast<float>(settings.samples_per_pixel);
+  }
+  result.performance = std::move(acc.performance);
 
   double sum[3] = {0, 0, 0};
   for (const Vec3& c : images.beauty) {
@@ -334,10 +397,11 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
   result.stats.mean_rgb = Vec3(static_cast<float>(sum[0] / n), static_cast<float>(sum[1] / n),
                                static_cast<float>(sum[2] / n));
   result.stats.samples = samples_total;
-  result.stats.rays = rays.load();
-  result.stats.nonfinite_samples = nonfinite.load();
+  result.stats.rays = acc.rays;
+  result.stats.nonfinite_samples = acc.nonfinite_samples;
   result.stats.tiles = static_cast<int>(tiles.size());
-  result.stats.render_seconds = SecondsSince(start);
+  result.stats.render_seconds =
+      SecondsSince(start) + (resume != nullptr ? resume->render_seconds : 0);
   return result;
 } catch (const std::bad_alloc&) {
   return absl::ResourceExhaustedError(absl::StrCat("out of memory rendering frame ", frame, " at ",

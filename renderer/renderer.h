@@ -40,6 +40,21 @@ struct TileProgress {
   int64_t samples_total = 0;
 };
 
+// The state of a frame rendered in sample passes after `samples_done` samples of every pixel:
+// enough to continue it so that the result is bit-identical to an uninterrupted render.
+struct Accumulation {
+  int width = 0;
+  int height = 0;
+  int frame = 0;
+  int samples_done = 0;
+  std::vector<Vec3> radiance_sum;   // sum of the pixel's samples so far
+  std::vector<uint64_t> rng_state;  // where each pixel's random stream stands
+  PerformanceImage performance;     // work so far (empty unless captured)
+  int64_t rays = 0;
+  int64_t nonfinite_samples = 0;
+  double render_seconds = 0;  // time spent in earlier passes
+};
+
 // Receives progress from render threads. Implementations must be thread-safe and fast: they
 // are called from the worker threads between tiles.
 class ProgressSink {
@@ -47,6 +62,12 @@ class ProgressSink {
   virtual ~ProgressSink() = default;
   virtual void OnFrameStarted(int frame, int tiles_total, int64_t samples_total) {}
   virtual void OnTileDone(const TileProgress& progress) {}
+  // After every sample pass but the last, from the thread that called RenderFrame, with no
+  // render thread running. Return false to stop: RenderFrame then returns ABORTED and `state`
+  // (valid during the call only) is the point to continue from.
+  virtual bool OnPassDone(const Accumulation& state) { return true; }
+  // Render threads for the next pass (0: the renderer's own count); polled before every pass.
+  virtual int PassThreads() { return 0; }
 };
 
 // The images of one frame, row-major, top row first.
@@ -98,12 +119,16 @@ class Renderer {
   // CANCELLED if `cancel` fired (partial images are discarded), INVALID_ARGUMENT for settings
   // that cannot be rendered (bad region, cost map of the wrong size), INTERNAL for Embree
   // failures, RESOURCE_EXHAUSTED on allocation failure. `progress` and `cancel` may be null.
-  // With a region, pixels outside it are left black (zero) in every output.
+  // With a region, pixels outside it are left black (zero) in every output. ABORTED when the
+  // sink stopped the render between passes. With `resume`, continues that state (which must
+  // come from the same scene, frame and settings; INVALID_ARGUMENT if its size or sample count
+  // cannot).
   absl::StatusOr<FrameResult> RenderFrame(const Scene& scene,
                                           int frame,
                                           const RenderSettings& settings,
                                           ProgressSink* progress,
-                                          const CancellationToken* cancel);
+                                          const CancellationToken* cancel,
+                                          const Accumulation* resume = nullptr);
 
  private:
   RendererOptions options_;

@@ -40,6 +40,10 @@ class Pcg32 {
   // Uniform in [0, 1).
   float NextFloat() { return static_cast<float>(NextUint() >> 8) * 0x1p-24f; }
   std::array<float, 2> Next2D() { return {NextFloat(), NextFloat()}; }
+  // The position in the stream (the increment is fixed by the constructor's stream): a render
+  // that stops between sample passes saves it and continues the same sequence later.
+  uint64_t state() const { return state_; }
+  void set_state(uint64_t state) { state_ = state; }
 
  private:
   uint64_t state_;

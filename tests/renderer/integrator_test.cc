@@ -365,6 +365,103 @@ TEST(RendererTest, CancellationStopsBetweenTiles) {
   EXPECT_LT(sink.calls_, 8);
 }
 
+// Keeps a copy of the state after a given pass and stops the render there.
+class StopAfterPass final : public ProgressSink {
+ public:
+  explicit StopAfterPass(int stop_after) : stop_after_(stop_after) {}
+  bool OnPassDone(const Accumulation& state) override {
+    samples_seen_.push_back(state.samples_done);
+    if (static_cast<int>(samples_seen_.size()) == stop_after_) {
+      saved_ = state;
+      return false;
+    }
+    return true;
+  }
+  int PassThreads() override { return 1 + static_cast<int>(samples_seen_.size()) % 2; }
+  int stop_after_;
+  std::vector<int> samples_seen_;
+  Accumulation saved_;
+};
+
+void ExpectSameImages(const FrameResult& a, const FrameResult& b) {
+  ASSERT_EQ(a.images.beauty.size(), b.images.beauty.size());
+  for (size_t i = 0; i < a.images.beauty.size(); ++i) {
+    ASSERT_EQ(a.images.beauty[i].x, b.images.beauty[i].x) << i;
+    ASSERT_EQ(a.images.beauty[i].y, b.images.beauty[i].y) << i;
+    ASSERT_EQ(a.images.beauty[i].z, b.images.beauty[i].z) << i;
+    ASSERT_EQ(a.images.depth[i], b.images.depth[i]) << i;
+    ASSERT_EQ(a.images.object_id[i], b.images.object_id[i]) << i;
+  }
+  EXPECT_EQ(a.stats.rays, b.stats.rays);
+  for (int c = 0; c < kPiChannelCount; ++c) {
+    if (static_cast<PiChannel>(c) == PiChannel::kTime) {
+      continue;  // measured, not deterministic
+    }
+    EXPECT_EQ(a.performance.channels[c], b.performance.channels[c])
+        << PiChannelName(static_cast<PiChannel>(c));
+  }
+}
+
+TEST(RendererTest, SamplePassesGiveTheImageOfASinglePass) {
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene =
+      LoadScene(testing::SourcePath("scenes/materials/scene.json"), resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  RenderSettings s = scene->settings;
+  s.width = 40;
+  s.height = 24;
+  s.samples_per_pixel = 7;
+  s.tile_size = 8;
+  s.filter = PixelFilter::kGaussian;  // rejection sampling: a variable number of draws
+  const FrameResult whole = MustRender(*scene, s, 2);
+  s.samples_per_pass = 3;  // passes of 3, 3, 1 samples
+  StopAfterPass never(99);
+  Renderer renderer(RendererOptions{2});
+  absl::StatusOr<FrameResult> passes = renderer.RenderFrame(*scene, 1, s, &never, nullptr);
+  ASSERT_TRUE(passes.ok()) << passes.status();
+  EXPECT_EQ(never.samples_seen_, (std::vector<int>{3, 6}));
+  ExpectSameImages(whole, *passes);
+  EXPECT_EQ(passes->stats.samples, 40 * 24 * 7);
+}
+
+TEST(RendererTest, AFrameStoppedBetweenPassesContinuesToTheSameImage) {
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene =
+      LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  RenderSettings s = scene->settings;
+  s.width = 32;
+  s.height = 32;
+  s.samples_per_pixel = 8;
+  s.samples_per_pass = 2;
+  const FrameResult whole = MustRender(*scene, s, 2);
+
+  Renderer renderer(RendererOptions{2});
+  StopAfterPass stop(2);
+  absl::StatusOr<FrameResult> stopped = renderer.RenderFrame(*scene, 1, s, &stop, nullptr);
+  ASSERT_TRUE(absl::IsAborted(stopped.status())) << stopped.status();
+  ASSERT_EQ(stop.saved_.samples_done, 4);
+  // A different pass size after the restart: the image does not depend on it.
+  s.samples_per_pass = 3;
+  StopAfterPass never(99);
+  absl::StatusOr<FrameResult> resumed =
+      renderer.RenderFrame(*scene, 1, s, &never, nullptr, &stop.saved_);
+  ASSERT_TRUE(resumed.ok()) << resumed.status();
+  EXPECT_EQ(never.samples_seen_, (std::vector<int>{7}));
+  ExpectSameImages(whole, *resumed);
+
+  // A state that does not fit the settings is refused.
+  s.width = 16;
+  EXPECT_TRUE(absl::IsInvalidArgument(
+      renderer.RenderFrame(*scene, 1, s, nullptr, nullptr, &stop.saved_).status()));
+  s.width = 32;
+  EXPECT_TRUE(absl::IsInvalidArgument(
+      renderer.RenderFrame(*scene, 2, s, nullptr, nullptr, &stop.saved_).status()));
+  s.samples_per_pixel = 4;  // already done
+  EXPECT_TRUE(absl::IsInvalidArgument(
+      renderer.RenderFrame(*scene, 1, s, nullptr, nullptr, &stop.saved_).status()));
+}
+
 TEST(RendererTest, RejectsSettingsThatCannotRender) {
   ResourceManager resources;
   const Scene scene = MustParse(FurnaceScene(R"({"name": "m", "type": "diffuse"})"), resources);

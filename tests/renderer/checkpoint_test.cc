@@ -1,0 +1,121 @@
+// Checkpoint files: round trip, torn and foreign files.
+#include "renderer/checkpoint.h"
+
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "tests/test_util.h"
+
+namespace rendernode::renderer {
+namespace {
+namespace fs = std::filesystem;
+
+Accumulation SomeState() {
+  Accumulation s;
+  s.width = 5;
+  s.height = 3;
+  s.frame = 7;
+  s.samples_done = 12;
+  s.rays = 123456789012;
+  s.nonfinite_samples = 3;
+  s.render_seconds = 4.25;
+  for (int i = 0; i < 15; ++i) {
+    s.radiance_sum.emplace_back(0.5f * i, 1.0f / (i + 1), -0.0f);
+    s.rng_state.push_back(0x9e3779b97f4a7c15ULL * (i + 1));
+  }
+  s.performance.Resize(5, 3);
+  s.performance[PiChannel::kRays][4] = 42;
+  s.performance[PiChannel::kTime][14] = 0.125f;
+  return s;
+}
+
+TEST(CheckpointTest, RoundTripsEveryField) {
+  const testing::TempDir tmp;
+  const fs::path dir = tmp.path();
+  const std::string path = (dir / "a" / "job.7.ckpt").string();  // parent created on demand
+  const Accumulation s = SomeState();
+  ASSERT_TRUE(WriteCheckpoint(path, "job 7", s).ok());
+  absl::StatusOr<Accumulation> back = ReadCheckpoint(path, "job 7");
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->width, 5);
+  EXPECT_EQ(back->height, 3);
+  EXPECT_EQ(back->frame, 7);
+  EXPECT_EQ(back->samples_done, 12);
+  EXPECT_EQ(back->rays, 123456789012);
+  EXPECT_EQ(back->nonfinite_samples, 3);
+  EXPECT_EQ(back->render_seconds, 4.25);
+  EXPECT_EQ(back->rng_state, s.rng_state);
+  for (size_t i = 0; i < s.radiance_sum.size(); ++i) {
+    EXPECT_EQ(back->radiance_sum[i].x, s.radiance_sum[i].x);
+    EXPECT_EQ(back->radiance_sum[i].y, s.radiance_sum[i].y);
+  }
+  EXPECT_EQ(back->performance.channels, s.performance.channels);
+  // No temporary file is left behind.
+  int files = 0;
+  for ([[maybe_unused]] const auto& e : fs::directory_iterator(dir / "a")) {
+    ++files;
+  }
+  EXPECT_EQ(files, 1);
+}
+
+TEST(CheckpointTest, RefusesMissingTornCorruptAndForeignFiles) {
+  const testing::TempDir tmp;
+  const fs::path dir = tmp.path();
+  const std::string path = (dir / "c.ckpt").string();
+  EXPECT_TRUE(absl::IsNotFound(ReadCheckpoint(path, "k").status()));
+  ASSERT_TRUE(WriteCheckpoint(path, "k", SomeState()).ok());
+  EXPECT_TRUE(absl::IsFailedPrecondition(ReadCheckpoint(path, "other").status()));
+
+  std::string bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  auto write = [&](const std::string& content) {
+    std::ofstream(path, std::ios::binary | std::ios::trunc) << content;
+  };
+  write(bytes.substr(0, bytes.size() / 2));  // torn
+  absl::Status torn = ReadCheckpoint(path, "k").status();
+  EXPECT_TRUE(absl::IsDataLoss(torn)) << torn;
+  EXPECT_NE(torn.message().find(path), std::string::npos);
+  std::string flipped = bytes;
+  flipped[bytes.size() / 2] ^= 0x40;  // one bit of pixel data
+  write(flipped);
+  EXPECT_TRUE(absl::IsDataLoss(ReadCheckpoint(path, "k").status()));
+  write("not a checkpoint at all");
+  EXPECT_TRUE(absl::IsDataLoss(ReadCheckpoint(path, "k").status()));
+  write("");
+  EXPECT_TRUE(absl::IsDataLoss(ReadCheckpoint(path, "k").status()));
+}
+
+TEST(CheckpointTest, AFailedWriteKeepsThePreviousCheckpoint) {
+  const testing::TempDir tmp;
+  const fs::path dir = tmp.path();
+  const std::string path = (dir / "k.ckpt").string();
+  ASSERT_TRUE(WriteCheckpoint(path, "k", SomeState()).ok());
+  Accumulation bad = SomeState();
+  bad.rng_state.pop_back();  // inconsistent: refused before anything is written
+  EXPECT_FALSE(WriteCheckpoint(path, "k", bad).ok());
+  EXPECT_TRUE(ReadCheckpoint(path, "k").ok());
+  // A full disk (here: a file size limit) is RESOURCE_EXHAUSTED and replaces nothing.
+  {
+    testing::ScopedFileSizeLimit limit(100);
+    Accumulation next = SomeState();
+    next.samples_done = 13;
+    absl::Status full = WriteCheckpoint(path, "k", next);
+    EXPECT_TRUE(absl::IsResourceExhausted(full)) << full;
+  }
+  absl::StatusOr<Accumulation> kept = ReadCheckpoint(path, "k");
+  ASSERT_TRUE(kept.ok()) << kept.status();
+  EXPECT_EQ(kept->samples_done, 12);
+  int files = 0;
+  for ([[maybe_unused]] const auto& e : fs::directory_iterator(dir)) {
+    ++files;
+  }
+  EXPECT_EQ(files, 1);  // the partial temporary file was removed
+}
+
+}  // namespace
+}  // namespace rendernode::renderer
