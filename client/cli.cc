@@ -269,4 +269,37 @@ int FollowJob(v1::RenderNode::Stub& stub, const std::string& job_id, const Globa
   return last.state() == v1::JOB_STATE_SUCCEEDED ? kExitOk : kExitJobFailed;
 }
 
+std::string NodeStateName(v1::NodeState state) {
+  switch (state) {
+    case v1::NODE_STATE_UP:
+      return "up";
+    case v1::NODE_STATE_DRAINING:
+      return "draining";
+    case v1::NODE_STATE_DRAINED:
+      return "drained";
+    default:
+      return "unknown";
+  }
+}
+
+void PrintNodeReport(const v1::NodeReport& r, const std::string& address) {
+  constexpr double kGiB = 1024.0 * 1024.0 * 1024.0;
+  std::printf("node %s (rendernoded %s) at %s: %s, up %s\n", r.hostname().c_str(),
+              r.version().c_str(), address.c_str(), NodeStateName(r.state()).c_str(),
+              FormatDuration(r.uptime_seconds()).c_str());
+  std::printf("  cores   %d total, %d locked, %d in use (%d hardware threads)\n", r.cores_total(),
+              r.cores_locked(), r.cores_in_use(), r.hardware_threads());
+  std::printf("  memory  %.1f GiB free of %.1f GiB; daemon RSS %.2f GiB; frame limit %.1f GiB\n",
+              r.memory_available_bytes() / kGiB, r.memory_total_bytes() / kGiB,
+              r.daemon_rss_bytes() / kGiB, r.frame_memory_limit_bytes() / kGiB);
+  std::printf("  load    %.2f %.2f %.2f\n", r.load_1m(), r.load_5m(), r.load_15m());
+  if (r.running_job_id().empty()) {
+    std::printf("  running nothing; %d job(s) queued\n", r.queue_length());
+  } else {
+    std::printf("  running job %s frame %d (%.0f%%, about %.2f GiB); %d job(s) queued\n",
+                r.running_job_id().c_str(), r.running_frame(), 100 * r.running_frame_progress(),
+                r.running_frame_estimate_bytes() / kGiB, r.queue_length());
+  }
+}
+
 }  // namespace rendernode::client

@@ -17,7 +17,7 @@ enum ExitCode : int {
   kExitOk = 0,
   kExitJobFailed = 1,    // the job failed or was cancelled
   kExitUsage = 2,        // bad command line, or the node rejected the request
-  kExitUnavailable = 3,  // the node could not be reached
+  kExitUnavailable = 3,  // the node could not be reached, or is drained / shutting down
 };
 
 struct GlobalOptions {
@@ -61,6 +61,9 @@ std::string FrameStateName(v1::FrameState state);
 // statistics.
 void PrintJob(const v1::Job& job, bool verbose);
 void PrintFrameStats(const v1::Frame& frame);
+// The node report as a short table.
+void PrintNodeReport(const v1::NodeReport& report, const std::string& address);
+std::string NodeStateName(v1::NodeState state);
 
 // Follows a job until it ends, drawing progress; returns the exit code for its final state.
 int FollowJob(v1::RenderNode::Stub& stub, const std::string& job_id, const GlobalOptions& options);

@@ -23,6 +23,7 @@ struct RenderOptions {
   std::string subdivision;  // "", "fixed", "quadtree", "kdtree" or "pixels"
   int priority = 0;
   double deadline = 0;
+  int64_t memory_limit_mb = 0;
   std::optional<std::array<int, 4>> region;  // x0, y0, x1, y1
 };
 

@@ -21,7 +21,7 @@ namespace {
 
 constexpr const char* kExitCodes =
     "Exit codes: 0 success, 1 job failed or cancelled, 2 bad usage or request rejected by the "
-    "node, 3 node unreachable.";
+    "node, 3 node unreachable or not taking work (drained, shutting down).";
 
 std::optional<std::pair<int, int>> ParsePair(const std::string& text, const std::regex& re) {
   std::smatch m;
@@ -65,6 +65,7 @@ int Submit(const rc::RenderOptions& o, const rc::GlobalOptions& g) {
   }
   request.set_priority(o.priority);
   request.set_deadline(o.deadline);
+  request.set_memory_limit_mb(o.memory_limit_mb);
   if (o.region) {
     v1::Region* region = request.mutable_region();
     region->set_x0((*o.region)[0]);
@@ -179,6 +180,10 @@ int main(int argc, char** argv) {
   render_cmd
       ->add_option("--deadline", render.deadline, "When the job should be done (Unix seconds)")
       ->check(CLI::NonNegativeNumber);
+  render_cmd
+      ->add_option("--memory-limit", render.memory_limit_mb,
+                   "Memory one frame may use, MiB (default: the node's limit)")
+      ->check(CLI::NonNegativeNumber);
   std::string region_text;
   render_cmd->add_option("--region", region_text, "Render only pixels x0,y0,x1,y1 (half-open)");
   render_cmd
@@ -220,6 +225,19 @@ int main(int argc, char** argv) {
   cancel_cmd->add_option("id", job_id, "Job id")->required();
   auto* status_cmd = app.add_subcommand("status", "Show the node's capacity and activity");
   bool follow = false;
+  auto* report_cmd = app.add_subcommand(
+      "report", "Show the node's full report: cores, memory, load, state, running frame");
+  bool drain_immediate = false;
+  auto* drain_cmd = app.add_subcommand(
+      "drain", "Stop taking work: finish the running frame (or checkpoint it with --immediate)");
+  drain_cmd->add_flag("--immediate", drain_immediate,
+                      "Checkpoint the running frame at its next sample pass and stop");
+  auto* resume_cmd = app.add_subcommand("resume", "Take work again after a drain");
+  std::string lock_count, unlock_count;
+  auto* lock_cmd = app.add_subcommand("lock", "Make cores unavailable to jobs");
+  lock_cmd->add_option("cores", lock_count, "How many cores, or 'all'")->required();
+  auto* unlock_cmd = app.add_subcommand("unlock", "Give locked cores back to jobs");
+  unlock_cmd->add_option("cores", unlock_count, "How many cores, or 'all'")->required();
   auto* logs_cmd = app.add_subcommand("logs", "Print a job's log");
   logs_cmd->add_option("id", job_id, "Job id")->required();
   logs_cmd->add_flag("-f,--follow", follow, "Keep printing until the job ends");
@@ -557,6 +575,67 @@ int main(int argc, char** argv) {
     std::printf("wrote %s (%lld of %lld bytes)\n", target.c_str(), static_cast<long long>(written),
                 static_cast<long long>(total));
     return written == total ? rc::kExitOk : rc::kExitJobFailed;
+  }
+  if (report_cmd->parsed() || drain_cmd->parsed() || resume_cmd->parsed() || lock_cmd->parsed() ||
+      unlock_cmd->parsed()) {
+    v1::NodeReport report;
+    int code = rc::kExitOk;
+    // "all" or a positive count of cores.
+    auto parse_cores = [&](const std::string& text, int* cores, bool* all) {
+      if (text == "all") {
+        *all = true;
+        return true;
+      }
+      try {
+        size_t used = 0;
+        *cores = std::stoi(text, &used);
+        return used == text.size() && *cores > 0;
+      } catch (const std::exception&) {
+        return false;
+      }
+    };
+    if (report_cmd->parsed()) {
+      code = Unary(global, "node report", v1::GetNodeReportRequest(), &report,
+                   &v1::RenderNode::Stub::GetNodeReport);
+    } else if (drain_cmd->parsed()) {
+      v1::DrainNodeRequest request;
+      request.set_mode(drain_immediate ? v1::DrainNodeRequest::MODE_IMMEDIATE
+                                       : v1::DrainNodeRequest::MODE_LAZY);
+      code = Unary(global, "drain", request, &report, &v1::RenderNode::Stub::DrainNode);
+    } else if (resume_cmd->parsed()) {
+      code = Unary(global, "resume", v1::ResumeNodeRequest(), &report,
+                   &v1::RenderNode::Stub::ResumeNode);
+    } else {
+      const bool locking = lock_cmd->parsed();
+      const std::string& text = locking ? lock_count : unlock_count;
+      int cores = 0;
+      bool all = false;
+      if (!parse_cores(text, &cores, &all)) {
+        std::fprintf(stderr, "error: cores: expected a positive number or 'all', got '%s'\n",
+                     text.c_str());
+        return rc::kExitUsage;
+      }
+      if (locking) {
+        v1::LockCoresRequest request;
+        request.set_cores(cores);
+        request.set_all(all);
+        code = Unary(global, "lock", request, &report, &v1::RenderNode::Stub::LockCores);
+      } else {
+        v1::UnlockCoresRequest request;
+        request.set_cores(cores);
+        request.set_all(all);
+        code = Unary(global, "unlock", request, &report, &v1::RenderNode::Stub::UnlockCores);
+      }
+    }
+    if (code != rc::kExitOk) {
+      return code;
+    }
+    if (global.json) {
+      std::printf("%s\n", ToJson(report).c_str());
+    } else {
+      rc::PrintNodeReport(report, global.node);
+    }
+    return rc::kExitOk;
   }
   if (status_cmd->parsed()) {
     v1::NodeStatus response;

@@ -82,6 +82,9 @@ class JobStore {
   virtual absl::StatusOr<std::vector<PerformanceSummary>> GetPerformanceSummary(
       const std::string& job_id, int frame) = 0;
   virtual absl::StatusOr<int> SchemaVersion() = 0;
+  // Small node-wide settings that survive a restart (locked cores, drain state); empty if unset.
+  virtual absl::StatusOr<std::optional<std::string>> GetNodeSetting(const std::string& key) = 0;
+  virtual absl::Status SetNodeSetting(const std::string& key, const std::string& value) = 0;
 };
 
 }  // namespace rendernode::db

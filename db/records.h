@@ -39,6 +39,7 @@ struct JobRecord {
   std::string subdivision = "fixed";  // "fixed", "quadtree", "kdtree" or "pixels"
   int priority = 0;                   // higher runs first; equal priorities run in submission order
   double deadline = 0;                // Unix seconds the job should be done by; 0 = none
+  int64_t memory_limit_bytes = 0;     // the job fails beyond this much memory per frame
   // Region of each frame to render, half-open; all zero means the whole frame.
   int region_x0 = 0, region_y0 = 0, region_x1 = 0, region_y1 = 0;
   double created_at = 0;

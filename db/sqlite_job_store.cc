@@ -13,7 +13,7 @@ constexpr const char* kJobColumns =
     "id, state, name, scene_path, scene_hash, frame_start, frame_end, width, height, "
     "samples_per_pixel, max_depth, seed, filter, output_dir, created_at, started_at, "
     "finished_at, error, subdivision, region_x0, region_y0, region_x1, region_y1, priority, "
-    "deadline";
+    "deadline, memory_limit_bytes";
 
 constexpr const char* kFrameColumns =
     "job_id, frame, state, started_at, finished_at, render_seconds, samples, rays, beauty_exr, "
@@ -46,6 +46,7 @@ JobRecord ReadJob(const Statement& s) {
   j.region_y1 = static_cast<int>(s.Int(22));
   j.priority = static_cast<int>(s.Int(23));
   j.deadline = s.Double(24);
+  j.memory_limit_bytes = s.Int(25);
   return j;
 }
 
@@ -208,6 +209,14 @@ ALTER TABLE jobs ADD COLUMN priority INTEGER NOT NULL DEFAULT 0;
 ALTER TABLE jobs ADD COLUMN deadline REAL NOT NULL DEFAULT 0;
 CREATE INDEX jobs_queue ON jobs (state, priority DESC, created_at);
 )sql"},
+      {8, "node settings and per-job memory limits",
+       R"sql(
+CREATE TABLE node_settings (
+  key TEXT PRIMARY KEY,
+  value TEXT NOT NULL
+);
+ALTER TABLE jobs ADD COLUMN memory_limit_bytes INTEGER NOT NULL DEFAULT 0;
+)sql"},
   };
   return kMigrations;
 }
@@ -263,10 +272,10 @@ absl::Status SqliteJobStore::InsertJob(const JobRecord& j) {
   std::lock_guard lock(mu_);
   Transaction tx(*conn_);
   RN_RETURN_IF_ERROR(tx.begin_status());
-  RN_ASSIGN_OR_RETURN(
-      Statement s,
-      conn_->Prepare(absl::StrCat("INSERT INTO jobs (", kJobColumns,
-                                  ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")));
+  RN_ASSIGN_OR_RETURN(Statement s,
+                      conn_->Prepare(absl::StrCat(
+                          "INSERT INTO jobs (", kJobColumns,
+                          ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")));
   s.Bind(1, j.id).Bind(2, ToString(j.state)).Bind(3, j.name).Bind(4, j.scene_path);
   s.Bind(5, j.scene_hash).BindInt(6, j.frame_start).BindInt(7, j.frame_end).BindInt(8, j.width);
   s.BindInt(9, j.height).BindInt(10, j.samples_per_pixel).BindInt(11, j.max_depth);
@@ -274,6 +283,7 @@ absl::Status SqliteJobStore::InsertJob(const JobRecord& j) {
   s.Bind(15, j.created_at).Bind(16, j.started_at).Bind(17, j.finished_at).Bind(18, j.error);
   s.Bind(19, j.subdivision).BindInt(20, j.region_x0).BindInt(21, j.region_y0);
   s.BindInt(22, j.region_x1).BindInt(23, j.region_y1).BindInt(24, j.priority).Bind(25, j.deadline);
+  s.Bind(26, j.memory_limit_bytes);
   RN_RETURN_IF_ERROR(s.Run());
   RN_ASSIGN_OR_RETURN(Statement row, conn_->Prepare("INSERT INTO frames (job_id, frame, state) "
                                                     "VALUES (?, ?, 'pending')"));
@@ -607,6 +617,22 @@ absl::StatusOr<std::vector<PerformanceSummary>> SqliteJobStore::GetPerformanceSu
     result.push_back(
         {s.Text(0), s.Double(1), s.Double(2), s.Double(3), s.Double(4), s.Double(5), s.Double(6)});
   }
+}
+
+absl::StatusOr<std::optional<std::string>> SqliteJobStore::GetNodeSetting(const std::string& key) {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(Statement s, conn_->Prepare("SELECT value FROM node_settings WHERE key = ?"));
+  s.Bind(1, key);
+  RN_ASSIGN_OR_RETURN(const bool row, s.Step());
+  return row ? std::optional<std::string>(s.Text(0)) : std::nullopt;
+}
+
+absl::Status SqliteJobStore::SetNodeSetting(const std::string& key, const std::string& value) {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(Statement s,
+                      conn_->Prepare("INSERT INTO node_settings (key, value) VALUES (?1, ?2) "
+                                     "ON CONFLICT (key) DO UPDATE SET value = ?2"));
+  return s.Bind(1, key).Bind(2, value).Run();
 }
 
 }  // namespace rendernode::db

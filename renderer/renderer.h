@@ -107,6 +107,13 @@ struct RendererOptions {
 // RenderSettings::subdivision and ::tile_order). Exposed for tests and benchmarks.
 absl::StatusOr<std::vector<TileRect>> PlanTiles(const RenderSettings& settings, int threads);
 
+// Bytes a frame of `scene` at `settings` needs beyond what the loaded scene already holds:
+// frame buffers, accumulation and performance image, the per-frame world-space geometry and
+// its BVH. An upper estimate used to refuse jobs that would exceed a memory limit.
+int64_t EstimateFrameMemory(const Scene& scene, const RenderSettings& settings);
+// Bytes the loaded scene itself holds (meshes and textures, each counted once).
+int64_t SceneMemory(const Scene& scene);
+
 // Renders frames. Owns the Embree device; one Renderer may render many frames, one at a time
 // per call, from any thread.
 class Renderer {

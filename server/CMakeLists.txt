@@ -4,6 +4,7 @@ add_library(rendernode_server
     config_file.cc
     cost_estimator.cc
     daemon.cc
+    host_info.cc
     job_manager.cc
     logging.cc
     node_config.cc

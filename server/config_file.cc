@@ -79,8 +79,8 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
                                                    e.source().begin.column, ": ",
                                                    std::string(e.description())));
   }
-  if (absl::Status s =
-          CheckKeys(root, {"listen", "state_dir", "threads", "limits", "security"}, path, "");
+  if (absl::Status s = CheckKeys(
+          root, {"listen", "state_dir", "threads", "limits", "checkpoint", "security"}, path, "");
       !s.ok()) {
     return s;
   }
@@ -100,7 +100,7 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
     if (absl::Status s =
             CheckKeys(*limits,
                       {"max_width", "max_height", "max_pixels", "max_samples_per_pixel",
-                       "max_depth", "max_frames_per_job", "max_queue_length"},
+                       "max_depth", "max_frames_per_job", "max_queue_length", "max_job_memory_mb"},
                       path, p);
         !s.ok()) {
       return s;
@@ -112,7 +112,26 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
           ReadInt(*limits, "max_samples_per_pixel", path, p, 1, 1 << 24, &l.max_samples_per_pixel),
           ReadInt(*limits, "max_depth", path, p, 1, 1 << 16, &l.max_depth),
           ReadInt(*limits, "max_frames_per_job", path, p, 1, 1 << 24, &l.max_frames_per_job),
-          ReadInt(*limits, "max_queue_length", path, p, 1, 1 << 24, &l.max_queue_length)}) {
+          ReadInt(*limits, "max_queue_length", path, p, 1, 1 << 24, &l.max_queue_length),
+          ReadInt(*limits, "max_job_memory_mb", path, p, 0, 1LL << 30, &l.max_job_memory_mb)}) {
+      if (!s.ok())
+        return s;
+    }
+  }
+  if (const toml::node* checkpoint_node = root.get("checkpoint")) {
+    const toml::table* checkpoint = checkpoint_node->as_table();
+    if (checkpoint == nullptr) {
+      return Error(path, "checkpoint", "expected a table");
+    }
+    const std::string p = "checkpoint.";
+    if (absl::Status s = CheckKeys(*checkpoint, {"samples_per_pass", "interval_seconds"}, path, p);
+        !s.ok()) {
+      return s;
+    }
+    for (absl::Status s : {ReadInt(*checkpoint, "samples_per_pass", path, p, 1, 1 << 24,
+                                   &c->checkpoint.samples_per_pass),
+                           ReadInt(*checkpoint, "interval_seconds", path, p, 0, 1 << 24,
+                                   &c->checkpoint.interval_seconds)}) {
       if (!s.ok())
         return s;
     }

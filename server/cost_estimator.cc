@@ -16,6 +16,7 @@
 #include "renderer/performance_image.h"
 #include "renderer/performance_warp.h"
 #include "renderer/renderer.h"
+#include "server/host_info.h"
 
 namespace rendernode::server {
 namespace {
@@ -224,9 +225,7 @@ absl::StatusOr<std::vector<float>> CostEstimator::DecompressMap(const std::strin
 }
 
 std::string CostEstimator::Machine() {
-  char host[256] = {};
-  gethostname(host, sizeof(host) - 1);
-  return host;
+  return HostName();
 }
 
 absl::StatusOr<db::CostConstantsRecord> CostEstimator::Constants(const std::string& scene_hash) {

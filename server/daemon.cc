@@ -132,7 +132,7 @@ void Daemon::Shutdown() {
   }
   impl_->shut_down = true;
   ServerLog()->info("draining: finishing the running frame");
-  impl_->jobs->Drain();
+  impl_->jobs->Shutdown();
   // Give streams a moment to see the final state, then stop.
   impl_->server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
   ServerLog()->info("stopped");

@@ -7,11 +7,13 @@
 #include <filesystem>
 #include <random>
 
+#include <absl/strings/numbers.h>
 #include <absl/strings/str_cat.h>
 #include <absl/strings/str_format.h>
 #include <spdlog/spdlog.h>
 
 #include "common/status_macros.h"
+#include "renderer/checkpoint.h"
 #include "renderer/cost_partition.h"
 #include "renderer/image_io.h"
 #include "renderer/performance_blend.h"
@@ -19,6 +21,7 @@
 #include "renderer/renderer.h"
 #include "renderer/resource_manager.h"
 #include "renderer/scene_loader.h"
+#include "server/host_info.h"
 #include "server/logging.h"
 
 namespace rendernode::server {
@@ -61,16 +64,40 @@ renderer::RenderSettings SettingsFor(const db::JobRecord& job) {
   return s;
 }
 
+// Everything a frame's pixels depend on: a checkpoint written under another key is not used.
+std::string CheckpointKey(const db::JobRecord& job, int frame) {
+  return absl::StrCat("job ", job.id, " frame ", frame, " scene ", job.scene_hash, " ", job.width,
+                      "x", job.height, " spp ", job.samples_per_pixel, " depth ", job.max_depth,
+                      " seed ", job.seed, " filter ", job.filter, " region ", job.region_x0, ",",
+                      job.region_y0, ",", job.region_x1, ",", job.region_y1);
+}
+
 }  // namespace
 
 // Forwards renderer progress into the manager's live state (called from render threads).
+// Also checkpoints the frame between sample passes, stops it there when the node drains, and
+// cancels it when the process grows beyond the frame's memory limit.
 class JobManager::FrameProgress final : public renderer::ProgressSink {
  public:
-  explicit FrameProgress(JobManager& manager) : manager_(manager) {}
+  FrameProgress(JobManager& manager,
+                std::string job_id,
+                std::string checkpoint_path,
+                std::string checkpoint_key,
+                int64_t memory_limit,
+                renderer::CancellationToken* cancel)
+      : manager_(manager),
+        job_id_(std::move(job_id)),
+        checkpoint_path_(std::move(checkpoint_path)),
+        checkpoint_key_(std::move(checkpoint_key)),
+        memory_(memory_limit),
+        cancel_(cancel),
+        last_checkpoint_(std::chrono::steady_clock::now()) {}
+
   void OnFrameStarted(int frame, int tiles_total, int64_t samples_total) override {
     Update(LiveFrame{frame, 0, tiles_total, 0, samples_total});
   }
   void OnTileDone(const renderer::TileProgress& p) override {
+    CheckMemory();
     // Publish at most ~200 steps a frame: with single-pixel tasks there are millions of tiles.
     const int step =
         static_cast<int>(static_cast<int64_t>(p.tiles_done) * 200 / std::max(1, p.tiles_total));
@@ -82,7 +109,51 @@ class JobManager::FrameProgress final : public renderer::ProgressSink {
     Update(LiveFrame{p.frame, p.tiles_done, p.tiles_total, p.samples_done, p.samples_total});
   }
 
+  bool OnPassDone(const renderer::Accumulation& state) override {
+    bool stop;
+    int interval;
+    {
+      std::lock_guard lock(manager_.mu_);
+      stop = manager_.StopAtPassLocked();
+      interval = manager_.config_.checkpoint.interval_seconds;
+    }
+    const auto now = std::chrono::steady_clock::now();
+    const bool due = interval > 0 && now - last_checkpoint_ >= std::chrono::seconds(interval);
+    if (stop || due) {
+      last_checkpoint_ = now;
+      if (absl::Status s = renderer::WriteCheckpoint(checkpoint_path_, checkpoint_key_, state);
+          !s.ok()) {
+        // The frame goes on (or stops and starts over later): a failed checkpoint loses time,
+        // never the frame's correctness.
+        JobsLog()->error("[job {}] frame {}: checkpoint failed: {}", job_id_, state.frame,
+                         std::string(s.message()));
+      } else {
+        checkpointed_samples_ = state.samples_done;
+        JobsLog()->info("[job {}] frame {}: checkpoint at {} samples per pixel", job_id_,
+                        state.frame, state.samples_done);
+      }
+    }
+    return !stop;
+  }
+  int PassThreads() override {
+    std::lock_guard lock(manager_.mu_);
+    const int threads = std::max(1, manager_.RenderThreadsLocked());
+    if (manager_.running_) {
+      manager_.running_->threads = threads;
+    }
+    return threads;
+  }
+  bool memory_exceeded() const { return memory_.exceeded(); }
+  int64_t peak_growth() const { return memory_.peak_growth(); }
+  int checkpointed_samples() const { return checkpointed_samples_; }
+
  private:
+  void CheckMemory() {
+    if (memory_.Check()) {
+      cancel_->Cancel();
+    }
+  }
+
   void Update(const LiveFrame& live) {
     {
       std::lock_guard lock(manager_.mu_);
@@ -95,8 +166,27 @@ class JobManager::FrameProgress final : public renderer::ProgressSink {
     manager_.Notify();
   }
   JobManager& manager_;
+  const std::string job_id_;
+  const std::string checkpoint_path_;
+  const std::string checkpoint_key_;
+  MemoryWatchdog memory_;
+  renderer::CancellationToken* cancel_;
+  std::chrono::steady_clock::time_point last_checkpoint_;
+  int checkpointed_samples_ = 0;
   std::atomic<int> published_step_{-1};
 };
+
+std::string_view NodeStateName(NodeState state) {
+  switch (state) {
+    case NodeState::kUp:
+      return "up";
+    case NodeState::kDraining:
+      return "draining";
+    case NodeState::kDrained:
+      return "drained";
+  }
+  return "up";
+}
 
 JobManager::JobManager(db::JobStore& store, renderer::ResourceManager& resources, NodeConfig config)
     : store_(store),
@@ -105,10 +195,112 @@ JobManager::JobManager(db::JobStore& store, renderer::ResourceManager& resources
       renderer_(
           std::make_unique<renderer::Renderer>(renderer::RendererOptions{config_.render_threads})),
       estimator_(std::make_unique<CostEstimator>(store_, *renderer_)),
-      started_(std::chrono::steady_clock::now()) {}
+      started_(std::chrono::steady_clock::now()),
+      cores_total_(config_.render_threads > 0 ? config_.render_threads : HardwareCores()) {}
 
 JobManager::~JobManager() {
-  Drain();
+  Shutdown();
+}
+
+bool JobManager::PausedLocked() const {
+  return drain_.has_value() || locked_cores_ >= cores_total_;
+}
+
+bool JobManager::StopAtPassLocked() const {
+  return stop_worker_ || drain_ == DrainMode::kImmediate || locked_cores_ >= cores_total_;
+}
+
+int JobManager::RenderThreadsLocked() const {
+  return std::max(0, cores_total_ - locked_cores_);
+}
+
+int64_t JobManager::FrameMemoryLimit() const {
+  if (config_.limits.max_job_memory_mb > 0) {
+    return config_.limits.max_job_memory_mb << 20;
+  }
+  return MemoryTotalBytes() / 10 * 9;
+}
+
+std::string JobManager::CheckpointPath(const std::string& job_id, int frame) const {
+  return (fs::path(config_.state_dir) / "checkpoints" / absl::StrCat(job_id, ".", frame, ".ckpt"))
+      .string();
+}
+
+void JobManager::RemoveCheckpoints(const db::JobRecord& job) {
+  std::error_code ec;
+  for (int f = job.frame_start; f <= job.frame_end; ++f) {
+    fs::remove(CheckpointPath(job.id, f), ec);
+  }
+}
+
+void JobManager::PersistNodeSettings() {
+  std::string drain;
+  int locked;
+  {
+    std::lock_guard lock(mu_);
+    drain = !drain_ ? "" : *drain_ == DrainMode::kLazy ? "lazy" : "immediate";
+    locked = locked_cores_;
+  }
+  for (absl::Status s : {store_.SetNodeSetting("drain", drain),
+                         store_.SetNodeSetting("locked_cores", absl::StrCat(locked))}) {
+    if (!s.ok()) {
+      ServerLog()->error("cannot save the node's drain and lock state: {}", s.ToString());
+    }
+  }
+}
+
+NodeSnapshot JobManager::Drain(DrainMode mode) {
+  {
+    std::lock_guard lock(mu_);
+    if (!drain_ || mode == DrainMode::kImmediate) {
+      drain_ = mode;
+    }
+  }
+  PersistNodeSettings();
+  ServerLog()->info("draining ({})", mode == DrainMode::kLazy
+                                         ? "lazy: the running frame finishes"
+                                         : "immediate: the running frame checkpoints");
+  Notify();
+  return Status();
+}
+
+NodeSnapshot JobManager::Resume() {
+  {
+    std::lock_guard lock(mu_);
+    drain_.reset();
+    work_hint_ = true;
+  }
+  PersistNodeSettings();
+  ServerLog()->info("resumed: taking work again");
+  Notify();
+  return Status();
+}
+
+absl::StatusOr<NodeSnapshot> JobManager::LockCores(int count) {
+  if (count == 0) {
+    return absl::InvalidArgumentError("cores must be positive (or -1 for all)");
+  }
+  {
+    std::lock_guard lock(mu_);
+    locked_cores_ = count < 0 ? cores_total_ : std::min(cores_total_, locked_cores_ + count);
+  }
+  PersistNodeSettings();
+  Notify();
+  return Status();
+}
+
+absl::StatusOr<NodeSnapshot> JobManager::UnlockCores(int count) {
+  if (count == 0) {
+    return absl::InvalidArgumentError("cores must be positive (or -1 for all)");
+  }
+  {
+    std::lock_guard lock(mu_);
+    locked_cores_ = count < 0 ? 0 : std::max(0, locked_cores_ - count);
+    work_hint_ = true;
+  }
+  PersistNodeSettings();
+  Notify();
+  return Status();
 }
 
 double JobManager::Now() const {
@@ -128,21 +320,39 @@ absl::Status JobManager::Start() {
   if (requeued > 0) {
     JobsLog()->info("requeued {} job(s) interrupted by the previous run", requeued);
   }
+  RN_ASSIGN_OR_RETURN(const std::optional<std::string> drain, store_.GetNodeSetting("drain"));
+  RN_ASSIGN_OR_RETURN(const std::optional<std::string> locked,
+                      store_.GetNodeSetting("locked_cores"));
   {
     std::lock_guard lock(mu_);
+    if (drain == "lazy") {
+      drain_ = DrainMode::kLazy;
+    } else if (drain == "immediate") {
+      drain_ = DrainMode::kImmediate;
+    }
+    int cores = 0;
+    if (locked && absl::SimpleAtoi(*locked, &cores)) {
+      locked_cores_ = std::clamp(cores, 0, cores_total_);
+    }
+    if (drain_) {
+      ServerLog()->warn("the node was drained before it stopped and stays drained until Resume");
+    }
+    if (locked_cores_ > 0) {
+      ServerLog()->info("{} of {} cores locked (as before the restart)", locked_cores_,
+                        cores_total_);
+    }
     work_hint_ = true;
   }
   worker_ = std::thread([this] { WorkerLoop(); });
   return absl::OkStatus();
 }
 
-void JobManager::Drain() {
+void JobManager::Shutdown() {
   {
     std::lock_guard lock(mu_);
     if (stop_worker_ && !worker_.joinable()) {
       return;
     }
-    draining_ = true;
     stop_worker_ = true;
   }
   changed_.notify_all();
@@ -226,6 +436,29 @@ absl::Status JobManager::Validate(const JobRequest& r, db::JobRecord* job) {
   }
   job->priority = r.priority;
   job->deadline = r.deadline;
+  const int64_t node_memory = FrameMemoryLimit();
+  if (r.memory_limit_bytes < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("memory_limit_mb must not be negative, got ", r.memory_limit_bytes >> 20));
+  }
+  if (r.memory_limit_bytes > node_memory) {
+    return absl::ResourceExhaustedError(absl::StrCat("memory_limit_mb ", r.memory_limit_bytes >> 20,
+                                                     " exceeds this node's per-frame limit of ",
+                                                     node_memory >> 20, " MiB"));
+  }
+  job->memory_limit_bytes = r.memory_limit_bytes;
+  {
+    renderer::RenderSettings settings = SettingsFor(*job);
+    const int64_t needed =
+        renderer::EstimateFrameMemory(scene, settings) + renderer::SceneMemory(scene);
+    const int64_t limit = r.memory_limit_bytes > 0 ? r.memory_limit_bytes : node_memory;
+    if (needed > limit) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          "a ", job->width, "x", job->height, " frame of ", scene_path, " needs about ",
+          needed >> 20, " MiB (frame buffers, geometry, textures); the limit is ", limit >> 20,
+          " MiB"));
+    }
+  }
   if (r.region) {
     const renderer::TileRect& g = *r.region;
     if (g.empty() || g.x0 < 0 || g.y0 < 0 || g.x1 > job->width || g.y1 > job->height) {
@@ -252,8 +485,12 @@ absl::Status JobManager::Validate(const JobRequest& r, db::JobRecord* job) {
 absl::StatusOr<JobSnapshot> JobManager::Submit(const JobRequest& request) {
   {
     std::lock_guard lock(mu_);
-    if (draining_) {
-      return absl::UnavailableError("this node is draining and accepts no new jobs");
+    if (stop_worker_) {
+      return absl::UnavailableError("this node is shutting down and accepts no new jobs");
+    }
+    if (drain_) {
+      return absl::UnavailableError(
+          "this node is drained and accepts no new jobs until it is resumed (ResumeNode)");
     }
   }
   db::JobRecord job;
@@ -371,12 +608,18 @@ NodeSnapshot JobManager::Status() {
   NodeSnapshot s;
   {
     std::lock_guard lock(mu_);
-    s.draining = draining_;
+    s.draining = drain_.has_value() || stop_worker_;
+    s.state = !s.draining ? NodeState::kUp : running_ ? NodeState::kDraining : NodeState::kDrained;
+    s.cores_total = cores_total_;
+    s.cores_locked = locked_cores_;
     if (running_) {
       s.running_job_id = running_->job_id;
       s.running_frame = running_->live ? running_->live->frame : 0;
+      s.cores_in_use = running_->threads;
+      s.running_frame_estimate_bytes = running_->estimate_bytes;
     }
   }
+  s.frame_memory_limit_bytes = FrameMemoryLimit();
   s.uptime_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
   if (auto queued = store_.QueuedJobs(); queued.ok()) {
@@ -398,7 +641,7 @@ absl::Status JobManager::Watch(const std::string& id,
       if (stop()) {
         return absl::CancelledError("watch cancelled by the client");
       }
-      if (draining_ && !running_) {
+      if (stop_worker_ && !running_) {
         return absl::UnavailableError(
             absl::StrCat("the node is shutting down; job ", id, " resumes when it restarts"));
       }
@@ -411,7 +654,7 @@ void JobManager::WorkerLoop() {
   for (;;) {
     {
       std::unique_lock lock(mu_);
-      changed_.wait(lock, [&] { return stop_worker_ || work_hint_; });
+      changed_.wait(lock, [&] { return stop_worker_ || (work_hint_ && !PausedLocked()); });
       if (stop_worker_) {
         return;
       }
@@ -438,14 +681,14 @@ void JobManager::RunJob(const db::JobRecord& job) {
   auto cancel = std::make_shared<renderer::CancellationToken>();
   {
     std::lock_guard lock(mu_);
-    if (stop_worker_) {
+    if (stop_worker_ || PausedLocked()) {
       return;
     }
     absl::StatusOr<db::JobRecord> current = store_.GetJob(job.id);
     if (!current.ok() || current->state != db::JobState::kQueued) {
       return;  // cancelled since it was read from the queue
     }
-    running_ = Running{job.id, cancel, std::nullopt, std::chrono::steady_clock::now(), 0, 0};
+    running_ = Running{job.id, cancel, std::nullopt, std::chrono::steady_clock::now(), 0, 0, 0, 0};
   }
   auto finish = [&](db::JobState state, const std::string& error) {
     const double now = Now();
@@ -453,6 +696,9 @@ void JobManager::RunJob(const db::JobRecord& job) {
       if (absl::Status s = store_.CancelPendingFrames(job.id, now); !s.ok()) {
         JobsLog()->error("[job {}] cannot update frames: {}", job.id, s.ToString());
       }
+    }
+    if (state != db::JobState::kQueued) {
+      RemoveCheckpoints(job);
     }
     if (absl::Status s = store_.SetJobState(job.id, state, error, now); !s.ok()) {
       JobsLog()->error("[job {}] cannot record state {}: {}", job.id, db::ToString(state),
@@ -489,14 +735,20 @@ void JobManager::RunJob(const db::JobRecord& job) {
     finish(db::JobState::kFailed, frames.status().ToString());
     return;
   }
+  bool interrupted = false;
   for (const db::FrameRecord& frame : *frames) {
     if (frame.state == db::FrameState::kDone) {
       continue;  // a finished frame is never rendered twice
     }
     {
       std::lock_guard lock(mu_);
-      if (stop_worker_) {
-        JobsLog()->info("[job {}] draining: requeued before frame {}", job.id, frame.frame);
+      if (stop_worker_ || PausedLocked()) {
+        JobsLog()->info("[job {}] {}: requeued before frame {}", job.id,
+                        stop_worker_ ? "shutting down"
+                        : drain_     ? "draining"
+                                     : "all cores locked",
+                        frame.frame);
+        interrupted = true;
         break;
       }
     }
@@ -513,11 +765,15 @@ void JobManager::RunJob(const db::JobRecord& job) {
       finish(db::JobState::kFailed, absl::StrCat("frame ", result.frame, ": ", result.error));
       return;
     }
+    if (result.state == db::FrameState::kPending) {
+      interrupted = true;  // stopped at a sample pass (checkpointed): back to the queue
+      break;
+    }
   }
-  bool requeue;
+  bool requeue = interrupted;
   {
     std::lock_guard lock(mu_);
-    requeue = stop_worker_;
+    requeue = requeue || stop_worker_ || PausedLocked();
   }
   if (requeue) {
     // Check whether the last frame finished anyway.
@@ -679,9 +935,35 @@ db::FrameRecord JobManager::RenderOneFrame(
     return frame;
   }
   Notify();
-  JobsLog()->info("[job {}] frame {} started", job.id, frame.frame);
-  FrameProgress progress(*this);
   renderer::RenderSettings settings = SettingsFor(job);
+  settings.samples_per_pass = config_.checkpoint.samples_per_pass;
+  const std::string checkpoint_path = CheckpointPath(job.id, frame.frame);
+  const std::string checkpoint_key = CheckpointKey(job, frame.frame);
+  std::optional<renderer::Accumulation> resume;
+  if (absl::StatusOr<renderer::Accumulation> saved =
+          renderer::ReadCheckpoint(checkpoint_path, checkpoint_key);
+      saved.ok()) {
+    resume = *std::move(saved);
+    JobsLog()->info("[job {}] frame {} resumes from its checkpoint at {} of {} samples per pixel",
+                    job.id, frame.frame, resume->samples_done, job.samples_per_pixel);
+  } else if (!absl::IsNotFound(saved.status())) {
+    JobsLog()->warn("[job {}] frame {}: checkpoint not used, starting over: {}", job.id,
+                    frame.frame, std::string(saved.status().message()));
+    std::error_code ec;
+    fs::remove(checkpoint_path, ec);
+  } else {
+    JobsLog()->info("[job {}] frame {} started", job.id, frame.frame);
+  }
+  const int64_t memory_limit =
+      job.memory_limit_bytes > 0 ? job.memory_limit_bytes : FrameMemoryLimit();
+  {
+    std::lock_guard lock(mu_);
+    if (running_) {
+      running_->estimate_bytes = renderer::EstimateFrameMemory(scene, settings);
+    }
+  }
+  FrameProgress progress(*this, job.id, checkpoint_path, checkpoint_key, memory_limit,
+                         cancel.get());
   if (settings.subdivision != renderer::Subdivision::kFixed) {
     // The nearest rendered frame's PI orders the tiles; the warp is skipped here because only
     // the order matters and it would cost an extra pass (see bench/load_balance).
@@ -701,10 +983,31 @@ db::FrameRecord JobManager::RenderOneFrame(
                       std::string(prediction.status().message()));
     }
   }
-  absl::StatusOr<renderer::FrameResult> result =
-      renderer_->RenderFrame(scene, frame.frame, settings, &progress, cancel.get());
+  absl::StatusOr<renderer::FrameResult> result = renderer_->RenderFrame(
+      scene, frame.frame, settings, &progress, cancel.get(), resume ? &*resume : nullptr);
+  resume.reset();
   frame.finished_at = Now();
-  if (!result.ok()) {
+  if (absl::IsAborted(result.status())) {
+    // Stopped between passes for a drain, a shutdown or locked cores; checkpointed if it could.
+    frame.state = db::FrameState::kPending;
+    frame.finished_at = 0;
+    JobsLog()->info(
+        "[job {}] frame {} stopped at a sample pass ({})", job.id, frame.frame,
+        progress.checkpointed_samples() > 0
+            ? absl::StrCat("continues from ", progress.checkpointed_samples(), " samples per pixel")
+            : std::string("no checkpoint: starts over"));
+    if (absl::Status s = store_.UpdateFrame(frame); !s.ok()) {
+      JobsLog()->error("[job {}] cannot record frame {}: {}", job.id, frame.frame, s.ToString());
+    }
+    Notify();
+    return frame;
+  }
+  if (!result.ok() && progress.memory_exceeded()) {
+    frame.state = db::FrameState::kFailed;
+    frame.error = absl::StrCat("RESOURCE_EXHAUSTED: the frame grew beyond its memory limit of ",
+                               memory_limit >> 20, " MiB (", progress.peak_growth() >> 20,
+                               " MiB more than at its start)");
+  } else if (!result.ok()) {
     frame.state =
         absl::IsCancelled(result.status()) ? db::FrameState::kCancelled : db::FrameState::kFailed;
     frame.error = std::string(result.status().message());
@@ -737,6 +1040,8 @@ db::FrameRecord JobManager::RenderOneFrame(
     frame.error = absl::StrCat("cannot record the frame: ", s.ToString());
   }
   if (frame.state == db::FrameState::kDone) {
+    std::error_code ec;
+    fs::remove(checkpoint_path, ec);
     RecordPerformance(job.id, frame.frame, result->performance);
     if (!settings.region) {
       if (absl::Status s =

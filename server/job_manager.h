@@ -53,6 +53,7 @@ struct JobRequest {
   renderer::Subdivision subdivision = renderer::Subdivision::kFixed;
   int priority = 0;
   double deadline = 0;
+  int64_t memory_limit_bytes = 0;  // 0: the node's limit
 };
 
 // A frame's predicted cost, and its split into equal-cost regions when asked.
@@ -94,12 +95,27 @@ struct FramePerformance {
   std::vector<db::PerformanceSummary> channels;
 };
 
+// Up: takes and runs jobs. Draining: a drain was asked for and a frame is still running.
+// Drained: a drain was asked for and nothing runs; queued jobs wait for Resume.
+enum class NodeState { kUp, kDraining, kDrained };
+std::string_view NodeStateName(NodeState state);
+
+// Lazy: finish the running frame, then stop. Immediate: checkpoint the running frame at its
+// next sample pass, then stop; it continues from the checkpoint after Resume.
+enum class DrainMode { kLazy, kImmediate };
+
 struct NodeSnapshot {
   int queue_length = 0;
   std::string running_job_id;
   int running_frame = 0;
-  bool draining = false;
+  bool draining = false;  // draining or drained, or shutting down
+  NodeState state = NodeState::kUp;
   double uptime_seconds = 0;
+  int cores_total = 0;   // render cores of this node (config threads, else hardware)
+  int cores_locked = 0;  // not available to jobs (LockCores)
+  int cores_in_use = 0;  // render threads of the running pass; 0 when idle
+  int64_t frame_memory_limit_bytes = 0;      // per-frame memory limit of the node
+  int64_t running_frame_estimate_bytes = 0;  // estimated memory of the running frame
 };
 
 class JobManager {
@@ -109,10 +125,25 @@ class JobManager {
   JobManager(const JobManager&) = delete;
   JobManager& operator=(const JobManager&) = delete;
 
-  // Requeues jobs interrupted by a crash and starts the worker.
+  // Requeues jobs interrupted by a crash, restores the drain state and locked cores of the
+  // previous run, and starts the worker.
   absl::Status Start();
-  // Stops accepting jobs, finishes the running frame, requeues its job, joins the worker.
-  void Drain();
+  // For process exit: stops accepting jobs, checkpoints the running frame at its next sample
+  // pass (a frame rendered in one pass finishes), requeues its job and joins the worker.
+  void Shutdown();
+
+  // Capacity control (RQD-style). Drain and lock state persist across restarts.
+  // Drain: stop taking work (SubmitJob answers UNAVAILABLE); see DrainMode. Draining again
+  // with kImmediate upgrades a lazy drain.
+  NodeSnapshot Drain(DrainMode mode);
+  // Takes work again; jobs requeued by the drain continue (from their checkpoints).
+  NodeSnapshot Resume();
+  // Makes `count` more cores (or all, with count < 0) unavailable to jobs, from the next
+  // sample pass on; with every core locked the running frame checkpoints and waits. Locking
+  // more than there are locks them all. INVALID_ARGUMENT for count == 0.
+  absl::StatusOr<NodeSnapshot> LockCores(int count);
+  // Gives `count` locked cores (all, with count < 0) back. INVALID_ARGUMENT for count == 0.
+  absl::StatusOr<NodeSnapshot> UnlockCores(int count);
 
   // INVALID_ARGUMENT / NOT_FOUND for a bad scene or request, RESOURCE_EXHAUSTED beyond the
   // limits, UNAVAILABLE while draining. Nothing is stored on error.
@@ -153,6 +184,8 @@ class JobManager {
     std::chrono::steady_clock::time_point started;
     double seconds_done = 0;  // render time of frames finished in this run
     int frames_done_in_run = 0;
+    int threads = 0;             // render threads of the current pass
+    int64_t estimate_bytes = 0;  // estimated memory of the current frame
   };
 
   void WorkerLoop();
@@ -169,6 +202,14 @@ class JobManager {
   absl::StatusOr<JobSnapshot> SnapshotLocked(const std::string& id);
   void Notify();
   double Now() const;
+  // Whether the worker may start a job or frame / must stop the running frame at its next pass.
+  bool PausedLocked() const;
+  bool StopAtPassLocked() const;
+  int RenderThreadsLocked() const;
+  void PersistNodeSettings();
+  std::string CheckpointPath(const std::string& job_id, int frame) const;
+  void RemoveCheckpoints(const db::JobRecord& job);
+  int64_t FrameMemoryLimit() const;
 
   db::JobStore& store_;
   renderer::ResourceManager& resources_;
@@ -180,8 +221,10 @@ class JobManager {
   std::mutex mu_;
   std::condition_variable changed_;  // any job changed, or work arrived
   uint64_t generation_ = 0;
-  bool draining_ = false;
-  bool stop_worker_ = false;
+  bool stop_worker_ = false;  // shutting down
+  std::optional<DrainMode> drain_;
+  int locked_cores_ = 0;
+  const int cores_total_;
   bool work_hint_ = false;  // a job may be queued
   std::optional<Running> running_;
   std::thread worker_;

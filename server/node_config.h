@@ -19,6 +19,16 @@ struct Limits {
   int max_depth = 1024;
   int max_frames_per_job = 10000;
   int max_queue_length = 1000;  // queued jobs (not counting the running one)
+  // Memory one frame may use (frame buffers, scene, textures), MiB. 0: 90% of physical memory.
+  // A job may ask for less; a frame that would need more fails with RESOURCE_EXHAUSTED.
+  long long max_job_memory_mb = 0;
+};
+
+// Progressive rendering: frames render in passes of samples and are checkpointed to
+// <state_dir>/checkpoints so that a drain, restart or crash loses at most one interval.
+struct CheckpointConfig {
+  int samples_per_pass = 16;
+  int interval_seconds = 60;  // 0: checkpoint only when draining or shutting down
 };
 
 struct NodeConfig {
@@ -26,6 +36,7 @@ struct NodeConfig {
   std::string state_dir;   // database, outputs and logs live here
   int render_threads = 0;  // 0 = all cores
   Limits limits;
+  CheckpointConfig checkpoint;
   std::vector<std::string> auth_tokens;  // non-empty: every RPC needs one of them
 };
 

@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -12,6 +13,8 @@
 
 #include <sys/sysinfo.h>
 
+#include "common/status_macros.h"
+#include "server/host_info.h"
 #include "server/logging.h"
 
 #ifndef RENDERNODE_VERSION
@@ -103,19 +106,6 @@ bool IsFrameFinished(db::FrameState s) {
          s == db::FrameState::kCancelled;
 }
 
-int64_t MemInfoBytes(const std::string& key) {
-  std::ifstream in("/proc/meminfo");
-  std::string name;
-  int64_t kib = 0;
-  std::string unit;
-  while (in >> name >> kib >> unit) {
-    if (name == key + ":") {
-      return kib * 1024;
-    }
-  }
-  return 0;
-}
-
 // The events between two snapshots of the same job, in a sensible order.
 std::vector<v1::JobEvent> Diff(const JobSnapshot& before, const JobSnapshot& after) {
   std::vector<v1::JobEvent> events;
@@ -199,6 +189,7 @@ void ToProto(const JobSnapshot& snap, v1::Job* job) {
   s->set_name(r.name);
   s->set_priority(r.priority);
   s->set_deadline(r.deadline);
+  s->set_memory_limit_mb(r.memory_limit_bytes >> 20);
   switch (renderer::ParseSubdivision(r.subdivision)) {
     case renderer::Subdivision::kFixed:
       s->set_subdivision(v1::SUBDIVISION_FIXED);
@@ -317,6 +308,11 @@ grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
     }
     r.priority = request->priority();
     r.deadline = request->deadline();
+    if (request->memory_limit_mb() < 0 || request->memory_limit_mb() > (int64_t{1} << 40)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("memory_limit_mb must be in [0, 2^40], got ", request->memory_limit_mb()));
+    }
+    r.memory_limit_bytes = request->memory_limit_mb() << 20;
     absl::StatusOr<JobSnapshot> snap = jobs_.Submit(r);
     if (!snap.ok()) {
       ServerLog()->warn("SubmitJob rejected {}: {}", r.scene_path, snap.status().ToString());
@@ -389,13 +385,11 @@ grpc::Status RenderNodeService::GetNodeStatus(grpc::ServerContext* context,
                                               const v1::GetNodeStatusRequest* request,
                                               v1::NodeStatus* response) {
   return Guard(auth_, context, "GetNodeStatus", [&]() -> absl::Status {
-    char host[256] = {};
-    gethostname(host, sizeof(host) - 1);
-    response->set_hostname(host);
+    response->set_hostname(HostName());
     response->set_version(RENDERNODE_VERSION);
-    response->set_cores(static_cast<int>(std::thread::hardware_concurrency()));
-    response->set_memory_total_bytes(MemInfoBytes("MemTotal"));
-    response->set_memory_available_bytes(MemInfoBytes("MemAvailable"));
+    response->set_cores(HardwareCores());
+    response->set_memory_total_bytes(MemoryTotalBytes());
+    response->set_memory_available_bytes(MemoryAvailableBytes());
     const NodeSnapshot node = jobs_.Status();
     response->set_queue_length(node.queue_length);
     response->set_running_job_id(node.running_job_id);
@@ -665,6 +659,120 @@ grpc::Status RenderNodeService::GetPerformanceImage(grpc::ServerContext* context
       }
       response->set_exr(std::move(bytes));
     }
+    return absl::OkStatus();
+  });
+}
+
+namespace {
+
+void FillReport(JobManager& jobs, v1::NodeReport* out) {
+  const NodeSnapshot node = jobs.Status();
+  out->set_hostname(HostName());
+  out->set_version(RENDERNODE_VERSION);
+  out->set_uptime_seconds(node.uptime_seconds);
+  switch (node.state) {
+    case NodeState::kUp:
+      out->set_state(v1::NODE_STATE_UP);
+      break;
+    case NodeState::kDraining:
+      out->set_state(v1::NODE_STATE_DRAINING);
+      break;
+    case NodeState::kDrained:
+      out->set_state(v1::NODE_STATE_DRAINED);
+      break;
+  }
+  out->set_cores_total(node.cores_total);
+  out->set_cores_locked(node.cores_locked);
+  out->set_cores_in_use(node.cores_in_use);
+  out->set_hardware_threads(HardwareCores());
+  out->set_memory_total_bytes(MemoryTotalBytes());
+  out->set_memory_available_bytes(MemoryAvailableBytes());
+  const std::array<double, 3> load = LoadAverages();
+  out->set_load_1m(load[0]);
+  out->set_load_5m(load[1]);
+  out->set_load_15m(load[2]);
+  out->set_queue_length(node.queue_length);
+  out->set_running_job_id(node.running_job_id);
+  out->set_running_frame(node.running_frame);
+  if (!node.running_job_id.empty()) {
+    if (absl::StatusOr<JobSnapshot> snap = jobs.Get(node.running_job_id); snap.ok() && snap->live) {
+      const LiveFrame& live = *snap->live;
+      out->set_running_frame_progress(live.samples_total > 0
+                                          ? static_cast<double>(live.samples_done) /
+                                                static_cast<double>(live.samples_total)
+                                          : 0);
+    }
+  }
+  out->set_daemon_rss_bytes(ProcessRssBytes());
+  out->set_running_frame_estimate_bytes(node.running_frame_estimate_bytes);
+  out->set_frame_memory_limit_bytes(node.frame_memory_limit_bytes);
+}
+
+}  // namespace
+
+grpc::Status RenderNodeService::GetNodeReport(grpc::ServerContext* context,
+                                              const v1::GetNodeReportRequest* request,
+                                              v1::NodeReport* response) {
+  return Guard(auth_, context, "GetNodeReport", [&]() -> absl::Status {
+    FillReport(jobs_, response);
+    return absl::OkStatus();
+  });
+}
+
+grpc::Status RenderNodeService::DrainNode(grpc::ServerContext* context,
+                                          const v1::DrainNodeRequest* request,
+                                          v1::NodeReport* response) {
+  return Guard(auth_, context, "DrainNode", [&]() -> absl::Status {
+    switch (request->mode()) {
+      case v1::DrainNodeRequest::MODE_LAZY:
+        jobs_.Drain(DrainMode::kLazy);
+        break;
+      case v1::DrainNodeRequest::MODE_IMMEDIATE:
+        jobs_.Drain(DrainMode::kImmediate);
+        break;
+      default:
+        return absl::InvalidArgumentError(
+            absl::StrCat("mode must be MODE_LAZY or MODE_IMMEDIATE, got ", request->mode()));
+    }
+    FillReport(jobs_, response);
+    return absl::OkStatus();
+  });
+}
+
+grpc::Status RenderNodeService::ResumeNode(grpc::ServerContext* context,
+                                           const v1::ResumeNodeRequest* request,
+                                           v1::NodeReport* response) {
+  return Guard(auth_, context, "ResumeNode", [&]() -> absl::Status {
+    jobs_.Resume();
+    FillReport(jobs_, response);
+    return absl::OkStatus();
+  });
+}
+
+grpc::Status RenderNodeService::LockCores(grpc::ServerContext* context,
+                                          const v1::LockCoresRequest* request,
+                                          v1::NodeReport* response) {
+  return Guard(auth_, context, "LockCores", [&]() -> absl::Status {
+    if (!request->all() && request->cores() <= 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("cores must be positive (or set all), got ", request->cores()));
+    }
+    RN_RETURN_IF_ERROR(jobs_.LockCores(request->all() ? -1 : request->cores()).status());
+    FillReport(jobs_, response);
+    return absl::OkStatus();
+  });
+}
+
+grpc::Status RenderNodeService::UnlockCores(grpc::ServerContext* context,
+                                            const v1::UnlockCoresRequest* request,
+                                            v1::NodeReport* response) {
+  return Guard(auth_, context, "UnlockCores", [&]() -> absl::Status {
+    if (!request->all() && request->cores() <= 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("cores must be positive (or set all), got ", request->cores()));
+    }
+    RN_RETURN_IF_ERROR(jobs_.UnlockCores(request->all() ? -1 : request->cores()).status());
+    FillReport(jobs_, response);
     return absl::OkStatus();
   });
 }

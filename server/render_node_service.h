@@ -51,6 +51,21 @@ class RenderNodeService final : public v1::RenderNode::Service {
   grpc::Status GetPerformanceImage(grpc::ServerContext* context,
                                    const v1::GetPerformanceImageRequest* request,
                                    v1::PerformanceImage* response) override;
+  grpc::Status GetNodeReport(grpc::ServerContext* context,
+                             const v1::GetNodeReportRequest* request,
+                             v1::NodeReport* response) override;
+  grpc::Status DrainNode(grpc::ServerContext* context,
+                         const v1::DrainNodeRequest* request,
+                         v1::NodeReport* response) override;
+  grpc::Status ResumeNode(grpc::ServerContext* context,
+                          const v1::ResumeNodeRequest* request,
+                          v1::NodeReport* response) override;
+  grpc::Status LockCores(grpc::ServerContext* context,
+                         const v1::LockCoresRequest* request,
+                         v1::NodeReport* response) override;
+  grpc::Status UnlockCores(grpc::ServerContext* context,
+                           const v1::UnlockCoresRequest* request,
+                           v1::NodeReport* response) override;
 
   // Largest EXR GetPerformanceImage returns inline (the server's message limit is set above it).
   static constexpr int64_t kMaxInlineExrBytes = 64 << 20;

@@ -31,6 +31,22 @@ TEST(ConfigFileTest, TheExampleDocumentsTheDefaults) {
   EXPECT_EQ(config.limits.max_depth, defaults.limits.max_depth);
   EXPECT_EQ(config.limits.max_frames_per_job, defaults.limits.max_frames_per_job);
   EXPECT_EQ(config.limits.max_queue_length, defaults.limits.max_queue_length);
+  EXPECT_EQ(config.limits.max_job_memory_mb, defaults.limits.max_job_memory_mb);
+  EXPECT_EQ(config.checkpoint.samples_per_pass, defaults.checkpoint.samples_per_pass);
+  EXPECT_EQ(config.checkpoint.interval_seconds, defaults.checkpoint.interval_seconds);
+}
+
+TEST(ConfigFileTest, ReadsTheCheckpointTable) {
+  NodeConfig config;
+  ASSERT_TRUE(ApplyConfigText("[checkpoint]\nsamples_per_pass = 4\ninterval_seconds = 0\n",
+                              "c.toml", &config)
+                  .ok());
+  EXPECT_EQ(config.checkpoint.samples_per_pass, 4);
+  EXPECT_EQ(config.checkpoint.interval_seconds, 0);
+  absl::Status bad = ApplyConfigText("[checkpoint]\nsamples_per_pass = 0\n", "c.toml", &config);
+  EXPECT_THAT(std::string(bad.message()), HasSubstr("checkpoint.samples_per_pass"));
+  bad = ApplyConfigText("[checkpoint]\nevery = 3\n", "c.toml", &config);
+  EXPECT_THAT(std::string(bad.message()), HasSubstr("checkpoint.every: unknown key"));
 }
 
 TEST(ConfigFileTest, AppliesOnlyWhatTheFileSets) {

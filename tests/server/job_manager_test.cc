@@ -1,13 +1,17 @@
 // The job manager against a real store and renderer (in-process, no RPC).
 #include "server/job_manager.h"
 
+#include <chrono>
 #include <filesystem>
+#include <thread>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include "db/sqlite_job_store.h"
+#include "renderer/image_io.h"
 #include "renderer/resource_manager.h"
+#include "server/host_info.h"
 #include "tests/test_util.h"
 
 namespace rendernode::server {
@@ -19,15 +23,31 @@ class JobManagerTest : public ::testing::Test {
  protected:
   void SetUp() override {
     store_ = *db::SqliteJobStore::Open(dir_.File("rendernode.db"));
-    NodeConfig config;
-    config.state_dir = dir_.path().string();
-    config.limits.max_samples_per_pixel = 256;
-    config.limits.max_frames_per_job = 10;
-    config.limits.max_width = 512;
-    config.limits.max_height = 512;
-    config.limits.max_queue_length = 3;
-    jobs_ = std::make_unique<JobManager>(*store_, resources_, config);
+    config_.state_dir = dir_.path().string();
+    config_.limits.max_samples_per_pixel = 256;
+    config_.limits.max_frames_per_job = 10;
+    config_.limits.max_width = 512;
+    config_.limits.max_height = 512;
+    config_.limits.max_queue_length = 3;
+    config_.render_threads = 2;
+    Restart();
+  }
+
+  // A new manager on the same store and state directory, as after a daemon restart.
+  void Restart() {
+    jobs_.reset();
+    jobs_ = std::make_unique<JobManager>(*store_, resources_, config_);
     ASSERT_TRUE(jobs_->Start().ok());
+  }
+
+  // Blocks until the running frame of job `id` has finished some tiles.
+  void WaitForTiles(const std::string& id) {
+    ASSERT_TRUE(jobs_
+                    ->Watch(
+                        id,
+                        [](const JobSnapshot& s) { return !(s.live && s.live->tiles_done > 0); },
+                        [] { return false; })
+                    .ok());
   }
 
   JobRequest Small(const std::string& scene = "scenes/cornell-box/scene.json") {
@@ -62,6 +82,7 @@ class JobManagerTest : public ::testing::Test {
   }
 
   testing::TempDir dir_;
+  NodeConfig config_;
   std::unique_ptr<db::SqliteJobStore> store_;
   renderer::ResourceManager resources_;
   std::unique_ptr<JobManager> jobs_;
@@ -207,7 +228,7 @@ TEST_F(JobManagerTest, CancelsQueuedAndRunningJobs) {
   EXPECT_EQ(WaitForEnd(next->job.id).job.state, db::JobState::kSucceeded);
 }
 
-TEST_F(JobManagerTest, DrainFinishesTheRunningFrameAndRequeuesTheRest) {
+TEST_F(JobManagerTest, ShutdownFinishesASinglePassFrameAndRequeuesTheRest) {
   JobRequest r = Small("scenes/animated/scene.json");
   r.width = r.height = 96;
   r.samples_per_pixel = 16;
@@ -220,7 +241,7 @@ TEST_F(JobManagerTest, DrainFinishesTheRunningFrameAndRequeuesTheRest) {
           ->Watch(
               job->job.id, [](const JobSnapshot& s) { return !s.live; }, [] { return false; })
           .ok());
-  jobs_->Drain();
+  jobs_->Shutdown();
   EXPECT_TRUE(absl::IsUnavailable(jobs_->Submit(Small()).status()));
   auto after = jobs_->Get(job->job.id);
   ASSERT_TRUE(after.ok());
@@ -289,6 +310,204 @@ TEST_F(JobManagerTest, StatusReportsQueueAndRunningJob) {
   EXPECT_EQ(snap->job.state, db::JobState::kRunning);
   ASSERT_TRUE(jobs_->Cancel(first->job.id).ok());
   EXPECT_EQ(WaitForEnd(second->job.id).job.state, db::JobState::kSucceeded);
+}
+
+// Pixels of a finished frame's beauty EXR.
+std::vector<float> BeautyPixels(const db::FrameRecord& frame) {
+  absl::StatusOr<renderer::DecodedImage> image = renderer::ReadImage(frame.beauty_exr);
+  EXPECT_TRUE(image.ok()) << image.status();
+  return image.ok() ? image->pixels : std::vector<float>{};
+}
+
+TEST_F(JobManagerTest, ARestartContinuesTheFrameFromItsCheckpointToTheSameImage) {
+  config_.checkpoint.samples_per_pass = 2;
+  Restart();
+  JobRequest r = Small();
+  r.width = r.height = 128;
+  r.samples_per_pixel = 48;
+  r.seed = 11;
+  auto job = jobs_->Submit(r);
+  ASSERT_TRUE(job.ok()) << job.status();
+  WaitForTiles(job->job.id);
+  jobs_->Shutdown();  // checkpoints at the next pass
+  const std::string checkpoint = dir_.File("checkpoints/" + job->job.id + "." +
+                                           std::to_string(job->job.frame_start) + ".ckpt");
+  ASSERT_TRUE(std::filesystem::exists(checkpoint));
+  auto stopped = jobs_->Get(job->job.id);
+  ASSERT_TRUE(stopped.ok());
+  EXPECT_EQ(stopped->job.state, db::JobState::kQueued);
+  EXPECT_EQ(stopped->frames[0].state, db::FrameState::kPending);
+
+  Restart();
+  const JobSnapshot resumed = WaitForEnd(job->job.id);
+  ASSERT_EQ(resumed.job.state, db::JobState::kSucceeded) << resumed.job.error;
+  EXPECT_FALSE(std::filesystem::exists(checkpoint));  // removed once the frame is done
+  EXPECT_EQ(resumed.frames[0].samples, 128 * 128 * 48);
+
+  // The same job rendered without interruption gives the same pixels, bit for bit.
+  auto again = jobs_->Submit(r);
+  ASSERT_TRUE(again.ok());
+  const JobSnapshot whole = WaitForEnd(again->job.id);
+  ASSERT_EQ(whole.job.state, db::JobState::kSucceeded);
+  const std::vector<float> a = BeautyPixels(resumed.frames[0]);
+  const std::vector<float> b = BeautyPixels(whole.frames[0]);
+  ASSERT_EQ(a.size(), b.size());
+  ASSERT_FALSE(a.empty());
+  EXPECT_TRUE(a == b) << "resumed frame differs from the uninterrupted one";
+}
+
+TEST_F(JobManagerTest, ACorruptCheckpointIsIgnoredAndTheFrameStartsOver) {
+  JobRequest r = Small();
+  r.seed = 3;
+  // A drained node refuses work; one with every core locked queues it without running it, so
+  // its checkpoint can be damaged before it starts.
+  jobs_->Drain(DrainMode::kLazy);
+  EXPECT_TRUE(absl::IsUnavailable(jobs_->Submit(r).status()));
+  jobs_->Resume();
+  ASSERT_TRUE(jobs_->LockCores(-1).ok());
+  auto job = jobs_->Submit(r);
+  ASSERT_TRUE(job.ok());
+  dir_.Write("checkpoints/" + job->job.id + ".1.ckpt", "RNCKPT01 torn");
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  EXPECT_EQ(jobs_->Get(job->job.id)->job.state, db::JobState::kQueued);
+  ASSERT_TRUE(jobs_->UnlockCores(-1).ok());
+  const JobSnapshot done = WaitForEnd(job->job.id);
+  ASSERT_EQ(done.job.state, db::JobState::kSucceeded) << done.job.error;
+  EXPECT_FALSE(std::filesystem::exists(dir_.File("checkpoints/" + job->job.id + ".1.ckpt")));
+}
+
+TEST_F(JobManagerTest, ImmediateDrainCheckpointsAndResumeFinishes) {
+  config_.checkpoint.samples_per_pass = 2;
+  Restart();
+  JobRequest r = Small();
+  r.width = r.height = 128;
+  r.samples_per_pixel = 64;
+  auto job = jobs_->Submit(r);
+  ASSERT_TRUE(job.ok());
+  WaitForTiles(job->job.id);
+  NodeSnapshot node = jobs_->Drain(DrainMode::kImmediate);
+  EXPECT_TRUE(node.draining);
+  EXPECT_TRUE(absl::IsUnavailable(jobs_->Submit(Small()).status()));
+  // The frame stops at its next pass: the node becomes drained with the job requeued.
+  for (int i = 0; i < 500 && jobs_->Status().state != NodeState::kDrained; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  node = jobs_->Status();
+  EXPECT_EQ(node.state, NodeState::kDrained);
+  EXPECT_TRUE(node.running_job_id.empty());
+  auto parked = jobs_->Get(job->job.id);
+  ASSERT_TRUE(parked.ok());
+  EXPECT_EQ(parked->job.state, db::JobState::kQueued);
+  EXPECT_EQ(parked->frames[0].state, db::FrameState::kPending);
+
+  // The drain survives a restart.
+  Restart();
+  EXPECT_EQ(jobs_->Status().state, NodeState::kDrained);
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  EXPECT_EQ(jobs_->Get(job->job.id)->job.state, db::JobState::kQueued);
+
+  EXPECT_EQ(jobs_->Resume().state, NodeState::kUp);
+  const JobSnapshot done = WaitForEnd(job->job.id);
+  EXPECT_EQ(done.job.state, db::JobState::kSucceeded) << done.job.error;
+}
+
+TEST_F(JobManagerTest, LazyDrainFinishesTheRunningFrame) {
+  JobRequest r = Small("scenes/animated/scene.json");
+  r.width = r.height = 64;
+  r.samples_per_pixel = 32;
+  r.frame_start = 1;
+  r.frame_end = 4;
+  auto job = jobs_->Submit(r);
+  ASSERT_TRUE(job.ok());
+  WaitForTiles(job->job.id);
+  EXPECT_EQ(jobs_->Drain(DrainMode::kLazy).state, NodeState::kDraining);
+  for (int i = 0; i < 1000 && jobs_->Status().state != NodeState::kDrained; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_EQ(jobs_->Status().state, NodeState::kDrained);
+  auto parked = jobs_->Get(job->job.id);
+  ASSERT_TRUE(parked.ok());
+  EXPECT_EQ(parked->job.state, db::JobState::kQueued);
+  int done = 0;
+  for (const auto& f : parked->frames) {
+    EXPECT_TRUE(f.state == db::FrameState::kDone || f.state == db::FrameState::kPending);
+    done += f.state == db::FrameState::kDone;
+  }
+  EXPECT_GE(done, 1);  // the frame in flight was finished
+  EXPECT_LT(done, 4);
+  EXPECT_FALSE(std::filesystem::exists(dir_.File("checkpoints")) &&
+               !std::filesystem::is_empty(dir_.File("checkpoints")));
+  jobs_->Resume();
+  EXPECT_EQ(WaitForEnd(job->job.id).job.state, db::JobState::kSucceeded);
+}
+
+TEST_F(JobManagerTest, LockedCoresAreCountedPersistedAndAllLockedPausesWork) {
+  EXPECT_EQ(jobs_->Status().cores_total, 2);
+  EXPECT_TRUE(absl::IsInvalidArgument(jobs_->LockCores(0).status()));
+  EXPECT_TRUE(absl::IsInvalidArgument(jobs_->UnlockCores(0).status()));
+  auto one = jobs_->LockCores(1);
+  ASSERT_TRUE(one.ok());
+  EXPECT_EQ(one->cores_locked, 1);
+  EXPECT_EQ(jobs_->LockCores(5)->cores_locked, 2);  // clamped to the cores there are
+  EXPECT_EQ(jobs_->UnlockCores(1)->cores_locked, 1);
+  Restart();
+  EXPECT_EQ(jobs_->Status().cores_locked, 1);  // survives a restart
+
+  // One free core: a frame renders on one thread.
+  JobRequest r = Small();
+  r.width = r.height = 128;
+  r.samples_per_pixel = 64;
+  auto job = jobs_->Submit(r);
+  ASSERT_TRUE(job.ok());
+  WaitForTiles(job->job.id);
+  EXPECT_EQ(jobs_->Status().cores_in_use, 1);
+  // Every core locked: the running frame stops at its next pass and nothing starts.
+  EXPECT_EQ(jobs_->LockCores(-1)->cores_locked, 2);
+  for (int i = 0; i < 1000 && !jobs_->Status().running_job_id.empty(); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_TRUE(jobs_->Status().running_job_id.empty());
+  EXPECT_EQ(jobs_->Get(job->job.id)->job.state, db::JobState::kQueued);
+  EXPECT_TRUE(jobs_->Submit(Small()).ok());  // locked cores still accept work
+  EXPECT_EQ(jobs_->UnlockCores(-1)->cores_locked, 0);
+  EXPECT_EQ(WaitForEnd(job->job.id).job.state, db::JobState::kSucceeded);
+}
+
+TEST_F(JobManagerTest, JobsBeyondTheirMemoryLimitAreRefused) {
+  config_.limits.max_job_memory_mb = 64;
+  Restart();
+  JobRequest r = Small();
+  r.width = r.height = 512;  // 512x512 x ~100 B/pixel + overhead: under 64 MiB
+  EXPECT_TRUE(jobs_->Submit(r).ok());
+  r.memory_limit_bytes = int64_t{24} << 20;  // the job's own limit, below the estimate
+  absl::Status low = jobs_->Submit(r).status();
+  EXPECT_TRUE(absl::IsResourceExhausted(low)) << low;
+  EXPECT_THAT(std::string(low.message()), HasSubstr("512x512"));
+  EXPECT_THAT(std::string(low.message()), HasSubstr("limit is 24 MiB"));
+  r.memory_limit_bytes = int64_t{100} << 20;  // above the node's limit
+  absl::Status high = jobs_->Submit(r).status();
+  EXPECT_TRUE(absl::IsResourceExhausted(high)) << high;
+  EXPECT_THAT(std::string(high.message()), HasSubstr("64 MiB"));
+  r.memory_limit_bytes = -1;
+  EXPECT_TRUE(absl::IsInvalidArgument(jobs_->Submit(r).status()));
+}
+
+TEST(MemoryWatchdogTest, TripsOnGrowthBeyondTheLimitAndRemembersThePeak) {
+  int64_t rss = 1000;
+  MemoryWatchdog watchdog(
+      500, [&] { return rss; }, std::chrono::microseconds(0));
+  EXPECT_FALSE(watchdog.Check());
+  rss = 1400;  // +400
+  EXPECT_FALSE(watchdog.Check());
+  EXPECT_EQ(watchdog.peak_growth(), 400);
+  rss = 1600;  // +600 > 500
+  EXPECT_TRUE(watchdog.Check());
+  rss = 1000;
+  EXPECT_TRUE(watchdog.Check());  // stays tripped
+  EXPECT_EQ(watchdog.peak_growth(), 600);
+  MemoryWatchdog unlimited(
+      0, [&] { return rss * 1000; }, std::chrono::microseconds(0));
+  EXPECT_FALSE(unlimited.Check());
 }
 
 }  // namespace
