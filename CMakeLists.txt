@@ -32,6 +32,8 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc video)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(SQLITE3 REQUIRED IMPORTED_TARGET sqlite3)
 pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
+# libzip's CMake package names tools (zipcmp, ...) that Debian ships separately: use pkg-config.
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 
 # Warnings as a usage requirement, never a global flag.
 add_library(rendernode_warnings INTERFACE)

@@ -11,6 +11,7 @@ namespace rendernode::client {
 
 struct RenderOptions {
   std::string scene;
+  std::string bundle_id;  // an uploaded bundle instead of `scene`
   std::optional<std::pair<int, int>> frames;
   std::optional<std::pair<int, int>> resolution;
   int spp = 0;

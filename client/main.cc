@@ -10,6 +10,7 @@
 #include <CLI/CLI.hpp>
 #include <google/protobuf/util/json_util.h>
 
+#include "client/bundle_upload.h"
 #include "client/cli.h"
 #include "client/local_render.h"
 
@@ -45,7 +46,11 @@ std::string ToJson(const google::protobuf::Message& message) {
 int Submit(const rc::RenderOptions& o, const rc::GlobalOptions& g) {
   v1::SubmitJobRequest request;
   std::error_code ec;
-  request.set_scene_path(fs::absolute(o.scene, ec).lexically_normal().string());
+  if (!o.bundle_id.empty()) {
+    request.set_bundle_id(o.bundle_id);
+  } else {
+    request.set_scene_path(fs::absolute(o.scene, ec).lexically_normal().string());
+  }
   if (o.frames) {
     request.set_frame_start(o.frames->first);
     request.set_frame_end(o.frames->second);
@@ -154,9 +159,12 @@ int main(int argc, char** argv) {
   bool local = false;
   auto* render_cmd = app.add_subcommand("render", "Render a scene and follow its progress");
   render_cmd->footer(kExitCodes);
-  render_cmd->add_option("scene", render.scene, "Scene JSON file")
-      ->required()
-      ->check(CLI::ExistingFile);
+  auto* scene_option =
+      render_cmd->add_option("scene", render.scene, "Scene JSON file")->check(CLI::ExistingFile);
+  render_cmd
+      ->add_option("--bundle", render.bundle_id,
+                   "Render a bundle uploaded with 'rendernode upload' instead of a scene file")
+      ->excludes(scene_option);
   render_cmd->add_option("--frames", frames,
                          "Frame range A-B, or one frame N (default: the scene's)");
   render_cmd->add_option("--spp", render.spp, "Samples per pixel (default: the scene's)")
@@ -225,6 +233,12 @@ int main(int argc, char** argv) {
   cancel_cmd->add_option("id", job_id, "Job id")->required();
   auto* status_cmd = app.add_subcommand("status", "Show the node's capacity and activity");
   bool follow = false;
+  std::string upload_path;
+  auto* upload_cmd = app.add_subcommand(
+      "upload", "Send a scene bundle (.zip or a directory with scene.json) to the node");
+  upload_cmd->add_option("path", upload_path, "Bundle .zip, or a scene directory")
+      ->required()
+      ->check(CLI::ExistingPath);
   auto* report_cmd = app.add_subcommand(
       "report", "Show the node's full report: cores, memory, load, state, running frame");
   bool drain_immediate = false;
@@ -278,6 +292,14 @@ int main(int argc, char** argv) {
   }
 
   if (render_cmd->parsed()) {
+    if (render.scene.empty() == render.bundle_id.empty()) {
+      std::cerr << "error: give a scene file or --bundle ID\n";
+      return rc::kExitUsage;
+    }
+    if (local && !render.bundle_id.empty()) {
+      std::cerr << "error: --bundle renders on a node; it is not available with --local\n";
+      return rc::kExitUsage;
+    }
     if (!frames.empty()) {
       render.frames = ParsePair(frames, std::regex(R"((-?\d+)(?:-(-?\d+))?)"));
       if (!render.frames || render.frames->second < render.frames->first) {
@@ -575,6 +597,9 @@ int main(int argc, char** argv) {
     std::printf("wrote %s (%lld of %lld bytes)\n", target.c_str(), static_cast<long long>(written),
                 static_cast<long long>(total));
     return written == total ? rc::kExitOk : rc::kExitJobFailed;
+  }
+  if (upload_cmd->parsed()) {
+    return rc::UploadBundle(upload_path, global);
   }
   if (report_cmd->parsed() || drain_cmd->parsed() || resume_cmd->parsed() || lock_cmd->parsed() ||
       unlock_cmd->parsed()) {

@@ -157,11 +157,13 @@ class SceneParser {
   SceneParser(std::string path,
               std::string base_dir,
               std::string text_hash,
-              ResourceManager& resources)
+              ResourceManager& resources,
+              const AssetCheck& check)
       : path_(std::move(path)),
         base_dir_(std::move(base_dir)),
         text_hash_(std::move(text_hash)),
-        resources_(resources) {}
+        resources_(resources),
+        check_(check) {}
 
   absl::StatusOr<Scene> Parse(const json& root) {
     ObjectReader top(root, path_, "");
@@ -312,6 +314,11 @@ class SceneParser {
   absl::StatusOr<std::string> ResolveAsset(ObjectReader& r, const std::string& key) {
     RN_ASSIGN_OR_RETURN(const std::string rel, r.String(key, std::nullopt));
     const fs::path p = fs::path(rel).is_absolute() ? fs::path(rel) : fs::path(base_dir_) / rel;
+    if (check_) {
+      if (absl::Status s = check_(p.string()); !s.ok()) {
+        return absl::Status(s.code(), absl::StrCat(path_, ": ", r.Field(key), ": ", s.message()));
+      }
+    }
     if (!fs::is_regular_file(p)) {
       return absl::NotFoundError(
           absl::StrCat(path_, ": ", r.Field(key), ": asset file not found: ", p.string()));
@@ -539,6 +546,7 @@ class SceneParser {
   Scene scene_;
   std::map<std::string, int> material_index_;
   std::vector<std::string> assets_;
+  const AssetCheck& check_;
 };
 
 }  // namespace
@@ -546,17 +554,20 @@ class SceneParser {
 absl::StatusOr<Scene> ParseScene(std::string_view text,
                                  const std::string& path,
                                  const std::string& base_dir,
-                                 ResourceManager& resources) {
+                                 ResourceManager& resources,
+                                 const AssetCheck& check) {
   json root;
   try {
     root = json::parse(text);
   } catch (const json::parse_error& e) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": malformed JSON: ", e.what()));
   }
-  return SceneParser(path, base_dir, Sha256Hex(text), resources).Parse(root);
+  return SceneParser(path, base_dir, Sha256Hex(text), resources, check).Parse(root);
 }
 
-absl::StatusOr<Scene> LoadScene(const std::string& path, ResourceManager& resources) {
+absl::StatusOr<Scene> LoadScene(const std::string& path,
+                                ResourceManager& resources,
+                                const AssetCheck& check) {
   std::error_code ec;
   if (!fs::is_regular_file(path, ec)) {
     return absl::NotFoundError(absl::StrCat("scene file not found: ", path));
@@ -568,7 +579,8 @@ absl::StatusOr<Scene> LoadScene(const std::string& path, ResourceManager& resour
   std::ostringstream text;
   text << in.rdbuf();
   const fs::path absolute = fs::absolute(path, ec);
-  return ParseScene(text.str(), absolute.string(), absolute.parent_path().string(), resources);
+  return ParseScene(text.str(), absolute.string(), absolute.parent_path().string(), resources,
+                    check);
 }
 
 }  // namespace rendernode::renderer

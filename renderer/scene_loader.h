@@ -5,6 +5,7 @@
 #ifndef RENDERNODE_RENDERER_SCENE_LOADER_H_
 #define RENDERNODE_RENDERER_SCENE_LOADER_H_
 
+#include <functional>
 #include <string>
 #include <string_view>
 
@@ -15,13 +16,20 @@
 
 namespace rendernode::renderer {
 
-absl::StatusOr<Scene> LoadScene(const std::string& path, ResourceManager& resources);
+// Decides whether an asset file may be read (e.g. confinement to allowed directories); its
+// error is returned as is, prefixed with the scene file and field naming the asset.
+using AssetCheck = std::function<absl::Status(const std::string& path)>;
+
+absl::StatusOr<Scene> LoadScene(const std::string& path,
+                                ResourceManager& resources,
+                                const AssetCheck& check = nullptr);
 
 // Parses scene text; relative asset paths resolve against `base_dir`; errors name `path`.
 absl::StatusOr<Scene> ParseScene(std::string_view text,
                                  const std::string& path,
                                  const std::string& base_dir,
-                                 ResourceManager& resources);
+                                 ResourceManager& resources,
+                                 const AssetCheck& check = nullptr);
 
 }  // namespace rendernode::renderer
 

@@ -80,7 +80,8 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
                                                    std::string(e.description())));
   }
   if (absl::Status s = CheckKeys(
-          root, {"listen", "state_dir", "threads", "limits", "checkpoint", "security"}, path, "");
+          root, {"listen", "state_dir", "threads", "limits", "checkpoint", "security", "paths"},
+          path, "");
       !s.ok()) {
     return s;
   }
@@ -97,11 +98,11 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
     }
     Limits& l = c->limits;
     const std::string p = "limits.";
-    if (absl::Status s =
-            CheckKeys(*limits,
-                      {"max_width", "max_height", "max_pixels", "max_samples_per_pixel",
-                       "max_depth", "max_frames_per_job", "max_queue_length", "max_job_memory_mb"},
-                      path, p);
+    if (absl::Status s = CheckKeys(
+            *limits,
+            {"max_width", "max_height", "max_pixels", "max_samples_per_pixel", "max_depth",
+             "max_frames_per_job", "max_queue_length", "max_job_memory_mb", "max_bundle_mb"},
+            path, p);
         !s.ok()) {
       return s;
     }
@@ -113,7 +114,8 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
           ReadInt(*limits, "max_depth", path, p, 1, 1 << 16, &l.max_depth),
           ReadInt(*limits, "max_frames_per_job", path, p, 1, 1 << 24, &l.max_frames_per_job),
           ReadInt(*limits, "max_queue_length", path, p, 1, 1 << 24, &l.max_queue_length),
-          ReadInt(*limits, "max_job_memory_mb", path, p, 0, 1LL << 30, &l.max_job_memory_mb)}) {
+          ReadInt(*limits, "max_job_memory_mb", path, p, 0, 1LL << 30, &l.max_job_memory_mb),
+          ReadInt(*limits, "max_bundle_mb", path, p, 1, 1LL << 30, &l.max_bundle_mb)}) {
       if (!s.ok())
         return s;
     }
@@ -134,6 +136,29 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
                                    &c->checkpoint.interval_seconds)}) {
       if (!s.ok())
         return s;
+    }
+  }
+  if (const toml::node* paths_node = root.get("paths")) {
+    const toml::table* paths = paths_node->as_table();
+    if (paths == nullptr) {
+      return Error(path, "paths", "expected a table");
+    }
+    if (absl::Status s = CheckKeys(*paths, {"roots"}, path, "paths."); !s.ok()) {
+      return s;
+    }
+    if (const toml::node* roots = paths->get("roots")) {
+      const toml::array* list = roots->as_array();
+      if (list == nullptr) {
+        return Error(path, "paths.roots", "expected an array of strings");
+      }
+      c->roots.clear();
+      for (const toml::node& r : *list) {
+        const auto* v = r.as_string();
+        if (v == nullptr || v->get().empty() || v->get()[0] != '/') {
+          return Error(path, "paths.roots", "every root must be an absolute directory path");
+        }
+        c->roots.push_back(v->get());
+      }
     }
   }
   if (const toml::node* security_node = root.get("security")) {

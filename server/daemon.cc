@@ -80,6 +80,11 @@ absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) 
         "listening on " + config.listen +
         " (beyond loopback) requires [security] tokens in the configuration file");
   }
+  if (!IsLoopbackListen(config.listen) && config.roots.empty()) {
+    ServerLog()->warn(
+        "listening beyond loopback without [paths] roots: jobs may name any file this user can "
+        "read or write");
+  }
   auto impl = std::make_unique<Impl>();
   impl->config = config;
   if (impl->config.state_dir.empty()) {

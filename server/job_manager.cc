@@ -192,6 +192,10 @@ JobManager::JobManager(db::JobStore& store, renderer::ResourceManager& resources
     : store_(store),
       resources_(resources),
       config_(std::move(config)),
+      policy_(config_.roots, config_.state_dir),
+      bundles_((fs::path(config_.state_dir) / "bundles").string(),
+               BundleLimits{config_.limits.max_bundle_mb << 20, config_.limits.max_bundle_mb << 22,
+                            100000}),
       renderer_(
           std::make_unique<renderer::Renderer>(renderer::RendererOptions{config_.render_threads})),
       estimator_(std::make_unique<CostEstimator>(store_, *renderer_)),
@@ -361,13 +365,71 @@ void JobManager::Shutdown() {
   }
 }
 
+absl::StatusOr<renderer::Scene> JobManager::LoadAllowedScene(const std::string& scene_path) {
+  RN_RETURN_IF_ERROR(policy_.Check(scene_path, "scene_path"));
+  std::string bundle_dir;
+  if (IsWithin(scene_path, bundles_.root())) {
+    const fs::path relative = fs::path(scene_path).lexically_relative(bundles_.root());
+    if (!relative.empty() && relative.begin() != relative.end()) {
+      bundle_dir = (fs::path(bundles_.root()) / *relative.begin()).string();
+    }
+  }
+  const renderer::AssetCheck check = [&](const std::string& asset) -> absl::Status {
+    if (!bundle_dir.empty()) {
+      return PathPolicy({bundle_dir}, "").Check(asset, "asset (bundles are self-contained)");
+    }
+    return policy_.Check(asset, "asset");
+  };
+  return renderer::LoadScene(scene_path, resources_, check);
+}
+
+absl::StatusOr<BundleInfo> JobManager::UploadBundle(
+    const std::function<absl::StatusOr<bool>(std::string*)>& next) {
+  RN_ASSIGN_OR_RETURN(std::unique_ptr<BundleStore::Upload> upload, bundles_.Begin());
+  std::string chunk;
+  for (;;) {
+    chunk.clear();
+    RN_ASSIGN_OR_RETURN(const bool more, next(&chunk));
+    if (!more) {
+      break;
+    }
+    RN_RETURN_IF_ERROR(upload->Append(chunk));
+  }
+  RN_ASSIGN_OR_RETURN(BundleInfo info, upload->Finish());
+  absl::StatusOr<renderer::Scene> scene = LoadAllowedScene(info.scene_path);
+  if (!scene.ok()) {
+    if (!info.already_present) {
+      bundles_.Remove(info.id);
+    }
+    // Name the file inside the bundle, not the node's storage path.
+    std::string message(scene.status().message());
+    for (size_t at = message.find(info.directory + "/"); at != std::string::npos;
+         at = message.find(info.directory + "/")) {
+      message.replace(at, info.directory.size() + 1, "");
+    }
+    return absl::Status(scene.status().code(), absl::StrCat("bundle: ", message));
+  }
+  ServerLog()->info("bundle {} {}: {} files, {} bytes", info.id,
+                    info.already_present ? "already present" : "stored", info.files,
+                    info.archive_bytes);
+  return info;
+}
+
 absl::Status JobManager::Validate(const JobRequest& r, db::JobRecord* job) {
-  if (r.scene_path.empty()) {
-    return absl::InvalidArgumentError("scene_path is required");
+  std::string requested_path = r.scene_path;
+  if (!r.bundle_id.empty()) {
+    if (!r.scene_path.empty()) {
+      return absl::InvalidArgumentError("give either scene_path or bundle_id, not both");
+    }
+    RN_ASSIGN_OR_RETURN(const BundleInfo bundle, bundles_.Find(r.bundle_id));
+    requested_path = bundle.scene_path;
+  }
+  if (requested_path.empty()) {
+    return absl::InvalidArgumentError("scene_path (or bundle_id) is required");
   }
   std::error_code ec;
-  const std::string scene_path = fs::absolute(r.scene_path, ec).lexically_normal().string();
-  RN_ASSIGN_OR_RETURN(const renderer::Scene scene, renderer::LoadScene(scene_path, resources_));
+  const std::string scene_path = fs::absolute(requested_path, ec).lexically_normal().string();
+  RN_ASSIGN_OR_RETURN(const renderer::Scene scene, LoadAllowedScene(scene_path));
   const renderer::RenderSettings& d = scene.settings;
   const Limits& limits = config_.limits;
 
@@ -473,6 +535,7 @@ absl::Status JobManager::Validate(const JobRequest& r, db::JobRecord* job) {
   }
   if (!r.output_dir.empty()) {
     const fs::path out = fs::absolute(r.output_dir, ec).lexically_normal();
+    RN_RETURN_IF_ERROR(policy_.Check(out.string(), "output_dir"));
     if (!CanCreateDirectory(out)) {
       return absl::InvalidArgumentError(
           absl::StrCat("output_dir ", out.string(), " is not a writable directory"));
@@ -719,7 +782,7 @@ void JobManager::RunJob(const db::JobRecord& job) {
   Notify();
   JobsLog()->info("[job {}] running", job.id);
 
-  absl::StatusOr<renderer::Scene> scene = renderer::LoadScene(job.scene_path, resources_);
+  absl::StatusOr<renderer::Scene> scene = LoadAllowedScene(job.scene_path);
   if (!scene.ok()) {
     JobsLog()->error("[job {}] failed: {}", job.id, std::string(scene.status().message()));
     finish(db::JobState::kFailed, std::string(scene.status().message()));
@@ -815,7 +878,7 @@ absl::StatusOr<FrameEstimate> JobManager::Estimate(const JobRequest& request,
   }
   db::JobRecord job;
   RN_RETURN_IF_ERROR(Validate(request, &job));
-  RN_ASSIGN_OR_RETURN(const renderer::Scene scene, renderer::LoadScene(job.scene_path, resources_));
+  RN_ASSIGN_OR_RETURN(const renderer::Scene scene, LoadAllowedScene(job.scene_path));
   const renderer::RenderSettings settings = SettingsFor(job);
   const int wanted = frame != 0 ? frame : job.frame_start;
   absl::StatusOr<CostPrediction> warm = estimator_->Predict(scene, wanted, settings, /*warp=*/true);
@@ -866,7 +929,7 @@ absl::StatusOr<db::CostConstantsRecord> JobManager::GetCostConstants(
     const std::string& scene_path) {
   std::string hash;
   if (!scene_path.empty()) {
-    RN_ASSIGN_OR_RETURN(const renderer::Scene scene, renderer::LoadScene(scene_path, resources_));
+    RN_ASSIGN_OR_RETURN(const renderer::Scene scene, LoadAllowedScene(scene_path));
     hash = scene.content_hash;
   }
   return estimator_->Constants(hash);
@@ -883,7 +946,7 @@ absl::Status JobManager::SetCostConstants(const std::string& scene_path,
   }
   constants.scene_hash.clear();
   if (!scene_path.empty()) {
-    RN_ASSIGN_OR_RETURN(const renderer::Scene scene, renderer::LoadScene(scene_path, resources_));
+    RN_ASSIGN_OR_RETURN(const renderer::Scene scene, LoadAllowedScene(scene_path));
     constants.scene_hash = scene.content_hash;
   }
   constants.machine = CostEstimator::Machine();

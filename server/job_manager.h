@@ -23,8 +23,10 @@
 #include "db/job_store.h"
 #include "renderer/render_settings.h"
 #include "renderer/tile.h"
+#include "server/bundle_store.h"
 #include "server/cost_estimator.h"
 #include "server/node_config.h"
+#include "server/path_policy.h"
 
 namespace rendernode::renderer {
 class CancellationToken;
@@ -54,6 +56,7 @@ struct JobRequest {
   int priority = 0;
   double deadline = 0;
   int64_t memory_limit_bytes = 0;  // 0: the node's limit
+  std::string bundle_id;           // an uploaded bundle instead of scene_path
 };
 
 // A frame's predicted cost, and its split into equal-cost regions when asked.
@@ -165,6 +168,14 @@ class JobManager {
       const std::string& scene_hash, int limit) {
     return store_.CostConstantsHistory(scene_hash, CostEstimator::Machine(), limit);
   }
+  // Receives a scene bundle (.zip) chunk by chunk: `next` fills the next chunk and returns
+  // true, or returns false at the end (or an error status). The scene inside is validated
+  // (assets confined to the bundle); an invalid bundle is not kept. Errors: as
+  // BundleStore::Upload, plus the scene's INVALID_ARGUMENT / NOT_FOUND.
+  absl::StatusOr<BundleInfo> UploadBundle(
+      const std::function<absl::StatusOr<bool>(std::string*)>& next);
+  const PathPolicy& path_policy() const { return policy_; }
+
   // NOT_FOUND for an unknown job or frame, FAILED_PRECONDITION if the frame is not done.
   absl::StatusOr<FramePerformance> GetPerformance(const std::string& job_id, int frame);
 
@@ -199,6 +210,9 @@ class JobManager {
                          int frame,
                          const renderer::PerformanceImage& pi);
   absl::Status Validate(const JobRequest& request, db::JobRecord* job);
+  // Loads a scene a job names: PERMISSION_DENIED outside the allowed roots; the assets of a
+  // bundle's scene must stay inside that bundle.
+  absl::StatusOr<renderer::Scene> LoadAllowedScene(const std::string& scene_path);
   absl::StatusOr<JobSnapshot> SnapshotLocked(const std::string& id);
   void Notify();
   double Now() const;
@@ -214,6 +228,8 @@ class JobManager {
   db::JobStore& store_;
   renderer::ResourceManager& resources_;
   const NodeConfig config_;
+  const PathPolicy policy_;
+  BundleStore bundles_;
   std::unique_ptr<renderer::Renderer> renderer_;
   std::unique_ptr<CostEstimator> estimator_;
   const std::chrono::steady_clock::time_point started_;

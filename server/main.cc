@@ -5,8 +5,10 @@
 #include <signal.h>
 
 #include <cstdlib>
+#include <filesystem>
 #include <optional>
 #include <thread>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 
@@ -51,6 +53,11 @@ int main(int argc, char** argv) {
   app.add_option("--max-height", max_height, "Largest image height")->check(CLI::Range(1, 1 << 20));
   app.add_option("--max-depth", max_depth, "Largest path depth")->check(CLI::Range(1, 1 << 16));
   app.add_option("--max-frames", max_frames, "Most frames per job")->check(CLI::Range(1, 1 << 24));
+  std::vector<std::string> roots;
+  app.add_option("--root", roots,
+                 "Directory jobs may read scenes from and write outputs to (repeatable; "
+                 "replaces paths.roots)")
+      ->check(CLI::ExistingDirectory);
   CLI11_PARSE(app, argc, argv);
 
   NodeConfig config;
@@ -77,6 +84,12 @@ int main(int argc, char** argv) {
   Override(max_height, &config.limits.max_height);
   Override(max_depth, &config.limits.max_depth);
   Override(max_frames, &config.limits.max_frames_per_job);
+  if (!roots.empty()) {
+    config.roots.clear();
+    for (const std::string& root : roots) {
+      config.roots.push_back(std::filesystem::absolute(root).lexically_normal().string());
+    }
+  }
 
   // Signals are taken by one thread with sigwait; every other thread inherits the mask.
   sigset_t signals;

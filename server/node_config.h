@@ -22,6 +22,7 @@ struct Limits {
   // Memory one frame may use (frame buffers, scene, textures), MiB. 0: 90% of physical memory.
   // A job may ask for less; a frame that would need more fails with RESOURCE_EXHAUSTED.
   long long max_job_memory_mb = 0;
+  long long max_bundle_mb = 4096;  // uploaded scene archives (unpacked: 4x this)
 };
 
 // Progressive rendering: frames render in passes of samples and are checkpointed to
@@ -38,6 +39,9 @@ struct NodeConfig {
   Limits limits;
   CheckpointConfig checkpoint;
   std::vector<std::string> auth_tokens;  // non-empty: every RPC needs one of them
+  // Directories jobs may read scenes from and write outputs to (plus the state directory).
+  // Empty: no confinement.
+  std::vector<std::string> roots;
 };
 
 // $XDG_STATE_HOME/rendernode, else $HOME/.local/state/rendernode, else /tmp/rendernode-$UID.

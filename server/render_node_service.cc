@@ -313,6 +313,7 @@ grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
           absl::StrCat("memory_limit_mb must be in [0, 2^40], got ", request->memory_limit_mb()));
     }
     r.memory_limit_bytes = request->memory_limit_mb() << 20;
+    r.bundle_id = request->bundle_id();
     absl::StatusOr<JobSnapshot> snap = jobs_.Submit(r);
     if (!snap.ok()) {
       ServerLog()->warn("SubmitJob rejected {}: {}", r.scene_path, snap.status().ToString());
@@ -709,6 +710,36 @@ void FillReport(JobManager& jobs, v1::NodeReport* out) {
 }
 
 }  // namespace
+
+grpc::Status RenderNodeService::UploadScene(grpc::ServerContext* context,
+                                            grpc::ServerReader<v1::SceneChunk>* reader,
+                                            v1::SceneBundle* response) {
+  return Guard(auth_, context, "UploadScene", [&]() -> absl::Status {
+    v1::SceneChunk chunk;
+    absl::StatusOr<BundleInfo> bundle =
+        jobs_.UploadBundle([&](std::string* bytes) -> absl::StatusOr<bool> {
+          if (context->IsCancelled()) {
+            return absl::CancelledError("the client went away during the upload");
+          }
+          if (!reader->Read(&chunk)) {
+            return false;
+          }
+          bytes->swap(*chunk.mutable_data());
+          return true;
+        });
+    if (!bundle.ok()) {
+      ServerLog()->warn("UploadScene from {} rejected: {}", context->peer(),
+                        bundle.status().ToString());
+      return bundle.status();
+    }
+    response->set_bundle_id(bundle->id);
+    response->set_scene_path(bundle->scene_path);
+    response->set_archive_bytes(bundle->archive_bytes);
+    response->set_files(bundle->files);
+    response->set_already_present(bundle->already_present);
+    return absl::OkStatus();
+  });
+}
 
 grpc::Status RenderNodeService::GetNodeReport(grpc::ServerContext* context,
                                               const v1::GetNodeReportRequest* request,

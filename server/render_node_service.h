@@ -51,6 +51,9 @@ class RenderNodeService final : public v1::RenderNode::Service {
   grpc::Status GetPerformanceImage(grpc::ServerContext* context,
                                    const v1::GetPerformanceImageRequest* request,
                                    v1::PerformanceImage* response) override;
+  grpc::Status UploadScene(grpc::ServerContext* context,
+                           grpc::ServerReader<v1::SceneChunk>* reader,
+                           v1::SceneBundle* response) override;
   grpc::Status GetNodeReport(grpc::ServerContext* context,
                              const v1::GetNodeReportRequest* request,
                              v1::NodeReport* response) override;

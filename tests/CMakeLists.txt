@@ -30,8 +30,8 @@ rendernode_add_test(db_tests
   LIBS rendernode::db)
 
 rendernode_add_test(server_tests
-  SOURCES server/job_manager_test.cc server/config_file_test.cc
-  LIBS rendernode::server GTest::gmock)
+  SOURCES server/job_manager_test.cc server/config_file_test.cc server/bundle_store_test.cc
+  LIBS rendernode::server GTest::gmock PkgConfig::LIBZIP)
 
 # Standard gRPC protocols the tests speak to the daemon (health, reflection).
 set(test_proto_dir ${CMAKE_CURRENT_SOURCE_DIR}/proto)
@@ -57,7 +57,7 @@ target_link_libraries(rendernode_test_protos PUBLIC protobuf::libprotobuf gRPC::
 rendernode_add_test(integration_tests
   SOURCES integration/daemon_process.cc integration/daemon_test.cc integration/cli_test.cc
           integration/node_control_test.cc
-  LIBS rendernode::proto rendernode_test_protos rendernode::renderer GTest::gmock)
+  LIBS rendernode::proto rendernode_test_protos rendernode::renderer GTest::gmock PkgConfig::LIBZIP)
 add_dependencies(integration_tests rendernoded rendernode)
 
 # Formatting is part of the suite: every C++ file must match .clang-format.

@@ -11,6 +11,7 @@
 
 #include "tests/integration/daemon_process.h"
 #include "tests/test_util.h"
+#include "tests/zip_writer.h"
 
 namespace rendernode::testing {
 namespace {
@@ -132,6 +133,57 @@ TEST_F(CliTest, ACancelledJobExitsWithJobFailure) {
   ASSERT_EQ(Cli("logs --follow " + id, &out), 0) << out;
   EXPECT_THAT(out, HasSubstr("[job " + id + "] cancelled"));
   EXPECT_EQ(Cli("watch " + id, &out), 1);
+}
+
+TEST_F(CliTest, UploadsABundleAndRendersItOnTheNode) {
+  std::string out;
+  // A directory is zipped on the fly.
+  ASSERT_EQ(Cli("upload " + SourcePath("scenes/materials"), &out), 0) << out;
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(out, m, std::regex("bundle ([0-9a-f]{64}): 2 files")));
+  const std::string id = m[1].str();
+  EXPECT_THAT(out, HasSubstr("stored"));
+  ASSERT_EQ(Cli("--json upload " + SourcePath("scenes/materials"), &out), 0) << out;
+  EXPECT_THAT(out, HasSubstr("\"alreadyPresent\": true"));
+  EXPECT_THAT(out, HasSubstr(id));
+  ASSERT_EQ(Cli("render --bundle " + id + " --spp 1 --resolution 24x16", &out), 0) << out;
+  EXPECT_THAT(out, HasSubstr("succeeded"));
+  EXPECT_EQ(Cli("render --bundle " + std::string(64, 'f') + " --spp 1", &out), 2);
+  EXPECT_THAT(out, HasSubstr("no bundle"));
+  EXPECT_EQ(Cli("render --spp 1", &out), 2);
+  EXPECT_THAT(out, HasSubstr("give a scene file or --bundle"));
+  // A zip-slip archive is refused with the entry named, and the node keeps serving.
+  const std::string evil = dir_.File("evil.zip");
+  ASSERT_TRUE(WriteZip(evil, {{"scene.json", "{}"}, {"../../outside.txt", "gotcha"}}));
+  EXPECT_EQ(Cli("upload " + evil, &out), 2) << out;
+  EXPECT_THAT(out, HasSubstr("../../outside.txt"));
+  EXPECT_FALSE(std::filesystem::exists(dir_.File("outside.txt")));
+  EXPECT_EQ(Cli("status", &out), 0);
+}
+
+TEST(CliRootsTest, ScenesOutsideTheRootsAreRefused) {
+  TempDir dir;
+  std::filesystem::create_directories(dir.File("projects"));
+  std::filesystem::copy(SourcePath("scenes/cornell-box"), dir.File("projects/cornell-box"));
+  DaemonProcess daemon(dir.File("state"), {"--root", dir.File("projects")});
+  ASSERT_TRUE(daemon.Start()) << daemon.log();
+  const std::string cli = std::string(RENDERNODE_CLI_PATH) + " --node " + daemon.address() + " ";
+  std::string out;
+  EXPECT_EQ(RunCommand(cli + "render " + SourcePath("scenes/cornell-box/scene.json") +
+                           " --spp 1 --resolution 8x8",
+                       &out),
+            2);
+  EXPECT_THAT(out, HasSubstr("outside this node's allowed roots"));
+  EXPECT_EQ(RunCommand(cli + "render " + dir.File("projects/cornell-box/scene.json") +
+                           " --spp 1 --resolution 8x8 --out " + dir.File("elsewhere"),
+                       &out),
+            2);
+  EXPECT_THAT(out, HasSubstr("output_dir"));
+  EXPECT_EQ(RunCommand(cli + "render " + dir.File("projects/cornell-box/scene.json") +
+                           " --spp 1 --resolution 8x8",
+                       &out),
+            0)
+      << out;
 }
 
 TEST(CliLocalTest, RendersInProcessWithoutADaemon) {

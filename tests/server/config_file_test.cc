@@ -34,6 +34,18 @@ TEST(ConfigFileTest, TheExampleDocumentsTheDefaults) {
   EXPECT_EQ(config.limits.max_job_memory_mb, defaults.limits.max_job_memory_mb);
   EXPECT_EQ(config.checkpoint.samples_per_pass, defaults.checkpoint.samples_per_pass);
   EXPECT_EQ(config.checkpoint.interval_seconds, defaults.checkpoint.interval_seconds);
+  EXPECT_EQ(config.limits.max_bundle_mb, defaults.limits.max_bundle_mb);
+  EXPECT_EQ(config.roots, defaults.roots);
+}
+
+TEST(ConfigFileTest, ReadsRootsAndRejectsRelativeOnes) {
+  NodeConfig config;
+  ASSERT_TRUE(
+      ApplyConfigText("[paths]\nroots = [\"/mnt/projects\", \"/srv/renders\"]\n", "p.toml", &config)
+          .ok());
+  EXPECT_EQ(config.roots, (std::vector<std::string>{"/mnt/projects", "/srv/renders"}));
+  absl::Status bad = ApplyConfigText("[paths]\nroots = [\"projects\"]\n", "p.toml", &config);
+  EXPECT_THAT(std::string(bad.message()), HasSubstr("paths.roots"));
 }
 
 TEST(ConfigFileTest, ReadsTheCheckpointTable) {
