@@ -5,7 +5,10 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <iostream>
+#include <sstream>
+#include <tuple>
 
 #include <absl/strings/str_format.h>
 #include <google/protobuf/util/json_util.h>
@@ -44,11 +47,43 @@ std::string CodeName(grpc::StatusCode code) {
 
 }  // namespace
 
+bool LoadTlsFiles(GlobalOptions* options) {
+  if (options->cert_file.empty() != options->key_file.empty()) {
+    std::fprintf(stderr, "error: --cert and --key go together\n");
+    return false;
+  }
+  for (auto [file, pem, flag] :
+       {std::tuple{&options->ca_file, &options->ca_pem, "--ca"},
+        std::tuple{&options->cert_file, &options->cert_pem, "--cert"},
+        std::tuple{&options->key_file, &options->key_pem, "--key"}}) {
+    if (file->empty()) {
+      continue;
+    }
+    std::ifstream in(*file, std::ios::binary);
+    std::ostringstream text;
+    text << in.rdbuf();
+    if (!in || text.str().find("-----BEGIN") == std::string::npos) {
+      std::fprintf(stderr, "error: %s: %s is missing or not a PEM file\n", flag, file->c_str());
+      return false;
+    }
+    *pem = text.str();
+    options->tls = true;
+  }
+  return true;
+}
+
 std::unique_ptr<v1::RenderNode::Stub> Connect(const GlobalOptions& options) {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(80 << 20);  // performance images come inline
-  return v1::RenderNode::NewStub(
-      grpc::CreateCustomChannel(options.node, grpc::InsecureChannelCredentials(), args));
+  std::shared_ptr<grpc::ChannelCredentials> credentials = grpc::InsecureChannelCredentials();
+  if (options.tls) {
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = options.ca_pem;  // empty: the system's roots
+    ssl.pem_cert_chain = options.cert_pem;
+    ssl.pem_private_key = options.key_pem;
+    credentials = grpc::SslCredentials(ssl);
+  }
+  return v1::RenderNode::NewStub(grpc::CreateCustomChannel(options.node, credentials, args));
 }
 
 void Authorize(grpc::ClientContext* context, const GlobalOptions& options) {

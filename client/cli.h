@@ -24,7 +24,15 @@ struct GlobalOptions {
   std::string node = "127.0.0.1:50651";
   bool json = false;
   std::string token;  // bearer token for nodes that require one
+  // TLS: on with `tls` or any of the files. PEM contents (read by LoadTlsFiles), not paths.
+  bool tls = false;
+  std::string ca_file, cert_file, key_file;
+  std::string ca_pem, cert_pem, key_pem;
 };
+
+// Reads the TLS files named in `options`; false (with a message on stderr) if one is missing
+// or not PEM, or only one of cert/key is given.
+bool LoadTlsFiles(GlobalOptions* options);
 
 // Adds the bearer token (if any) to a call.
 void Authorize(grpc::ClientContext* context, const GlobalOptions& options);

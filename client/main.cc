@@ -153,6 +153,20 @@ int main(int argc, char** argv) {
   }
   app.add_option("--token", global.token,
                  "Bearer token for nodes that require one (env RENDERNODE_TOKEN)");
+  for (auto [env, target] : {std::pair{"RENDERNODE_CA", &global.ca_file},
+                             std::pair{"RENDERNODE_CERT", &global.cert_file},
+                             std::pair{"RENDERNODE_KEY", &global.key_file}}) {
+    if (const char* v = std::getenv(env); v != nullptr) {
+      *target = v;
+    }
+  }
+  app.add_flag("--tls", global.tls, "Connect with TLS, trusting the system's CAs");
+  app.add_option("--ca", global.ca_file,
+                 "Connect with TLS, trusting this CA's PEM certificate (env RENDERNODE_CA)");
+  app.add_option("--cert", global.cert_file,
+                 "Client certificate for mutual TLS, PEM (env RENDERNODE_CERT)");
+  app.add_option("--key", global.key_file,
+                 "Private key of --cert, PEM (env RENDERNODE_KEY)");
 
   rc::RenderOptions render;
   std::string frames, resolution;
@@ -289,6 +303,9 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     const int code = app.exit(e);
     return code == 0 ? rc::kExitOk : rc::kExitUsage;
+  }
+  if (!rc::LoadTlsFiles(&global)) {
+    return rc::kExitUsage;
   }
 
   if (render_cmd->parsed()) {

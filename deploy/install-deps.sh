@@ -5,7 +5,8 @@
 set -euo pipefail
 
 packages=(
-  build-essential cmake ninja-build pkg-config clang-format
+  build-essential cmake ninja-build pkg-config clang-format openssl
+  clang libclang-rt-14-dev
   libembree-dev libtbb-dev
   libopenimageio-dev openimageio-tools
   libopencv-dev libosmesa6-dev

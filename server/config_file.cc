@@ -166,8 +166,23 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
     if (security == nullptr) {
       return Error(path, "security", "expected a table");
     }
-    if (absl::Status s = CheckKeys(*security, {"tokens"}, path, "security."); !s.ok()) {
+    if (absl::Status s = CheckKeys(*security, {"tokens", "tls_cert", "tls_key", "tls_client_ca"}, path,
+                                   "security."); !s.ok()) {
       return s;
+    }
+    for (absl::Status s : {ReadString(*security, "tls_cert", path, "security.", &c->tls_cert),
+                           ReadString(*security, "tls_key", path, "security.", &c->tls_key),
+                           ReadString(*security, "tls_client_ca", path, "security.",
+                                      &c->tls_client_ca)}) {
+      if (!s.ok())
+        return s;
+    }
+    if (c->tls_cert.empty() != c->tls_key.empty()) {
+      return Error(path, c->tls_cert.empty() ? "security.tls_cert" : "security.tls_key",
+                   "tls_cert and tls_key go together");
+    }
+    if (!c->tls_client_ca.empty() && c->tls_cert.empty()) {
+      return Error(path, "security.tls_client_ca", "mutual TLS needs tls_cert and tls_key too");
     }
     if (const toml::node* tokens = security->get("tokens")) {
       const toml::array* list = tokens->as_array();

@@ -5,10 +5,12 @@
 
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 
 #include <absl/strings/str_cat.h>
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/security/server_credentials.h>
 #include <grpcpp/server_builder.h>
 #include <sys/file.h>
 
@@ -65,6 +67,42 @@ absl::StatusOr<int> LockStateDir(const fs::path& dir) {
   return fd;
 }
 
+
+absl::StatusOr<std::string> ReadPem(const std::string& path, const char* key) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    return absl::NotFoundError(absl::StrCat("security.", key, ": cannot read ", path));
+  }
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (text.str().find("-----BEGIN") == std::string::npos) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("security.", key, ": ", path, " is not a PEM file"));
+  }
+  return text.str();
+}
+
+// Plaintext, TLS, or mutual TLS (client certificates required and verified).
+absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> ServerCredentials(
+    const NodeConfig& config) {
+  if (config.tls_cert.empty()) {
+    return grpc::InsecureServerCredentials();
+  }
+  grpc::SslServerCredentialsOptions options;
+  grpc::SslServerCredentialsOptions::PemKeyCertPair pair;
+  RN_ASSIGN_OR_RETURN(pair.cert_chain, ReadPem(config.tls_cert, "tls_cert"));
+  RN_ASSIGN_OR_RETURN(pair.private_key, ReadPem(config.tls_key, "tls_key"));
+  options.pem_key_cert_pairs.push_back(std::move(pair));
+  if (!config.tls_client_ca.empty()) {
+    RN_ASSIGN_OR_RETURN(options.pem_root_certs, ReadPem(config.tls_client_ca, "tls_client_ca"));
+    options.client_certificate_request =
+        GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
+  } else {
+    options.client_certificate_request = GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE;
+  }
+  return grpc::SslServerCredentials(options);
+}
+
 }  // namespace
 
 Daemon::Daemon(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -75,11 +113,18 @@ Daemon::~Daemon() {
 }
 
 absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) {
-  if (!IsLoopbackListen(config.listen) && config.auth_tokens.empty()) {
+  const bool mutual_tls = !config.tls_client_ca.empty();
+  if (!IsLoopbackListen(config.listen) && config.auth_tokens.empty() && !mutual_tls) {
     return absl::FailedPreconditionError(
         "listening on " + config.listen +
-        " (beyond loopback) requires [security] tokens in the configuration file");
+        " (beyond loopback) requires [security] tokens or mutual TLS (tls_client_ca) in the "
+        "configuration file");
   }
+  if (!IsLoopbackListen(config.listen) && !config.auth_tokens.empty() && config.tls_cert.empty()) {
+    ServerLog()->warn("tokens are sent in clear text beyond loopback; set [security] tls_cert");
+  }
+  RN_ASSIGN_OR_RETURN(const std::shared_ptr<grpc::ServerCredentials> credentials,
+                      ServerCredentials(config));
   if (!IsLoopbackListen(config.listen) && config.roots.empty()) {
     ServerLog()->warn(
         "listening beyond loopback without [paths] roots: jobs may name any file this user can "
@@ -110,7 +155,7 @@ absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(impl->config.listen, grpc::InsecureServerCredentials(), &impl->port);
+  builder.AddListeningPort(impl->config.listen, credentials, &impl->port);
   builder.RegisterService(impl->service.get());
   builder.SetMaxSendMessageSize(
       static_cast<int>(RenderNodeService::kMaxInlineExrBytes + (1 << 20)));
@@ -123,7 +168,11 @@ absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) 
     // Where tools and tests find the port when it was chosen by the kernel.
     std::ofstream(state / "rendernoded.port") << impl->port << "\n";
   }
-  ServerLog()->info("rendernoded listening on port {} (state {})", impl->port, state.string());
+  ServerLog()->info("rendernoded listening on port {} ({}; state {})", impl->port,
+                    config.tls_cert.empty() ? "plaintext"
+                    : mutual_tls            ? "mutual TLS"
+                                            : "TLS",
+                    state.string());
   return std::unique_ptr<Daemon>(new Daemon(std::move(impl)));
 }
 
@@ -136,7 +185,7 @@ void Daemon::Shutdown() {
     return;
   }
   impl_->shut_down = true;
-  ServerLog()->info("draining: finishing the running frame");
+  ServerLog()->info("shutting down: the running frame stops at its next sample pass");
   impl_->jobs->Shutdown();
   // Give streams a moment to see the final state, then stop.
   impl_->server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));

@@ -39,6 +39,11 @@ struct NodeConfig {
   Limits limits;
   CheckpointConfig checkpoint;
   std::vector<std::string> auth_tokens;  // non-empty: every RPC needs one of them
+  // TLS: PEM files of the server's certificate chain and key. With a client CA the node asks
+  // every client for a certificate signed by it (mutual TLS).
+  std::string tls_cert;
+  std::string tls_key;
+  std::string tls_client_ca;
   // Directories jobs may read scenes from and write outputs to (plus the state directory).
   // Empty: no confinement.
   std::vector<std::string> roots;

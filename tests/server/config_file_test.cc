@@ -36,6 +36,26 @@ TEST(ConfigFileTest, TheExampleDocumentsTheDefaults) {
   EXPECT_EQ(config.checkpoint.interval_seconds, defaults.checkpoint.interval_seconds);
   EXPECT_EQ(config.limits.max_bundle_mb, defaults.limits.max_bundle_mb);
   EXPECT_EQ(config.roots, defaults.roots);
+  EXPECT_EQ(config.tls_cert, defaults.tls_cert);
+  EXPECT_EQ(config.tls_key, defaults.tls_key);
+  EXPECT_EQ(config.tls_client_ca, defaults.tls_client_ca);
+}
+
+TEST(ConfigFileTest, TlsFilesGoTogether) {
+  NodeConfig config;
+  EXPECT_THAT(std::string(ApplyConfigText("[security]\ntls_cert = \"/c.pem\"\n", "t.toml", &config)
+                              .message()),
+              HasSubstr("security.tls_key: tls_cert and tls_key go together"));
+  config = NodeConfig{};
+  EXPECT_THAT(std::string(ApplyConfigText("[security]\ntls_client_ca = \"/ca.pem\"\n", "t.toml",
+                                          &config)
+                              .message()),
+              HasSubstr("security.tls_client_ca"));
+  config = NodeConfig{};
+  ASSERT_TRUE(ApplyConfigText("[security]\ntls_cert = \"/c.pem\"\ntls_key = \"/k.pem\"\n",
+                              "t.toml", &config)
+                  .ok());
+  EXPECT_EQ(config.tls_key, "/k.pem");
 }
 
 TEST(ConfigFileTest, ReadsRootsAndRejectsRelativeOnes) {
