@@ -52,10 +52,9 @@ bool LoadTlsFiles(GlobalOptions* options) {
     std::fprintf(stderr, "error: --cert and --key go together\n");
     return false;
   }
-  for (auto [file, pem, flag] :
-       {std::tuple{&options->ca_file, &options->ca_pem, "--ca"},
-        std::tuple{&options->cert_file, &options->cert_pem, "--cert"},
-        std::tuple{&options->key_file, &options->key_pem, "--key"}}) {
+  for (auto [file, pem, flag] : {std::tuple{&options->ca_file, &options->ca_pem, "--ca"},
+                                 std::tuple{&options->cert_file, &options->cert_pem, "--cert"},
+                                 std::tuple{&options->key_file, &options->key_pem, "--key"}}) {
     if (file->empty()) {
       continue;
     }

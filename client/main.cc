@@ -165,8 +165,7 @@ int main(int argc, char** argv) {
                  "Connect with TLS, trusting this CA's PEM certificate (env RENDERNODE_CA)");
   app.add_option("--cert", global.cert_file,
                  "Client certificate for mutual TLS, PEM (env RENDERNODE_CERT)");
-  app.add_option("--key", global.key_file,
-                 "Private key of --cert, PEM (env RENDERNODE_KEY)");
+  app.add_option("--key", global.key_file, "Private key of --cert, PEM (env RENDERNODE_KEY)");
 
   rc::RenderOptions render;
   std::string frames, resolution;

@@ -166,14 +166,15 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
     if (security == nullptr) {
       return Error(path, "security", "expected a table");
     }
-    if (absl::Status s = CheckKeys(*security, {"tokens", "tls_cert", "tls_key", "tls_client_ca"}, path,
-                                   "security."); !s.ok()) {
+    if (absl::Status s = CheckKeys(*security, {"tokens", "tls_cert", "tls_key", "tls_client_ca"},
+                                   path, "security.");
+        !s.ok()) {
       return s;
     }
-    for (absl::Status s : {ReadString(*security, "tls_cert", path, "security.", &c->tls_cert),
-                           ReadString(*security, "tls_key", path, "security.", &c->tls_key),
-                           ReadString(*security, "tls_client_ca", path, "security.",
-                                      &c->tls_client_ca)}) {
+    for (absl::Status s :
+         {ReadString(*security, "tls_cert", path, "security.", &c->tls_cert),
+          ReadString(*security, "tls_key", path, "security.", &c->tls_key),
+          ReadString(*security, "tls_client_ca", path, "security.", &c->tls_client_ca)}) {
       if (!s.ok())
         return s;
     }

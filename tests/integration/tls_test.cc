@@ -22,14 +22,18 @@ class TlsTest : public ::testing::Test {
     std::ofstream(d + "/san.ext") << "subjectAltName=IP:127.0.0.1,DNS:localhost\n";
     const std::string key = " -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes ";
     const std::string script =
-        "set -e; cd " + d +
-        "; for ca in ca stranger; do openssl req -x509" + key + "-keyout $ca.key -out $ca.pem "
+        "set -e; cd " + d + "; for ca in ca stranger; do openssl req -x509" + key +
+        "-keyout $ca.key -out $ca.pem "
         "-days 2 -subj /CN=$ca; done; "
-        "openssl req" + key + "-keyout server.key -out server.csr -subj /CN=localhost; "
+        "openssl req" +
+        key +
+        "-keyout server.key -out server.csr -subj /CN=localhost; "
         "openssl x509 -req -in server.csr -CA ca.pem -CAkey ca.key -CAcreateserial "
         "-out server.pem -days 2 -extfile san.ext; "
         "for who in client:ca intruder:stranger; do name=${who%%:*}; ca=${who#*:}; "
-        "openssl req" + key + "-keyout $name.key -out $name.csr -subj /CN=$name; "
+        "openssl req" +
+        key +
+        "-keyout $name.key -out $name.csr -subj /CN=$name; "
         "openssl x509 -req -in $name.csr -CA $ca.pem -CAkey $ca.key -CAcreateserial "
         "-out $name.pem -days 2; done";
     std::string out;
@@ -50,8 +54,8 @@ class TlsTest : public ::testing::Test {
     return state_.Write(mutual ? "mtls.toml" : "tls.toml", text);
   }
   int Cli(const DaemonProcess& daemon, const std::string& args, std::string* out) {
-    return RunCommand(
-        std::string(RENDERNODE_CLI_PATH) + " --node " + daemon.address() + " " + args, out);
+    return RunCommand(std::string(RENDERNODE_CLI_PATH) + " --node " + daemon.address() + " " + args,
+                      out);
   }
 
   static TempDir* dir_;
@@ -83,17 +87,17 @@ TEST_F(TlsTest, MutualTlsRequiresAClientCertificateFromTheConfiguredCa) {
   EXPECT_THAT(daemon.log(), HasSubstr("(mutual TLS;"));
   const std::string ca = "--ca " + File("ca.pem") + " ";
   std::string out;
-  EXPECT_EQ(Cli(daemon, ca + "--cert " + File("client.pem") + " --key " + File("client.key") +
-                            " status",
-                &out),
-            0)
+  EXPECT_EQ(
+      Cli(daemon, ca + "--cert " + File("client.pem") + " --key " + File("client.key") + " status",
+          &out),
+      0)
       << out;
   EXPECT_EQ(Cli(daemon, ca + "status", &out), 3) << out;  // no client certificate
-  EXPECT_EQ(Cli(daemon,
-                ca + "--cert " + File("intruder.pem") + " --key " + File("intruder.key") +
-                    " status",
-                &out),
-            3)
+  EXPECT_EQ(
+      Cli(daemon,
+          ca + "--cert " + File("intruder.pem") + " --key " + File("intruder.key") + " status",
+          &out),
+      3)
       << out;
   EXPECT_EQ(Cli(daemon, ca + "--cert " + File("client.pem") + " status", &out), 2);
   EXPECT_THAT(out, HasSubstr("--cert and --key go together"));

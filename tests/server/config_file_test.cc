@@ -43,17 +43,18 @@ TEST(ConfigFileTest, TheExampleDocumentsTheDefaults) {
 
 TEST(ConfigFileTest, TlsFilesGoTogether) {
   NodeConfig config;
-  EXPECT_THAT(std::string(ApplyConfigText("[security]\ntls_cert = \"/c.pem\"\n", "t.toml", &config)
-                              .message()),
-              HasSubstr("security.tls_key: tls_cert and tls_key go together"));
+  EXPECT_THAT(
+      std::string(
+          ApplyConfigText("[security]\ntls_cert = \"/c.pem\"\n", "t.toml", &config).message()),
+      HasSubstr("security.tls_key: tls_cert and tls_key go together"));
   config = NodeConfig{};
-  EXPECT_THAT(std::string(ApplyConfigText("[security]\ntls_client_ca = \"/ca.pem\"\n", "t.toml",
-                                          &config)
-                              .message()),
-              HasSubstr("security.tls_client_ca"));
+  EXPECT_THAT(
+      std::string(ApplyConfigText("[security]\ntls_client_ca = \"/ca.pem\"\n", "t.toml", &config)
+                      .message()),
+      HasSubstr("security.tls_client_ca"));
   config = NodeConfig{};
-  ASSERT_TRUE(ApplyConfigText("[security]\ntls_cert = \"/c.pem\"\ntls_key = \"/k.pem\"\n",
-                              "t.toml", &config)
+  ASSERT_TRUE(ApplyConfigText("[security]\ntls_cert = \"/c.pem\"\ntls_key = \"/k.pem\"\n", "t.toml",
+                              &config)
                   .ok());
   EXPECT_EQ(config.tls_key, "/k.pem");
 }
