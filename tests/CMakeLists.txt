@@ -60,6 +60,12 @@ rendernode_add_test(integration_tests
   LIBS rendernode::proto rendernode_test_protos rendernode::renderer GTest::gmock PkgConfig::LIBZIP)
 add_dependencies(integration_tests rendernoded rendernode)
 
+# A short bounded libFuzzer run of the scene parser and the bundle reader on their seed corpora
+# (clang build in <build>/fuzz; longer runs: fuzz/run.sh SECONDS).
+add_test(NAME fuzz_smoke COMMAND ${PROJECT_SOURCE_DIR}/fuzz/run.sh 10)
+set_tests_properties(fuzz_smoke PROPERTIES
+    ENVIRONMENT "RENDERNODE_FUZZ_BUILD=${CMAKE_BINARY_DIR}/fuzz" TIMEOUT 900)
+
 # Formatting is part of the suite: every C++ file must match .clang-format.
 find_program(CLANG_FORMAT clang-format)
 if(CLANG_FORMAT)

@@ -1,0 +1,47 @@
+# libFuzzer targets for the two parsers that read untrusted input: the scene JSON parser and
+# the scene bundle (zip) reader. A separate project because it must be built with clang
+# (-fsanitize=fuzzer); it compiles only the sources those parsers need, instrumented with
+# AddressSanitizer and UndefinedBehaviorSanitizer. Built and run by fuzz/run.sh.
+cmake_minimum_required(VERSION 3.20)
+project(rendernode_fuzz LANGUAGES CXX)
+
+if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  message(FATAL_ERROR "the fuzz targets need clang (configure with -DCMAKE_CXX_COMPILER=clang++)")
+endif()
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+get_filename_component(RENDERNODE_SOURCE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/.. ABSOLUTE)
+
+find_package(absl CONFIG REQUIRED)
+find_package(OpenImageIO REQUIRED)
+find_package(OpenSSL REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(tinyobjloader CONFIG REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
+
+set(sanitize -fsanitize=address,undefined -fno-sanitize-recover=undefined
+             -fno-omit-frame-pointer)
+
+function(rendernode_fuzzer name)
+  cmake_parse_arguments(F "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${F_SOURCES})
+  target_include_directories(${name} PRIVATE ${RENDERNODE_SOURCE_DIR})
+  target_compile_options(${name} PRIVATE -fsanitize=fuzzer-no-link ${sanitize})
+  target_link_options(${name} PRIVATE -fsanitize=fuzzer ${sanitize})
+  target_link_libraries(${name} PRIVATE ${F_LIBS})
+endfunction()
+
+set(src ${RENDERNODE_SOURCE_DIR})
+rendernode_fuzzer(fuzz_scene_parser
+  SOURCES scene_parser_fuzzer.cc ${src}/renderer/scene_loader.cc
+          ${src}/renderer/resource_manager.cc ${src}/renderer/scene.cc
+          ${src}/renderer/primitives.cc ${src}/renderer/content_hash.cc ${src}/renderer/math.cc
+  LIBS OpenImageIO::OpenImageIO tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json
+       OpenSSL::Crypto absl::status absl::statusor absl::strings absl::str_format)
+rendernode_fuzzer(fuzz_bundle_reader
+  SOURCES bundle_reader_fuzzer.cc ${src}/server/bundle_store.cc
+  LIBS PkgConfig::LIBZIP OpenSSL::Crypto absl::status absl::statusor absl::strings)
