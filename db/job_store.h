@@ -3,6 +3,7 @@
 #ifndef RENDERNODE_DB_JOB_STORE_H_
 #define RENDERNODE_DB_JOB_STORE_H_
 
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -28,6 +29,8 @@ class JobStore {
                                                           std::optional<JobState> state) = 0;
   // Jobs to run, oldest first (queued ones).
   virtual absl::StatusOr<std::vector<JobRecord>> QueuedJobs() = 0;
+  // How many jobs are in each state.
+  virtual absl::StatusOr<std::map<JobState, int>> CountJobs() = 0;
   virtual absl::StatusOr<std::vector<FrameRecord>> ListFrames(const std::string& job_id) = 0;
   // Sets state, error and the matching timestamp (started_at for running, finished_at for a
   // terminal state).

@@ -635,4 +635,20 @@ absl::Status SqliteJobStore::SetNodeSetting(const std::string& key, const std::s
   return s.Bind(1, key).Bind(2, value).Run();
 }
 
+absl::StatusOr<std::map<JobState, int>> SqliteJobStore::CountJobs() {
+  std::lock_guard lock(mu_);
+  RN_ASSIGN_OR_RETURN(Statement s,
+                      conn_->Prepare("SELECT state, COUNT(*) FROM jobs GROUP BY state"));
+  std::map<JobState, int> counts;
+  for (;;) {
+    RN_ASSIGN_OR_RETURN(const bool row, s.Step());
+    if (!row) {
+      return counts;
+    }
+    if (std::optional<JobState> state = ParseJobState(s.Text(0))) {
+      counts[*state] = static_cast<int>(s.Int(1));
+    }
+  }
+}
+
 }  // namespace rendernode::db

@@ -42,6 +42,7 @@ class SqliteJobStore final : public JobStore {
   absl::StatusOr<int> RecoverInterrupted() override;
   absl::StatusOr<std::optional<SceneRecord>> GetScene(const std::string& path) override;
   absl::StatusOr<int> SchemaVersion() override;
+  absl::StatusOr<std::map<JobState, int>> CountJobs() override;
   absl::StatusOr<std::optional<std::string>> GetNodeSetting(const std::string& key) override;
   absl::Status SetNodeSetting(const std::string& key, const std::string& value) override;
   absl::StatusOr<std::optional<ReferenceFrame>> FindReferenceFrame(

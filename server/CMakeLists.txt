@@ -8,6 +8,7 @@ add_library(rendernode_server
     host_info.cc
     job_manager.cc
     logging.cc
+    metrics.cc
     node_config.cc
     path_policy.cc
     render_node_service.cc)

@@ -79,9 +79,10 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
                                                    e.source().begin.column, ": ",
                                                    std::string(e.description())));
   }
-  if (absl::Status s = CheckKeys(
-          root, {"listen", "state_dir", "threads", "limits", "checkpoint", "security", "paths"},
-          path, "");
+  if (absl::Status s = CheckKeys(root,
+                                 {"listen", "state_dir", "threads", "limits", "checkpoint",
+                                  "security", "paths", "metrics"},
+                                 path, "");
       !s.ok()) {
     return s;
   }
@@ -136,6 +137,19 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
                                    &c->checkpoint.interval_seconds)}) {
       if (!s.ok())
         return s;
+    }
+  }
+  if (const toml::node* metrics_node = root.get("metrics")) {
+    const toml::table* metrics = metrics_node->as_table();
+    if (metrics == nullptr) {
+      return Error(path, "metrics", "expected a table");
+    }
+    if (absl::Status s = CheckKeys(*metrics, {"listen"}, path, "metrics."); !s.ok()) {
+      return s;
+    }
+    if (absl::Status s = ReadString(*metrics, "listen", path, "metrics.", &c->metrics_listen);
+        !s.ok()) {
+      return s;
     }
   }
   if (const toml::node* paths_node = root.get("paths")) {

@@ -20,6 +20,7 @@
 #include "server/auth.h"
 #include "server/job_manager.h"
 #include "server/logging.h"
+#include "server/metrics.h"
 #include "server/render_node_service.h"
 
 namespace rendernode::server {
@@ -32,8 +33,10 @@ struct Daemon::Impl {
   std::unique_ptr<renderer::ResourceManager> resources;
   std::unique_ptr<JobManager> jobs;
   std::unique_ptr<Authenticator> auth;
+  RpcMetrics rpc_metrics;
   std::unique_ptr<RenderNodeService> service;
   std::unique_ptr<grpc::Server> server;
+  std::unique_ptr<MetricsServer> metrics;  // declared after jobs: stopped before them
   int port = 0;
   bool shut_down = false;
 
@@ -147,8 +150,8 @@ absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) 
   impl->jobs = std::make_unique<JobManager>(*impl->store, *impl->resources, impl->config);
   impl->auth = std::make_unique<Authenticator>(impl->config.auth_tokens);
   AttachJobLogFiles((state / "logs").string(), 8u << 20);  // 8 MiB per job
-  impl->service =
-      std::make_unique<RenderNodeService>(*impl->jobs, *impl->auth, (state / "logs").string());
+  impl->service = std::make_unique<RenderNodeService>(*impl->jobs, *impl->auth,
+                                                      (state / "logs").string(), impl->rpc_metrics);
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -162,6 +165,17 @@ absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) 
     return absl::UnavailableError(absl::StrCat("cannot listen on ", impl->config.listen));
   }
   RN_RETURN_IF_ERROR(impl->jobs->Start());
+  if (!impl->config.metrics_listen.empty()) {
+    Impl* raw = impl.get();
+    RN_ASSIGN_OR_RETURN(impl->metrics, MetricsServer::Start(impl->config.metrics_listen, [raw] {
+                          return RenderMetrics(*raw->jobs, raw->rpc_metrics);
+                        }));
+    if (!IsLoopbackListen(impl->config.metrics_listen)) {
+      ServerLog()->warn("the metrics endpoint {} is unauthenticated and beyond loopback",
+                        impl->config.metrics_listen);
+    }
+    ServerLog()->info("metrics served on port {} (GET /metrics)", impl->metrics->port());
+  }
   {
     // Where tools and tests find the port when it was chosen by the kernel.
     std::ofstream(state / "rendernoded.port") << impl->port << "\n";
@@ -184,6 +198,7 @@ void Daemon::Shutdown() {
   }
   impl_->shut_down = true;
   ServerLog()->info("shutting down: the running frame stops at its next sample pass");
+  impl_->metrics.reset();
   impl_->jobs->Shutdown();
   // Give streams a moment to see the final state, then stop.
   impl_->server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));

@@ -667,6 +667,11 @@ absl::StatusOr<JobSnapshot> JobManager::Cancel(const std::string& id) {
   return Get(id);
 }
 
+RenderTotals JobManager::Totals() {
+  std::lock_guard lock(mu_);
+  return totals_;
+}
+
 NodeSnapshot JobManager::Status() {
   NodeSnapshot s;
   {
@@ -1123,10 +1128,30 @@ db::FrameRecord JobManager::RenderOneFrame(
                         s.ToString());
       }
     }
+    double predicted = 0;
+    if (auto complexity = store_.GetFrameComplexity(job.id, frame.frame);
+        complexity.ok() && complexity->has_value()) {
+      predicted = (*complexity)->predicted_seconds;
+    }
     std::lock_guard lock(mu_);
     if (running_) {
       ++running_->frames_done_in_run;
+      if (predicted > 0) {
+        totals_.last_predicted_seconds = predicted / std::max(1, running_->threads);
+      }
     }
+    ++totals_.frames_done;
+    totals_.rays += frame.rays;
+    totals_.samples += frame.samples;
+    totals_.render_seconds += frame.render_seconds;
+    totals_.last_frame_seconds = frame.render_seconds;
+    if (frame.render_seconds > 0) {
+      totals_.last_rays_per_second = static_cast<double>(frame.rays) / frame.render_seconds;
+      totals_.last_samples_per_second = static_cast<double>(frame.samples) / frame.render_seconds;
+    }
+  } else if (frame.state == db::FrameState::kFailed) {
+    std::lock_guard lock(mu_);
+    ++totals_.frames_failed;
   }
   JobsLog()->info("[job {}] frame {} {} in {:.2f} s{}{}", job.id, frame.frame,
                   db::ToString(frame.state), frame.finished_at - frame.started_at,

@@ -121,6 +121,19 @@ struct NodeSnapshot {
   int64_t running_frame_estimate_bytes = 0;  // estimated memory of the running frame
 };
 
+// What finished frames did since the daemon started (for metrics).
+struct RenderTotals {
+  int64_t frames_done = 0;
+  int64_t frames_failed = 0;
+  int64_t rays = 0;
+  int64_t samples = 0;
+  double render_seconds = 0;
+  double last_frame_seconds = 0;
+  double last_predicted_seconds = 0;  // the cost model's wall-time prediction; 0 if none
+  double last_rays_per_second = 0;
+  double last_samples_per_second = 0;
+};
+
 class JobManager {
  public:
   JobManager(db::JobStore& store, renderer::ResourceManager& resources, NodeConfig config);
@@ -156,6 +169,8 @@ class JobManager {
   // FAILED_PRECONDITION if the job already ended. Waits (bounded) for a running frame to stop.
   absl::StatusOr<JobSnapshot> Cancel(const std::string& id);
   NodeSnapshot Status();
+  RenderTotals Totals();
+  absl::StatusOr<std::map<db::JobState, int>> JobCounts() { return store_.CountJobs(); }
   // Predicts the cost of frame `frame` of a scene (request fields as for Submit; the frame range
   // is ignored) and splits it into `split` equal-cost regions when split > 1. Errors as Submit,
   // plus FAILED_PRECONDITION when there is nothing to predict from (see CostEstimator).
@@ -243,6 +258,7 @@ class JobManager {
   const int cores_total_;
   bool work_hint_ = false;  // a job may be queued
   std::optional<Running> running_;
+  RenderTotals totals_;
   std::thread worker_;
 };
 

@@ -47,6 +47,8 @@ struct NodeConfig {
   // Directories jobs may read scenes from and write outputs to (plus the state directory).
   // Empty: no confinement.
   std::vector<std::string> roots;
+  // Prometheus text endpoint (GET /metrics), host:port; empty: off.
+  std::string metrics_listen;
 };
 
 // $XDG_STATE_HOME/rendernode, else $HOME/.local/state/rendernode, else /tmp/rendernode-$UID.

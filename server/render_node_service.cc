@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <array>
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -32,23 +33,31 @@ grpc::Status ToGrpc(const absl::Status& s) {
 }
 
 // Authenticates, runs a handler body, and translates escaped exceptions exactly once.
+// Also records the RPC's status and latency in the metrics.
 template <typename Body>
 grpc::Status Guard(const Authenticator& auth,
+                   RpcMetrics& metrics,
                    const grpc::ServerContext* context,
                    const char* rpc,
                    Body&& body) {
+  const auto start = std::chrono::steady_clock::now();
+  auto done = [&](grpc::Status status) {
+    metrics.Record(rpc, static_cast<int>(status.error_code()),
+                   std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    return status;
+  };
   if (absl::Status s = auth.Check(*context); !s.ok()) {
     ServerLog()->warn("{} refused from {}: {}", rpc, context->peer(), std::string(s.message()));
-    return ToGrpc(s);
+    return done(ToGrpc(s));
   }
   try {
-    return ToGrpc(body());
+    return done(ToGrpc(body()));
   } catch (const std::bad_alloc&) {
     ServerLog()->error("{}: out of memory", rpc);
-    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "out of memory");
+    return done(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "out of memory"));
   } catch (const std::exception& e) {
     ServerLog()->error("{}: internal error: {}", rpc, e.what());
-    return grpc::Status(grpc::StatusCode::INTERNAL, e.what());
+    return done(grpc::Status(grpc::StatusCode::INTERNAL, e.what()));
   }
 }
 
@@ -254,7 +263,7 @@ absl::Status Reply(const absl::StatusOr<JobSnapshot>& snap, v1::Job* job) {
 grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
                                           const v1::SubmitJobRequest* request,
                                           v1::SubmitJobResponse* response) {
-  return Guard(auth_, context, "SubmitJob", [&]() -> absl::Status {
+  return Guard(auth_, metrics_, context, "SubmitJob", [&]() -> absl::Status {
     if (request->width() < 0 || request->height() < 0 || request->samples_per_pixel() < 0 ||
         request->max_depth() < 0) {
       return absl::InvalidArgumentError(
@@ -325,7 +334,7 @@ grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
 grpc::Status RenderNodeService::WatchJob(grpc::ServerContext* context,
                                          const v1::WatchJobRequest* request,
                                          grpc::ServerWriter<v1::JobEvent>* writer) {
-  return Guard(auth_, context, "WatchJob", [&]() -> absl::Status {
+  return Guard(auth_, metrics_, context, "WatchJob", [&]() -> absl::Status {
     std::optional<JobSnapshot> previous;
     return jobs_.Watch(
         request->job_id(),
@@ -352,14 +361,14 @@ grpc::Status RenderNodeService::WatchJob(grpc::ServerContext* context,
 grpc::Status RenderNodeService::GetJob(grpc::ServerContext* context,
                                        const v1::GetJobRequest* request,
                                        v1::Job* response) {
-  return Guard(auth_, context, "GetJob",
+  return Guard(auth_, metrics_, context, "GetJob",
                [&] { return Reply(jobs_.Get(request->job_id()), response); });
 }
 
 grpc::Status RenderNodeService::ListJobs(grpc::ServerContext* context,
                                          const v1::ListJobsRequest* request,
                                          v1::ListJobsResponse* response) {
-  return Guard(auth_, context, "ListJobs", [&]() -> absl::Status {
+  return Guard(auth_, metrics_, context, "ListJobs", [&]() -> absl::Status {
     if (request->page_size() < 0) {
       return absl::InvalidArgumentError("page_size must not be negative");
     }
@@ -378,14 +387,14 @@ grpc::Status RenderNodeService::ListJobs(grpc::ServerContext* context,
 grpc::Status RenderNodeService::CancelJob(grpc::ServerContext* context,
                                           const v1::CancelJobRequest* request,
                                           v1::Job* response) {
-  return Guard(auth_, context, "CancelJob",
+  return Guard(auth_, metrics_, context, "CancelJob",
                [&] { return Reply(jobs_.Cancel(request->job_id()), response); });
 }
 
 grpc::Status RenderNodeService::GetNodeStatus(grpc::ServerContext* context,
                                               const v1::GetNodeStatusRequest* request,
                                               v1::NodeStatus* response) {
-  return Guard(auth_, context, "GetNodeStatus", [&]() -> absl::Status {
+  return Guard(auth_, metrics_, context, "GetNodeStatus", [&]() -> absl::Status {
     response->set_hostname(HostName());
     response->set_version(RENDERNODE_VERSION);
     response->set_cores(HardwareCores());
@@ -404,7 +413,7 @@ grpc::Status RenderNodeService::GetNodeStatus(grpc::ServerContext* context,
 grpc::Status RenderNodeService::EstimateFrame(grpc::ServerContext* context,
                                               const v1::EstimateFrameRequest* request,
                                               v1::FrameEstimate* response) {
-  return Guard(auth_, context, "EstimateFrame", [&]() -> absl::Status {
+  return Guard(auth_, metrics_, context, "EstimateFrame", [&]() -> absl::Status {
     if (request->width() < 0 || request->height() < 0 || request->samples_per_pixel() < 0) {
       return absl::InvalidArgumentError("width, height and samples_per_pixel must not be negative");
     }
@@ -457,7 +466,7 @@ void ToProto(const db::CostConstantsRecord& c, v1::CostConstants* out) {
 grpc::Status RenderNodeService::StreamLog(grpc::ServerContext* context,
                                           const v1::StreamLogRequest* request,
                                           grpc::ServerWriter<v1::LogLine>* writer) {
-  return Guard(auth_, context, "StreamLog", [&]() -> absl::Status {
+  return Guard(auth_, metrics_, context, "StreamLog", [&]() -> absl::Status {
     absl::StatusOr<JobSnapshot> snap = jobs_.Get(request->job_id());
     if (!snap.ok()) {
       return snap.status();
@@ -507,7 +516,7 @@ grpc::Status RenderNodeService::StreamLog(grpc::ServerContext* context,
 grpc::Status RenderNodeService::FetchOutput(grpc::ServerContext* context,
                                             const v1::FetchOutputRequest* request,
                                             grpc::ServerWriter<v1::OutputChunk>* writer) {
-  return Guard(auth_, context, "FetchOutput", [&]() -> absl::Status {
+  return Guard(auth_, metrics_, context, "FetchOutput", [&]() -> absl::Status {
     absl::StatusOr<JobSnapshot> snap = jobs_.Get(request->job_id());
     if (!snap.ok()) {
       return snap.status();
@@ -579,7 +588,7 @@ grpc::Status RenderNodeService::FetchOutput(grpc::ServerContext* context,
 grpc::Status RenderNodeService::GetCostConstants(grpc::ServerContext* context,
                                                  const v1::GetCostConstantsRequest* request,
                                                  v1::CostConstants* response) {
-  return Guard(auth_, context, "GetCostConstants", [&]() -> absl::Status {
+  return Guard(auth_, metrics_, context, "GetCostConstants", [&]() -> absl::Status {
     absl::StatusOr<db::CostConstantsRecord> c = jobs_.GetCostConstants(request->scene_path());
     if (!c.ok()) {
       return c.status();
@@ -599,7 +608,7 @@ grpc::Status RenderNodeService::GetCostConstants(grpc::ServerContext* context,
 grpc::Status RenderNodeService::SetCostConstants(grpc::ServerContext* context,
                                                  const v1::SetCostConstantsRequest* request,
                                                  v1::CostConstants* response) {
-  return Guard(auth_, context, "SetCostConstants", [&]() -> absl::Status {
+  return Guard(auth_, metrics_, context, "SetCostConstants", [&]() -> absl::Status {
     const v1::CostConstants& in = request->constants();
     db::CostConstantsRecord c;
     c.t_t = in.t_t();
@@ -622,7 +631,7 @@ grpc::Status RenderNodeService::SetCostConstants(grpc::ServerContext* context,
 grpc::Status RenderNodeService::GetPerformanceImage(grpc::ServerContext* context,
                                                     const v1::GetPerformanceImageRequest* request,
                                                     v1::PerformanceImage* response) {
-  return Guard(auth_, context, "GetPerformanceImage", [&]() -> absl::Status {
+  return Guard(auth_, metrics_, context, "GetPerformanceImage", [&]() -> absl::Status {
     absl::StatusOr<FramePerformance> pi = jobs_.GetPerformance(request->job_id(), request->frame());
     if (!pi.ok()) {
       return pi.status();
@@ -714,7 +723,7 @@ void FillReport(JobManager& jobs, v1::NodeReport* out) {
 grpc::Status RenderNodeService::UploadScene(grpc::ServerContext* context,
                                             grpc::ServerReader<v1::SceneChunk>* reader,
                                             v1::SceneBundle* response) {
-  return Guard(auth_, context, "UploadScene", [&]() -> absl::Status {
+  return Guard(auth_, metrics_, context, "UploadScene", [&]() -> absl::Status {
     v1::SceneChunk chunk;
     absl::StatusOr<BundleInfo> bundle =
         jobs_.UploadBundle([&](std::string* bytes) -> absl::StatusOr<bool> {
@@ -744,7 +753,7 @@ grpc::Status RenderNodeService::UploadScene(grpc::ServerContext* context,
 grpc::Status RenderNodeService::GetNodeReport(grpc::ServerContext* context,
                                               const v1::GetNodeReportRequest* request,
                                               v1::NodeReport* response) {
-  return Guard(auth_, context, "GetNodeReport", [&]() -> absl::Status {
+  return Guard(auth_, metrics_, context, "GetNodeReport", [&]() -> absl::Status {
     FillReport(jobs_, response);
     return absl::OkStatus();
   });
@@ -753,7 +762,7 @@ grpc::Status RenderNodeService::GetNodeReport(grpc::ServerContext* context,
 grpc::Status RenderNodeService::DrainNode(grpc::ServerContext* context,
                                           const v1::DrainNodeRequest* request,
                                           v1::NodeReport* response) {
-  return Guard(auth_, context, "DrainNode", [&]() -> absl::Status {
+  return Guard(auth_, metrics_, context, "DrainNode", [&]() -> absl::Status {
     switch (request->mode()) {
       case v1::DrainNodeRequest::MODE_LAZY:
         jobs_.Drain(DrainMode::kLazy);
@@ -773,7 +782,7 @@ grpc::Status RenderNodeService::DrainNode(grpc::ServerContext* context,
 grpc::Status RenderNodeService::ResumeNode(grpc::ServerContext* context,
                                            const v1::ResumeNodeRequest* request,
                                            v1::NodeReport* response) {
-  return Guard(auth_, context, "ResumeNode", [&]() -> absl::Status {
+  return Guard(auth_, metrics_, context, "ResumeNode", [&]() -> absl::Status {
     jobs_.Resume();
     FillReport(jobs_, response);
     return absl::OkStatus();
@@ -783,7 +792,7 @@ grpc::Status RenderNodeService::ResumeNode(grpc::ServerContext* context,
 grpc::Status RenderNodeService::LockCores(grpc::ServerContext* context,
                                           const v1::LockCoresRequest* request,
                                           v1::NodeReport* response) {
-  return Guard(auth_, context, "LockCores", [&]() -> absl::Status {
+  return Guard(auth_, metrics_, context, "LockCores", [&]() -> absl::Status {
     if (!request->all() && request->cores() <= 0) {
       return absl::InvalidArgumentError(
           absl::StrCat("cores must be positive (or set all), got ", request->cores()));
@@ -797,7 +806,7 @@ grpc::Status RenderNodeService::LockCores(grpc::ServerContext* context,
 grpc::Status RenderNodeService::UnlockCores(grpc::ServerContext* context,
                                             const v1::UnlockCoresRequest* request,
                                             v1::NodeReport* response) {
-  return Guard(auth_, context, "UnlockCores", [&]() -> absl::Status {
+  return Guard(auth_, metrics_, context, "UnlockCores", [&]() -> absl::Status {
     if (!request->all() && request->cores() <= 0) {
       return absl::InvalidArgumentError(
           absl::StrCat("cores must be positive (or set all), got ", request->cores()));

@@ -6,14 +6,18 @@
 #include "rendernode/v1/render_node.grpc.pb.h"
 #include "server/auth.h"
 #include "server/job_manager.h"
+#include "server/metrics.h"
 
 namespace rendernode::server {
 
 class RenderNodeService final : public v1::RenderNode::Service {
  public:
   // `log_dir` holds the per-job log files (see AttachJobLogFiles).
-  RenderNodeService(JobManager& jobs, const Authenticator& auth, std::string log_dir)
-      : jobs_(jobs), auth_(auth), log_dir_(std::move(log_dir)) {}
+  RenderNodeService(JobManager& jobs,
+                    const Authenticator& auth,
+                    std::string log_dir,
+                    RpcMetrics& metrics)
+      : jobs_(jobs), auth_(auth), log_dir_(std::move(log_dir)), metrics_(metrics) {}
 
   grpc::Status SubmitJob(grpc::ServerContext* context,
                          const v1::SubmitJobRequest* request,
@@ -77,6 +81,7 @@ class RenderNodeService final : public v1::RenderNode::Service {
   JobManager& jobs_;
   const Authenticator& auth_;
   std::string log_dir_;
+  RpcMetrics& metrics_;
 };
 
 // Proto view of a job snapshot (exposed for tests and the CLI's --local mode).

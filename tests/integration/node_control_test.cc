@@ -1,14 +1,18 @@
 // Capacity control and checkpoints through the real daemon and CLI: report, drain (lazy and
 // immediate), resume, lock/unlock, and a frame that survives kill -9 through its checkpoint.
 #include <signal.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <filesystem>
 #include <regex>
 #include <thread>
 
+#include <arpa/inet.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 
 #include "renderer/image_io.h"
 #include "tests/integration/daemon_process.h"
@@ -128,6 +132,73 @@ TEST_F(NodeControlTest, AFrameKilledMidwayResumesFromItsCheckpointToTheSameImage
   ASSERT_TRUE(a.ok() && b.ok());
   ASSERT_EQ(a->pixels.size(), b->pixels.size());
   EXPECT_TRUE(a->pixels == b->pixels) << "the resumed frame differs from the uninterrupted one";
+}
+
+// One HTTP/1.1 request to 127.0.0.1:port; returns the whole response.
+std::string HttpRequest(int port, const std::string& request) {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<uint16_t>(port));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  std::string response;
+  if (connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0) {
+    send(fd, request.data(), request.size(), MSG_NOSIGNAL);
+    char buffer[4096];
+    for (ssize_t n; (n = recv(fd, buffer, sizeof(buffer), 0)) > 0;) {
+      response.append(buffer, static_cast<size_t>(n));
+    }
+  }
+  close(fd);
+  return response;
+}
+
+TEST(MetricsTest, ServesPrometheusTextWithRenderAndRpcCounters) {
+  TempDir dir;
+  const std::string config = dir.Write("m.toml", "[metrics]\nlisten = \"127.0.0.1:0\"\n");
+  DaemonProcess daemon(dir.File("state"), {"--config", config});
+  ASSERT_TRUE(daemon.Start()) << daemon.log();
+  std::smatch m;
+  const std::string log = daemon.log();
+  ASSERT_TRUE(std::regex_search(log, m, std::regex("metrics served on port (\\d+)"))) << log;
+  const int port = std::stoi(m[1].str());
+  std::string out;
+  ASSERT_EQ(
+      RunCommand(std::string(RENDERNODE_CLI_PATH) + " --node " + daemon.address() + " render " +
+                     SourcePath("scenes/cornell-box/scene.json") + " --spp 2 --resolution 32x32",
+                 &out),
+      0)
+      << out;
+  EXPECT_EQ(RunCommand(std::string(RENDERNODE_CLI_PATH) + " --node " + daemon.address() +
+                           " job nonexistent",
+                       &out),
+            2);
+
+  const std::string metrics = HttpRequest(port, "GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n");
+  EXPECT_THAT(metrics, HasSubstr("HTTP/1.1 200 OK"));
+  EXPECT_THAT(metrics, HasSubstr("Content-Type: text/plain; version=0.0.4"));
+  EXPECT_THAT(metrics, HasSubstr("# TYPE rendernode_frames_total counter"));
+  EXPECT_THAT(metrics, HasSubstr("rendernode_frames_total{result=\"done\"} 1\n"));
+  EXPECT_THAT(metrics, HasSubstr("rendernode_jobs{state=\"succeeded\"} 1\n"));
+  EXPECT_THAT(metrics, HasSubstr("rendernode_queue_length 0\n"));
+  EXPECT_THAT(metrics, HasSubstr("rendernode_samples_total 2048\n"));  // 32 x 32 x 2
+  EXPECT_THAT(metrics, HasSubstr("rendernode_node_state{state=\"up\"} 1\n"));
+  EXPECT_THAT(metrics,
+              HasSubstr("rendernode_rpc_requests_total{method=\"SubmitJob\",code=\"OK\"} 1\n"));
+  EXPECT_THAT(metrics,
+              HasSubstr("rendernode_rpc_requests_total{method=\"GetJob\",code=\"NOT_FOUND\"} 1\n"));
+  EXPECT_THAT(
+      metrics,
+      HasSubstr("rendernode_rpc_duration_seconds_bucket{method=\"SubmitJob\",le=\"+Inf\"} 1"));
+  EXPECT_THAT(metrics, HasSubstr("rendernode_last_frame_seconds{kind=\"predicted\"}"));
+  std::regex rays("rendernode_rays_total ([0-9.e+]+)\n");
+  ASSERT_TRUE(std::regex_search(metrics, m, rays));
+  EXPECT_GT(std::stod(m[1].str()), 2048);
+
+  EXPECT_THAT(HttpRequest(port, "GET /other HTTP/1.1\r\n\r\n"), HasSubstr("404 Not Found"));
+  EXPECT_THAT(HttpRequest(port, "POST /metrics HTTP/1.1\r\n\r\n"), HasSubstr("405"));
+  EXPECT_EQ(HttpRequest(port, "garbage"), "");  // no request line end: dropped after the timeout
+  EXPECT_THAT(HttpRequest(port, "GET /metrics HTTP/1.1\r\n\r\n"), HasSubstr("200 OK"));
 }
 
 }  // namespace

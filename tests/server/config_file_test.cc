@@ -39,6 +39,7 @@ TEST(ConfigFileTest, TheExampleDocumentsTheDefaults) {
   EXPECT_EQ(config.tls_cert, defaults.tls_cert);
   EXPECT_EQ(config.tls_key, defaults.tls_key);
   EXPECT_EQ(config.tls_client_ca, defaults.tls_client_ca);
+  EXPECT_EQ(config.metrics_listen, defaults.metrics_listen);
 }
 
 TEST(ConfigFileTest, TlsFilesGoTogether) {
