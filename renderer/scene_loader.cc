@@ -559,10 +559,17 @@ absl::StatusOr<Scene> ParseScene(std::string_view text,
   json root;
   try {
     root = json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {
+    // parse_error, and out_of_range for numbers beyond double (found by fuzzing).
     return absl::InvalidArgumentError(absl::StrCat(path, ": malformed JSON: ", e.what()));
   }
-  return SceneParser(path, base_dir, Sha256Hex(text), resources, check).Parse(root);
+  try {
+    return SceneParser(path, base_dir, Sha256Hex(text), resources, check).Parse(root);
+  } catch (const json::exception& e) {
+    // The parser checks types before reading values; this is a last line of defence so that a
+    // scene can never take the daemon down.
+    return absl::InvalidArgumentError(absl::StrCat(path, ": invalid scene: ", e.what()));
+  }
 }
 
 absl::StatusOr<Scene> LoadScene(const std::string& path,

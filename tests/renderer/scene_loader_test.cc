@@ -119,6 +119,9 @@ TEST_F(SceneLoaderTest, MissingSceneFileIsNotFound) {
 TEST_F(SceneLoaderTest, MalformedJsonNamesTheFile) {
   ExpectError("{\"camera\": ", absl::StatusCode::kInvalidArgument,
               {"scene.json", "malformed JSON"});
+  // A number beyond double used to throw out of the parser (found by fuzz_scene_parser).
+  ExpectError("{\"camera\": {\"fov_y\": 1e999999}}", absl::StatusCode::kInvalidArgument,
+              {"scene.json", "malformed JSON", "number overflow"});
 }
 
 TEST_F(SceneLoaderTest, UnknownKeysAreNamedWithTheirPath) {
