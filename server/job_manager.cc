@@ -64,6 +64,29 @@ renderer::RenderSettings SettingsFor(const db::JobRecord& job) {
   return s;
 }
 
+// Temporary files a killed process left behind: "<dir>/.<prefix>...tmp<pid>..." (see
+// image_io's atomic writes and checkpoint files). Removes those in `dir` whose name starts with
+// "." + prefix (all of them for an empty prefix), and the spool / unpack directories of
+// interrupted bundle uploads.
+int RemoveStaleTemporaries(const fs::path& dir, const std::string& prefix) {
+  int removed = 0;
+  std::error_code ec;
+  for (auto it = fs::directory_iterator(dir, ec); !ec && it != fs::directory_iterator();
+       it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    const bool temporary = name.find(".tmp") != std::string::npos &&
+                           (name.rfind("." + prefix, 0) == 0 ||
+                            (prefix.empty() && name.find(".ckpt.tmp") != std::string::npos));
+    const bool upload =
+        prefix.empty() && (name.rfind(".upload-", 0) == 0 || name.rfind(".unpack-", 0) == 0);
+    if (temporary || upload) {
+      std::error_code ignored;
+      removed += fs::remove_all(it->path(), ignored) > 0 ? 1 : 0;
+    }
+  }
+  return removed;
+}
+
 // Everything a frame's pixels depend on: a checkpoint written under another key is not used.
 std::string CheckpointKey(const db::JobRecord& job, int frame) {
   return absl::StrCat("job ", job.id, " frame ", frame, " scene ", job.scene_hash, " ", job.width,
@@ -321,6 +344,21 @@ void JobManager::Notify() {
 
 absl::Status JobManager::Start() {
   RN_ASSIGN_OR_RETURN(const int requeued, store_.RecoverInterrupted());
+  {
+    // The state directory is ours alone (it is locked): whatever temporaries are there were
+    // left by a crash.
+    const fs::path state(config_.state_dir);
+    int removed = RemoveStaleTemporaries(state / "checkpoints", "") +
+                  RemoveStaleTemporaries(state / "bundles", "");
+    std::error_code ec;
+    for (auto it = fs::directory_iterator(state / "outputs", ec);
+         !ec && it != fs::directory_iterator(); it.increment(ec)) {
+      removed += RemoveStaleTemporaries(it->path(), "");
+    }
+    if (removed > 0) {
+      ServerLog()->info("removed {} temporary file(s) left by an interrupted run", removed);
+    }
+  }
   if (requeued > 0) {
     JobsLog()->info("requeued {} job(s) interrupted by the previous run", requeued);
   }
@@ -1022,6 +1060,11 @@ db::FrameRecord JobManager::RenderOneFrame(
   } else {
     JobsLog()->info("[job {}] frame {} started", job.id, frame.frame);
   }
+  const renderer::FrameOutputPaths paths =
+      renderer::OutputPathsFor(job.output_dir, renderer::OutputStem(job.scene_path), frame.frame);
+  // A crash while this frame's files were written (possibly outside the state directory).
+  RemoveStaleTemporaries(fs::path(paths.beauty_exr).parent_path(),
+                         fs::path(paths.beauty_exr).stem().string() + ".");
   const int64_t memory_limit =
       job.memory_limit_bytes > 0 ? job.memory_limit_bytes : FrameMemoryLimit();
   {
@@ -1080,8 +1123,6 @@ db::FrameRecord JobManager::RenderOneFrame(
         absl::IsCancelled(result.status()) ? db::FrameState::kCancelled : db::FrameState::kFailed;
     frame.error = std::string(result.status().message());
   } else {
-    const renderer::FrameOutputPaths paths =
-        renderer::OutputPathsFor(job.output_dir, renderer::OutputStem(job.scene_path), frame.frame);
     absl::Status written = renderer::WriteFrameOutputs(result->images, paths);
     if (written.ok()) {
       written = renderer::WritePerformanceImage(result->performance, paths.pi_exr);

@@ -56,7 +56,7 @@ target_link_libraries(rendernode_test_protos PUBLIC protobuf::libprotobuf gRPC::
 
 rendernode_add_test(integration_tests
   SOURCES integration/daemon_process.cc integration/daemon_test.cc integration/cli_test.cc
-          integration/node_control_test.cc integration/tls_test.cc
+          integration/node_control_test.cc integration/tls_test.cc integration/crash_test.cc
   LIBS rendernode::proto rendernode_test_protos rendernode::renderer GTest::gmock PkgConfig::LIBZIP)
 add_dependencies(integration_tests rendernoded rendernode)
 
