@@ -10,3 +10,7 @@ target_link_libraries(estimator_agreement PRIVATE rendernode::renderer rendernod
 add_executable(load_balance load_balance.cc)
 target_compile_definitions(load_balance PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(load_balance PRIVATE rendernode::renderer rendernode::warnings)
+
+add_executable(rpc_load rpc_load.cc)
+target_compile_definitions(rpc_load PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(rpc_load PRIVATE rendernode::server rendernode::warnings)

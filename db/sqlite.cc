@@ -29,6 +29,9 @@ absl::StatusOr<std::unique_ptr<Connection>> Connection::Open(const std::string& 
 }
 
 Connection::~Connection() {
+  for (auto& [sql, stmt] : cache_) {
+    sqlite3_finalize(stmt);
+  }
   sqlite3_close_v2(db_);
 }
 
@@ -60,12 +63,26 @@ absl::Status Connection::Exec(std::string_view sql) {
 }
 
 absl::StatusOr<Statement> Connection::Prepare(std::string_view sql) {
+  std::string text(sql);
+  if (auto it = cache_.find(text); it != cache_.end()) {
+    sqlite3_stmt* cached = it->second;
+    cache_.erase(it);
+    return Statement(cached, this, std::move(text));
+  }
   sqlite3_stmt* stmt = nullptr;
   if (sqlite3_prepare_v2(db_, sql.data(), static_cast<int>(sql.size()), &stmt, nullptr) !=
       SQLITE_OK) {
     return Error(absl::StrCat("prepare ", std::string(sql.substr(0, 40))));
   }
-  return Statement(stmt, this);
+  return Statement(stmt, this, std::move(text));
+}
+
+void Connection::Release(std::string sql, sqlite3_stmt* stmt) const {
+  sqlite3_reset(stmt);
+  sqlite3_clear_bindings(stmt);
+  if (!cache_.emplace(std::move(sql), stmt).second) {
+    sqlite3_finalize(stmt);  // another copy of the same text is cached already
+  }
 }
 
 int64_t Connection::Changes() const {
@@ -74,7 +91,7 @@ int64_t Connection::Changes() const {
 
 Statement::~Statement() {
   if (stmt_ != nullptr) {
-    sqlite3_finalize(stmt_);
+    conn_->Release(std::move(sql_), stmt_);
   }
 }
 

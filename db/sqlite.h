@@ -7,6 +7,7 @@
 #include <memory>
 #include <string>
 #include <string_view>
+#include <unordered_map>
 
 #include <absl/status/status.h>
 #include <absl/status/statusor.h>
@@ -28,18 +29,25 @@ class Connection {
   Connection& operator=(const Connection&) = delete;
 
   absl::Status Exec(std::string_view sql);
+  // Compiled statements are cached by their text: a statement returns to the cache (reset,
+  // bindings cleared) when its Statement goes away, and the next Prepare of the same text
+  // reuses it instead of compiling it again.
   absl::StatusOr<Statement> Prepare(std::string_view sql);
   int64_t Changes() const;
   absl::Status Error(std::string_view what) const;
 
  private:
+  friend class Statement;
   explicit Connection(sqlite3* db) : db_(db) {}
+  void Release(std::string sql, sqlite3_stmt* stmt) const;
   sqlite3* db_;
+  mutable std::unordered_map<std::string, sqlite3_stmt*> cache_;
 };
 
 class Statement {
  public:
-  Statement(Statement&& other) noexcept : stmt_(other.stmt_), conn_(other.conn_) {
+  Statement(Statement&& other) noexcept
+      : stmt_(other.stmt_), conn_(other.conn_), sql_(std::move(other.sql_)) {
     other.stmt_ = nullptr;
   }
   ~Statement();
@@ -67,9 +75,11 @@ class Statement {
 
  private:
   friend class Connection;
-  Statement(sqlite3_stmt* stmt, const Connection* conn) : stmt_(stmt), conn_(conn) {}
+  Statement(sqlite3_stmt* stmt, const Connection* conn, std::string sql)
+      : stmt_(stmt), conn_(conn), sql_(std::move(sql)) {}
   sqlite3_stmt* stmt_;
   const Connection* conn_;
+  std::string sql_;
 };
 
 // Rolls back unless Commit() succeeded.

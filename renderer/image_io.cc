@@ -42,6 +42,14 @@ absl::Status WriteAtomically(const std::string& path,
   if (!out->open(tmp, spec) || !out->write_image(format, pixels) || !out->close()) {
     const std::string err = out->geterror();
     fs::remove(tmp, ec);
+    // OIIO does not report errno: tell a full disk apart by the space left.
+    const fs::space_info space = fs::space(target.parent_path(), ec);
+    const uint64_t needed = spec.image_bytes();
+    if (!ec && space.available < needed + (1u << 20)) {
+      return absl::ResourceExhaustedError(absl::StrCat("cannot write ", path,
+                                                       ": the disk is full (", space.available,
+                                                       " bytes free, about ", needed, " needed)"));
+    }
     return absl::UnavailableError(absl::StrCat("cannot write ", path, ": ", err));
   }
   fs::rename(tmp, target, ec);

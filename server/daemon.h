@@ -21,7 +21,8 @@ class Daemon {
 
   // The bound port (useful with port 0).
   int port() const;
-  // Stops accepting jobs, finishes the running frame, then stops the RPC server.
+  // Stops accepting jobs, checkpoints the running frame at its next sample pass (a frame of
+  // one pass finishes), requeues its job, then stops the RPC server.
   void Shutdown();
   // Blocks until the RPC server has stopped.
   void Wait();

@@ -596,8 +596,9 @@ absl::StatusOr<JobSnapshot> JobManager::Submit(const JobRequest& request) {
   }
   db::JobRecord job;
   RN_RETURN_IF_ERROR(Validate(request, &job));
-  RN_ASSIGN_OR_RETURN(const std::vector<db::JobRecord> queued, store_.QueuedJobs());
-  if (static_cast<int>(queued.size()) >= config_.limits.max_queue_length) {
+  RN_ASSIGN_OR_RETURN(const auto counts, store_.CountJobs());
+  const auto queued = counts.find(db::JobState::kQueued);
+  if (queued != counts.end() && queued->second >= config_.limits.max_queue_length) {
     return absl::ResourceExhaustedError(absl::StrCat(
         "the queue is full (", config_.limits.max_queue_length, " jobs waiting); try again later"));
   }
@@ -728,8 +729,9 @@ NodeSnapshot JobManager::Status() {
   s.frame_memory_limit_bytes = FrameMemoryLimit();
   s.uptime_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
-  if (auto queued = store_.QueuedJobs(); queued.ok()) {
-    s.queue_length = static_cast<int>(queued->size());
+  if (auto counts = store_.CountJobs(); counts.ok()) {
+    const auto it = counts->find(db::JobState::kQueued);
+    s.queue_length = it == counts->end() ? 0 : it->second;
   }
   return s;
 }

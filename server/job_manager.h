@@ -2,8 +2,9 @@
 // own worker thread, records everything in the store, and publishes progress to watchers.
 //
 // Thread-safety: every public method may be called from any thread (the gRPC handlers).
-// Lifetime: Start() once; Drain() stops accepting work, lets the running frame finish, requeues
-// the interrupted job and joins the worker. The destructor drains.
+// Lifetime: Start() once; Shutdown() stops accepting work, stops the running frame at its next
+// sample pass (checkpointed), requeues the interrupted job and joins the worker. The destructor
+// shuts down. Drain/Resume/LockCores are the farm manager's capacity controls.
 #ifndef RENDERNODE_SERVER_JOB_MANAGER_H_
 #define RENDERNODE_SERVER_JOB_MANAGER_H_
 

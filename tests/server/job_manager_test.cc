@@ -510,5 +510,32 @@ TEST(MemoryWatchdogTest, TripsOnGrowthBeyondTheLimitAndRemembersThePeak) {
   EXPECT_FALSE(unlimited.Check());
 }
 
+TEST_F(JobManagerTest, AFullDiskFailsTheFrameCleanlyAndTheNodeKeepsServing) {
+  JobRequest r = Small();
+  r.width = r.height = 512;  // a beauty EXR of several MiB
+  r.samples_per_pixel = 1;
+  r.output_dir = dir_.File("full");
+  JobSnapshot failed;
+  {
+    testing::ScopedFileSizeLimit limit(int64_t{1} << 20);  // writes beyond 1 MiB fail (EFBIG)
+    auto job = jobs_->Submit(r);
+    ASSERT_TRUE(job.ok()) << job.status();
+    failed = WaitForEnd(job->job.id);
+  }
+  EXPECT_EQ(failed.job.state, db::JobState::kFailed);
+  EXPECT_THAT(failed.job.error, HasSubstr("frame 1"));
+  // Nothing half-written under a final name, no temporaries left.
+  for (const auto& e : std::filesystem::directory_iterator(dir_.File("full"))) {
+    const std::string name = e.path().filename().string();
+    EXPECT_EQ(name.find(".tmp"), std::string::npos) << name;
+    EXPECT_TRUE(renderer::ReadImage(e.path().string()).ok()) << name << " is corrupt";
+  }
+  // With space again the node renders.
+  r.width = r.height = 24;
+  auto next = jobs_->Submit(r);
+  ASSERT_TRUE(next.ok()) << next.status();
+  EXPECT_EQ(WaitForEnd(next->job.id).job.state, db::JobState::kSucceeded);
+}
+
 }  // namespace
 }  // namespace rendernode::server
