@@ -533,6 +533,16 @@ TEST(DaemonAuthTest, TokensAreRequiredWhenConfiguredAndBeyondLoopback) {
   }
   EXPECT_TRUE(submit("correct-horse-battery-staple").ok());
   std::string out;
+  // Capacity control and uploads are guarded too; a refused drain or lock changes nothing.
+  const std::string cli = std::string(RENDERNODE_CLI_PATH) + " --node " + daemon.address() + " ";
+  for (const char* command : {"drain --immediate", "lock all", "report",
+                              "upload " RENDERNODE_SOURCE_DIR "/scenes/materials"}) {
+    EXPECT_EQ(RunCommand(cli + command, &out), 2) << command << ": " << out;
+    EXPECT_THAT(out, HasSubstr("unauthenticated")) << command;
+  }
+  ASSERT_EQ(RunCommand(cli + "--token correct-horse-battery-staple --json report", &out), 0);
+  EXPECT_THAT(out, HasSubstr("NODE_STATE_UP"));
+  EXPECT_THAT(out, HasSubstr("\"coresLocked\": 0"));
   EXPECT_EQ(RunCommand(std::string(RENDERNODE_CLI_PATH) + " --node " + daemon.address() + " status",
                        &out),
             2);
