@@ -8,8 +8,6 @@
 #include <fstream>
 #include <iostream>
 
-#include <google/protobuf/util/json_util.h>
-
 namespace rendernode::client {
 namespace fs = std::filesystem;
 namespace {
@@ -126,12 +124,7 @@ int UploadBundle(const std::string& path, const GlobalOptions& options) {
     return ReportRpcError("upload " + path, status, options);
   }
   if (options.json) {
-    std::string json;
-    google::protobuf::util::JsonPrintOptions print;
-    print.add_whitespace = true;
-    print.always_print_primitive_fields = true;
-    (void)google::protobuf::util::MessageToJsonString(bundle, &json, print);
-    std::printf("%s\n", json.c_str());
+    std::printf("%s\n", ToJson(bundle).c_str());
   } else {
     std::printf(
         "bundle %s: %d files, %.1f MiB, %s\n  render it with: rendernode render --bundle %s\n",

@@ -47,6 +47,15 @@ std::string CodeName(grpc::StatusCode code) {
 
 }  // namespace
 
+std::string ToJson(const google::protobuf::Message& message) {
+  std::string json;
+  google::protobuf::util::JsonPrintOptions options;
+  options.add_whitespace = true;
+  options.always_print_primitive_fields = true;
+  (void)google::protobuf::util::MessageToJsonString(message, &json, options);
+  return json;
+}
+
 bool LoadTlsFiles(GlobalOptions* options) {
   if (options->cert_file.empty() != options->key_file.empty()) {
     std::fprintf(stderr, "error: --cert and --key go together\n");
@@ -288,11 +297,7 @@ int FollowJob(v1::RenderNode::Stub& stub, const std::string& job_id, const Globa
     return ReportRpcError("watch " + job_id, status, options);
   }
   if (options.json) {
-    std::string json;
-    google::protobuf::util::JsonPrintOptions opts;
-    opts.add_whitespace = true;
-    (void)google::protobuf::util::MessageToJsonString(last, &json, opts);
-    std::printf("%s\n", json.c_str());
+    std::printf("%s\n", ToJson(last).c_str());
   } else {
     std::printf("job %s %s", job_id.c_str(), JobStateName(last.state()).c_str());
     if (!last.error().empty()) {

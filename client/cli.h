@@ -34,6 +34,9 @@ struct GlobalOptions {
 // or not PEM, or only one of cert/key is given.
 bool LoadTlsFiles(GlobalOptions* options);
 
+// A message as indented JSON with every field, for --json output.
+std::string ToJson(const google::protobuf::Message& message);
+
 // Adds the bearer token (if any) to a call.
 void Authorize(grpc::ClientContext* context, const GlobalOptions& options);
 

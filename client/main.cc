@@ -8,7 +8,6 @@
 #include <regex>
 
 #include <CLI/CLI.hpp>
-#include <google/protobuf/util/json_util.h>
 
 #include "client/bundle_upload.h"
 #include "client/cli.h"
@@ -32,15 +31,6 @@ std::optional<std::pair<int, int>> ParsePair(const std::string& text, const std:
   const int a = std::stoi(m[1].str());
   const int b = m[2].matched ? std::stoi(m[2].str()) : a;
   return std::make_pair(a, b);
-}
-
-std::string ToJson(const google::protobuf::Message& message) {
-  std::string json;
-  google::protobuf::util::JsonPrintOptions options;
-  options.add_whitespace = true;
-  options.always_print_primitive_fields = true;
-  (void)google::protobuf::util::MessageToJsonString(message, &json, options);
-  return json;
 }
 
 int Submit(const rc::RenderOptions& o, const rc::GlobalOptions& g) {
@@ -111,7 +101,7 @@ int Submit(const rc::RenderOptions& o, const rc::GlobalOptions& g) {
   }
   if (o.detach) {
     if (g.json) {
-      std::printf("%s\n", ToJson(job).c_str());
+      std::printf("%s\n", rc::ToJson(job).c_str());
     }
     return rc::kExitOk;
   }
@@ -367,7 +357,7 @@ int main(int argc, char** argv) {
       return rc;
     }
     if (global.json) {
-      std::printf("%s\n", ToJson(response).c_str());
+      std::printf("%s\n", rc::ToJson(response).c_str());
       return rc::kExitOk;
     }
     std::printf("predicted %.3f CPU seconds (mean %.3g s/pixel, p99 %.3g, max %.3g)\n",
@@ -398,7 +388,7 @@ int main(int argc, char** argv) {
       return rc;
     }
     if (global.json) {
-      std::printf("%s\n", ToJson(response).c_str());
+      std::printf("%s\n", rc::ToJson(response).c_str());
       return rc::kExitOk;
     }
     std::printf("%-14s %-10s %-9s %-7s %s\n", "ID", "STATE", "FRAMES", "DONE", "SCENE");
@@ -427,7 +417,7 @@ int main(int argc, char** argv) {
       return rc;
     }
     if (global.json) {
-      std::printf("%s\n", ToJson(response).c_str());
+      std::printf("%s\n", rc::ToJson(response).c_str());
     } else {
       rc::PrintJob(response, true);
     }
@@ -465,7 +455,7 @@ int main(int argc, char** argv) {
     }
     if (global.json) {
       response.clear_exr();
-      std::printf("%s\n", ToJson(response).c_str());
+      std::printf("%s\n", rc::ToJson(response).c_str());
       return rc::kExitOk;
     }
     std::printf("performance image of job %s frame %d (%dx%d): %s\n", job_id.c_str(), pi_frame,
@@ -531,7 +521,7 @@ int main(int argc, char** argv) {
       }
     }
     if (global.json) {
-      std::printf("%s\n", ToJson(current).c_str());
+      std::printf("%s\n", rc::ToJson(current).c_str());
       return rc::kExitOk;
     }
     std::printf(
@@ -672,7 +662,7 @@ int main(int argc, char** argv) {
       return code;
     }
     if (global.json) {
-      std::printf("%s\n", ToJson(report).c_str());
+      std::printf("%s\n", rc::ToJson(report).c_str());
     } else {
       rc::PrintNodeReport(report, global.node);
     }
@@ -685,7 +675,7 @@ int main(int argc, char** argv) {
       return rc;
     }
     if (global.json) {
-      std::printf("%s\n", ToJson(response).c_str());
+      std::printf("%s\n", rc::ToJson(response).c_str());
       return rc::kExitOk;
     }
     std::printf("node %s (rendernoded %s) at %s, up %s%s\n", response.hostname().c_str(),

@@ -13,6 +13,7 @@
 #include "db/sqlite_job_store.h"
 #include "renderer/resource_manager.h"
 #include "server/job_manager.h"
+#include "tests/server/job_test_util.h"
 #include "tests/test_util.h"
 #include "tests/zip_writer.h"
 
@@ -166,19 +167,7 @@ class BundleJobTest : public ::testing::Test {
       return true;
     });
   }
-  JobSnapshot WaitForEnd(const std::string& id) {
-    JobSnapshot last;
-    EXPECT_TRUE(jobs_
-                    ->Watch(
-                        id,
-                        [&](const JobSnapshot& s) {
-                          last = s;
-                          return true;
-                        },
-                        [] { return false; })
-                    .ok());
-    return last;
-  }
+  JobSnapshot WaitForEnd(const std::string& id) { return testing::WaitForEnd(*jobs_, id); }
 
   testing::TempDir dir_;
   NodeConfig config_;

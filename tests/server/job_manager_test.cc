@@ -12,6 +12,7 @@
 #include "renderer/image_io.h"
 #include "renderer/resource_manager.h"
 #include "server/host_info.h"
+#include "tests/server/job_test_util.h"
 #include "tests/test_util.h"
 
 namespace rendernode::server {
@@ -67,19 +68,7 @@ class JobManagerTest : public ::testing::Test {
     return r;
   }
 
-  // Follows the job to its end through Watch and returns its last snapshot.
-  JobSnapshot WaitForEnd(const std::string& id) {
-    JobSnapshot last;
-    const absl::Status s = jobs_->Watch(
-        id,
-        [&](const JobSnapshot& snap) {
-          last = snap;
-          return true;
-        },
-        [] { return false; });
-    EXPECT_TRUE(s.ok()) << s;
-    return last;
-  }
+  JobSnapshot WaitForEnd(const std::string& id) { return testing::WaitForEnd(*jobs_, id); }
 
   testing::TempDir dir_;
   NodeConfig config_;
