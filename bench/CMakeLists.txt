@@ -14,3 +14,7 @@ target_link_libraries(load_balance PRIVATE rendernode::renderer rendernode::warn
 add_executable(rpc_load rpc_load.cc)
 target_compile_definitions(rpc_load PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(rpc_load PRIVATE rendernode::server rendernode::warnings)
+
+add_executable(bvh_reuse bvh_reuse.cc)
+target_compile_definitions(bvh_reuse PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(bvh_reuse PRIVATE rendernode::renderer rendernode::warnings absl::strings)

@@ -1,5 +1,6 @@
 #include "renderer/embree_scene.h"
 
+#include <chrono>
 #include <limits>
 
 #include <absl/strings/str_cat.h>
@@ -48,89 +49,174 @@ absl::Status EmbreeDevice::TakeError() {
   return status;
 }
 
-EmbreeScene::~EmbreeScene() {
-  if (scene_ != nullptr) {
-    rtcReleaseScene(scene_);
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+void Grow(const Vec3& p, Vec3* lo, Vec3* hi) {
+  *lo = Min(*lo, p);
+  *hi = Max(*hi, p);
+}
+
+}  // namespace
+
+SceneGeometry::~SceneGeometry() {
+  for (Part& part : parts_) {
+    if (part.scene != nullptr) {
+      rtcReleaseScene(part.scene);
+    }
   }
 }
 
-absl::Status EmbreeScene::Attach(Geometry geometry, EmbreeDevice& device) {
+absl::Status SceneGeometry::Attach(Part& part, Shape shape, EmbreeDevice& device) {
   RTCGeometry geom = rtcNewGeometry(device.get(), RTC_GEOMETRY_TYPE_TRIANGLE);
   auto* vertices = static_cast<float*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0,
                                                                RTC_FORMAT_FLOAT3, 3 * sizeof(float),
-                                                               geometry.positions.size()));
+                                                               shape.positions.size()));
   auto* indices = static_cast<uint32_t*>(
       rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
-                              3 * sizeof(uint32_t), geometry.triangles.size()));
+                              3 * sizeof(uint32_t), shape.triangles.size()));
   if (vertices == nullptr || indices == nullptr) {
     rtcReleaseGeometry(geom);
     RN_RETURN_IF_ERROR(device.TakeError());
     return absl::ResourceExhaustedError("Embree could not allocate geometry buffers");
   }
-  for (size_t i = 0; i < geometry.positions.size(); ++i) {
-    vertices[3 * i] = geometry.positions[i].x;
-    vertices[3 * i + 1] = geometry.positions[i].y;
-    vertices[3 * i + 2] = geometry.positions[i].z;
+  for (size_t i = 0; i < shape.positions.size(); ++i) {
+    vertices[3 * i] = shape.positions[i].x;
+    vertices[3 * i + 1] = shape.positions[i].y;
+    vertices[3 * i + 2] = shape.positions[i].z;
+    Grow(shape.positions[i], &part.lo, &part.hi);
   }
-  for (size_t i = 0; i < geometry.triangles.size(); ++i) {
+  for (size_t i = 0; i < shape.triangles.size(); ++i) {
     for (int k = 0; k < 3; ++k) {
-      indices[3 * i + k] = geometry.triangles[i][k];
+      indices[3 * i + k] = shape.triangles[i][k];
     }
   }
   rtcCommitGeometry(geom);
-  const unsigned id = rtcAttachGeometry(scene_, geom);
+  const unsigned id = rtcAttachGeometry(part.scene, geom);
   rtcReleaseGeometry(geom);
-  if (id != geometries_.size()) {
+  if (id != part.shapes.size()) {
     return absl::InternalError("unexpected Embree geometry id");
   }
-  geometries_.push_back(std::move(geometry));
+  part.shapes.push_back(std::move(shape));
   return device.TakeError();
 }
 
-absl::StatusOr<std::unique_ptr<EmbreeScene>> EmbreeScene::Build(const Scene& scene,
-                                                                float frame,
-                                                                EmbreeDevice& device) {
+absl::StatusOr<std::shared_ptr<const SceneGeometry>> SceneGeometry::Build(
+    const Scene& scene, EmbreeDevice& device, std::optional<float> bake_frame) {
   RN_RETURN_IF_ERROR(device.TakeError());
-  std::unique_ptr<EmbreeScene> result(new EmbreeScene());
-  result->scene_ = rtcNewScene(device.get());
-  rtcSetSceneBuildQuality(result->scene_, RTC_BUILD_QUALITY_HIGH);
-  Vec3 lo(std::numeric_limits<float>::max());
-  Vec3 hi(-std::numeric_limits<float>::max());
-
+  const auto start = Clock::now();
+  std::shared_ptr<SceneGeometry> result(new SceneGeometry());
+  result->content_hash_ = scene.content_hash;
+  auto new_part = [&](int object) -> Part& {
+    Part& part = result->parts_.emplace_back();
+    part.scene = rtcNewScene(device.get());
+    rtcSetSceneBuildQuality(part.scene, RTC_BUILD_QUALITY_HIGH);
+    part.object = object;
+    part.lo = Vec3(std::numeric_limits<float>::max());
+    part.hi = Vec3(-std::numeric_limits<float>::max());
+    return part;
+  };
+  new_part(-1);  // parts_[0]: everything in world space
   for (size_t i = 0; i < scene.objects.size(); ++i) {
     const Object& object = scene.objects[i];
-    const Transform xf = object.TransformAt(frame);
-    result->transforms_.push_back(xf);
-    Geometry g;
-    g.object = static_cast<int>(i);
-    g.triangles = object.mesh->triangles;
-    g.uvs = object.mesh->uvs;
-    g.positions.reserve(object.mesh->positions.size());
+    result->meshes_.push_back(object.mesh);
+    const bool animated = !bake_frame && object.keys.size() > 1;
+    // Static objects are baked at their only pose; animated ones stay in object space.
+    const Transform xf =
+        animated ? Transform{} : object.TransformAt(bake_frame.value_or(object.keys[0].frame));
+    Shape shape;
+    shape.object = static_cast<int>(i);
+    shape.triangles = object.mesh->triangles;
+    shape.uvs = object.mesh->uvs;
+    shape.positions.reserve(object.mesh->positions.size());
     for (const Vec3& p : object.mesh->positions) {
-      g.positions.push_back(xf.Point(p));
-      lo = Min(lo, g.positions.back());
-      hi = Max(hi, g.positions.back());
+      shape.positions.push_back(xf.Point(p));
     }
     for (const Vec3& n : object.mesh->normals) {
-      g.normals.push_back(Normalize(xf.Normal(n)));
+      shape.normals.push_back(Normalize(xf.Normal(n)));
     }
-    RN_RETURN_IF_ERROR(result->Attach(std::move(g), device));
+    Part& part = animated ? new_part(static_cast<int>(i)) : result->parts_[0];
+    RN_RETURN_IF_ERROR(result->Attach(part, std::move(shape), device));
   }
   for (size_t i = 0; i < scene.lights.size(); ++i) {
     const Light& light = scene.lights[i];
     if (light.type != LightType::kQuad) {
       continue;
     }
-    Geometry g;
-    g.light = static_cast<int>(i);
-    g.positions = {light.corner, light.corner + light.edge_u,
-                   light.corner + light.edge_u + light.edge_v, light.corner + light.edge_v};
-    g.triangles = {{0, 1, 2}, {0, 2, 3}};
-    for (const Vec3& p : g.positions) {
-      lo = Min(lo, p);
-      hi = Max(hi, p);
+    Shape shape;
+    shape.light = static_cast<int>(i);
+    shape.positions = {light.corner, light.corner + light.edge_u,
+                       light.corner + light.edge_u + light.edge_v, light.corner + light.edge_v};
+    shape.triangles = {{0, 1, 2}, {0, 2, 3}};
+    RN_RETURN_IF_ERROR(result->Attach(result->parts_[0], std::move(shape), device));
+  }
+  for (Part& part : result->parts_) {
+    rtcCommitScene(part.scene);
+  }
+  RN_RETURN_IF_ERROR(device.TakeError());
+  result->build_seconds_ = std::chrono::duration<double>(Clock::now() - start).count();
+  return std::shared_ptr<const SceneGeometry>(std::move(result));
+}
+
+bool SceneGeometry::Matches(const Scene& scene) const {
+  if (scene.content_hash != content_hash_ || scene.objects.size() != meshes_.size()) {
+    return false;
+  }
+  for (size_t i = 0; i < meshes_.size(); ++i) {
+    if (scene.objects[i].mesh != meshes_[i]) {
+      return false;
     }
-    RN_RETURN_IF_ERROR(result->Attach(std::move(g), device));
+  }
+  return true;
+}
+
+EmbreeScene::~EmbreeScene() {
+  if (scene_ != nullptr) {
+    rtcReleaseScene(scene_);
+  }
+}
+
+absl::StatusOr<std::unique_ptr<EmbreeScene>> EmbreeScene::Build(
+    const Scene& scene,
+    float frame,
+    EmbreeDevice& device,
+    std::shared_ptr<const SceneGeometry> geometry) {
+  if (geometry == nullptr) {
+    RN_ASSIGN_OR_RETURN(geometry, SceneGeometry::Build(scene, device, frame));
+  }
+  RN_RETURN_IF_ERROR(device.TakeError());
+  std::unique_ptr<EmbreeScene> result(new EmbreeScene());
+  result->geometry_ = geometry;
+  for (const Object& object : scene.objects) {
+    const Transform xf = object.TransformAt(frame);
+    result->transforms_.push_back(xf);
+    result->inverses_.push_back(xf.Inverse());
+    const auto& m = xf.m;
+    const float det = m[0] * (m[5] * m[10] - m[6] * m[9]) - m[1] * (m[4] * m[10] - m[6] * m[8]) +
+                      m[2] * (m[4] * m[9] - m[5] * m[8]);
+    result->mirrored_.push_back(det < 0);
+  }
+  result->scene_ = rtcNewScene(device.get());
+  Vec3 lo(std::numeric_limits<float>::max());
+  Vec3 hi(-std::numeric_limits<float>::max());
+  for (const SceneGeometry::Part& part : geometry->parts_) {
+    const Transform xf =
+        part.object >= 0 ? result->transforms_[static_cast<size_t>(part.object)] : Transform{};
+    if (part.lo.x <= part.hi.x) {
+      for (int corner = 0; corner < 8; ++corner) {
+        Grow(xf.Point(Vec3(corner & 1 ? part.hi.x : part.lo.x, corner & 2 ? part.hi.y : part.lo.y,
+                           corner & 4 ? part.hi.z : part.lo.z)),
+             &lo, &hi);
+      }
+    }
+    RTCGeometry instance = rtcNewGeometry(device.get(), RTC_GEOMETRY_TYPE_INSTANCE);
+    rtcSetGeometryInstancedScene(instance, part.scene);
+    rtcSetGeometryTimeStepCount(instance, 1);
+    rtcSetGeometryTransform(instance, 0, RTC_FORMAT_FLOAT3X4_ROW_MAJOR, xf.m.data());
+    rtcCommitGeometry(instance);
+    rtcAttachGeometry(result->scene_, instance);
+    rtcReleaseGeometry(instance);
   }
   rtcCommitScene(result->scene_);
   RN_RETURN_IF_ERROR(device.TakeError());
@@ -162,10 +248,11 @@ bool EmbreeScene::Intersect(const Vec3& origin,
   rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
   rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
   rtcIntersect1(scene_, &context, &rh);
-  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) {
+  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID || rh.hit.instID[0] == RTC_INVALID_GEOMETRY_ID) {
     return false;
   }
-  const Geometry& g = geometries_[rh.hit.geomID];
+  const SceneGeometry::Part& part = geometry_->parts_[rh.hit.instID[0]];
+  const SceneGeometry::Shape& g = part.shapes[rh.hit.geomID];
   const auto& tri = g.triangles[rh.hit.primID];
   const float b1 = rh.hit.u;
   const float b2 = rh.hit.v;
@@ -173,13 +260,33 @@ bool EmbreeScene::Intersect(const Vec3& origin,
   const Vec3& p0 = g.positions[tri[0]];
   const Vec3& p1 = g.positions[tri[1]];
   const Vec3& p2 = g.positions[tri[2]];
+  Vec3 p = p0 * b0 + p1 * b1 + p2 * b2;
+  Vec3 ng = Cross(p1 - p0, p2 - p0);
+  Vec3 ns(0);
+  if (!g.normals.empty()) {
+    ns = g.normals[tri[0]] * b0 + g.normals[tri[1]] * b1 + g.normals[tri[2]] * b2;
+  }
+  if (part.object >= 0) {
+    // Object space to world space at this frame; normals by the inverse transpose, and the
+    // geometric normal flipped by a mirroring transform as the winding is.
+    const auto o = static_cast<size_t>(part.object);
+    const Transform& xf = transforms_[o];
+    const Transform& inv = inverses_[o];
+    auto normal = [&](const Vec3& n) {
+      return Vec3(inv.m[0] * n.x + inv.m[4] * n.y + inv.m[8] * n.z,
+                  inv.m[1] * n.x + inv.m[5] * n.y + inv.m[9] * n.z,
+                  inv.m[2] * n.x + inv.m[6] * n.y + inv.m[10] * n.z);
+    };
+    p = xf.Point(p);
+    ng = normal(ng) * (mirrored_[o] ? -1.0f : 1.0f);
+    ns = normal(ns);
+  }
   hit->t = rh.ray.tfar;
-  hit->p = p0 * b0 + p1 * b1 + p2 * b2;
-  hit->ng = Normalize(Cross(p1 - p0, p2 - p0));
+  hit->p = p;
+  hit->ng = Normalize(ng);
   hit->ns = hit->ng;
   if (!g.normals.empty()) {
-    const Vec3 ns =
-        Normalize(g.normals[tri[0]] * b0 + g.normals[tri[1]] * b1 + g.normals[tri[2]] * b2);
+    ns = Normalize(ns);
     if (IsFinite(ns) && Length(ns) > 0.5f) {
       hit->ns = Dot(ns, hit->ng) < 0 ? -ns : ns;
     }

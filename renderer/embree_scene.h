@@ -9,6 +9,7 @@
 
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -51,15 +52,64 @@ struct SurfaceHit {
   int light = -1;      // index into Scene::lights for emitters, or -1
 };
 
+// The frame-independent geometry of a scene (thesis §3.1.6: reuse the acceleration structure
+// across frames). Objects with a single keyframe and the quad lights share one world-space BVH;
+// each animated rigid object has its own object-space BVH, so a frame only commits a top level
+// of instances (about a tenth of a millisecond) instead of rebuilding every BVH. Immutable
+// after Build; shared by any number of frames and threads.
+class SceneGeometry {
+ public:
+  ~SceneGeometry();
+  SceneGeometry(const SceneGeometry&) = delete;
+  SceneGeometry& operator=(const SceneGeometry&) = delete;
+
+  // With `bake_frame`, every object is transformed into world space at that frame and built
+  // into one BVH (valid for that frame only): the rebuild-every-frame policy, kept as the
+  // baseline of bench/bvh_reuse.
+  static absl::StatusOr<std::shared_ptr<const SceneGeometry>> Build(
+      const Scene& scene, EmbreeDevice& device, std::optional<float> bake_frame = std::nullopt);
+
+  double build_seconds() const { return build_seconds_; }
+  // Whether this geometry can serve `scene` (same content and meshes).
+  bool Matches(const Scene& scene) const;
+
+ private:
+  friend class EmbreeScene;
+  struct Shape {
+    int object = -1;
+    int light = -1;
+    std::vector<Vec3> positions;
+    std::vector<Vec3> normals;
+    std::vector<std::array<float, 2>> uvs;
+    std::vector<std::array<uint32_t, 3>> triangles;
+  };
+  struct Part {
+    RTCSceneTy* scene = nullptr;
+    std::vector<Shape> shapes;  // indexed by Embree geometry id within the part
+    int object = -1;            // the animated object this part holds; -1: the world-space part
+    Vec3 lo, hi;                // bounds, in the part's space
+  };
+  SceneGeometry() = default;
+  absl::Status Attach(Part& part, Shape shape, EmbreeDevice& device);
+
+  std::vector<Part> parts_;
+  std::string content_hash_;
+  std::vector<std::shared_ptr<const Mesh>> meshes_;  // the scene's meshes (kept alive: the key)
+  double build_seconds_ = 0;
+};
+
 class EmbreeScene {
  public:
   ~EmbreeScene();
   EmbreeScene(const EmbreeScene&) = delete;
   EmbreeScene& operator=(const EmbreeScene&) = delete;
 
-  static absl::StatusOr<std::unique_ptr<EmbreeScene>> Build(const Scene& scene,
-                                                            float frame,
-                                                            EmbreeDevice& device);
+  // The scene at `frame`: instances of `geometry` (built for this frame alone when null).
+  static absl::StatusOr<std::unique_ptr<EmbreeScene>> Build(
+      const Scene& scene,
+      float frame,
+      EmbreeDevice& device,
+      std::shared_ptr<const SceneGeometry> geometry = nullptr);
 
   // Closest hit along origin + t * dir for t in (0, t_max).
   bool Intersect(const Vec3& origin, const Vec3& dir, float t_max, SurfaceHit* hit) const;
@@ -72,20 +122,13 @@ class EmbreeScene {
   float extent() const { return extent_; }
 
  private:
-  struct Geometry {
-    int object = -1;
-    int light = -1;
-    std::vector<Vec3> positions;
-    std::vector<Vec3> normals;
-    std::vector<std::array<float, 2>> uvs;
-    std::vector<std::array<uint32_t, 3>> triangles;
-  };
   EmbreeScene() = default;
-  absl::Status Attach(Geometry geometry, EmbreeDevice& device);
 
-  RTCSceneTy* scene_ = nullptr;
-  std::vector<Geometry> geometries_;  // indexed by Embree geometry id
+  RTCSceneTy* scene_ = nullptr;  // the top level: one instance per part
+  std::shared_ptr<const SceneGeometry> geometry_;
   std::vector<Transform> transforms_;
+  std::vector<Transform> inverses_;  // of transforms_, for normals
+  std::vector<bool> mirrored_;       // transforms_ with a negative determinant
   float extent_ = 1;
 };
 

@@ -281,6 +281,22 @@ Renderer::Renderer(RendererOptions options)
 
 Renderer::~Renderer() = default;
 
+absl::StatusOr<std::shared_ptr<const SceneGeometry>> Renderer::GeometryFor(const Scene& scene,
+                                                                           float frame,
+                                                                           bool* built) {
+  *built = true;
+  if (!options_.reuse_geometry) {
+    return SceneGeometry::Build(scene, *device_, frame);
+  }
+  std::lock_guard lock(geometry_mu_);
+  *built = geometry_ == nullptr || !geometry_->Matches(scene);
+  if (*built) {
+    geometry_.reset();  // release the old scene's memory before building the new one
+    RN_ASSIGN_OR_RETURN(geometry_, SceneGeometry::Build(scene, *device_));
+  }
+  return geometry_;
+}
+
 absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
                                                   int frame,
                                                   const RenderSettings& settings,
@@ -293,10 +309,13 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
   RN_ASSIGN_OR_RETURN(const std::vector<TileRect> tiles, PlanTiles(settings, threads));
   const auto start = Clock::now();
   const float f = static_cast<float>(frame);
+  bool built = false;
+  RN_ASSIGN_OR_RETURN(std::shared_ptr<const SceneGeometry> shared, GeometryFor(scene, f, &built));
   RN_ASSIGN_OR_RETURN(const std::unique_ptr<EmbreeScene> geometry,
-                      EmbreeScene::Build(scene, f, *device_));
+                      EmbreeScene::Build(scene, f, *device_, std::move(shared)));
   FrameResult result;
   result.stats.bvh_seconds = SecondsSince(start);
+  result.stats.bvh_rebuilt = built;
 
   const PathTracer tracer(scene, *geometry, settings);
   FrameContext ctx{scene,

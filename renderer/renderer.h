@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <vector>
 
 #include <absl/status/statusor.h>
@@ -20,6 +21,7 @@
 namespace rendernode::renderer {
 
 class EmbreeDevice;
+class SceneGeometry;
 
 // Cancellation flag shared between the host and a render. Thread-safe.
 class CancellationToken {
@@ -88,7 +90,8 @@ struct FrameStats {
   int64_t rays = 0;               // all rays traced (camera, bounce, shadow, AOV)
   int64_t nonfinite_samples = 0;  // discarded NaN/inf sample values
   double render_seconds = 0;
-  double bvh_seconds = 0;
+  double bvh_seconds = 0;    // acceleration structures for this frame
+  bool bvh_rebuilt = false;  // the scene's BVHs were built (not reused from a frame before)
   int tiles = 0;
   Vec3 mean_rgb;
 };
@@ -101,6 +104,9 @@ struct FrameResult {
 
 struct RendererOptions {
   int threads = 0;  // 0 = all hardware threads
+  // Keep the acceleration structure of the last scene across frames (static geometry built
+  // once, animated rigid objects as instances). false rebuilds everything every frame.
+  bool reuse_geometry = true;
 };
 
 // The tiles of a frame in the order a dynamic queue hands them to threads (see
@@ -138,8 +144,15 @@ class Renderer {
                                           const Accumulation* resume = nullptr);
 
  private:
+  // The geometry of the last scene rendered, or a fresh one when the scene changed.
+  absl::StatusOr<std::shared_ptr<const SceneGeometry>> GeometryFor(const Scene& scene,
+                                                                   float frame,
+                                                                   bool* built);
+
   RendererOptions options_;
   std::unique_ptr<EmbreeDevice> device_;
+  std::mutex geometry_mu_;
+  std::shared_ptr<const SceneGeometry> geometry_;
 };
 
 }  // namespace rendernode::renderer

@@ -77,4 +77,5 @@ endif()
 # The benchmark must keep working; a quick run checks that (its numbers are not asserted).
 add_test(NAME render_bench_runs COMMAND render_bench --quick)
 add_test(NAME rpc_load_runs COMMAND rpc_load --quick)
+add_test(NAME bvh_reuse_runs COMMAND bvh_reuse --quick)
 add_test(NAME load_balance_runs COMMAND load_balance --quick)

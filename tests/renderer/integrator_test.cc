@@ -462,6 +462,62 @@ TEST(RendererTest, AFrameStoppedBetweenPassesContinuesToTheSameImage) {
       renderer.RenderFrame(*scene, 1, s, nullptr, nullptr, &stop.saved_).status()));
 }
 
+TEST(RendererTest, ReusedGeometryGivesTheImageOfAFreshBuildAndIsOnlyBuiltOnce) {
+  // A static floor, a moving stretched box and a spinning sphere: instances with translation,
+  // rotation and non-uniform scale against everything baked into world space.
+  ResourceManager resources;
+  const Scene scene = MustParse(R"({
+    "camera": {"position": [0, 2, 6], "look_at": [0, 0.5, 0], "fov_y": 45},
+    "materials": [{"name": "m", "type": "diffuse", "base_color": [0.6, 0.5, 0.4]}],
+    "objects": [
+      {"name": "floor", "primitive": {"type": "plane", "size": 10}, "material": "m"},
+      {"name": "box", "primitive": {"type": "box", "size": 1}, "material": "m",
+       "keyframes": [{"frame": 1, "translate": [-1, 0.5, 0], "scale": [2, 1, 1]},
+                     {"frame": 3, "translate": [1, 0.5, 0], "scale": [0.5, 1.5, 1],
+                      "rotate": {"axis": [0, 1, 0], "degrees": 40}}]},
+      {"name": "ball", "primitive": {"type": "sphere", "radius": 0.5}, "material": "m",
+       "keyframes": [{"frame": 1, "translate": [0, 1.5, -1]},
+                     {"frame": 3, "translate": [0.5, 1.2, -1],
+                      "rotate": {"axis": [1, 0, 0], "degrees": 90}}]}
+    ],
+    "lights": [{"type": "quad", "corner": [-1, 4, -1], "edge_u": [2, 0, 0], "edge_v": [0, 0, 2],
+                "radiance": [5, 5, 5]},
+               {"type": "environment", "radiance": [0.2, 0.2, 0.2]}]
+  })",
+                                resources);
+  RenderSettings s;
+  s.width = 48;
+  s.height = 32;
+  s.samples_per_pixel = 16;
+  Renderer reused(RendererOptions{2, true});
+  Renderer fresh(RendererOptions{2, false});
+  for (int frame : {1, 2, 3}) {
+    absl::StatusOr<FrameResult> a = reused.RenderFrame(scene, frame, s, nullptr, nullptr);
+    absl::StatusOr<FrameResult> b = fresh.RenderFrame(scene, frame, s, nullptr, nullptr);
+    ASSERT_TRUE(a.ok() && b.ok());
+    EXPECT_EQ(a->stats.bvh_rebuilt, frame == 1) << frame;
+    EXPECT_TRUE(b->stats.bvh_rebuilt);
+    int id_mismatches = 0;
+    for (size_t i = 0; i < a->images.object_id.size(); ++i) {
+      if (a->images.object_id[i] != b->images.object_id[i]) {
+        ++id_mismatches;  // a pixel centre exactly on a silhouette may go either way
+        continue;
+      }
+      if (a->images.object_id[i] != 0) {
+        EXPECT_NEAR(a->images.depth[i], b->images.depth[i], 1e-3f) << frame << " " << i;
+        EXPECT_GT(Dot(a->images.normal[i], b->images.normal[i]), 0.999f) << frame << " " << i;
+      }
+    }
+    EXPECT_LE(id_mismatches, 2) << frame;
+    EXPECT_NEAR(a->stats.mean_rgb.x, b->stats.mean_rgb.x, 0.01f * b->stats.mean_rgb.x);
+  }
+  // Another scene is built anew.
+  const Scene other = MustParse(FurnaceScene(R"({"name": "m", "type": "diffuse"})"), resources);
+  absl::StatusOr<FrameResult> c = reused.RenderFrame(other, 1, s, nullptr, nullptr);
+  ASSERT_TRUE(c.ok());
+  EXPECT_TRUE(c->stats.bvh_rebuilt);
+}
+
 TEST(RendererTest, RejectsSettingsThatCannotRender) {
   ResourceManager resources;
   const Scene scene = MustParse(FurnaceScene(R"({"name": "m", "type": "diffuse"})"), resources);
