@@ -1,8 +1,10 @@
 // Acceleration-structure reuse across frames (thesis §3.1.6): per-frame BVH time and ray
 // throughput when every frame rebuilds every BVH, against the node's policy (static geometry
 // built once, animated rigid objects as Embree instances: a frame commits only the top level).
-// Two animations: the bundled scenes/animated, and a heavier synthetic one (a static
-// 2-million-triangle field and eight moving 130k-triangle spheres).
+// Two animations: the bundled scenes/animated (rigid motion only), and a heavier synthetic one:
+// a 2-million-triangle field deformed by a travelling wave (refitted every frame, rebuilt when
+// its throughput degrades) and eight moving 130k-triangle spheres. BVH time includes computing
+// the deformed vertices, for both policies.
 // Target: >= 5x less BVH time per frame with >= 90% of the fresh-build ray throughput.
 //
 // Usage: bvh_reuse [--quick]
@@ -22,9 +24,10 @@ namespace {
 using namespace rendernode::renderer;
 
 std::string HeavyScene(int segments) {
-  std::string objects = absl::StrCat(
-      R"({"name": "field", "primitive": {"type": "sphere", "radius": 3, "segments": )",
-      segments * 4, R"(}, "material": "m", "transform": {"translate": [0, -3.2, -4]}})");
+  std::string objects =
+      absl::StrCat(R"({"name": "field", "primitive": {"type": "sphere", "radius": 3, "segments": )",
+                   segments * 4, R"(}, "material": "m", "transform": {"translate": [0, -3.2, -4]},
+      "deform": {"type": "wave", "amplitude": 0.05, "wavelength": 1.0, "period": 24}})");
   for (int i = 0; i < 8; ++i) {
     const float x = -3.5f + static_cast<float>(i);
     absl::StrAppend(&objects, ",\n", R"({"name": "s)", i,
@@ -47,6 +50,7 @@ struct Run {
   double bvh_max_ms = 0;  // the worst frame (the first, for the reuse policy)
   double mrays = 0;       // mean throughput of the tracing part
   double seconds = 0;     // whole frames
+  int rebuilds = 0;       // frames that built (rather than reused or refitted) their BVHs
 };
 
 Run RenderAll(const Scene& scene, const RenderSettings& s, int frames, bool reuse) {
@@ -63,6 +67,7 @@ Run RenderAll(const Scene& scene, const RenderSettings& s, int frames, bool reus
     run.bvh_max_ms = std::max(run.bvh_max_ms, bvh);
     const double trace = r->stats.render_seconds - r->stats.bvh_seconds;
     run.mrays += static_cast<double>(r->stats.rays) / trace / 1e6 / frames;
+    run.rebuilds += r->stats.bvh_rebuilt ? 1 : 0;
     run.seconds += r->stats.render_seconds;
   }
   return run;
@@ -93,7 +98,7 @@ int main(int argc, char** argv) {
               s.samples_per_pixel);
   std::printf(
       "| scene | policy | BVH ms/frame (mean) | BVH ms (worst frame) | Mrays/s (tracing) | "
-      "frame s (total) |\n|---|---|---|---|---|---|\n");
+      "frame s (total) | frames that built BVHs |\n|---|---|---|---|---|---|---|\n");
   for (Case& c : cases) {
     if (!c.scene.ok()) {
       std::fprintf(stderr, "%s: %s\n", c.name.c_str(), c.scene.status().ToString().c_str());
@@ -110,16 +115,17 @@ int main(int argc, char** argv) {
         into->bvh_max_ms = std::max(into->bvh_max_ms, x.bvh_max_ms);
         into->mrays = into->mrays * (1 - w) + x.mrays * w;
         into->seconds = into->seconds * (1 - w) + x.seconds * w;
+        into->rebuilds = x.rebuilds;
       };
       blend(&rebuild, a);
       blend(&reuse, b);
     }
     for (const auto& [name, r] :
          {std::pair{"rebuild every frame", rebuild}, std::pair{"reuse (instances)", reuse}}) {
-      std::printf("| %s | %s | %.2f | %.2f | %.2f | %.2f |\n", c.name.c_str(), name, r.bvh_ms,
-                  r.bvh_max_ms, r.mrays, r.seconds);
+      std::printf("| %s | %s | %.2f | %.2f | %.2f | %.2f | %d of %d |\n", c.name.c_str(), name,
+                  r.bvh_ms, r.bvh_max_ms, r.mrays, r.seconds, r.rebuilds, frames);
     }
-    std::printf("| %s | reuse / rebuild | %.1fx less | | %.1f%% | %.2fx |\n", c.name.c_str(),
+    std::printf("| %s | reuse / rebuild | %.1fx less | | %.1f%% | %.2fx | |\n", c.name.c_str(),
                 rebuild.bvh_ms / std::max(1e-6, reuse.bvh_ms), 100 * reuse.mrays / rebuild.mrays,
                 rebuild.seconds / reuse.seconds);
   }

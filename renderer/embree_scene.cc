@@ -62,13 +62,16 @@ void Grow(const Vec3& p, Vec3* lo, Vec3* hi) {
 
 SceneGeometry::~SceneGeometry() {
   for (Part& part : parts_) {
+    if (part.deforming != nullptr) {
+      rtcReleaseGeometry(part.deforming);
+    }
     if (part.scene != nullptr) {
       rtcReleaseScene(part.scene);
     }
   }
 }
 
-absl::Status SceneGeometry::Attach(Part& part, Shape shape, EmbreeDevice& device) {
+absl::Status SceneGeometry::Attach(Part& part, Shape shape, EmbreeDevice& device, bool refit) {
   RTCGeometry geom = rtcNewGeometry(device.get(), RTC_GEOMETRY_TYPE_TRIANGLE);
   auto* vertices = static_cast<float*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0,
                                                                RTC_FORMAT_FLOAT3, 3 * sizeof(float),
@@ -92,6 +95,12 @@ absl::Status SceneGeometry::Attach(Part& part, Shape shape, EmbreeDevice& device
       indices[3 * i + k] = shape.triangles[i][k];
     }
   }
+  if (refit) {
+    // Kept to rewrite its vertices every frame; REFIT is honoured under a LOW-quality scene.
+    rtcSetGeometryBuildQuality(geom, RTC_BUILD_QUALITY_REFIT);
+    rtcRetainGeometry(geom);
+    part.deforming = geom;
+  }
   rtcCommitGeometry(geom);
   const unsigned id = rtcAttachGeometry(part.scene, geom);
   rtcReleaseGeometry(geom);
@@ -102,7 +111,7 @@ absl::Status SceneGeometry::Attach(Part& part, Shape shape, EmbreeDevice& device
   return device.TakeError();
 }
 
-absl::StatusOr<std::shared_ptr<const SceneGeometry>> SceneGeometry::Build(
+absl::StatusOr<std::shared_ptr<SceneGeometry>> SceneGeometry::Build(
     const Scene& scene, EmbreeDevice& device, std::optional<float> bake_frame) {
   RN_RETURN_IF_ERROR(device.TakeError());
   const auto start = Clock::now();
@@ -121,23 +130,34 @@ absl::StatusOr<std::shared_ptr<const SceneGeometry>> SceneGeometry::Build(
   for (size_t i = 0; i < scene.objects.size(); ++i) {
     const Object& object = scene.objects[i];
     result->meshes_.push_back(object.mesh);
-    const bool animated = !bake_frame && object.keys.size() > 1;
+    const bool deforming = !bake_frame && object.deforms();
+    const bool animated = !bake_frame && (object.keys.size() > 1 || deforming);
     // Static objects are baked at their only pose; animated ones stay in object space.
-    const Transform xf =
-        animated ? Transform{} : object.TransformAt(bake_frame.value_or(object.keys[0].frame));
+    const float pose = bake_frame.value_or(object.keys[0].frame);
+    const Transform xf = animated ? Transform{} : object.TransformAt(pose);
     Shape shape;
     shape.object = static_cast<int>(i);
     shape.triangles = object.mesh->triangles;
     shape.uvs = object.mesh->uvs;
-    shape.positions.reserve(object.mesh->positions.size());
-    for (const Vec3& p : object.mesh->positions) {
+    std::vector<Vec3> positions, normals;
+    object.DeformedMesh(pose, &positions, &normals);
+    shape.positions.reserve(positions.size());
+    for (const Vec3& p : positions) {
       shape.positions.push_back(xf.Point(p));
     }
-    for (const Vec3& n : object.mesh->normals) {
+    for (const Vec3& n : normals) {
       shape.normals.push_back(Normalize(xf.Normal(n)));
     }
     Part& part = animated ? new_part(static_cast<int>(i)) : result->parts_[0];
-    RN_RETURN_IF_ERROR(result->Attach(part, std::move(shape), device));
+    if (deforming) {
+      // LOW quality selects the two-level builder that honours the geometry's REFIT quality;
+      // without the DYNAMIC flag Embree 3.13 still rebuilds on every commit (measured: 190 ms
+      // against 11 ms for 2M triangles).
+      rtcSetSceneBuildQuality(part.scene, RTC_BUILD_QUALITY_LOW);
+      rtcSetSceneFlags(part.scene, RTC_SCENE_FLAG_DYNAMIC);
+      ++result->deforming_parts_;
+    }
+    RN_RETURN_IF_ERROR(result->Attach(part, std::move(shape), device, deforming));
   }
   for (size_t i = 0; i < scene.lights.size(); ++i) {
     const Light& light = scene.lights[i];
@@ -156,7 +176,61 @@ absl::StatusOr<std::shared_ptr<const SceneGeometry>> SceneGeometry::Build(
   }
   RN_RETURN_IF_ERROR(device.TakeError());
   result->build_seconds_ = std::chrono::duration<double>(Clock::now() - start).count();
-  return std::shared_ptr<const SceneGeometry>(std::move(result));
+  return result;
+}
+
+absl::StatusOr<bool> SceneGeometry::Deform(const Scene& scene, float frame, EmbreeDevice& device) {
+  if (deforming_parts_ == 0 || frame == deformed_frame_) {
+    return false;
+  }
+  const bool rebuild = rebuild_next_;
+  std::vector<Vec3> positions, normals;
+  for (Part& part : parts_) {
+    if (part.deforming == nullptr) {
+      continue;
+    }
+    const Object& object = scene.objects[static_cast<size_t>(part.object)];
+    object.DeformedMesh(frame, &positions, &normals);
+    Shape& shape = part.shapes[0];
+    shape.positions = positions;
+    shape.normals = normals;
+    auto* vertices =
+        static_cast<float*>(rtcGetGeometryBufferData(part.deforming, RTC_BUFFER_TYPE_VERTEX, 0));
+    part.lo = Vec3(std::numeric_limits<float>::max());
+    part.hi = Vec3(-std::numeric_limits<float>::max());
+    for (size_t v = 0; v < positions.size(); ++v) {
+      vertices[3 * v] = positions[v].x;
+      vertices[3 * v + 1] = positions[v].y;
+      vertices[3 * v + 2] = positions[v].z;
+      Grow(positions[v], &part.lo, &part.hi);
+    }
+    rtcUpdateGeometryBuffer(part.deforming, RTC_BUFFER_TYPE_VERTEX, 0);
+    if (rebuild) {
+      // Marking the topology modified makes the REFIT builder build a fresh SAH tree.
+      rtcUpdateGeometryBuffer(part.deforming, RTC_BUFFER_TYPE_INDEX, 0);
+    }
+    rtcCommitGeometry(part.deforming);
+    rtcCommitScene(part.scene);
+  }
+  RN_RETURN_IF_ERROR(device.TakeError());
+  deformed_frame_ = frame;
+  if (rebuild) {
+    rebuild_next_ = false;
+    measure_fresh_ = true;
+  }
+  return rebuild;
+}
+
+void SceneGeometry::ReportThroughput(double rays_per_second) {
+  if (deforming_parts_ == 0 || !(rays_per_second > 0)) {
+    return;
+  }
+  if (measure_fresh_) {
+    fresh_rays_per_second_ = rays_per_second;
+    measure_fresh_ = false;
+  } else if (rays_per_second < kRefitTolerance * fresh_rays_per_second_) {
+    rebuild_next_ = true;
+  }
 }
 
 bool SceneGeometry::Matches(const Scene& scene) const {

@@ -7,6 +7,7 @@
 #ifndef RENDERNODE_RENDERER_EMBREE_SCENE_H_
 #define RENDERNODE_RENDERER_EMBREE_SCENE_H_
 
+#include <limits>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -19,6 +20,7 @@
 #include "renderer/scene.h"
 
 struct RTCDeviceTy;
+struct RTCGeometryTy;
 struct RTCSceneTy;
 
 namespace rendernode::renderer {
@@ -52,11 +54,17 @@ struct SurfaceHit {
   int light = -1;      // index into Scene::lights for emitters, or -1
 };
 
-// The frame-independent geometry of a scene (thesis §3.1.6: reuse the acceleration structure
-// across frames). Objects with a single keyframe and the quad lights share one world-space BVH;
-// each animated rigid object has its own object-space BVH, so a frame only commits a top level
-// of instances (about a tenth of a millisecond) instead of rebuilding every BVH. Immutable
-// after Build; shared by any number of frames and threads.
+// The geometry of a scene kept across frames (thesis §3.1.6: reuse the acceleration structure).
+// Objects with a single keyframe and the quad lights share one world-space BVH; each animated
+// rigid object has its own object-space BVH, so a frame only commits a top level of instances
+// (about a tenth of a millisecond) instead of rebuilding every BVH. A deforming mesh has its own
+// BVH that is refitted to each frame's vertices (scene quality LOW + geometry quality REFIT:
+// Embree ignores REFIT otherwise), and rebuilt (SAH) when the refitted tree has got slow: when
+// a frame's tracing throughput falls below kRefitTolerance of the throughput measured right
+// after the last rebuild (RebuildPolicy below).
+//
+// Thread-safety: shared by any number of frames and threads, except that Deform must not run
+// while any frame traces it (Renderer serialises frames of deforming scenes).
 class SceneGeometry {
  public:
   ~SceneGeometry();
@@ -66,12 +74,21 @@ class SceneGeometry {
   // With `bake_frame`, every object is transformed into world space at that frame and built
   // into one BVH (valid for that frame only): the rebuild-every-frame policy, kept as the
   // baseline of bench/bvh_reuse.
-  static absl::StatusOr<std::shared_ptr<const SceneGeometry>> Build(
+  static absl::StatusOr<std::shared_ptr<SceneGeometry>> Build(
       const Scene& scene, EmbreeDevice& device, std::optional<float> bake_frame = std::nullopt);
+
+  // A refitted tree is rebuilt once it traces slower than this fraction of a fresh one.
+  static constexpr double kRefitTolerance = 0.85;
 
   double build_seconds() const { return build_seconds_; }
   // Whether this geometry can serve `scene` (same content and meshes).
   bool Matches(const Scene& scene) const;
+  bool deforms() const { return deforming_parts_ > 0; }
+  // Moves the deforming meshes to `frame` and refits (or, per the policy, rebuilds) their BVHs.
+  // Returns whether it rebuilt. Does nothing for the frame it is already at.
+  absl::StatusOr<bool> Deform(const Scene& scene, float frame, EmbreeDevice& device);
+  // The tracing throughput of the frame just rendered with this geometry (the policy's input).
+  void ReportThroughput(double rays_per_second);
 
  private:
   friend class EmbreeScene;
@@ -88,14 +105,22 @@ class SceneGeometry {
     std::vector<Shape> shapes;  // indexed by Embree geometry id within the part
     int object = -1;            // the animated object this part holds; -1: the world-space part
     Vec3 lo, hi;                // bounds, in the part's space
+    RTCGeometryTy* deforming = nullptr;  // the refittable mesh of a deforming object
   };
   SceneGeometry() = default;
-  absl::Status Attach(Part& part, Shape shape, EmbreeDevice& device);
+  // With `refit`, the geometry is kept (Part::deforming) to be refitted every frame.
+  absl::Status Attach(Part& part, Shape shape, EmbreeDevice& device, bool refit = false);
 
   std::vector<Part> parts_;
   std::string content_hash_;
   std::vector<std::shared_ptr<const Mesh>> meshes_;  // the scene's meshes (kept alive: the key)
   double build_seconds_ = 0;
+  int deforming_parts_ = 0;
+  // RebuildPolicy: throughput right after the last rebuild, and whether the next Deform rebuilds.
+  float deformed_frame_ = std::numeric_limits<float>::quiet_NaN();
+  double fresh_rays_per_second_ = 0;
+  bool measure_fresh_ = true;
+  bool rebuild_next_ = false;
 };
 
 class EmbreeScene {

@@ -281,9 +281,9 @@ Renderer::Renderer(RendererOptions options)
 
 Renderer::~Renderer() = default;
 
-absl::StatusOr<std::shared_ptr<const SceneGeometry>> Renderer::GeometryFor(const Scene& scene,
-                                                                           float frame,
-                                                                           bool* built) {
+absl::StatusOr<std::shared_ptr<SceneGeometry>> Renderer::GeometryFor(const Scene& scene,
+                                                                     float frame,
+                                                                     bool* built) {
   *built = true;
   if (!options_.reuse_geometry) {
     return SceneGeometry::Build(scene, *device_, frame);
@@ -310,12 +310,22 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
   const auto start = Clock::now();
   const float f = static_cast<float>(frame);
   bool built = false;
-  RN_ASSIGN_OR_RETURN(std::shared_ptr<const SceneGeometry> shared, GeometryFor(scene, f, &built));
+  RN_ASSIGN_OR_RETURN(std::shared_ptr<SceneGeometry> shared, GeometryFor(scene, f, &built));
+  // Deforming meshes are moved to this frame in place: no other frame may trace meanwhile.
+  std::unique_lock<std::mutex> deform_lock;
+  bool refitted = false;
+  if (shared->deforms()) {
+    deform_lock = std::unique_lock<std::mutex>(deform_mu_);
+    RN_ASSIGN_OR_RETURN(const bool rebuilt, shared->Deform(scene, f, *device_));
+    refitted = !rebuilt && !built;
+    built = built || rebuilt;
+  }
   RN_ASSIGN_OR_RETURN(const std::unique_ptr<EmbreeScene> geometry,
-                      EmbreeScene::Build(scene, f, *device_, std::move(shared)));
+                      EmbreeScene::Build(scene, f, *device_, shared));
   FrameResult result;
   result.stats.bvh_seconds = SecondsSince(start);
   result.stats.bvh_rebuilt = built;
+  result.stats.bvh_refitted = refitted;
 
   const PathTracer tracer(scene, *geometry, settings);
   FrameContext ctx{scene,
@@ -460,6 +470,10 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
   result.stats.tiles = static_cast<int>(tiles.size());
   result.stats.render_seconds =
       SecondsSince(start) + (resume != nullptr ? resume->render_seconds : 0);
+  if (!settings.aovs_only && resume == nullptr) {
+    const double trace_seconds = SecondsSince(start) - result.stats.bvh_seconds;
+    shared->ReportThroughput(static_cast<double>(acc.rays) / std::max(1e-9, trace_seconds));
+  }
   return result;
 } catch (const std::bad_alloc&) {
   return absl::ResourceExhaustedError(absl::StrCat("out of memory rendering frame ", frame, " at ",

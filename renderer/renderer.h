@@ -90,8 +90,9 @@ struct FrameStats {
   int64_t rays = 0;               // all rays traced (camera, bounce, shadow, AOV)
   int64_t nonfinite_samples = 0;  // discarded NaN/inf sample values
   double render_seconds = 0;
-  double bvh_seconds = 0;    // acceleration structures for this frame
-  bool bvh_rebuilt = false;  // the scene's BVHs were built (not reused from a frame before)
+  double bvh_seconds = 0;     // acceleration structures for this frame
+  bool bvh_rebuilt = false;   // the scene's BVHs were built (not reused from a frame before)
+  bool bvh_refitted = false;  // deforming meshes were refitted (not rebuilt) to this frame
   int tiles = 0;
   Vec3 mean_rgb;
 };
@@ -145,14 +146,15 @@ class Renderer {
 
  private:
   // The geometry of the last scene rendered, or a fresh one when the scene changed.
-  absl::StatusOr<std::shared_ptr<const SceneGeometry>> GeometryFor(const Scene& scene,
-                                                                   float frame,
-                                                                   bool* built);
+  absl::StatusOr<std::shared_ptr<SceneGeometry>> GeometryFor(const Scene& scene,
+                                                             float frame,
+                                                             bool* built);
 
   RendererOptions options_;
   std::unique_ptr<EmbreeDevice> device_;
   std::mutex geometry_mu_;
-  std::shared_ptr<const SceneGeometry> geometry_;
+  std::shared_ptr<SceneGeometry> geometry_;
+  std::mutex deform_mu_;  // frames of a deforming scene run one at a time
 };
 
 }  // namespace rendernode::renderer

@@ -3,6 +3,9 @@
 #include <algorithm>
 #include <cmath>
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 namespace rendernode::renderer {
 namespace {
 
@@ -118,6 +121,41 @@ Transform InterpolateRigid(const std::vector<RigidKey>& keys, float frame) {
 
 Transform Object::TransformAt(float frame) const {
   return InterpolateRigid(keys, frame);
+}
+
+void Object::DeformedMesh(float frame,
+                          std::vector<Vec3>* positions,
+                          std::vector<Vec3>* normals) const {
+  if (!deforms()) {
+    *positions = mesh->positions;
+    *normals = mesh->normals;
+    return;
+  }
+  positions->resize(mesh->positions.size());
+  normals->resize(mesh->normals.size());
+  const Vec3 dir = Normalize(deform.direction);
+  constexpr float kTwoPi = 6.28318530717958647692f;
+  const float k = kTwoPi / deform.wavelength;  // wave number
+  const bool has_normals = !mesh->normals.empty();
+  // Each vertex moves along its normal by the wave height h = A sin(phase); the normal tilts
+  // against the height's gradient in the tangent plane (the height-field normal, exact for a
+  // flat surface and accurate while the amplitude is small against the curvature radius).
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, mesh->positions.size(), 4096),
+                    [&](const tbb::blocked_range<size_t>& range) {
+                      for (size_t i = range.begin(); i != range.end(); ++i) {
+                        const Vec3& p = mesh->positions[i];
+                        const Vec3 n = has_normals ? mesh->normals[i] : Vec3(0, 1, 0);
+                        const float phase = k * Dot(dir, p) - kTwoPi * frame / deform.period;
+                        (*positions)[i] = p + n * (deform.amplitude * std::sin(phase));
+                        if (has_normals) {
+                          const Vec3 tangent = dir - n * Dot(dir, n);
+                          const Vec3 tilted =
+                              n - tangent * (deform.amplitude * k * std::cos(phase));
+                          const float length = Length(tilted);
+                          (*normals)[i] = length > 0 ? tilted / length : n;
+                        }
+                      }
+                    });
 }
 
 }  // namespace rendernode::renderer

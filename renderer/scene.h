@@ -77,6 +77,16 @@ struct Material {
   float ior = 1.5f;     // dielectric index of refraction (outside medium: vacuum)
 };
 
+// A procedural deformation of a mesh in object space: a travelling wave that moves every vertex
+// along its normal (along +y for meshes without normals) by
+// amplitude * sin(2 pi (dot(direction, p) / wavelength - frame / period)).
+struct WaveDeform {
+  float amplitude = 0;  // 0: no deformation
+  float wavelength = 1;
+  float period = 24;  // frames per cycle
+  Vec3 direction{1, 0, 0};
+};
+
 struct Object {
   std::string guid;
   std::string name;
@@ -84,8 +94,12 @@ struct Object {
   std::shared_ptr<const Mesh> mesh;
   int material = 0;            // index into Scene::materials
   std::vector<RigidKey> keys;  // sorted by frame, at least one
+  WaveDeform deform;
 
   Transform TransformAt(float frame) const;
+  bool deforms() const { return deform.amplitude != 0; }
+  // Object-space vertex positions and normals at `frame` (the mesh's own without a deformation).
+  void DeformedMesh(float frame, std::vector<Vec3>* positions, std::vector<Vec3>* normals) const;
 };
 
 enum class LightType { kPoint, kQuad, kEnvironment };

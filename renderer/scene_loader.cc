@@ -475,6 +475,26 @@ class SceneParser {
     } else {
       o.keys = {base};
     }
+    if (r.Has("deform")) {
+      ObjectReader d(r.Get("deform"), path_, r.Field("deform"));
+      RN_RETURN_IF_ERROR(d.CheckIsObject());
+      RN_ASSIGN_OR_RETURN(const std::string type, d.String("type", std::nullopt));
+      if (type != "wave") {
+        return d.Error(d.Field("type"),
+                       absl::StrCat("unknown deformation \"", type, "\" (expected \"wave\")"));
+      }
+      RN_ASSIGN_OR_RETURN(const double amplitude, d.Number("amplitude", std::nullopt, 0.0, kHuge));
+      RN_ASSIGN_OR_RETURN(const double wavelength, d.Number("wavelength", 1.0, 1e-6, kHuge));
+      RN_ASSIGN_OR_RETURN(const double period, d.Number("period", 24.0, 1e-3, 1e9));
+      RN_ASSIGN_OR_RETURN(o.deform.direction, d.Vector("direction", Vec3(1, 0, 0), -kHuge, kHuge));
+      if (Length(o.deform.direction) < 1e-6f) {
+        return d.Error(d.Field("direction"), "must not be the zero vector");
+      }
+      o.deform.amplitude = static_cast<float>(amplitude);
+      o.deform.wavelength = static_cast<float>(wavelength);
+      o.deform.period = static_cast<float>(period);
+      RN_RETURN_IF_ERROR(d.CheckNoUnknownKeys());
+    }
     RN_RETURN_IF_ERROR(r.CheckNoUnknownKeys());
     if (o.mesh->triangles.empty()) {
       return r.Error(r.Field("mesh"), "the mesh has no triangles");

@@ -1139,6 +1139,11 @@ db::FrameRecord JobManager::RenderOneFrame(
       frame.beauty_png = paths.beauty_png;
       frame.aov_exr = paths.aov_exr;
       frame.render_seconds = result->stats.render_seconds;
+      JobsLog()->info("[job {}] frame {}: BVH {} in {:.2f} ms", job.id, frame.frame,
+                      result->stats.bvh_rebuilt    ? "built"
+                      : result->stats.bvh_refitted ? "refitted"
+                                                   : "reused",
+                      1000 * result->stats.bvh_seconds);
       frame.samples = result->stats.samples;
       frame.rays = result->stats.rays;
       frame.mean_r = result->stats.mean_rgb.x;

@@ -169,6 +169,25 @@ TEST_F(DaemonTest, RendersTheBundledScenesEndToEnd) {
   ASSERT_TRUE(stub_->ListJobs(&context, list, &listed).ok());
   EXPECT_EQ(listed.jobs_size(), 3);
   EXPECT_EQ(listed.jobs(0).id(), ids.back());
+  // Consecutive frames of a job reuse the scene's BVHs.
+  EXPECT_THAT(daemon_->log(), HasSubstr("frame 11: BVH reused"));
+}
+
+TEST_F(DaemonTest, RendersADeformingSceneRefittingItsBvhEveryFrame) {
+  v1::SubmitJobRequest wave = SmallJob("scenes/wave/scene.json", 48, 2);
+  wave.set_frame_start(1);
+  wave.set_frame_end(3);
+  v1::Job job;
+  ASSERT_EQ(Submit(wave, &job), absl::StatusCode::kOk);
+  EXPECT_EQ(Watch(job.id()).back().job().state(), v1::JOB_STATE_SUCCEEDED);
+  const v1::Job done = Get(job.id());
+  ASSERT_EQ(done.frames_size(), 3);
+  // The pond ripples: consecutive frames differ.
+  EXPECT_NE(done.frames(0).mean_b(), done.frames(1).mean_b());
+  const std::string log = daemon_->log();
+  EXPECT_THAT(log, HasSubstr("frame 1: BVH built"));
+  EXPECT_THAT(log, HasSubstr("frame 2: BVH refitted"));
+  EXPECT_THAT(log, HasSubstr("frame 3: BVH refitted"));
 }
 
 TEST_F(DaemonTest, ServesTheRecordedPerformanceImage) {

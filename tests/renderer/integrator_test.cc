@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include "renderer/embree_scene.h"
 #include "renderer/renderer.h"
 #include "renderer/scene_loader.h"
 #include "tests/test_util.h"
@@ -516,6 +517,79 @@ TEST(RendererTest, ReusedGeometryGivesTheImageOfAFreshBuildAndIsOnlyBuiltOnce) {
   absl::StatusOr<FrameResult> c = reused.RenderFrame(other, 1, s, nullptr, nullptr);
   ASSERT_TRUE(c.ok());
   EXPECT_TRUE(c->stats.bvh_rebuilt);
+}
+
+constexpr const char* kWavingSheet = R"({
+    "camera": {"position": [0, 3, 4], "look_at": [0, 0, 0], "fov_y": 50},
+    "materials": [{"name": "m", "type": "diffuse", "base_color": [0.5, 0.6, 0.7]}],
+    "objects": [
+      {"name": "blob", "primitive": {"type": "sphere", "radius": 1.2, "segments": 64},
+       "material": "m",
+       "deform": {"type": "wave", "amplitude": 0.15, "wavelength": 0.8, "period": 8,
+                  "direction": [1, 0, 1]},
+       "keyframes": [{"frame": 1, "translate": [0, 0, 0]},
+                     {"frame": 4, "translate": [0.2, 0, 0]}]}
+    ],
+    "lights": [{"type": "environment", "radiance": [1, 1, 1]}]
+  })";
+
+TEST(RendererTest, DeformingMeshesAreRefittedToEachFrameAndMatchAFreshBuild) {
+  ResourceManager resources;
+  const Scene scene = MustParse(kWavingSheet, resources);
+  ASSERT_TRUE(scene.objects[0].deforms());
+  RenderSettings s;
+  s.width = 40;
+  s.height = 30;
+  s.samples_per_pixel = 2;
+  Renderer reused(RendererOptions{2, true});
+  Renderer fresh(RendererOptions{2, false});
+  std::vector<float> first_depth;
+  for (int frame : {1, 2, 3, 4}) {
+    absl::StatusOr<FrameResult> a = reused.RenderFrame(scene, frame, s, nullptr, nullptr);
+    absl::StatusOr<FrameResult> b = fresh.RenderFrame(scene, frame, s, nullptr, nullptr);
+    ASSERT_TRUE(a.ok() && b.ok());
+    EXPECT_EQ(a->stats.bvh_rebuilt, frame == 1) << frame;
+    EXPECT_EQ(a->stats.bvh_refitted, frame != 1) << frame;
+    int compared = 0;
+    for (size_t i = 0; i < a->images.depth.size(); ++i) {
+      if (a->images.object_id[i] != 0 && b->images.object_id[i] != 0) {
+        EXPECT_NEAR(a->images.depth[i], b->images.depth[i], 2e-3f) << frame << " " << i;
+        EXPECT_GT(Dot(a->images.normal[i], b->images.normal[i]), 0.999f) << frame << " " << i;
+        ++compared;
+      }
+    }
+    EXPECT_GT(compared, 150);
+    if (frame == 1) {
+      first_depth = a->images.depth;
+    } else {
+      int moved = 0;  // the surface really deforms between frames
+      for (size_t i = 0; i < first_depth.size(); ++i) {
+        moved += std::abs(first_depth[i] - a->images.depth[i]) > 0.01f ? 1 : 0;
+      }
+      EXPECT_GT(moved, 100) << frame;
+    }
+  }
+}
+
+TEST(RendererTest, ASlowRefittedTreeIsRebuiltAtTheNextFrame) {
+  ResourceManager resources;
+  const Scene scene = MustParse(kWavingSheet, resources);
+  EmbreeDevice device;
+  absl::StatusOr<std::shared_ptr<SceneGeometry>> geometry = SceneGeometry::Build(scene, device);
+  ASSERT_TRUE(geometry.ok()) << geometry.status();
+  SceneGeometry& g = **geometry;
+  EXPECT_FALSE(*g.Deform(scene, 1, device));  // refit
+  g.ReportThroughput(100);                    // the reference
+  EXPECT_FALSE(*g.Deform(scene, 2, device));
+  g.ReportThroughput(90);  // within kRefitTolerance of the reference: keep refitting
+  EXPECT_FALSE(*g.Deform(scene, 3, device));
+  g.ReportThroughput(60);                     // degraded
+  EXPECT_TRUE(*g.Deform(scene, 4, device));   // rebuilt
+  g.ReportThroughput(70);                     // the new reference
+  EXPECT_FALSE(*g.Deform(scene, 5, device));  // refit again
+  g.ReportThroughput(65);
+  EXPECT_FALSE(*g.Deform(scene, 6, device));
+  EXPECT_FALSE(*g.Deform(scene, 6, device));  // the same frame: nothing to do
 }
 
 TEST(RendererTest, RejectsSettingsThatCannotRender) {

@@ -135,6 +135,26 @@ TEST_F(SceneLoaderTest, UnknownKeysAreNamedWithTheirPath) {
               absl::StatusCode::kInvalidArgument, {"objects[0].primitive.segs"});
 }
 
+TEST_F(SceneLoaderTest, DeformationsAreParsedAndCheckedStrictly) {
+  const std::string sphere = "\"primitive\": {\"type\": \"sphere\"}";
+  absl::StatusOr<Scene> scene = Load(With(
+      sphere, sphere + ", \"deform\": {\"type\": \"wave\", \"amplitude\": 0.1, \"period\": 12}"));
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  EXPECT_TRUE(scene->objects[0].deforms());
+  EXPECT_FLOAT_EQ(scene->objects[0].deform.period, 12);
+  EXPECT_FLOAT_EQ(scene->objects[0].deform.wavelength, 1);  // the default
+  ExpectError(With(sphere, sphere + ", \"deform\": {\"type\": \"twist\", \"amplitude\": 1}"),
+              absl::StatusCode::kInvalidArgument, {"objects[0].deform.type", "twist"});
+  ExpectError(With(sphere, sphere + ", \"deform\": {\"type\": \"wave\"}"),
+              absl::StatusCode::kInvalidArgument, {"objects[0].deform.amplitude"});
+  ExpectError(With(sphere, sphere + ", \"deform\": {\"type\": \"wave\", \"amplitude\": 1, "
+                                    "\"direction\": [0, 0, 0]}"),
+              absl::StatusCode::kInvalidArgument, {"objects[0].deform.direction", "zero"});
+  ExpectError(With(sphere, sphere + ", \"deform\": {\"type\": \"wave\", \"amplitude\": 1, "
+                                    "\"speed\": 2}"),
+              absl::StatusCode::kInvalidArgument, {"objects[0].deform.speed", "unknown key"});
+}
+
 TEST_F(SceneLoaderTest, WrongTypesAndRangesNameFieldAndValue) {
   ExpectError(With("\"fov_y\": 45", "\"fov_y\": \"wide\""), absl::StatusCode::kInvalidArgument,
               {"camera.fov_y", "expected a number", "\"wide\""});
