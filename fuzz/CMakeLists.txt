@@ -20,6 +20,7 @@ find_package(OpenImageIO REQUIRED)
 find_package(OpenSSL REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(tinyobjloader CONFIG REQUIRED)
+find_package(TBB REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 
@@ -40,7 +41,7 @@ rendernode_fuzzer(fuzz_scene_parser
   SOURCES scene_parser_fuzzer.cc ${src}/renderer/scene_loader.cc
           ${src}/renderer/resource_manager.cc ${src}/renderer/scene.cc
           ${src}/renderer/primitives.cc ${src}/renderer/content_hash.cc ${src}/renderer/math.cc
-  LIBS OpenImageIO::OpenImageIO tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json
+  LIBS OpenImageIO::OpenImageIO tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json TBB::tbb
        OpenSSL::Crypto absl::status absl::statusor absl::strings absl::str_format)
 rendernode_fuzzer(fuzz_bundle_reader
   SOURCES bundle_reader_fuzzer.cc ${src}/server/bundle_store.cc
