@@ -262,9 +262,14 @@ absl::StatusOr<std::unique_ptr<EmbreeScene>> EmbreeScene::Build(
   RN_RETURN_IF_ERROR(device.TakeError());
   std::unique_ptr<EmbreeScene> result(new EmbreeScene());
   result->geometry_ = geometry;
+  result->motion_ = scene.camera.motion_blur();
   for (const Object& object : scene.objects) {
     const Transform xf = object.TransformAt(frame);
     result->transforms_.push_back(xf);
+    if (result->motion_) {
+      result->open_.push_back(object.TransformAt(frame + scene.camera.shutter_open));
+      result->close_.push_back(object.TransformAt(frame + scene.camera.shutter_close));
+    }
     result->inverses_.push_back(xf.Inverse());
     const auto& m = xf.m;
     const float det = m[0] * (m[5] * m[10] - m[6] * m[9]) - m[1] * (m[4] * m[10] - m[6] * m[8]) +
@@ -275,19 +280,32 @@ absl::StatusOr<std::unique_ptr<EmbreeScene>> EmbreeScene::Build(
   Vec3 lo(std::numeric_limits<float>::max());
   Vec3 hi(-std::numeric_limits<float>::max());
   for (const SceneGeometry::Part& part : geometry->parts_) {
-    const Transform xf =
-        part.object >= 0 ? result->transforms_[static_cast<size_t>(part.object)] : Transform{};
+    const auto o = static_cast<size_t>(std::max(0, part.object));
+    const Transform xf = part.object >= 0 ? result->transforms_[o] : Transform{};
+    const bool moves = result->motion_ && part.object >= 0;
     if (part.lo.x <= part.hi.x) {
       for (int corner = 0; corner < 8; ++corner) {
-        Grow(xf.Point(Vec3(corner & 1 ? part.hi.x : part.lo.x, corner & 2 ? part.hi.y : part.lo.y,
-                           corner & 4 ? part.hi.z : part.lo.z)),
-             &lo, &hi);
+        const Vec3 c(corner & 1 ? part.hi.x : part.lo.x, corner & 2 ? part.hi.y : part.lo.y,
+                     corner & 4 ? part.hi.z : part.lo.z);
+        Grow(xf.Point(c), &lo, &hi);
+        if (moves) {
+          Grow(result->open_[o].Point(c), &lo, &hi);
+          Grow(result->close_[o].Point(c), &lo, &hi);
+        }
       }
     }
     RTCGeometry instance = rtcNewGeometry(device.get(), RTC_GEOMETRY_TYPE_INSTANCE);
     rtcSetGeometryInstancedScene(instance, part.scene);
-    rtcSetGeometryTimeStepCount(instance, 1);
-    rtcSetGeometryTransform(instance, 0, RTC_FORMAT_FLOAT3X4_ROW_MAJOR, xf.m.data());
+    if (moves) {
+      rtcSetGeometryTimeStepCount(instance, 2);
+      rtcSetGeometryTransform(instance, 0, RTC_FORMAT_FLOAT3X4_ROW_MAJOR,
+                              result->open_[o].m.data());
+      rtcSetGeometryTransform(instance, 1, RTC_FORMAT_FLOAT3X4_ROW_MAJOR,
+                              result->close_[o].m.data());
+    } else {
+      rtcSetGeometryTimeStepCount(instance, 1);
+      rtcSetGeometryTransform(instance, 0, RTC_FORMAT_FLOAT3X4_ROW_MAJOR, xf.m.data());
+    }
     rtcCommitGeometry(instance);
     rtcAttachGeometry(result->scene_, instance);
     rtcReleaseGeometry(instance);
@@ -300,10 +318,8 @@ absl::StatusOr<std::unique_ptr<EmbreeScene>> EmbreeScene::Build(
   return result;
 }
 
-bool EmbreeScene::Intersect(const Vec3& origin,
-                            const Vec3& dir,
-                            float t_max,
-                            SurfaceHit* hit) const {
+bool EmbreeScene::Intersect(
+    const Vec3& origin, const Vec3& dir, float t_max, SurfaceHit* hit, float time) const {
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
   RTCRayHit rh;
@@ -315,7 +331,7 @@ bool EmbreeScene::Intersect(const Vec3& origin,
   rh.ray.dir_z = dir.z;
   rh.ray.tnear = 0;
   rh.ray.tfar = t_max;
-  rh.ray.time = 0;
+  rh.ray.time = time;
   rh.ray.mask = 0xFFFFFFFFu;
   rh.ray.id = 0;
   rh.ray.flags = 0;
@@ -344,8 +360,15 @@ bool EmbreeScene::Intersect(const Vec3& origin,
     // Object space to world space at this frame; normals by the inverse transpose, and the
     // geometric normal flipped by a mirroring transform as the winding is.
     const auto o = static_cast<size_t>(part.object);
-    const Transform& xf = transforms_[o];
-    const Transform& inv = inverses_[o];
+    Transform xf = transforms_[o];
+    Transform inv = inverses_[o];
+    if (motion_) {
+      // The transform Embree traced with: the linear blend of shutter open and close.
+      for (size_t k = 0; k < 12; ++k) {
+        xf.m[k] = (1 - time) * open_[o].m[k] + time * close_[o].m[k];
+      }
+      inv = xf.Inverse();
+    }
     auto normal = [&](const Vec3& n) {
       return Vec3(inv.m[0] * n.x + inv.m[4] * n.y + inv.m[8] * n.z,
                   inv.m[1] * n.x + inv.m[5] * n.y + inv.m[9] * n.z,
@@ -372,10 +395,11 @@ bool EmbreeScene::Intersect(const Vec3& origin,
   }
   hit->object = g.object;
   hit->light = g.light;
+  hit->time = time;
   return true;
 }
 
-bool EmbreeScene::Occluded(const Vec3& origin, const Vec3& dir, float t_max) const {
+bool EmbreeScene::Occluded(const Vec3& origin, const Vec3& dir, float t_max, float time) const {
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
   RTCRay ray;
@@ -387,7 +411,7 @@ bool EmbreeScene::Occluded(const Vec3& origin, const Vec3& dir, float t_max) con
   ray.dir_z = dir.z;
   ray.tnear = 0;
   ray.tfar = t_max;
-  ray.time = 0;
+  ray.time = time;
   ray.mask = 0xFFFFFFFFu;
   ray.id = 0;
   ray.flags = 0;

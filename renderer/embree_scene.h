@@ -52,6 +52,7 @@ struct SurfaceHit {
   float u = 0, v = 0;  // texture coordinates
   int object = -1;     // index into Scene::objects, or -1
   int light = -1;      // index into Scene::lights for emitters, or -1
+  float time = 0;      // of the ray, in [0, 1] over the shutter interval
 };
 
 // The geometry of a scene kept across frames (thesis §3.1.6: reuse the acceleration structure).
@@ -129,17 +130,21 @@ class EmbreeScene {
   EmbreeScene(const EmbreeScene&) = delete;
   EmbreeScene& operator=(const EmbreeScene&) = delete;
 
-  // The scene at `frame`: instances of `geometry` (built for this frame alone when null).
+  // The scene at `frame`: instances of `geometry` (built for this frame alone when null). With
+  // the camera's shutter open over an interval, animated rigid objects move over it (motion
+  // blur: Embree interpolates their transforms linearly between shutter open and close).
   static absl::StatusOr<std::unique_ptr<EmbreeScene>> Build(
       const Scene& scene,
       float frame,
       EmbreeDevice& device,
       std::shared_ptr<const SceneGeometry> geometry = nullptr);
 
-  // Closest hit along origin + t * dir for t in (0, t_max).
-  bool Intersect(const Vec3& origin, const Vec3& dir, float t_max, SurfaceHit* hit) const;
+  // Closest hit along origin + t * dir for t in (0, t_max), at `time` in [0, 1] over the
+  // shutter interval (ignored without motion blur).
+  bool Intersect(
+      const Vec3& origin, const Vec3& dir, float t_max, SurfaceHit* hit, float time = 0) const;
   // True if anything blocks origin + t * dir for t in (0, t_max).
-  bool Occluded(const Vec3& origin, const Vec3& dir, float t_max) const;
+  bool Occluded(const Vec3& origin, const Vec3& dir, float t_max, float time = 0) const;
 
   // World-space transform of each object at this frame.
   const std::vector<Transform>& object_transforms() const { return transforms_; }
@@ -154,6 +159,9 @@ class EmbreeScene {
   std::vector<Transform> transforms_;
   std::vector<Transform> inverses_;  // of transforms_, for normals
   std::vector<bool> mirrored_;       // transforms_ with a negative determinant
+  // With motion blur: each object's transform at shutter open and close.
+  bool motion_ = false;
+  std::vector<Transform> open_, close_;
   float extent_ = 1;
 };
 

@@ -93,7 +93,7 @@ Vec3 PathTracer::SampleDirect(const Bsdf& bsdf,
     t_max = length * (1 - 1e-4f);
   }
   ++counters->rays;
-  if (geometry_.Occluded(origin, shadow_dir, t_max)) {
+  if (geometry_.Occluded(origin, shadow_dir, t_max, hit.time)) {
     return Vec3(0);
   }
   const float select_pdf = LightSelectPdf();
@@ -104,7 +104,8 @@ Vec3 PathTracer::SampleDirect(const Bsdf& bsdf,
   return f * ls->radiance * (weight / light_pdf);
 }
 
-Vec3 PathTracer::Li(const Vec3& origin, const Vec3& dir, Pcg32& rng, PathCounters* counters) const {
+Vec3 PathTracer::Li(
+    const Vec3& origin, const Vec3& dir, Pcg32& rng, PathCounters* counters, float time) const {
   const LightSampling mode = settings_.light_sampling;
   Vec3 radiance(0);
   Vec3 beta(1);
@@ -125,7 +126,7 @@ Vec3 PathTracer::Li(const Vec3& origin, const Vec3& dir, Pcg32& rng, PathCounter
     ++counters->rays;
     counters->max_depth = std::max(counters->max_depth, bounces);
     SurfaceHit hit;
-    if (!geometry_.Intersect(o, d, kInfinity, &hit)) {
+    if (!geometry_.Intersect(o, d, kInfinity, &hit, time)) {
       ++counters->misses;
       if (environment_ >= 0) {
         const float w = hit_weight(LightSelectPdf() * kUniformSpherePdf);
@@ -187,10 +188,11 @@ Vec3 PathTracer::Li(const Vec3& origin, const Vec3& dir, Pcg32& rng, PathCounter
 
 PrimaryHit PathTracer::TracePrimary(const Vec3& origin,
                                     const Vec3& dir,
-                                    const Vec3& forward) const {
+                                    const Vec3& forward,
+                                    float time) const {
   PrimaryHit primary;
   SurfaceHit hit;
-  if (!geometry_.Intersect(origin, dir, kInfinity, &hit)) {
+  if (!geometry_.Intersect(origin, dir, kInfinity, &hit, time)) {
     return primary;
   }
   primary.hit = true;

@@ -38,8 +38,16 @@ class PathTracer {
   PathTracer(const Scene& scene, const EmbreeScene& geometry, const RenderSettings& settings);
 
   // Radiance arriving along the ray; `counters` accumulates the work it took.
-  Vec3 Li(const Vec3& origin, const Vec3& dir, Pcg32& rng, PathCounters* counters) const;
-  PrimaryHit TracePrimary(const Vec3& origin, const Vec3& dir, const Vec3& forward) const;
+  // `time` in [0, 1] over the shutter interval (motion blur).
+  Vec3 Li(const Vec3& origin,
+          const Vec3& dir,
+          Pcg32& rng,
+          PathCounters* counters,
+          float time = 0) const;
+  PrimaryHit TracePrimary(const Vec3& origin,
+                          const Vec3& dir,
+                          const Vec3& forward,
+                          float time = 0) const;
 
  private:
   AnyBsdf MakeBsdf(const Material& material, const SurfaceHit& hit, PathCounters* counters) const;

@@ -1,5 +1,6 @@
 #include "renderer/renderer.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -109,6 +110,45 @@ struct FrameContext {
   std::vector<Transform> previous_object_to_world;
 };
 
+// The camera ray of one sample: a time in the shutter interval (motion blur), the camera pose
+// at that time, and a point on the lens (thin lens: every ray through the pixel's point on the
+// focal plane). Draws random numbers only for the features the camera has, so a pinhole
+// without motion blur renders exactly as before.
+void CameraRay(
+    const FrameContext& ctx, float fx, float fy, Pcg32& rng, Vec3* origin, Vec3* dir, float* time) {
+  const Camera& camera = ctx.scene.camera;
+  *time = 0;
+  const Projection* projection = &ctx.current;
+  std::optional<Projection> moved;
+  if (camera.motion_blur()) {
+    *time = rng.NextFloat();
+    if (camera.keys.size() > 1) {
+      const float t = static_cast<float>(ctx.frame) + camera.shutter_open +
+                      *time * (camera.shutter_close - camera.shutter_open);
+      moved.emplace(camera.PoseAt(t), ctx.settings.width, ctx.settings.height);
+      projection = &*moved;
+    }
+  }
+  *origin = projection->pose.position;
+  *dir = projection->Direction(fx, fy);
+  if (camera.thin_lens()) {
+    const auto disk = SampleUniformDisk(rng.Next2D());
+    const CameraPose& pose = projection->pose;
+    const Vec3 focus = *origin + *dir * (camera.focus_distance / Dot(*dir, pose.forward));
+    *origin += (pose.right * disk[0] + pose.up * disk[1]) * camera.aperture_radius;
+    *dir = Normalize(focus - *origin);
+  }
+}
+
+// The shutter time of the frame itself (the AOVs show the scene at the frame).
+float FrameTime(const Camera& camera) {
+  if (!camera.motion_blur()) {
+    return 0;
+  }
+  return std::clamp(-camera.shutter_open / (camera.shutter_close - camera.shutter_open), 0.0f,
+                    1.0f);
+}
+
 struct TileCounters {
   int64_t rays = 0;
   int64_t nonfinite = 0;
@@ -135,16 +175,19 @@ void RenderPixel(const FrameContext& ctx,
   }
   Vec3 sum = acc->radiance_sum[index];
   PathCounters work;
+  const float exposure = ctx.scene.camera.exposure;
   for (int i = first; i < last; ++i) {
     const auto offset = PixelOffset(s.filter, rng);
-    const Vec3 dir =
-        ctx.current.Direction(static_cast<float>(x) + offset[0], static_cast<float>(y) + offset[1]);
-    Vec3 li = ctx.tracer.Li(ctx.current.pose.position, dir, rng, &work);
+    Vec3 origin, dir;
+    float time = 0;
+    CameraRay(ctx, static_cast<float>(x) + offset[0], static_cast<float>(y) + offset[1], rng,
+              &origin, &dir, &time);
+    Vec3 li = ctx.tracer.Li(origin, dir, rng, &work, time);
     if (!IsFinite(li)) {
       ++counters->nonfinite;
       li = Vec3(0);
     }
-    sum += li;
+    sum += exposure == 1 ? li : li * exposure;
   }
   acc->radiance_sum[index] = sum;
   acc->rng_state[index] = rng.state();
@@ -155,7 +198,8 @@ void RenderPixel(const FrameContext& ctx,
     const Vec3 center_dir = ctx.current.Direction(cx, cy);
     ++work.rays;
     const PrimaryHit primary =
-        ctx.tracer.TracePrimary(ctx.current.pose.position, center_dir, ctx.current.pose.forward);
+        ctx.tracer.TracePrimary(ctx.current.pose.position, center_dir, ctx.current.pose.forward,
+                                FrameTime(ctx.scene.camera));
     images->depth[index] = primary.hit ? primary.depth : std::numeric_limits<float>::infinity();
     images->normal[index] = primary.normal;
     images->albedo[index] = primary.albedo;

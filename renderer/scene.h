@@ -56,9 +56,22 @@ struct CameraPose {
   float tan_half_fov_y = 1;
 };
 
+// A pinhole, or a thin lens focused at `focus_distance`; a shutter open over part of the frame
+// interval (motion blur); an exposure multiplier on the radiance (photographic exposure).
+// Lens quantities are in scene units, taken to be metres.
 struct Camera {
   std::string guid;
   std::vector<CameraKey> keys;  // sorted by frame, at least one
+  float aperture_radius = 0;    // 0: pinhole
+  float focus_distance = 1;     // along the viewing direction
+  // Shutter interval in frames relative to the rendered frame ([0, 0]: an instant). Each camera
+  // sample takes a time uniformly in it; rigid motion and the camera move with the time.
+  float shutter_open = 0;
+  float shutter_close = 0;
+  float exposure = 1;  // radiance to pixel value
+
+  bool thin_lens() const { return aperture_radius > 0; }
+  bool motion_blur() const { return shutter_close > shutter_open; }
 
   // Keyframes interpolated linearly; clamped outside the keyed range.
   CameraPose PoseAt(float frame) const;

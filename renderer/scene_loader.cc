@@ -103,17 +103,20 @@ class ObjectReader {
     return i;
   }
 
+  // An array of `components` (2 or 3) numbers; a 2-array fills x and y, z = 0.
   absl::StatusOr<Vec3> Vector(const std::string& key,
                               std::optional<Vec3> def,
                               double lo,
-                              double hi) {
+                              double hi,
+                              size_t components = 3) {
     if (!Has(key)) {
       return Missing(key, def);
     }
     const json& v = Get(key);
-    if (!v.is_array() || v.size() != 3 ||
+    if (!v.is_array() || v.size() != components ||
         !std::all_of(v.begin(), v.end(), [](const json& e) { return e.is_number(); })) {
-      return Error(Field(key), absl::StrCat("expected an array of 3 numbers, got ", Show(v)));
+      return Error(Field(key),
+                   absl::StrCat("expected an array of ", components, " numbers, got ", Show(v)));
     }
     for (const json& e : v) {
       const double d = e.get<double>();
@@ -122,7 +125,7 @@ class ObjectReader {
                      absl::StrCat("component ", Show(e), " is outside [", lo, ", ", hi, "]"));
       }
     }
-    return Vec3(v[0].get<float>(), v[1].get<float>(), v[2].get<float>());
+    return Vec3(v[0].get<float>(), v[1].get<float>(), components > 2 ? v[2].get<float>() : 0.0f);
   }
 
   // Every key not consumed is an error naming it.
@@ -272,15 +275,65 @@ class SceneParser {
     ObjectReader r(value, path_, "camera");
     RN_RETURN_IF_ERROR(r.CheckIsObject());
     RN_ASSIGN_OR_RETURN(const std::string type, r.String("type", "pinhole"));
-    if (type != "pinhole") {
-      return r.Error("camera.type", absl::StrCat("unknown camera type \"", type, "\""));
+    if (type != "pinhole" && type != "thin_lens") {
+      return r.Error("camera.type", absl::StrCat("unknown camera type \"", type,
+                                                 "\" (expected \"pinhole\" or \"thin_lens\")"));
     }
-    scene_.camera.guid = NameGuid(absl::StrCat(scene_.guid, ":camera"));
+    Camera& camera = scene_.camera;
+    camera.guid = NameGuid(absl::StrCat(scene_.guid, ":camera"));
     CameraKey base;
     RN_ASSIGN_OR_RETURN(base.position, r.Vector("position", std::nullopt, -kHuge, kHuge));
     RN_ASSIGN_OR_RETURN(base.look_at, r.Vector("look_at", std::nullopt, -kHuge, kHuge));
     RN_ASSIGN_OR_RETURN(base.up, r.Vector("up", Vec3(0, 1, 0), -kHuge, kHuge));
-    RN_ASSIGN_OR_RETURN(base.fov_y_degrees, r.Number("fov_y", std::nullopt, 0.01, 179.0));
+    double f_number = 0;
+    if (type == "thin_lens") {
+      // The field of view follows from the sensor and the focal length.
+      if (r.Has("fov_y")) {
+        return r.Error(r.Field("fov_y"),
+                       "a thin_lens camera derives its field of view from sensor_mm and "
+                       "focal_length_mm; remove fov_y");
+      }
+      RN_ASSIGN_OR_RETURN(const double focal_mm,
+                          r.Number("focal_length_mm", std::nullopt, 1, 5000));
+      RN_ASSIGN_OR_RETURN(f_number, r.Number("f_number", std::nullopt, 0.5, 128));
+      RN_ASSIGN_OR_RETURN(const Vec3 sensor,
+                          r.Vector("sensor_mm", Vec3(36, 24, 0), 0, 1000, /*components=*/2));
+      if (sensor.y <= 0) {
+        return r.Error(r.Field("sensor_mm"), "the sensor height must be positive");
+      }
+      base.fov_y_degrees =
+          static_cast<float>(2 * std::atan(sensor.y / (2 * focal_mm)) * 180 / 3.14159265358979);
+      camera.aperture_radius = static_cast<float>(focal_mm / 1000 / (2 * f_number));
+      const double look_distance = Length(base.look_at - base.position);
+      RN_ASSIGN_OR_RETURN(const double focus,
+                          r.Number("focus_distance", look_distance, 1e-4, kHuge));
+      camera.focus_distance = static_cast<float>(focus);
+    } else {
+      RN_ASSIGN_OR_RETURN(base.fov_y_degrees, r.Number("fov_y", std::nullopt, 0.01, 179.0));
+    }
+    if (r.Has("shutter")) {
+      RN_ASSIGN_OR_RETURN(const Vec3 shutter, r.Vector("shutter", std::nullopt, -1, 1, 2));
+      if (shutter.y < shutter.x) {
+        return r.Error(r.Field("shutter"), "the shutter closes before it opens");
+      }
+      camera.shutter_open = shutter.x;
+      camera.shutter_close = shutter.y;
+    }
+    if (r.Has("exposure")) {
+      ObjectReader e(r.Get("exposure"), path_, r.Field("exposure"));
+      RN_RETURN_IF_ERROR(e.CheckIsObject());
+      RN_ASSIGN_OR_RETURN(const double iso, e.Number("iso", 100, 1, 1e7));
+      RN_ASSIGN_OR_RETURN(const double seconds,
+                          e.Number("shutter_seconds", std::nullopt, 1e-7, 1e4));
+      std::optional<double> lens_f;
+      if (f_number > 0) {
+        lens_f = f_number;
+      }
+      RN_ASSIGN_OR_RETURN(const double n, e.Number("f_number", lens_f, 0.5, 128));
+      RN_RETURN_IF_ERROR(e.CheckNoUnknownKeys());
+      // Saturation-based exposure (ISO 12232, q = 0.65, K = 78): L_max = 78 N^2 / (q S t).
+      camera.exposure = static_cast<float>(0.65 * iso * seconds / (78 * n * n));
+    }
     RN_RETURN_IF_ERROR(ParseCameraKey(r, base, &base));
     base.frame = static_cast<float>(scene_.settings.frame_start);
     if (!r.Has("keyframes")) {
