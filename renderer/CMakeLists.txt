@@ -20,7 +20,8 @@ add_library(rendernode_renderer
     resource_manager.cc
     sampling.cc
     scene.cc
-    scene_loader.cc)
+    scene_loader.cc
+    spectrum.cc)
 add_library(rendernode::renderer ALIAS rendernode_renderer)
 target_include_directories(rendernode_renderer PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(rendernode_renderer

@@ -40,8 +40,19 @@ std::optional<LightSample> SampleLight(const Light& light, const Vec3& p, std::a
         return std::nullopt;
       }
       const float dist = std::sqrt(dist2);
-      const Vec3 li =
+      Vec3 li =
           light.falloff == Falloff::kInverseSquare ? light.intensity / dist2 : light.intensity;
+      if (light.cos_cone_outer > -1) {
+        const float c = -Dot(d / dist, light.spot_direction);
+        if (c <= light.cos_cone_outer) {
+          return std::nullopt;
+        }
+        if (c < light.cos_cone_inner) {
+          const float t =
+              (c - light.cos_cone_outer) / (light.cos_cone_inner - light.cos_cone_outer);
+          li = li * (t * t * (3 - 2 * t));  // smoothstep across the soft edge
+        }
+      }
       return LightSample{d / dist, dist, li, 1, true};
     }
     case LightType::kQuad: {

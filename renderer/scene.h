@@ -126,6 +126,11 @@ struct Light {
   Vec3 position;
   Vec3 intensity;
   Falloff falloff = Falloff::kInverseSquare;
+  // Spot light: a point light emitting only within a cone around spot_direction, full inside
+  // cos_cone_inner and fading smoothly to zero at cos_cone_outer. cos_cone_outer = -1: no cone.
+  Vec3 spot_direction{0, 0, -1};
+  float cos_cone_outer = -1;
+  float cos_cone_inner = -1;
   // Quad light: corner + edge_u + edge_v; emits radiance from the side edge_u x edge_v faces.
   Vec3 corner, edge_u, edge_v;
   // Quad and environment: emitted radiance (W/(sr m^2) per channel).

@@ -13,6 +13,7 @@
 #include "common/status_macros.h"
 #include "renderer/content_hash.h"
 #include "renderer/primitives.h"
+#include "renderer/spectrum.h"
 
 namespace rendernode::renderer {
 namespace fs = std::filesystem;
@@ -380,6 +381,45 @@ class SceneParser {
     return p.string();
   }
 
+  // Emission: [r, g, b] in the working space, or {"blackbody": K | "spectrum": "file.csv" |
+  // "d65": true, "luminance": Y} — the colour of the spectrum (luminance 1) times Y.
+  absl::StatusOr<Vec3> Emission(ObjectReader& r, const std::string& key) {
+    if (!r.Has(key) || r.Get(key).is_array()) {
+      return r.Vector(key, std::nullopt, 0.0, kHuge);
+    }
+    ObjectReader e(r.Get(key), path_, r.Field(key));
+    RN_RETURN_IF_ERROR(e.CheckIsObject());
+    const int kinds =
+        (e.Has("blackbody") ? 1 : 0) + (e.Has("spectrum") ? 1 : 0) + (e.Has("d65") ? 1 : 0);
+    if (kinds != 1) {
+      return r.Error(r.Field(key),
+                     "give an [r, g, b] array or exactly one of blackbody, spectrum, d65");
+    }
+    RN_ASSIGN_OR_RETURN(const double luminance, e.Number("luminance", std::nullopt, 0.0, kHuge));
+    Vec3 color;
+    if (e.Has("blackbody")) {
+      RN_ASSIGN_OR_RETURN(const double kelvin, e.Number("blackbody", std::nullopt, 500, 40000));
+      color = BlackbodyRgb(kelvin);
+    } else if (e.Has("spectrum")) {
+      RN_ASSIGN_OR_RETURN(const std::string file, ResolveAsset(e, "spectrum"));
+      absl::StatusOr<SampledSpectrum> spectrum = ReadSpectrumCsv(file);
+      if (!spectrum.ok()) {
+        return absl::Status(
+            spectrum.status().code(),
+            absl::StrCat(path_, ": ", e.Field("spectrum"), ": ", spectrum.status().message()));
+      }
+      color = SpectrumToRgb([&](double nm) { return Evaluate(*spectrum, nm); });
+    } else {
+      const json& d65 = e.Get("d65");
+      if (!d65.is_boolean() || !d65.get<bool>()) {
+        return e.Error(e.Field("d65"), "expected true");
+      }
+      color = D65Rgb();
+    }
+    RN_RETURN_IF_ERROR(e.CheckNoUnknownKeys());
+    return color * static_cast<float>(luminance);
+  }
+
   absl::Status ParseMaterial(const json& value, const std::string& where) {
     ObjectReader r(value, path_, where);
     RN_RETURN_IF_ERROR(r.CheckIsObject());
@@ -563,10 +603,25 @@ class SceneParser {
     RN_ASSIGN_OR_RETURN(l.name, r.String("name", absl::StrCat("light", scene_.lights.size())));
     l.guid = NameGuid(absl::StrCat(scene_.guid, ":light:", l.name, ":", scene_.lights.size()));
     RN_ASSIGN_OR_RETURN(const std::string type, r.String("type", std::nullopt));
-    if (type == "point") {
+    if (type == "point" || type == "spot") {
       l.type = LightType::kPoint;
       RN_ASSIGN_OR_RETURN(l.position, r.Vector("position", std::nullopt, -kHuge, kHuge));
-      RN_ASSIGN_OR_RETURN(l.intensity, r.Vector("intensity", std::nullopt, 0.0, kHuge));
+      RN_ASSIGN_OR_RETURN(l.intensity, Emission(r, "intensity"));
+      if (type == "spot") {
+        RN_ASSIGN_OR_RETURN(const Vec3 direction,
+                            r.Vector("direction", std::nullopt, -kHuge, kHuge));
+        if (Length(direction) == 0) {
+          return r.Error(r.Field("direction"), "must not be the zero vector");
+        }
+        RN_ASSIGN_OR_RETURN(const double cone, r.Number("cone_degrees", std::nullopt, 0.01, 90));
+        RN_ASSIGN_OR_RETURN(const double edge, r.Number("edge_degrees", 5.0, 0.0, 90));
+        if (edge > cone) {
+          return r.Error(r.Field("edge_degrees"), "the soft edge is wider than the cone");
+        }
+        l.spot_direction = Normalize(direction);
+        l.cos_cone_outer = static_cast<float>(std::cos(cone * kPi / 180));
+        l.cos_cone_inner = static_cast<float>(std::cos((cone - edge) * kPi / 180));
+      }
       RN_ASSIGN_OR_RETURN(const std::string falloff, r.String("falloff", "inverse_square"));
       if (falloff == "inverse_square") {
         l.falloff = Falloff::kInverseSquare;
@@ -581,21 +636,22 @@ class SceneParser {
       RN_ASSIGN_OR_RETURN(l.corner, r.Vector("corner", std::nullopt, -kHuge, kHuge));
       RN_ASSIGN_OR_RETURN(l.edge_u, r.Vector("edge_u", std::nullopt, -kHuge, kHuge));
       RN_ASSIGN_OR_RETURN(l.edge_v, r.Vector("edge_v", std::nullopt, -kHuge, kHuge));
-      RN_ASSIGN_OR_RETURN(l.radiance, r.Vector("radiance", std::nullopt, 0.0, kHuge));
+      RN_ASSIGN_OR_RETURN(l.radiance, Emission(r, "radiance"));
       if (Length(Cross(l.edge_u, l.edge_v)) == 0) {
         return r.Error(r.Field("edge_v"), "the quad has zero area");
       }
     } else if (type == "environment") {
       l.type = LightType::kEnvironment;
-      RN_ASSIGN_OR_RETURN(l.radiance, r.Vector("radiance", std::nullopt, 0.0, kHuge));
+      RN_ASSIGN_OR_RETURN(l.radiance, Emission(r, "radiance"));
       for (const Light& other : scene_.lights) {
         if (other.type == LightType::kEnvironment) {
           return r.Error(r.Field("type"), "a scene has at most one environment light");
         }
       }
     } else {
-      return r.Error(r.Field("type"), absl::StrCat("unknown light type \"", type,
-                                                   "\" (expected point, quad or environment)"));
+      return r.Error(r.Field("type"),
+                     absl::StrCat("unknown light type \"", type,
+                                  "\" (expected point, spot, quad or environment)"));
     }
     RN_RETURN_IF_ERROR(r.CheckNoUnknownKeys());
     scene_.lights.push_back(std::move(l));

@@ -173,6 +173,17 @@ TEST_F(DaemonTest, RendersTheBundledScenesEndToEnd) {
   EXPECT_THAT(daemon_->log(), HasSubstr("frame 11: BVH reused"));
 }
 
+TEST_F(DaemonTest, RendersTheSpectralScene) {
+  v1::Job job;
+  ASSERT_EQ(Submit(SmallJob("scenes/spectral/scene.json", 48, 4), &job), absl::StatusCode::kOk);
+  EXPECT_EQ(Watch(job.id()).back().job().state(), v1::JOB_STATE_SUCCEEDED);
+  const v1::Job done = Get(job.id());
+  ASSERT_EQ(done.frames_size(), 1);
+  // Lit by a 3000 K blackbody, the white room comes out warm.
+  EXPECT_GT(done.frames(0).mean_r(), 1.3 * done.frames(0).mean_b());
+  EXPECT_TRUE(renderer::ReadImage(done.frames(0).beauty_exr()).ok());
+}
+
 TEST_F(DaemonTest, RendersADeformingSceneRefittingItsBvhEveryFrame) {
   v1::SubmitJobRequest wave = SmallJob("scenes/wave/scene.json", 48, 2);
   wave.set_frame_start(1);

@@ -69,7 +69,7 @@ TEST_F(SceneLoaderTest, LoadsTheMinimalSceneWithDefaults) {
 }
 
 TEST_F(SceneLoaderTest, BundledScenesLoad) {
-  for (const char* name : {"cornell-box", "materials", "animated"}) {
+  for (const char* name : {"cornell-box", "materials", "animated", "hotspot", "wave", "spectral"}) {
     absl::StatusOr<Scene> scene =
         LoadScene(testing::SourcePath(std::string("scenes/") + name + "/scene.json"), resources_);
     EXPECT_TRUE(scene.ok()) << name << ": " << scene.status();
