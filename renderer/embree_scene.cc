@@ -221,8 +221,8 @@ absl::StatusOr<bool> SceneGeometry::Deform(const Scene& scene, float frame, Embr
   return rebuild;
 }
 
-void SceneGeometry::ReportThroughput(double rays_per_second) {
-  if (deforming_parts_ == 0 || !(rays_per_second > 0)) {
+void SceneGeometry::ReportThroughput(double rays_per_second, int64_t rays) {
+  if (deforming_parts_ == 0 || !(rays_per_second > 0) || rays < kPolicyMinRays) {
     return;
   }
   if (measure_fresh_) {

@@ -62,7 +62,7 @@ struct SurfaceHit {
 // BVH that is refitted to each frame's vertices (scene quality LOW + geometry quality REFIT:
 // Embree ignores REFIT otherwise), and rebuilt (SAH) when the refitted tree has got slow: when
 // a frame's tracing throughput falls below kRefitTolerance of the throughput measured right
-// after the last rebuild (RebuildPolicy below).
+// after the last rebuild, in rays per CPU second of the render threads (RebuildPolicy below).
 //
 // Thread-safety: shared by any number of frames and threads, except that Deform must not run
 // while any frame traces it (Renderer serialises frames of deforming scenes).
@@ -88,8 +88,11 @@ class SceneGeometry {
   // Moves the deforming meshes to `frame` and refits (or, per the policy, rebuilds) their BVHs.
   // Returns whether it rebuilt. Does nothing for the frame it is already at.
   absl::StatusOr<bool> Deform(const Scene& scene, float frame, EmbreeDevice& device);
-  // The tracing throughput of the frame just rendered with this geometry (the policy's input).
-  void ReportThroughput(double rays_per_second);
+  // The tracing throughput (rays per CPU second) of the frame just rendered with this geometry:
+  // the policy's input. Frames of fewer than kPolicyMinRays rays are too short to time and are
+  // ignored.
+  void ReportThroughput(double rays_per_second, int64_t rays);
+  static constexpr int64_t kPolicyMinRays = 1 << 20;
 
  private:
   friend class EmbreeScene;

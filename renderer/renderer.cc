@@ -1,5 +1,7 @@
 #include "renderer/renderer.h"
 
+#include <time.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -22,6 +24,12 @@ namespace rendernode::renderer {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+int64_t ThreadCpuNanoseconds() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<int64_t>(t.tv_sec) * 1000000000 + t.tv_nsec;
+}
 
 double SecondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
@@ -434,6 +442,7 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
     progress->OnFrameStarted(frame, tiles_total, samples_total);
   }
   std::atomic<int> tiles_done{0};
+  std::atomic<int64_t> cpu_nanoseconds{0};
   std::atomic<int64_t> samples_done{region_pixels * first_pass_start};
   std::atomic<int64_t> rays{0};
   std::atomic<int64_t> nonfinite{0};
@@ -448,11 +457,13 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
       }
       const TileRect& tile = tiles[t];
       TileCounters counters;
+      const int64_t cpu_start = ThreadCpuNanoseconds();
       for (int y = tile.y0; y < tile.y1; ++y) {
         for (int x = tile.x0; x < tile.x1; ++x) {
           RenderPixel(ctx, x, y, first, last, final_pass, &acc, &images, &counters);
         }
       }
+      cpu_nanoseconds += ThreadCpuNanoseconds() - cpu_start;
       rays += counters.rays;
       nonfinite += counters.nonfinite;
       TileProgress p{frame,
@@ -514,9 +525,12 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
   result.stats.tiles = static_cast<int>(tiles.size());
   result.stats.render_seconds =
       SecondsSince(start) + (resume != nullptr ? resume->render_seconds : 0);
-  if (!settings.aovs_only && resume == nullptr) {
-    const double trace_seconds = SecondsSince(start) - result.stats.bvh_seconds;
-    shared->ReportThroughput(static_cast<double>(acc.rays) / std::max(1e-9, trace_seconds));
+  if (!settings.aovs_only && resume == nullptr && cpu_nanoseconds > 0) {
+    // Rays per CPU second of the render threads: other load on the machine stretches wall time
+    // but not this, so the rebuild policy reacts to the tree, not to the neighbours.
+    shared->ReportThroughput(
+        static_cast<double>(acc.rays) / (1e-9 * static_cast<double>(cpu_nanoseconds.load())),
+        acc.rays);
   }
   return result;
 } catch (const std::bad_alloc&) {

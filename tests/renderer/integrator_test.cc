@@ -578,18 +578,22 @@ TEST(RendererTest, ASlowRefittedTreeIsRebuiltAtTheNextFrame) {
   absl::StatusOr<std::shared_ptr<SceneGeometry>> geometry = SceneGeometry::Build(scene, device);
   ASSERT_TRUE(geometry.ok()) << geometry.status();
   SceneGeometry& g = **geometry;
-  EXPECT_FALSE(*g.Deform(scene, 1, device));  // refit
-  g.ReportThroughput(100);                    // the reference
+  EXPECT_FALSE(*g.Deform(scene, 1, device));               // refit
+  g.ReportThroughput(100, SceneGeometry::kPolicyMinRays);  // the reference
   EXPECT_FALSE(*g.Deform(scene, 2, device));
-  g.ReportThroughput(90);  // within kRefitTolerance of the reference: keep refitting
+  g.ReportThroughput(
+      90,
+      SceneGeometry::kPolicyMinRays);  // within kRefitTolerance of the reference: keep refitting
   EXPECT_FALSE(*g.Deform(scene, 3, device));
-  g.ReportThroughput(60);                     // degraded
-  EXPECT_TRUE(*g.Deform(scene, 4, device));   // rebuilt
-  g.ReportThroughput(70);                     // the new reference
-  EXPECT_FALSE(*g.Deform(scene, 5, device));  // refit again
-  g.ReportThroughput(65);
+  g.ReportThroughput(60, SceneGeometry::kPolicyMinRays);  // degraded
+  EXPECT_TRUE(*g.Deform(scene, 4, device));               // rebuilt
+  g.ReportThroughput(70, SceneGeometry::kPolicyMinRays);  // the new reference
+  EXPECT_FALSE(*g.Deform(scene, 5, device));              // refit again
+  g.ReportThroughput(65, SceneGeometry::kPolicyMinRays);
   EXPECT_FALSE(*g.Deform(scene, 6, device));
-  EXPECT_FALSE(*g.Deform(scene, 6, device));  // the same frame: nothing to do
+  EXPECT_FALSE(*g.Deform(scene, 6, device));                 // the same frame: nothing to do
+  g.ReportThroughput(1, SceneGeometry::kPolicyMinRays - 1);  // too short a frame to judge
+  EXPECT_FALSE(*g.Deform(scene, 7, device));
 }
 
 TEST(RendererTest, RejectsSettingsThatCannotRender) {
