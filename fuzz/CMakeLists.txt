@@ -41,7 +41,7 @@ rendernode_fuzzer(fuzz_scene_parser
   SOURCES scene_parser_fuzzer.cc ${src}/renderer/scene_loader.cc
           ${src}/renderer/resource_manager.cc ${src}/renderer/scene.cc
           ${src}/renderer/primitives.cc ${src}/renderer/content_hash.cc ${src}/renderer/math.cc
-          ${src}/renderer/spectrum.cc
+          ${src}/renderer/spectrum.cc ${src}/renderer/environment_map.cc
   LIBS OpenImageIO::OpenImageIO tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json TBB::tbb
        OpenSSL::Crypto absl::status absl::statusor absl::strings absl::str_format)
 rendernode_fuzzer(fuzz_bundle_reader

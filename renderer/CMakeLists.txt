@@ -6,6 +6,7 @@ add_library(rendernode_renderer
     cost_model.cc
     cost_partition.cc
     embree_scene.cc
+    environment_map.cc
     image_io.cc
     lights.cc
     math.cc

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <limits>
 
+#include "renderer/environment_map.h"
 #include "renderer/sampling.h"
 
 namespace rendernode::renderer {
@@ -71,12 +72,29 @@ std::optional<LightSample> SampleLight(const Light& light, const Vec3& p, std::a
       return LightSample{wi, dist, light.radiance, pdf, false};
     }
     case LightType::kEnvironment: {
+      if (light.environment_map != nullptr) {
+        float pdf = 0;
+        const Vec3 wi = light.environment_map->Sample(u, &pdf);
+        if (!(pdf > 0)) {
+          return std::nullopt;
+        }
+        return LightSample{wi, std::numeric_limits<float>::infinity(),
+                           light.environment_map->Radiance(wi), pdf, false};
+      }
       const Vec3 wi = SampleUniformSphere(u);
       return LightSample{wi, std::numeric_limits<float>::infinity(), light.radiance,
                          kUniformSpherePdf, false};
     }
   }
   return std::nullopt;
+}
+
+Vec3 EnvironmentRadiance(const Light& light, const Vec3& dir) {
+  return light.environment_map != nullptr ? light.environment_map->Radiance(dir) : light.radiance;
+}
+
+float EnvironmentPdf(const Light& light, const Vec3& dir) {
+  return light.environment_map != nullptr ? light.environment_map->Pdf(dir) : kUniformSpherePdf;
 }
 
 }  // namespace rendernode::renderer

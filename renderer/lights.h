@@ -26,6 +26,11 @@ std::optional<LightSample> SampleLight(const Light& light, const Vec3& p, std::a
 // light at `hit_point` (for multiple importance sampling of BSDF-sampled hits).
 float QuadLightPdf(const Light& light, const Vec3& p, const Vec3& hit_point);
 
+// Radiance arriving from the environment along `dir` (a ray leaving the scene), and the
+// solid-angle pdf with which SampleLight would have chosen that direction.
+Vec3 EnvironmentRadiance(const Light& light, const Vec3& dir);
+float EnvironmentPdf(const Light& light, const Vec3& dir);
+
 // Radiance a quad emits toward direction -ray_dir (zero from its back side).
 Vec3 QuadEmission(const Light& light, const Vec3& ray_dir);
 

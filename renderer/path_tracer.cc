@@ -129,8 +129,9 @@ Vec3 PathTracer::Li(
     if (!geometry_.Intersect(o, d, kInfinity, &hit, time)) {
       ++counters->misses;
       if (environment_ >= 0) {
-        const float w = hit_weight(LightSelectPdf() * kUniformSpherePdf);
-        radiance += beta * scene_.lights[static_cast<size_t>(environment_)].radiance * w;
+        const Light& env = scene_.lights[static_cast<size_t>(environment_)];
+        const float w = hit_weight(LightSelectPdf() * EnvironmentPdf(env, d));
+        radiance += beta * EnvironmentRadiance(env, d) * w;
       }
       break;
     }

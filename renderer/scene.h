@@ -118,6 +118,8 @@ struct Object {
 enum class LightType { kPoint, kQuad, kEnvironment };
 enum class Falloff { kInverseSquare, kNone };
 
+class EnvironmentMap;
+
 struct Light {
   std::string guid;
   std::string name;
@@ -133,8 +135,9 @@ struct Light {
   float cos_cone_inner = -1;
   // Quad light: corner + edge_u + edge_v; emits radiance from the side edge_u x edge_v faces.
   Vec3 corner, edge_u, edge_v;
-  // Quad and environment: emitted radiance (W/(sr m^2) per channel).
+  // Quad and environment: emitted radiance (W/(sr m^2) per channel); with a map, its scale.
   Vec3 radiance;
+  std::shared_ptr<const EnvironmentMap> environment_map;  // environment light from an image
 };
 
 struct Scene {

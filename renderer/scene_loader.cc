@@ -12,6 +12,7 @@
 
 #include "common/status_macros.h"
 #include "renderer/content_hash.h"
+#include "renderer/environment_map.h"
 #include "renderer/primitives.h"
 #include "renderer/spectrum.h"
 
@@ -642,7 +643,26 @@ class SceneParser {
       }
     } else if (type == "environment") {
       l.type = LightType::kEnvironment;
-      RN_ASSIGN_OR_RETURN(l.radiance, Emission(r, "radiance"));
+      if (r.Has("map")) {
+        // A lat-long image (linear radiance), scaled by `radiance` (default 1).
+        RN_ASSIGN_OR_RETURN(const std::string file, ResolveAsset(r, "map"));
+        absl::StatusOr<std::shared_ptr<const Texture>> image = resources_.LoadTexture(file);
+        if (!image.ok()) {
+          return absl::Status(image.status().code(), absl::StrCat(path_, ": ", r.Field("map"), ": ",
+                                                                  image.status().message()));
+        }
+        if (r.Has("radiance")) {
+          RN_ASSIGN_OR_RETURN(l.radiance, Emission(r, "radiance"));
+        } else {
+          l.radiance = Vec3(1);
+        }
+        RN_ASSIGN_OR_RETURN(const double rotation,
+                            r.Number("rotation_degrees", 0.0, -360.0, 360.0));
+        l.environment_map = std::make_shared<const EnvironmentMap>(*image, l.radiance,
+                                                                   static_cast<float>(rotation));
+      } else {
+        RN_ASSIGN_OR_RETURN(l.radiance, Emission(r, "radiance"));
+      }
       for (const Light& other : scene_.lights) {
         if (other.type == LightType::kEnvironment) {
           return r.Error(r.Field("type"), "a scene has at most one environment light");
