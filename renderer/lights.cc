@@ -71,6 +71,8 @@ std::optional<LightSample> SampleLight(const Light& light, const Vec3& p, std::a
       }
       return LightSample{wi, dist, light.radiance, pdf, false};
     }
+    case LightType::kMesh:
+      return std::nullopt;  // sampled by the path tracer, which has the frame's triangles
     case LightType::kEnvironment: {
       if (light.environment_map != nullptr) {
         float pdf = 0;

@@ -1,5 +1,6 @@
 #include "renderer/path_tracer.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -16,12 +17,82 @@ PathTracer::PathTracer(const Scene& scene,
                        const EmbreeScene& geometry,
                        const RenderSettings& settings)
     : scene_(scene), geometry_(geometry), settings_(settings) {
+  light_of_object_.assign(scene.objects.size(), -1);
+  emitter_of_light_.assign(scene.lights.size(), -1);
   for (size_t i = 0; i < scene.lights.size(); ++i) {
-    if (scene.lights[i].type == LightType::kEnvironment) {
+    const Light& light = scene.lights[i];
+    if (light.type == LightType::kEnvironment) {
       environment_ = static_cast<int>(i);
     }
+    if (light.type != LightType::kMesh) {
+      continue;
+    }
+    const auto o = static_cast<size_t>(light.object);
+    const Object& object = scene.objects[o];
+    const Transform& xf = geometry.object_transforms()[o];
+    MeshEmitter e;
+    e.emission = scene.materials[static_cast<size_t>(object.material)].emission;
+    e.cdf.push_back(0);
+    double total = 0;
+    for (const auto& t : object.mesh->triangles) {
+      const std::array<Vec3, 3> w = {xf.Point(object.mesh->positions[t[0]]),
+                                     xf.Point(object.mesh->positions[t[1]]),
+                                     xf.Point(object.mesh->positions[t[2]])};
+      const Vec3 c = Cross(w[1] - w[0], w[2] - w[0]);
+      const float length = Length(c);
+      e.triangles.push_back(w);
+      e.normals.push_back(length > 0 ? c / length : Vec3(0, 1, 0));
+      total += 0.5 * length;
+      e.cdf.push_back(static_cast<float>(total));
+    }
+    e.area = static_cast<float>(total);
+    for (float& c : e.cdf) {
+      c = total > 0 ? static_cast<float>(c / total) : 0;
+    }
+    light_of_object_[o] = static_cast<int>(i);
+    emitter_of_light_[i] = static_cast<int>(emitters_.size());
+    emitters_.push_back(std::move(e));
   }
   epsilon_ = 1e-4f;
+}
+
+std::optional<LightSample> PathTracer::SampleMesh(const MeshEmitter& e,
+                                                  const Vec3& p,
+                                                  std::array<float, 2> u) const {
+  if (!(e.area > 0)) {
+    return std::nullopt;
+  }
+  // A triangle by area (reusing u[0] within its interval), then a uniform point on it.
+  const size_t n = e.triangles.size();
+  const auto it = std::upper_bound(e.cdf.begin(), e.cdf.end(), u[0]);
+  const size_t t =
+      std::min(n - 1, static_cast<size_t>(std::max<std::ptrdiff_t>(0, (it - e.cdf.begin()) - 1)));
+  const float width = e.cdf[t + 1] - e.cdf[t];
+  const float u0 = width > 0 ? std::clamp((u[0] - e.cdf[t]) / width, 0.0f, 1.0f) : 0.5f;
+  const float su = std::sqrt(u0);
+  const float b1 = 1 - su;
+  const float b2 = u[1] * su;
+  const auto& tri = e.triangles[t];
+  const Vec3 q = tri[0] * (1 - b1 - b2) + tri[1] * b1 + tri[2] * b2;
+  const Vec3 d = q - p;
+  const float dist2 = Dot(d, d);
+  if (dist2 == 0) {
+    return std::nullopt;
+  }
+  const float dist = std::sqrt(dist2);
+  const Vec3 wi = d / dist;
+  const float cos_l = -Dot(wi, e.normals[t]);
+  if (cos_l <= 0) {
+    return std::nullopt;  // the back of the emitter
+  }
+  return LightSample{wi, dist, e.emission, dist2 / (cos_l * e.area), false};
+}
+
+float PathTracer::MeshPdf(const MeshEmitter& e, const Vec3& p, const SurfaceHit& hit) {
+  const Vec3 d = hit.p - p;
+  const float dist2 = Dot(d, d);
+  const float cos_l = std::abs(Dot(hit.ng, d)) / std::sqrt(dist2);
+  return cos_l > 0 && e.area > 0 ? dist2 / (cos_l * e.area) : 0;
 }
 
 Vec3 PathTracer::Offset(const SurfaceHit& hit, const Vec3& dir) const {
@@ -72,7 +143,10 @@ Vec3 PathTracer::SampleDirect(const Bsdf& bsdf,
   const size_t index = std::min(count - 1, static_cast<size_t>(rng.NextFloat() * count));
   const Light& light = scene_.lights[index];
   const auto u = rng.Next2D();
-  const auto ls = SampleLight(light, hit.p, u);
+  const auto ls =
+      light.type == LightType::kMesh
+          ? SampleMesh(emitters_[static_cast<size_t>(emitter_of_light_[index])], hit.p, u)
+          : SampleLight(light, hit.p, u);
   if (!ls || (!transmissive && Dot(ls->wi, hit.ng) <= 0)) {
     return Vec3(0);
   }
@@ -143,11 +217,22 @@ Vec3 PathTracer::Li(
       }
       break;  // emitters absorb: they have no BSDF
     }
+    const Material& material = scene_.materials[static_cast<size_t>(
+        scene_.objects[static_cast<size_t>(hit.object)].material)];
+    if (!IsBlack(material.emission) && Dot(hit.ng, d) < 0) {
+      // A mesh light seen from its front: MIS against next-event estimation of its triangles.
+      const int light = light_of_object_[static_cast<size_t>(hit.object)];
+      const float pdf =
+          light >= 0
+              ? LightSelectPdf() * MeshPdf(emitters_[static_cast<size_t>(
+                                               emitter_of_light_[static_cast<size_t>(light)])],
+                                           prev_p, hit)
+              : 0;
+      radiance += beta * material.emission * hit_weight(pdf);
+    }
     if (bounces >= settings_.max_depth) {
       break;
     }
-    const Material& material = scene_.materials[static_cast<size_t>(
-        scene_.objects[static_cast<size_t>(hit.object)].material)];
     const bool transmissive = material.type == MaterialType::kDielectric;
     if (!transmissive && Dot(hit.ng, d) > 0) {
       // Opaque surfaces are two-sided: shade the side the ray arrives from.

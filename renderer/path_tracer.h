@@ -3,10 +3,14 @@
 #ifndef RENDERNODE_RENDERER_PATH_TRACER_H_
 #define RENDERNODE_RENDERER_PATH_TRACER_H_
 
+#include <array>
 #include <cstdint>
+#include <optional>
+#include <vector>
 
 #include "renderer/bsdf.h"
 #include "renderer/embree_scene.h"
+#include "renderer/lights.h"
 #include "renderer/render_settings.h"
 #include "renderer/sampling.h"
 #include "renderer/scene.h"
@@ -61,13 +65,29 @@ class PathTracer {
                     Pcg32& rng,
                     PathCounters* counters) const;
   Vec3 Offset(const SurfaceHit& hit, const Vec3& dir) const;
+  // An emitting object's triangles in world space at this frame, for sampling by area.
+  struct MeshEmitter {
+    std::vector<std::array<Vec3, 3>> triangles;
+    std::vector<Vec3> normals;  // unit geometric normals (the emitting side)
+    std::vector<float> cdf;     // by area, triangles.size() + 1 entries
+    float area = 0;
+    Vec3 emission;
+  };
+  std::optional<LightSample> SampleMesh(const MeshEmitter& emitter,
+                                        const Vec3& p,
+                                        std::array<float, 2> u) const;
+  // Solid-angle pdf of reaching `hit` (on the emitter) from `p` by SampleMesh.
+  static float MeshPdf(const MeshEmitter& emitter, const Vec3& p, const SurfaceHit& hit);
   float LightSelectPdf() const { return 1.0f / static_cast<float>(scene_.lights.size()); }
 
   const Scene& scene_;
   const EmbreeScene& geometry_;
   const RenderSettings& settings_;
   int environment_ = -1;  // index of the environment light, or -1
-  float epsilon_;         // ray offset, scaled with the scene
+  std::vector<MeshEmitter> emitters_;
+  std::vector<int> emitter_of_light_;  // index into emitters_, or -1
+  std::vector<int> light_of_object_;   // the mesh light of an emitting object, or -1
+  float epsilon_;                      // ray offset, scaled with the scene
 };
 
 }  // namespace rendernode::renderer

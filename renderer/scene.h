@@ -88,6 +88,9 @@ struct Material {
   std::shared_ptr<const Texture> base_color_texture;  // overrides base_color when set
   float roughness = 0;  // perceptual roughness in [0, 1]; GGX alpha = roughness^2
   float ior = 1.5f;     // dielectric index of refraction (outside medium: vacuum)
+  // Radiance emitted from the front side (the geometric normal's side) of every surface with
+  // this material: the object is then a mesh light (it still reflects with its BSDF).
+  Vec3 emission{0, 0, 0};
 };
 
 // A procedural deformation of a mesh in object space: a travelling wave that moves every vertex
@@ -115,7 +118,7 @@ struct Object {
   void DeformedMesh(float frame, std::vector<Vec3>* positions, std::vector<Vec3>* normals) const;
 };
 
-enum class LightType { kPoint, kQuad, kEnvironment };
+enum class LightType { kPoint, kQuad, kEnvironment, kMesh };
 enum class Falloff { kInverseSquare, kNone };
 
 class EnvironmentMap;
@@ -138,6 +141,8 @@ struct Light {
   // Quad and environment: emitted radiance (W/(sr m^2) per channel); with a map, its scale.
   Vec3 radiance;
   std::shared_ptr<const EnvironmentMap> environment_map;  // environment light from an image
+  // Mesh light: the object whose material emits (the renderer samples its triangles by area).
+  int object = -1;
 };
 
 struct Scene {

@@ -188,6 +188,7 @@ class SceneParser {
     RN_RETURN_IF_ERROR(ParseArray(top, "materials", true, &SceneParser::ParseMaterial));
     RN_RETURN_IF_ERROR(ParseArray(top, "objects", false, &SceneParser::ParseObject));
     RN_RETURN_IF_ERROR(ParseArray(top, "lights", false, &SceneParser::ParseLight));
+    RN_RETURN_IF_ERROR(AddMeshLights(top));
     RN_RETURN_IF_ERROR(top.CheckNoUnknownKeys());
     if (scene_.objects.empty() && scene_.lights.empty()) {
       return top.Error("objects", "the scene has neither objects nor lights");
@@ -456,6 +457,9 @@ class SceneParser {
     if (m.type == MaterialType::kDielectric) {
       RN_ASSIGN_OR_RETURN(m.ior, r.Number("ior", 1.5, 1.0001, 4.0));
     }
+    if (r.Has("emission")) {
+      RN_ASSIGN_OR_RETURN(m.emission, Emission(r, "emission"));
+    }
     RN_RETURN_IF_ERROR(r.CheckNoUnknownKeys());
     material_index_[m.name] = static_cast<int>(scene_.materials.size());
     scene_.materials.push_back(std::move(m));
@@ -594,6 +598,32 @@ class SceneParser {
       return r.Error(r.Field("mesh"), "the mesh has no triangles");
     }
     scene_.objects.push_back(std::move(o));
+    return absl::OkStatus();
+  }
+
+  // Every object with an emitting material becomes a mesh light.
+  absl::Status AddMeshLights(ObjectReader& top) {
+    for (size_t i = 0; i < scene_.objects.size(); ++i) {
+      const Object& o = scene_.objects[i];
+      if (IsBlack(scene_.materials[static_cast<size_t>(o.material)].emission)) {
+        continue;
+      }
+      const std::string field = absl::StrCat("objects[", i, "]");
+      if (o.deforms()) {
+        return top.Error(field, "an emitting object cannot deform (not supported yet)");
+      }
+      if (o.keys.size() > 1 && scene_.camera.motion_blur()) {
+        return top.Error(field,
+                         "an emitting object cannot move while the camera's shutter is open "
+                         "(motion-blurred emitters are not supported yet)");
+      }
+      Light l;
+      l.type = LightType::kMesh;
+      l.name = o.name;
+      l.guid = NameGuid(absl::StrCat(scene_.guid, ":mesh-light:", o.guid));
+      l.object = static_cast<int>(i);
+      scene_.lights.push_back(std::move(l));
+    }
     return absl::OkStatus();
   }
 
