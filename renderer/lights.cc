@@ -58,13 +58,11 @@ std::optional<LightSample> SampleLight(const Light& light, const Vec3& p, std::a
     }
     case LightType::kQuad: {
       const Vec3 q = light.corner + light.edge_u * u[0] + light.edge_v * u[1];
-      const Vec3 d = q - p;
-      const float dist2 = Dot(d, d);
-      if (dist2 == 0) {
+      Vec3 wi;
+      float dist = 0;
+      if (!DirectionTo(p, q, &wi, &dist)) {
         return std::nullopt;
       }
-      const float dist = std::sqrt(dist2);
-      const Vec3 wi = d / dist;
       const float pdf = QuadLightPdf(light, p, q);
       if (pdf == 0) {
         return std::nullopt;

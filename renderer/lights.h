@@ -3,6 +3,7 @@
 #define RENDERNODE_RENDERER_LIGHTS_H_
 
 #include <array>
+#include <cmath>
 #include <optional>
 
 #include "renderer/math.h"
@@ -17,6 +18,18 @@ struct LightSample {
   float pdf;       // solid-angle pdf; 1 for delta lights
   bool delta;      // point lights cannot be hit by BSDF sampling
 };
+
+// Unit direction and distance from `p` to `q`; false when the points coincide.
+inline bool DirectionTo(const Vec3& p, const Vec3& q, Vec3* wi, float* dist) {
+  const Vec3 d = q - p;
+  const float dist2 = Dot(d, d);
+  if (dist2 == 0) {
+    return false;
+  }
+  *dist = std::sqrt(dist2);
+  *wi = d / *dist;
+  return true;
+}
 
 // Samples a point on `light` as seen from `p`. Empty when the light is invisible from p
 // (behind a one-sided quad) or has zero pdf.

@@ -74,18 +74,16 @@ std::optional<LightSample> PathTracer::SampleMesh(const MeshEmitter& e,
   const float b2 = u[1] * su;
   const auto& tri = e.triangles[t];
   const Vec3 q = tri[0] * (1 - b1 - b2) + tri[1] * b1 + tri[2] * b2;
-  const Vec3 d = q - p;
-  const float dist2 = Dot(d, d);
-  if (dist2 == 0) {
+  Vec3 wi;
+  float dist = 0;
+  if (!DirectionTo(p, q, &wi, &dist)) {
     return std::nullopt;
   }
-  const float dist = std::sqrt(dist2);
-  const Vec3 wi = d / dist;
   const float cos_l = -Dot(wi, e.normals[t]);
   if (cos_l <= 0) {
     return std::nullopt;  // the back of the emitter
   }
-  return LightSample{wi, dist, e.emission, dist2 / (cos_l * e.area), false};
+  return LightSample{wi, dist, e.emission, dist * dist / (cos_l * e.area), false};
 }
 
 float PathTracer::MeshPdf(const MeshEmitter& e, const Vec3& p, const SurfaceHit& hit) {
