@@ -128,6 +128,21 @@ absl::StatusOr<std::shared_ptr<const ObjFile>> ResourceManager::LoadObj(const st
   auto obj = std::make_shared<ObjFile>();
   for (const tinyobj::shape_t& shape : reader.GetShapes()) {
     obj->shapes.emplace_back(shape.name, ConvertShape(reader.GetAttrib(), shape));
+    obj->shape_material.push_back(shape.mesh.material_ids.empty() ? -1
+                                                                  : shape.mesh.material_ids[0]);
+  }
+  for (const tinyobj::material_t& m : reader.GetMaterials()) {
+    ObjMaterial out;
+    out.name = m.name;
+    out.kd = Vec3(m.diffuse[0], m.diffuse[1], m.diffuse[2]);
+    out.ks = Vec3(m.specular[0], m.specular[1], m.specular[2]);
+    out.ke = Vec3(m.emission[0], m.emission[1], m.emission[2]);
+    out.ns = m.shininess;
+    out.ni = m.ior;
+    out.d = m.dissolve;
+    out.illum = m.illum;
+    out.map_kd = m.diffuse_texname;
+    obj->materials.push_back(std::move(out));
   }
   if (obj->shapes.empty()) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": OBJ file holds no faces"));

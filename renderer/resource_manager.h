@@ -19,8 +19,21 @@
 namespace rendernode::renderer {
 
 // The shapes ("o"/"g" groups) of one OBJ file, in file order, triangulated.
+// A material of the OBJ's MTL file, as written there.
+struct ObjMaterial {
+  std::string name;
+  Vec3 kd{0.8f, 0.8f, 0.8f}, ks{0, 0, 0}, ke{0, 0, 0};
+  float ns = 0;        // specular exponent
+  float ni = 1;        // index of refraction
+  float d = 1;         // dissolve (1 = opaque)
+  int illum = 2;       // illumination model
+  std::string map_kd;  // diffuse texture, as written (relative to the OBJ)
+};
+
 struct ObjFile {
   std::vector<std::pair<std::string, std::shared_ptr<const Mesh>>> shapes;
+  std::vector<ObjMaterial> materials;
+  std::vector<int> shape_material;  // per shape: index into materials of its first face, or -1
 
   std::shared_ptr<const Mesh> Find(const std::string& name) const;
   // All shapes merged into one mesh.

@@ -5,6 +5,7 @@
 #include <map>
 #include <set>
 #include <sstream>
+#include <tuple>
 
 #include <absl/strings/str_cat.h>
 #include <absl/strings/str_join.h>
@@ -541,12 +542,19 @@ class SceneParser {
     o.guid = NameGuid(absl::StrCat(scene_.guid, ":object:", o.name, ":", scene_.objects.size()));
     o.id = static_cast<uint32_t>(scene_.objects.size() + 1);
     RN_ASSIGN_OR_RETURN(o.mesh, ParseGeometry(r));
-    RN_ASSIGN_OR_RETURN(const std::string material, r.String("material", std::nullopt));
-    const auto it = material_index_.find(material);
-    if (it == material_index_.end()) {
-      return r.Error(r.Field("material"), absl::StrCat("no material named \"", material, "\""));
+    // (name suffix, mesh, material) of every object this entry makes: one, or with an OBJ and
+    // no "material", one per OBJ shape with the MTL material of its faces.
+    std::vector<std::tuple<std::string, std::shared_ptr<const Mesh>, int>> parts;
+    if (r.Has("material") || !r.Has("mesh")) {
+      RN_ASSIGN_OR_RETURN(const std::string material, r.String("material", std::nullopt));
+      const auto it = material_index_.find(material);
+      if (it == material_index_.end()) {
+        return r.Error(r.Field("material"), absl::StrCat("no material named \"", material, "\""));
+      }
+      parts.emplace_back("", o.mesh, it->second);
+    } else {
+      RN_ASSIGN_OR_RETURN(parts, MtlParts(r));
     }
-    o.material = it->second;
     RigidKey base;
     if (r.Has("transform")) {
       ObjectReader t(r.Get("transform"), path_, r.Field("transform"));
@@ -594,11 +602,104 @@ class SceneParser {
       RN_RETURN_IF_ERROR(d.CheckNoUnknownKeys());
     }
     RN_RETURN_IF_ERROR(r.CheckNoUnknownKeys());
-    if (o.mesh->triangles.empty()) {
-      return r.Error(r.Field("mesh"), "the mesh has no triangles");
+    for (const auto& [suffix, mesh, material] : parts) {
+      if (mesh->triangles.empty()) {
+        return r.Error(r.Field("mesh"), absl::StrCat("the mesh", suffix, " has no triangles"));
+      }
+      Object part = o;
+      part.name = o.name + suffix;
+      part.guid =
+          NameGuid(absl::StrCat(scene_.guid, ":object:", part.name, ":", scene_.objects.size()));
+      part.id = static_cast<uint32_t>(scene_.objects.size() + 1);
+      part.mesh = mesh;
+      part.material = material;
+      scene_.objects.push_back(std::move(part));
     }
-    scene_.objects.push_back(std::move(o));
     return absl::OkStatus();
+  }
+
+  // The shapes of an OBJ with the materials its MTL file gives them, converted (see
+  // scenes/README.md): Ke -> emission; dissolve < 1 or illum 4/6/7 -> dielectric (ior Ni);
+  // illum 3, or Ks brighter than Kd with an exponent -> conductor (F0 Ks, roughness
+  // (2 / (Ns + 2))^(1/4)); otherwise diffuse (Kd, map_Kd).
+  absl::StatusOr<std::vector<std::tuple<std::string, std::shared_ptr<const Mesh>, int>>> MtlParts(
+      ObjectReader& r) {
+    RN_ASSIGN_OR_RETURN(const std::string file, ResolveAsset(r, "mesh"));
+    RN_ASSIGN_OR_RETURN(const std::shared_ptr<const ObjFile> obj, resources_.LoadObj(file));
+    std::string only;
+    if (r.Has("shape")) {
+      RN_ASSIGN_OR_RETURN(only, r.String("shape", std::nullopt));
+    }
+    std::vector<std::tuple<std::string, std::shared_ptr<const Mesh>, int>> parts;
+    for (size_t s = 0; s < obj->shapes.size(); ++s) {
+      const auto& [shape_name, mesh] = obj->shapes[s];
+      if (!only.empty() && shape_name != only) {
+        continue;
+      }
+      const int m = obj->shape_material[s];
+      if (m < 0 || static_cast<size_t>(m) >= obj->materials.size()) {
+        return r.Error(r.Field("material"), absl::StrCat("required: shape \"", shape_name, "\" of ",
+                                                         file, " has no MTL material to take"));
+      }
+      RN_ASSIGN_OR_RETURN(const int index,
+                          MaterialFromMtl(obj->materials[static_cast<size_t>(m)], file, r));
+      parts.emplace_back(obj->shapes.size() > 1 && only.empty() ? "/" + shape_name : "", mesh,
+                         index);
+    }
+    if (parts.empty()) {
+      return r.Error(r.Field("shape"), absl::StrCat("no shape \"", only, "\" in ", file));
+    }
+    return parts;
+  }
+
+  absl::StatusOr<int> MaterialFromMtl(const ObjMaterial& mtl,
+                                      const std::string& obj_file,
+                                      ObjectReader& r) {
+    const std::string name = absl::StrCat(fs::path(obj_file).stem().string(), "/", mtl.name);
+    if (const auto it = material_index_.find(name); it != material_index_.end()) {
+      return it->second;
+    }
+    Material m;
+    m.name = name;
+    m.guid = NameGuid(absl::StrCat(scene_.guid, ":material:", name));
+    m.emission = mtl.ke;
+    if (mtl.d < 1 || mtl.illum == 4 || mtl.illum == 6 || mtl.illum == 7) {
+      m.type = MaterialType::kDielectric;
+      m.ior = mtl.ni > 1.0001f ? std::min(mtl.ni, 4.0f) : 1.5f;
+      m.base_color = Vec3(1);
+    } else if (mtl.illum == 3 || (mtl.ns > 0 && MaxComponent(mtl.ks) > MaxComponent(mtl.kd))) {
+      m.type = MaterialType::kConductor;
+      m.base_color = mtl.ks;
+      m.roughness = std::clamp(std::pow(2.0f / (std::max(0.0f, mtl.ns) + 2.0f), 0.25f), 0.0f, 1.0f);
+    } else {
+      m.type = MaterialType::kDiffuse;
+      m.base_color = mtl.kd;
+      if (!mtl.map_kd.empty()) {
+        const fs::path texture = fs::path(obj_file).parent_path() / mtl.map_kd;
+        if (check_) {
+          if (absl::Status s = check_(texture.string()); !s.ok()) {
+            return absl::Status(s.code(), absl::StrCat(path_, ": ", r.Field("mesh"), ": ", mtl.name,
+                                                       ".map_Kd: ", s.message()));
+          }
+        }
+        absl::StatusOr<std::shared_ptr<const Texture>> image =
+            resources_.LoadTexture(texture.string());
+        if (!image.ok()) {
+          return absl::Status(image.status().code(),
+                              absl::StrCat(path_, ": ", r.Field("mesh"), ": ", mtl.name,
+                                           ".map_Kd: ", image.status().message()));
+        }
+        assets_.push_back(texture.string());
+        m.base_color_texture = *image;
+      }
+    }
+    m.base_color =
+        Vec3(std::clamp(m.base_color.x, 0.0f, 1.0f), std::clamp(m.base_color.y, 0.0f, 1.0f),
+             std::clamp(m.base_color.z, 0.0f, 1.0f));
+    const int index = static_cast<int>(scene_.materials.size());
+    material_index_[name] = index;
+    scene_.materials.push_back(std::move(m));
+    return index;
   }
 
   // Every object with an emitting material becomes a mesh light.

@@ -5,6 +5,7 @@
 #include <string>
 
 #include <OpenImageIO/imageio.h>
+#include <absl/strings/str_cat.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -153,6 +154,68 @@ TEST_F(SceneLoaderTest, DeformationsAreParsedAndCheckedStrictly) {
   ExpectError(With(sphere, sphere + ", \"deform\": {\"type\": \"wave\", \"amplitude\": 1, "
                                     "\"speed\": 2}"),
               absl::StatusCode::kInvalidArgument, {"objects[0].deform.speed", "unknown key"});
+}
+
+TEST_F(SceneLoaderTest, AnObjWithoutAMaterialTakesItsMtlMaterials) {
+  testing::TempDir dir;
+  dir.Write("model.mtl", R"(newmtl red
+Kd 0.8 0.1 0.1
+newmtl metal
+illum 3
+Kd 0.1 0.1 0.1
+Ks 0.9 0.8 0.6
+Ns 200
+newmtl glass
+illum 7
+Ni 1.45
+newmtl lamp
+Kd 0 0 0
+Ke 5 4 3
+)");
+  std::string obj = "mtllib model.mtl\n";
+  const char* groups[] = {"red", "metal", "glass", "lamp"};
+  for (int g = 0; g < 4; ++g) {
+    const float x = static_cast<float>(g);
+    obj += absl::StrCat("v ", x, " 0 0\nv ", x + 1, " 0 0\nv ", x, " 1 0\n");
+    obj += absl::StrCat("g part_", groups[g], "\nusemtl ", groups[g], "\nf ", 3 * g + 1, " ",
+                        3 * g + 2, " ", 3 * g + 3, "\n");
+  }
+  dir.Write("model.obj", obj);
+  const std::string scene = dir.Write("scene.json", R"({
+    "camera": {"position": [2, 0.5, 5], "look_at": [2, 0.5, 0], "fov_y": 40},
+    "materials": [],
+    "objects": [{"name": "model", "mesh": "model.obj"},
+                {"name": "one", "mesh": "model.obj", "shape": "part_red"}]
+  })");
+  absl::StatusOr<Scene> s = LoadScene(scene, resources_);
+  ASSERT_TRUE(s.ok()) << s.status();
+  ASSERT_EQ(s->objects.size(), 5u);  // four shapes, and the one chosen by "shape"
+  EXPECT_EQ(s->objects[0].name, "model/part_red");
+  EXPECT_EQ(s->objects[4].name, "one");
+  auto material = [&](size_t object) -> const Material& {
+    return s->materials[static_cast<size_t>(s->objects[object].material)];
+  };
+  EXPECT_EQ(material(0).type, MaterialType::kDiffuse);
+  EXPECT_FLOAT_EQ(material(0).base_color.x, 0.8f);
+  EXPECT_EQ(material(1).type, MaterialType::kConductor);
+  EXPECT_FLOAT_EQ(material(1).base_color.y, 0.8f);
+  EXPECT_NEAR(material(1).roughness, std::pow(2.0 / 202.0, 0.25), 1e-6);
+  EXPECT_EQ(material(2).type, MaterialType::kDielectric);
+  EXPECT_FLOAT_EQ(material(2).ior, 1.45f);
+  EXPECT_FLOAT_EQ(material(3).emission.x, 5);
+  EXPECT_EQ(s->objects[4].material, s->objects[0].material);  // one material per MTL entry
+  ASSERT_EQ(s->lights.size(), 1u);                            // the lamp shape is a mesh light
+  EXPECT_EQ(s->lights[0].type, LightType::kMesh);
+  EXPECT_EQ(s->lights[0].object, 3);
+
+  // Without an MTL material the object must name one.
+  dir.Write("bare.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+  const std::string bare = dir.Write("bare.json", R"({
+    "camera": {"position": [0, 0, 5], "look_at": [0, 0, 0], "fov_y": 40},
+    "materials": [], "objects": [{"name": "b", "mesh": "bare.obj"}]})");
+  const absl::Status missing = LoadScene(bare, resources_).status();
+  EXPECT_TRUE(absl::IsInvalidArgument(missing)) << missing;
+  EXPECT_THAT(std::string(missing.message()), HasSubstr("objects[0].material"));
 }
 
 TEST_F(SceneLoaderTest, WrongTypesAndRangesNameFieldAndValue) {
