@@ -541,11 +541,11 @@ class SceneParser {
     RN_ASSIGN_OR_RETURN(o.name, r.String("name", std::nullopt));
     o.guid = NameGuid(absl::StrCat(scene_.guid, ":object:", o.name, ":", scene_.objects.size()));
     o.id = static_cast<uint32_t>(scene_.objects.size() + 1);
-    RN_ASSIGN_OR_RETURN(o.mesh, ParseGeometry(r));
     // (name suffix, mesh, material) of every object this entry makes: one, or with an OBJ and
     // no "material", one per OBJ shape with the MTL material of its faces.
     std::vector<std::tuple<std::string, std::shared_ptr<const Mesh>, int>> parts;
-    if (r.Has("material") || !r.Has("mesh")) {
+    if (r.Has("material") || !r.Has("mesh") || r.Has("primitive")) {
+      RN_ASSIGN_OR_RETURN(o.mesh, ParseGeometry(r));
       RN_ASSIGN_OR_RETURN(const std::string material, r.String("material", std::nullopt));
       const auto it = material_index_.find(material);
       if (it == material_index_.end()) {
