@@ -35,7 +35,8 @@ int HardwareCores() {
 }
 
 int64_t MemoryTotalBytes() {
-  return MemInfoBytes("MemTotal");
+  static const int64_t total = MemInfoBytes("MemTotal");  // fixed while the process runs
+  return total;
 }
 
 int64_t MemoryAvailableBytes() {

@@ -223,7 +223,11 @@ JobManager::JobManager(db::JobStore& store, renderer::ResourceManager& resources
           std::make_unique<renderer::Renderer>(renderer::RendererOptions{config_.render_threads})),
       estimator_(std::make_unique<CostEstimator>(store_, *renderer_)),
       started_(std::chrono::steady_clock::now()),
-      cores_total_(config_.render_threads > 0 ? config_.render_threads : HardwareCores()) {}
+      cores_total_(config_.render_threads > 0 ? config_.render_threads : HardwareCores()),
+      // Physical memory does not change while the node runs: read /proc once, not per RPC.
+      frame_memory_limit_(config_.limits.max_job_memory_mb > 0
+                              ? config_.limits.max_job_memory_mb << 20
+                              : MemoryTotalBytes() / 10 * 9) {}
 
 JobManager::~JobManager() {
   Shutdown();
@@ -242,10 +246,7 @@ int JobManager::RenderThreadsLocked() const {
 }
 
 int64_t JobManager::FrameMemoryLimit() const {
-  if (config_.limits.max_job_memory_mb > 0) {
-    return config_.limits.max_job_memory_mb << 20;
-  }
-  return MemoryTotalBytes() / 10 * 9;
+  return frame_memory_limit_;
 }
 
 std::string JobManager::CheckpointPath(const std::string& job_id, int frame) const {
@@ -304,26 +305,21 @@ NodeSnapshot JobManager::Resume() {
 }
 
 absl::StatusOr<NodeSnapshot> JobManager::LockCores(int count) {
-  if (count == 0) {
-    return absl::InvalidArgumentError("cores must be positive (or -1 for all)");
-  }
-  {
-    std::lock_guard lock(mu_);
-    locked_cores_ = count < 0 ? cores_total_ : std::min(cores_total_, locked_cores_ + count);
-  }
-  PersistNodeSettings();
-  Notify();
-  return Status();
+  return ChangeLockedCores(count < 0 ? cores_total_ : count);
 }
 
 absl::StatusOr<NodeSnapshot> JobManager::UnlockCores(int count) {
-  if (count == 0) {
+  return ChangeLockedCores(count < 0 ? -cores_total_ : -count);
+}
+
+absl::StatusOr<NodeSnapshot> JobManager::ChangeLockedCores(int delta) {
+  if (delta == 0) {
     return absl::InvalidArgumentError("cores must be positive (or -1 for all)");
   }
   {
     std::lock_guard lock(mu_);
-    locked_cores_ = count < 0 ? 0 : std::max(0, locked_cores_ - count);
-    work_hint_ = true;
+    locked_cores_ = std::clamp(locked_cores_ + delta, 0, cores_total_);
+    work_hint_ = true;  // unlocking may let queued work start
   }
   PersistNodeSettings();
   Notify();

@@ -240,6 +240,8 @@ class JobManager {
   std::string CheckpointPath(const std::string& job_id, int frame) const;
   void RemoveCheckpoints(const db::JobRecord& job);
   int64_t FrameMemoryLimit() const;
+  // Adds `delta` locked cores (negative: unlocks), clamped to [0, cores_total_].
+  absl::StatusOr<NodeSnapshot> ChangeLockedCores(int delta);
 
   db::JobStore& store_;
   renderer::ResourceManager& resources_;
@@ -257,6 +259,7 @@ class JobManager {
   std::optional<DrainMode> drain_;
   int locked_cores_ = 0;
   const int cores_total_;
+  const int64_t frame_memory_limit_;
   bool work_hint_ = false;  // a job may be queued
   std::optional<Running> running_;
   RenderTotals totals_;

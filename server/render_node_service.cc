@@ -789,15 +789,29 @@ grpc::Status RenderNodeService::ResumeNode(grpc::ServerContext* context,
   });
 }
 
+namespace {
+
+// The count a Lock/UnlockCoresRequest asks for: -1 for all, else a positive number.
+template <typename Request>
+absl::StatusOr<int> RequestedCores(const Request& request) {
+  if (request.all()) {
+    return -1;
+  }
+  if (request.cores() <= 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("cores must be positive (or set all), got ", request.cores()));
+  }
+  return request.cores();
+}
+
+}  // namespace
+
 grpc::Status RenderNodeService::LockCores(grpc::ServerContext* context,
                                           const v1::LockCoresRequest* request,
                                           v1::NodeReport* response) {
   return Guard(auth_, metrics_, context, "LockCores", [&]() -> absl::Status {
-    if (!request->all() && request->cores() <= 0) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("cores must be positive (or set all), got ", request->cores()));
-    }
-    RN_RETURN_IF_ERROR(jobs_.LockCores(request->all() ? -1 : request->cores()).status());
+    RN_ASSIGN_OR_RETURN(const int cores, RequestedCores(*request));
+    RN_RETURN_IF_ERROR(jobs_.LockCores(cores).status());
     FillReport(jobs_, response);
     return absl::OkStatus();
   });
@@ -807,11 +821,8 @@ grpc::Status RenderNodeService::UnlockCores(grpc::ServerContext* context,
                                             const v1::UnlockCoresRequest* request,
                                             v1::NodeReport* response) {
   return Guard(auth_, metrics_, context, "UnlockCores", [&]() -> absl::Status {
-    if (!request->all() && request->cores() <= 0) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("cores must be positive (or set all), got ", request->cores()));
-    }
-    RN_RETURN_IF_ERROR(jobs_.UnlockCores(request->all() ? -1 : request->cores()).status());
+    RN_ASSIGN_OR_RETURN(const int cores, RequestedCores(*request));
+    RN_RETURN_IF_ERROR(jobs_.UnlockCores(cores).status());
     FillReport(jobs_, response);
     return absl::OkStatus();
   });
