@@ -7,9 +7,11 @@ add_library(rendernode_renderer
     cost_partition.cc
     embree_scene.cc
     environment_map.cc
+    gl_context.cc
     image_io.cc
     lights.cc
     math.cc
+    mip_texture.cc
     path_tracer.cc
     performance_blend.cc
     performance_image.cc
@@ -20,6 +22,12 @@ add_library(rendernode_renderer
     renderer.cc
     resource_manager.cc
     sampling.cc
+    shade_emit.cc
+    shade_glsl.cc
+    shade_material.cc
+    shade_native.cc
+    shade_tree.cc
+    shade_vm.cc
     scene.cc
     scene_loader.cc
     spectrum.cc)
@@ -30,4 +38,4 @@ target_link_libraries(rendernode_renderer
     PRIVATE rendernode::warnings embree TBB::tbb OpenImageIO::OpenImageIO
             tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json OpenSSL::Crypto
             absl::strings absl::str_format PkgConfig::OSMESA ZLIB::ZLIB
-            opencv_core opencv_imgproc opencv_video)
+            opencv_core opencv_imgproc opencv_video ${CMAKE_DL_LIBS})

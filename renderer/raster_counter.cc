@@ -3,8 +3,9 @@
 #define GL_GLEXT_PROTOTYPES 1
 #include <GL/gl.h>
 #include <GL/glext.h>
-#include <GL/osmesa.h>
 #include <absl/strings/str_cat.h>
+
+#include "renderer/gl_context.h"
 
 namespace rendernode::renderer {
 namespace {
@@ -26,21 +27,6 @@ layout(location = 0) out vec4 color;
 void main() { color = vec4(v_weight, 0.0, 0.0, 1.0); }
 )";
 
-absl::StatusOr<GLuint> Compile(GLenum type, const char* source) {
-  const GLuint shader = glCreateShader(type);
-  glShaderSource(shader, 1, &source, nullptr);
-  glCompileShader(shader);
-  GLint ok = 0;
-  glGetShaderiv(shader, GL_COMPILE_STATUS, &ok);
-  if (!ok) {
-    char log[1024] = {};
-    glGetShaderInfoLog(shader, sizeof(log) - 1, nullptr, log);
-    glDeleteShader(shader);
-    return absl::InternalError(absl::StrCat("GLSL compile failed: ", log));
-  }
-  return shader;
-}
-
 // The 12 triangles of a box, counter-clockwise seen from outside.
 void AppendBox(const Aabb& b, float weight, std::vector<float>* out) {
   const Vec3 c[8] = {{b.lo.x, b.lo.y, b.lo.z}, {b.hi.x, b.lo.y, b.lo.z}, {b.hi.x, b.hi.y, b.lo.z},
@@ -60,15 +46,11 @@ void AppendBox(const Aabb& b, float weight, std::vector<float>* out) {
 }  // namespace
 
 struct RasterCounter::Gl {
-  OSMesaContext context = nullptr;
-  std::vector<unsigned char> buffer;
+  std::unique_ptr<GlContext> context;
   GLuint program = 0, framebuffer = 0, texture = 0, vao = 0, vbo = 0, query = 0;
   GLint view_projection = -1;
-  int width = 0, height = 0;
 
-  bool MakeCurrent() {
-    return OSMesaMakeCurrent(context, buffer.data(), GL_UNSIGNED_BYTE, width, height) == GL_TRUE;
-  }
+  bool MakeCurrent() { return context->MakeCurrent(); }
   ~Gl() {
     if (context != nullptr && MakeCurrent()) {
       glDeleteQueries(1, &query);
@@ -77,9 +59,6 @@ struct RasterCounter::Gl {
       glDeleteTextures(1, &texture);
       glDeleteFramebuffers(1, &framebuffer);
       glDeleteProgram(program);
-    }
-    if (context != nullptr) {
-      OSMesaDestroyContext(context);
     }
   }
 };
@@ -128,47 +107,16 @@ RasterCounter::~RasterCounter() = default;
 
 absl::StatusOr<std::unique_ptr<RasterCounter>> RasterCounter::Create(int width, int height) {
   auto gl = std::make_unique<Gl>();
-  const int attributes[] = {OSMESA_FORMAT,
-                            OSMESA_RGBA,
-                            OSMESA_DEPTH_BITS,
-                            0,
-                            OSMESA_STENCIL_BITS,
-                            0,
-                            OSMESA_PROFILE,
-                            OSMESA_COMPAT_PROFILE,
-                            OSMESA_CONTEXT_MAJOR_VERSION,
-                            4,
-                            OSMESA_CONTEXT_MINOR_VERSION,
-                            5,
-                            0};
-  gl->context = OSMesaCreateContextAttribs(attributes, nullptr);
-  if (gl->context == nullptr) {
-    return absl::UnavailableError("cannot create an OSMesa OpenGL 4.5 context");
+  absl::StatusOr<std::unique_ptr<GlContext>> context = GlContext::Create(width, height);
+  if (!context.ok()) {
+    return context.status();
   }
-  gl->width = width;
-  gl->height = height;
-  gl->buffer.resize(static_cast<size_t>(width) * static_cast<size_t>(height) * 4);
-  if (!gl->MakeCurrent()) {
-    return absl::UnavailableError(
-        absl::StrCat("cannot bind an OSMesa buffer of ", width, "x", height));
+  gl->context = std::move(*context);
+  absl::StatusOr<unsigned> program = BuildGlProgram(kVertexShader, kFragmentShader);
+  if (!program.ok()) {
+    return program.status();
   }
-  absl::StatusOr<GLuint> vs = Compile(GL_VERTEX_SHADER, kVertexShader);
-  if (!vs.ok())
-    return vs.status();
-  absl::StatusOr<GLuint> fs = Compile(GL_FRAGMENT_SHADER, kFragmentShader);
-  if (!fs.ok())
-    return fs.status();
-  gl->program = glCreateProgram();
-  glAttachShader(gl->program, *vs);
-  glAttachShader(gl->program, *fs);
-  glLinkProgram(gl->program);
-  glDeleteShader(*vs);
-  glDeleteShader(*fs);
-  GLint linked = 0;
-  glGetProgramiv(gl->program, GL_LINK_STATUS, &linked);
-  if (!linked) {
-    return absl::InternalError("GLSL link failed");
-  }
+  gl->program = *program;
   gl->view_projection = glGetUniformLocation(gl->program, "view_projection");
 
   glGenTextures(1, &gl->texture);

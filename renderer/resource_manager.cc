@@ -1,13 +1,18 @@
 #include "renderer/resource_manager.h"
 
 #include <tiny_obj_loader.h>
+#include <unistd.h>
 
+#include <atomic>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 
+#include <OpenImageIO/imagebuf.h>
+#include <OpenImageIO/imagebufalgo.h>
 #include <OpenImageIO/imageio.h>
+#include <OpenImageIO/texture.h>
 #include <absl/strings/str_cat.h>
 
 #include "common/status_macros.h"
@@ -152,12 +157,20 @@ absl::StatusOr<std::shared_ptr<const ObjFile>> ResourceManager::LoadObj(const st
   return objs_.try_emplace(key, std::move(obj)).first->second;
 }
 
+ResourceManager::ResourceManager(std::string cache_dir) : cache_dir_(std::move(cache_dir)) {
+  if (cache_dir_.empty()) {
+    cache_dir_ = (fs::temp_directory_path() / absl::StrCat("rendernode-cache-", getuid())).string();
+  }
+}
+
+ResourceManager::~ResourceManager() = default;
+
 absl::StatusOr<std::shared_ptr<const Texture>> ResourceManager::LoadTexture(
-    const std::string& path) {
+    const std::string& path, TextureColorSpace color) {
   RN_ASSIGN_OR_RETURN(const Key key, KeyFor(path));
   {
     std::lock_guard lock(mu_);
-    if (auto it = textures_.find(key); it != textures_.end()) {
+    if (auto it = textures_.find({key, color}); it != textures_.end()) {
       return it->second;
     }
   }
@@ -174,8 +187,10 @@ absl::StatusOr<std::shared_ptr<const Texture>> ResourceManager::LoadTexture(
         absl::StrCat(path, ": cannot decode image: ", input->geterror()));
   }
   const std::string colorspace = spec.get_string_attribute("oiio:ColorSpace");
-  const bool srgb =
-      colorspace == "sRGB" || (colorspace.empty() && spec.format.basetype == OIIO::TypeDesc::UINT8);
+  const bool srgb = color == TextureColorSpace::kSrgb ||
+                    (color == TextureColorSpace::kAuto &&
+                     (colorspace == "sRGB" ||
+                      (colorspace.empty() && spec.format.basetype == OIIO::TypeDesc::UINT8)));
   auto texture = std::make_shared<Texture>();
   texture->width = spec.width;
   texture->height = spec.height;
@@ -190,7 +205,89 @@ absl::StatusOr<std::shared_ptr<const Texture>> ResourceManager::LoadTexture(
   }
   std::lock_guard lock(mu_);
   ++disk_loads_;
-  return textures_.try_emplace(key, std::move(texture)).first->second;
+  return textures_.try_emplace({key, color}, std::move(texture)).first->second;
+}
+
+absl::StatusOr<std::shared_ptr<const MipTexture>> ResourceManager::LoadMipTexture(
+    const std::string& path, TextureColorSpace color) {
+  RN_ASSIGN_OR_RETURN(const Key key, KeyFor(path));
+  {
+    std::lock_guard lock(mu_);
+    if (auto it = mip_textures_.find({key, color}); it != mip_textures_.end()) {
+      return it->second;
+    }
+  }
+  RN_ASSIGN_OR_RETURN(const std::string hash, FileHash(path));
+  const fs::path dir = fs::path(cache_dir_) / "textures";
+  const fs::path file = dir / absl::StrCat(hash.substr(0, 32), "-", ColorSpaceName(color), ".exr");
+  std::error_code ec;
+  if (!fs::exists(file, ec)) {
+    RN_ASSIGN_OR_RETURN(const std::shared_ptr<const Texture> image, LoadTexture(path, color));
+    fs::create_directories(dir, ec);
+    if (ec) {
+      return absl::UnavailableError(
+          absl::StrCat("cannot create the texture cache ", dir.string(), ": ", ec.message()));
+    }
+    OIIO::ImageSpec spec(image->width, image->height, 3, OIIO::TypeDesc::FLOAT);
+    OIIO::ImageBuf source(spec, const_cast<Vec3*>(image->texels.data()));
+    OIIO::ImageSpec config;
+    config.tile_width = config.tile_height = 64;
+    config.format = OIIO::TypeDesc::HALF;
+    config.attribute("compression", "zip");
+    config.attribute("maketx:filtername", "box");
+    config.attribute("maketx:fixnan", "box3");
+    // Written beside its final name and renamed, so a crash leaves no half-written texture.
+    static std::atomic<int> serial{0};
+    const fs::path temp =
+        file.string() + absl::StrCat(".tmp-", getpid(), "-", serial.fetch_add(1), ".exr");
+    std::stringstream log;
+    if (!OIIO::ImageBufAlgo::make_texture(OIIO::ImageBufAlgo::MakeTxTexture, source, temp.string(),
+                                          config, &log)) {
+      fs::remove(temp, ec);
+      return absl::ResourceExhaustedError(
+          absl::StrCat(path, ": cannot write its MIP-mapped texture ", temp.string(), ": ",
+                       OIIO::geterror(), log.str()));
+    }
+    fs::rename(temp, file, ec);
+    if (ec) {
+      fs::remove(temp, ec);
+      return absl::UnavailableError(
+          absl::StrCat("cannot store ", file.string(), ": ", ec.message()));
+    }
+  }
+  std::lock_guard lock(mu_);
+  if (texture_system_ == nullptr) {
+    OIIO::TextureSystem* ts = OIIO::TextureSystem::create(/*shared=*/false);
+    ts->attribute("max_memory_MB", 1024.0f);
+    ts->attribute("autotile", 64);
+    texture_system_ = std::shared_ptr<void>(
+        ts, [](void* p) { OIIO::TextureSystem::destroy(static_cast<OIIO::TextureSystem*>(p)); });
+  }
+  auto* ts = static_cast<OIIO::TextureSystem*>(texture_system_.get());
+  auto* handle = ts->get_texture_handle(OIIO::ustring(file.string()));
+  int resolution[2] = {0, 0};
+  int levels = 1;
+  if (handle == nullptr ||
+      !ts->get_texture_info(handle, nullptr, 0, OIIO::ustring("resolution"),
+                            OIIO::TypeDesc(OIIO::TypeDesc::INT, 2), resolution)) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": the TextureSystem cannot open ",
+                                                   file.string(), ": ", ts->geterror()));
+  }
+  OIIO::ImageSpec spec;
+  ts->get_imagespec(handle, nullptr, 0, spec);
+  for (int w = std::max(resolution[0], resolution[1]); w > 1; w = (w + 1) / 2) {
+    ++levels;
+  }
+  auto texture = std::make_shared<MipTexture>();
+  texture->system_owner_ = texture_system_;
+  texture->system_ = ts;
+  texture->handle_ = handle;
+  texture->width_ = resolution[0];
+  texture->height_ = resolution[1];
+  texture->levels_ = levels;
+  texture->cache_file_ = file.string();
+  ++disk_loads_;
+  return mip_textures_.try_emplace({key, color}, std::move(texture)).first->second;
 }
 
 absl::StatusOr<std::string> ResourceManager::FileHash(const std::string& path) {

@@ -14,6 +14,7 @@
 
 #include <absl/status/statusor.h>
 
+#include "renderer/mip_texture.h"
 #include "renderer/scene.h"
 
 namespace rendernode::renderer {
@@ -42,14 +43,23 @@ struct ObjFile {
 
 class ResourceManager {
  public:
-  ResourceManager() = default;
+  // `cache_dir` holds converted textures and compiled shaders; empty: a directory under the
+  // system's temporary directory, per user.
+  explicit ResourceManager(std::string cache_dir = {});
+  ~ResourceManager();
   ResourceManager(const ResourceManager&) = delete;
   ResourceManager& operator=(const ResourceManager&) = delete;
 
   // NOT_FOUND if the file is missing, INVALID_ARGUMENT if it cannot be parsed.
   absl::StatusOr<std::shared_ptr<const ObjFile>> LoadObj(const std::string& path);
   // Textures are converted to linear RGB: 8-bit and sRGB-tagged images are linearised.
-  absl::StatusOr<std::shared_ptr<const Texture>> LoadTexture(const std::string& path);
+  absl::StatusOr<std::shared_ptr<const Texture>> LoadTexture(
+      const std::string& path, TextureColorSpace color = TextureColorSpace::kAuto);
+  // The same image as a MIP-mapped texture for the TextureSystem (converted into the cache
+  // directory once per source content and colour space).
+  absl::StatusOr<std::shared_ptr<const MipTexture>> LoadMipTexture(
+      const std::string& path, TextureColorSpace color = TextureColorSpace::kAuto);
+  const std::string& cache_dir() const { return cache_dir_; }
   // SHA-256 (hex) of a file's bytes, cached like the assets.
   absl::StatusOr<std::string> FileHash(const std::string& path);
 
@@ -67,7 +77,10 @@ class ResourceManager {
 
   mutable std::mutex mu_;
   std::map<Key, std::shared_ptr<const ObjFile>> objs_;
-  std::map<Key, std::shared_ptr<const Texture>> textures_;
+  std::map<std::pair<Key, TextureColorSpace>, std::shared_ptr<const Texture>> textures_;
+  std::map<std::pair<Key, TextureColorSpace>, std::shared_ptr<const MipTexture>> mip_textures_;
+  std::string cache_dir_;
+  std::shared_ptr<void> texture_system_;  // OIIO::TextureSystem, created on first use
   std::map<Key, std::string> hashes_;
   int64_t disk_loads_ = 0;
 };

@@ -27,6 +27,10 @@ rendernode_add_test(renderer_tests
           renderer/mesh_light_test.cc
   LIBS rendernode::renderer GTest::gmock OpenImageIO::OpenImageIO)
 
+rendernode_add_test(shade_tree_tests
+  SOURCES renderer/shade_tree_test.cc
+  LIBS rendernode::renderer GTest::gmock nlohmann_json::nlohmann_json)
+
 rendernode_add_test(db_tests
   SOURCES db/sqlite_job_store_test.cc
   LIBS rendernode::db)
