@@ -67,6 +67,9 @@ int RenderLocally(const RenderOptions& o) {
     std::fprintf(stderr, "error: %s\n", std::string(scene.status().message()).c_str());
     return 2;
   }
+  for (const std::string& warning : scene->warnings) {
+    std::fprintf(stderr, "warning: %s\n", warning.c_str());
+  }
   renderer::RenderSettings s = scene->settings;
   if (o.resolution) {
     s.width = o.resolution->first;

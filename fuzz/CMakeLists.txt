@@ -42,8 +42,11 @@ rendernode_fuzzer(fuzz_scene_parser
           ${src}/renderer/resource_manager.cc ${src}/renderer/scene.cc
           ${src}/renderer/primitives.cc ${src}/renderer/content_hash.cc ${src}/renderer/math.cc
           ${src}/renderer/spectrum.cc ${src}/renderer/environment_map.cc
+          ${src}/renderer/mip_texture.cc ${src}/renderer/shade_tree.cc ${src}/renderer/shade_vm.cc
+          ${src}/renderer/shade_emit.cc ${src}/renderer/shade_material.cc
+          ${src}/renderer/shade_native.cc
   LIBS OpenImageIO::OpenImageIO tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json TBB::tbb
-       OpenSSL::Crypto absl::status absl::statusor absl::strings absl::str_format)
+       OpenSSL::Crypto absl::status absl::statusor absl::strings absl::str_format ${CMAKE_DL_LIBS})
 rendernode_fuzzer(fuzz_bundle_reader
   SOURCES bundle_reader_fuzzer.cc ${src}/server/bundle_store.cc
   LIBS PkgConfig::LIBZIP OpenSSL::Crypto absl::status absl::statusor absl::strings)

@@ -34,7 +34,11 @@ const std::string& AssetDir() {
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string& dir = AssetDir();
-  rendernode::renderer::ResourceManager resources;
+  // Graphs asking for the native backend must not start a C++ compiler per input: a compiler
+  // that cannot run makes them fall back to the bytecode (still compiled and checked).
+  setenv("RENDERNODE_CXX", "/nonexistent/c++", 1);
+  static const std::string cache = (fs::path(dir) / "cache").string();
+  rendernode::renderer::ResourceManager resources(cache);
   const rendernode::renderer::AssetCheck inside = [&](const std::string& path) {
     const fs::path p = fs::weakly_canonical(path);
     const std::string s = p.string();

@@ -1,5 +1,6 @@
 #include "renderer/bsdf.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "renderer/sampling.h"
@@ -297,6 +298,86 @@ std::optional<BsdfSample> DielectricBsdf::Sample(const Vec3& wo,
     return std::nullopt;
   }
   return BsdfSample{wi, Eval(wo, wi), pdf, false};
+}
+
+// --- Mixture ---------------------------------------------------------------------------------
+
+const Bsdf& MixBsdf::Lobe(size_t i) const {
+  return i == 0 ? static_cast<const Bsdf&>(diffuse_)
+                : (i == 1 ? static_cast<const Bsdf&>(conductor_) : dielectric_);
+}
+
+Vec3 MixBsdf::Eval(const Vec3& wo, const Vec3& wi) const {
+  Vec3 f(0);
+  for (size_t i = 0; i < 3; ++i) {
+    if (weights_[i] > 0) {
+      f += Lobe(i).Eval(wo, wi) * weights_[i];
+    }
+  }
+  return f;
+}
+
+float MixBsdf::Pdf(const Vec3& wo, const Vec3& wi) const {
+  float pdf = 0;
+  for (size_t i = 0; i < 3; ++i) {
+    if (weights_[i] > 0) {
+      pdf += Lobe(i).Pdf(wo, wi) * weights_[i];
+    }
+  }
+  return pdf;
+}
+
+std::optional<BsdfSample> MixBsdf::Sample(const Vec3& wo,
+                                          float u_lobe,
+                                          std::array<float, 2> u) const {
+  // Choose a lobe with probability weight (the weights sum to 1) and reuse u_lobe within it.
+  size_t last = 0;
+  for (size_t i = 0; i < 3; ++i) {
+    if (weights_[i] > 0) {
+      last = i;
+    }
+  }
+  size_t lobe = last;
+  float start = 0;
+  for (size_t i = 0; i < last; ++i) {
+    if (weights_[i] <= 0) {
+      continue;
+    }
+    if (u_lobe < start + weights_[i]) {
+      lobe = i;
+      break;
+    }
+    start += weights_[i];
+  }
+  const float w = weights_[lobe];
+  if (w <= 0) {
+    return std::nullopt;
+  }
+  const float u_inner = std::clamp((u_lobe - start) / w, 0.0f, 0.99999994f);
+  std::optional<BsdfSample> s = Lobe(lobe).Sample(wo, u_inner, u);
+  if (!s) {
+    return std::nullopt;
+  }
+  if (s->delta) {
+    s->f *= w;
+    s->pdf *= w;
+    return s;
+  }
+  s->f = Eval(wo, s->wi);
+  s->pdf = Pdf(wo, s->wi);
+  if (s->pdf == 0) {
+    return std::nullopt;
+  }
+  return s;
+}
+
+bool MixBsdf::IsDelta() const {
+  for (size_t i = 0; i < 3; ++i) {
+    if (weights_[i] > 0 && !Lobe(i).IsDelta()) {
+      return false;
+    }
+  }
+  return true;
 }
 
 }  // namespace rendernode::renderer

@@ -110,6 +110,32 @@ class DielectricBsdf final : public Bsdf {
   Vec3 tint_;
 };
 
+// A stochastic mixture of the three built-in lobes, for shade trees that blend them:
+// weights (1 - metallic)(1 - transmission) diffuse, metallic conductor,
+// (1 - metallic) transmission dielectric. Eval and Pdf are the weighted sums; Sample picks a
+// lobe by weight (a delta lobe's sample keeps its weight in f and pdf).
+class MixBsdf final : public Bsdf {
+ public:
+  MixBsdf(const Vec3& color, float alpha, float metallic, float transmission, float eta)
+      : diffuse_(color),
+        conductor_(color, alpha),
+        dielectric_(eta, alpha, color),
+        weights_{(1 - metallic) * (1 - transmission), metallic, (1 - metallic) * transmission} {}
+  Vec3 Eval(const Vec3& wo, const Vec3& wi) const override;
+  float Pdf(const Vec3& wo, const Vec3& wi) const override;
+  std::optional<BsdfSample> Sample(const Vec3& wo,
+                                   float u_lobe,
+                                   std::array<float, 2> u) const override;
+  bool IsDelta() const override;
+
+ private:
+  const Bsdf& Lobe(size_t i) const;
+  DiffuseBsdf diffuse_;
+  ConductorBsdf conductor_;
+  DielectricBsdf dielectric_;
+  std::array<float, 3> weights_;
+};
+
 // Unpolarised Fresnel reflectance of a dielectric interface; cos_theta_i < 0 means the ray
 // arrives from inside.
 float FresnelDielectric(float cos_theta_i, float eta);
@@ -132,7 +158,7 @@ class AnyBsdf {
   }
 
  private:
-  std::variant<DiffuseBsdf, ConductorBsdf, DielectricBsdf> storage_;
+  std::variant<DiffuseBsdf, ConductorBsdf, DielectricBsdf, MixBsdf> storage_;
 };
 
 }  // namespace rendernode::renderer

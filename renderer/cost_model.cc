@@ -11,6 +11,7 @@
 
 #include "common/status_macros.h"
 #include "renderer/raster_counter.h"
+#include "renderer/shade_material.h"
 
 namespace rendernode::renderer {
 namespace {
@@ -181,9 +182,14 @@ double BuiltinMaterialCost::Cost(const Material& material,
   const double cap = settings.max_depth;
   double continuation = 0;  // probability that a path goes on from this material
   bool delta = false;
+  const bool varying =
+      material.shader != nullptr &&
+      (material.shader->program().output(ShadeOutput::kBaseColor) >= 0 &&
+       !material.shader->program().ConstantOutput(ShadeOutput::kBaseColor, nullptr));
   switch (material.type) {
     case MaterialType::kDiffuse:
-      continuation = material.base_color_texture ? 0.5 : MeanComponent(material.base_color);
+      continuation =
+          material.base_color_texture || varying ? 0.5 : MeanComponent(material.base_color);
       break;
     case MaterialType::kConductor: {
       const double f0 = MeanComponent(material.base_color);
@@ -199,7 +205,11 @@ double BuiltinMaterialCost::Cost(const Material& material,
   continuation = std::min(continuation, 0.999);
   const double chain = std::min(cap, 1 / (1 - continuation));  // expected interactions
   const double rays_per_interaction = delta || scene.lights.empty() ? 1 : 2;  // + shadow ray
-  return (1 + chain * rays_per_interaction) * settings.samples_per_pixel;
+  // A shade tree is evaluated at every interaction: its static cost (weighted ops and texture
+  // fetches, StaticCost) in ray-equivalents.
+  const double shading =
+      material.shader != nullptr ? material.shader->static_cost() * kShadeOpRayCost : 0;
+  return (1 + chain * (rays_per_interaction + shading)) * settings.samples_per_pixel;
 }
 
 absl::StatusOr<ComplexityFeatures> ComputeComplexity(const Scene& scene,

@@ -32,6 +32,11 @@ class MaterialCostModel {
 // of d interactions costs d + 1 rays, not 2^(d+1) - 1. The expected chain length follows from
 // the continuation probability (albedo, or the hemispherical Schlick average
 // F0 + (1 - F0) / 21 for metals), capped by max_depth; non-delta vertices add a shadow ray.
+// Shade-tree materials add StaticCost(program) x kShadeOpRayCost per interaction: one weighted
+// op (about 5 ns in the bytecode) against one ray (about 1 us on a small scene); bench/
+// shade_tree measures both on the machine at hand.
+inline constexpr double kShadeOpRayCost = 1.0 / 200;
+
 class BuiltinMaterialCost final : public MaterialCostModel {
  public:
   double Cost(const Material& material,

@@ -1,6 +1,7 @@
 #include "renderer/embree_scene.h"
 
 #include <chrono>
+#include <cmath>
 #include <limits>
 
 #include <absl/strings/str_cat.h>
@@ -352,6 +353,7 @@ bool EmbreeScene::Intersect(
   const Vec3& p2 = g.positions[tri[2]];
   Vec3 p = p0 * b0 + p1 * b1 + p2 * b2;
   Vec3 ng = Cross(p1 - p0, p2 - p0);
+  float world_area2 = Length(ng);  // twice the triangle's world-space area
   Vec3 ns(0);
   if (!g.normals.empty()) {
     ns = g.normals[tri[0]] * b0 + g.normals[tri[1]] * b1 + g.normals[tri[2]] * b2;
@@ -375,6 +377,7 @@ bool EmbreeScene::Intersect(
                   inv.m[2] * n.x + inv.m[6] * n.y + inv.m[10] * n.z);
     };
     p = xf.Point(p);
+    world_area2 = Length(Cross(xf.Vector(p1 - p0), xf.Vector(p2 - p0)));
     ng = normal(ng) * (mirrored_[o] ? -1.0f : 1.0f);
     ns = normal(ns);
   }
@@ -392,6 +395,14 @@ bool EmbreeScene::Intersect(
   if (!g.uvs.empty()) {
     hit->u = g.uvs[tri[0]][0] * b0 + g.uvs[tri[1]][0] * b1 + g.uvs[tri[2]][0] * b2;
     hit->v = g.uvs[tri[0]][1] * b0 + g.uvs[tri[1]][1] * b1 + g.uvs[tri[2]][1] * b2;
+    const auto& t0 = g.uvs[tri[0]];
+    const auto& t1 = g.uvs[tri[1]];
+    const auto& t2 = g.uvs[tri[2]];
+    const float uv_area2 =
+        std::abs((t1[0] - t0[0]) * (t2[1] - t0[1]) - (t2[0] - t0[0]) * (t1[1] - t0[1]));
+    hit->uv_per_world = world_area2 > 0 ? std::sqrt(uv_area2 / world_area2) : 0;
+  } else {
+    hit->uv_per_world = 0;
   }
   hit->object = g.object;
   hit->light = g.light;

@@ -50,9 +50,12 @@ struct SurfaceHit {
   Vec3 ng;             // geometric normal, unit, from the triangle's counter-clockwise winding
   Vec3 ns;             // shading normal, unit, on the same side as ng
   float u = 0, v = 0;  // texture coordinates
-  int object = -1;     // index into Scene::objects, or -1
-  int light = -1;      // index into Scene::lights for emitters, or -1
-  float time = 0;      // of the ray, in [0, 1] over the shutter interval
+  // Texture-space length per world-space length on this triangle (sqrt of the uv area over the
+  // world area; 0 without uvs), for texture footprints.
+  float uv_per_world = 0;
+  int object = -1;  // index into Scene::objects, or -1
+  int light = -1;   // index into Scene::lights for emitters, or -1
+  float time = 0;   // of the ray, in [0, 1] over the shutter interval
 };
 
 // The geometry of a scene kept across frames (thesis §3.1.6: reuse the acceleration structure).

@@ -22,6 +22,10 @@ Vec3 MipTexture::Sample(float u, float v, float width) const {
   OIIO::TextureOpt options;
   options.swrap = OIIO::TextureOpt::WrapPeriodic;
   options.twrap = OIIO::TextureOpt::WrapPeriodic;
+  // Bilinear within a level (texel centres reproduce texels, as the rasteriser's GL_LINEAR),
+  // trilinear between levels.
+  options.interpmode = OIIO::TextureOpt::InterpBilinear;
+  options.mipmode = OIIO::TextureOpt::MipModeTrilinear;
   float rgb[3] = {0, 0, 0};
   // OIIO's t runs down the image; ours up. An isotropic footprint.
   if (!system->texture(handle, system->get_perthread_info(), options, u, 1 - v, width, 0, 0, width,

@@ -5,6 +5,8 @@
 #include <limits>
 
 #include "renderer/lights.h"
+#include "renderer/mip_texture.h"
+#include "renderer/shade_material.h"
 
 namespace rendernode::renderer {
 namespace {
@@ -54,6 +56,8 @@ PathTracer::PathTracer(const Scene& scene,
     emitters_.push_back(std::move(e));
   }
   epsilon_ = 1e-4f;
+  const float fov = scene.camera.keys.empty() ? 45 : scene.camera.keys.front().fov_y_degrees;
+  pixel_spread_ = 2 * std::tan(fov * kPi / 360) / static_cast<float>(std::max(1, settings.height));
 }
 
 std::optional<LightSample> PathTracer::SampleMesh(const MeshEmitter& e,
@@ -101,33 +105,89 @@ Vec3 PathTracer::Offset(const SurfaceHit& hit, const Vec3& dir) const {
   return hit.p + hit.ng * (Dot(dir, hit.ng) > 0 ? eps : -eps);
 }
 
-Vec3 PathTracer::BaseColor(const Material& material,
-                           const SurfaceHit& hit,
-                           PathCounters* counters) const {
+PathTracer::Shading PathTracer::Shade(const Material& material,
+                                      const SurfaceHit& hit,
+                                      const Vec3& dir,
+                                      float footprint,
+                                      PathCounters* counters) const {
+  Shading s;
+  const float uv_width = footprint * hit.uv_per_world;
+  if (material.shader != nullptr) {
+    ShadeInputs in;
+    in.u = hit.u;
+    in.v = hit.v;
+    in.position = hit.p;
+    in.normal = hit.ns;
+    in.view = -dir;
+    in.object_id = hit.object >= 0
+                       ? static_cast<float>(scene_.objects[static_cast<size_t>(hit.object)].id)
+                       : 0;
+    in.footprint = uv_width;
+    ShadeOutputs out;
+    material.shader->Eval(in, &out);
+    if (counters != nullptr && material.shader->texture_fetches() > 0) {
+      const auto fetches = static_cast<int64_t>(material.shader->texture_fetches());
+      counters->texture_samples += fetches;
+      counters->texel_bytes += fetches * 8 * 6;  // trilinear: 8 half-float RGB texels
+    }
+    auto unit = [](float x) { return std::isfinite(x) ? std::clamp(x, 0.0f, 1.0f) : 0.0f; };
+    s.color = Vec3(unit(out.base_color.x), unit(out.base_color.y), unit(out.base_color.z));
+    s.roughness = unit(out.roughness);
+    s.metallic = unit(out.metallic);
+    s.transmission = unit(out.transmission);
+    s.ior = std::isfinite(out.ior) ? std::clamp(out.ior, 1.0001f, 4.0f) : 1.5f;
+    // A constant emission is the material's (a mesh light, sampled); only varying emission here.
+    if (IsBlack(material.emission) && IsFinite(out.emission)) {
+      s.emission = Max(out.emission, Vec3(0));
+    }
+    if (IsFinite(out.normal) && Dot(out.normal, out.normal) > 1e-12f) {
+      s.normal = Normalize(out.normal);
+    }
+    return s;
+  }
+  s.color = material.base_color;
   if (material.base_color_texture != nullptr) {
     if (counters != nullptr) {
       ++counters->texture_samples;
-      counters->texel_bytes += 4 * static_cast<int64_t>(sizeof(Vec3));  // bilinear: 4 texels
+      counters->texel_bytes += 8 * 6;
     }
-    return material.base_color_texture->Sample(hit.u, hit.v);
+    s.color = material.base_color_texture->Sample(hit.u, hit.v, uv_width);
   }
-  return material.base_color;
+  s.roughness = material.roughness;
+  s.ior = material.ior;
+  s.metallic = material.type == MaterialType::kConductor ? 1 : 0;
+  s.transmission = material.type == MaterialType::kDielectric ? 1 : 0;
+  return s;
 }
 
-AnyBsdf PathTracer::MakeBsdf(const Material& material,
-                             const SurfaceHit& hit,
-                             PathCounters* counters) const {
-  const Vec3 color = BaseColor(material, hit, counters);
-  const float alpha = material.roughness * material.roughness;
-  switch (material.type) {
-    case MaterialType::kDiffuse:
-      return AnyBsdf(DiffuseBsdf(color));
-    case MaterialType::kConductor:
-      return AnyBsdf(ConductorBsdf(color, alpha));
-    case MaterialType::kDielectric:
-      return AnyBsdf(DielectricBsdf(material.ior, alpha, color));
+bool PathTracer::Transmissive(const Material& material, const Shading& s) {
+  return material.shader != nullptr ? s.transmission > 0 && s.metallic < 1
+                                    : material.type == MaterialType::kDielectric;
+}
+
+AnyBsdf PathTracer::MakeBsdf(const Material& material, const Shading& s) {
+  const float alpha = s.roughness * s.roughness;
+  if (material.shader == nullptr) {
+    switch (material.type) {
+      case MaterialType::kDiffuse:
+        return AnyBsdf(DiffuseBsdf(s.color));
+      case MaterialType::kConductor:
+        return AnyBsdf(ConductorBsdf(s.color, alpha));
+      case MaterialType::kDielectric:
+        return AnyBsdf(DielectricBsdf(s.ior, alpha, s.color));
+    }
   }
-  return AnyBsdf(DiffuseBsdf(color));
+  // A shade tree: one built-in lobe when the blend is at an end, else the mixture.
+  if (s.metallic >= 1) {
+    return AnyBsdf(ConductorBsdf(s.color, alpha));
+  }
+  if (s.metallic <= 0 && s.transmission <= 0) {
+    return AnyBsdf(DiffuseBsdf(s.color));
+  }
+  if (s.metallic <= 0 && s.transmission >= 1) {
+    return AnyBsdf(DielectricBsdf(s.ior, alpha, s.color));
+  }
+  return AnyBsdf(MixBsdf(s.color, alpha, s.metallic, s.transmission, s.ior));
 }
 
 Vec3 PathTracer::SampleDirect(const Bsdf& bsdf,
@@ -186,6 +246,7 @@ Vec3 PathTracer::Li(
   bool specular = true;  // the camera ray counts as specular: emission is never MIS-weighted
   float prev_pdf = 0;
   Vec3 prev_p = origin;
+  float path_length = 0;  // camera to the current vertex, for the texture footprint
   // Weight of emission reached by BSDF sampling; `light_pdf` is the density with which
   // next-event estimation at the previous vertex would have produced the same direction.
   auto hit_weight = [&](float light_pdf) {
@@ -217,6 +278,12 @@ Vec3 PathTracer::Li(
     }
     const Material& material = scene_.materials[static_cast<size_t>(
         scene_.objects[static_cast<size_t>(hit.object)].material)];
+    path_length += hit.t;
+    const Shading shading = Shade(material, hit, d, path_length * pixel_spread_, counters);
+    if (!IsBlack(shading.emission) && Dot(hit.ng, d) < 0) {
+      // Emission that varies over a shade-tree surface: found by BSDF sampling only.
+      radiance += beta * shading.emission * hit_weight(0);
+    }
     if (!IsBlack(material.emission) && Dot(hit.ng, d) < 0) {
       // A mesh light seen from its front: MIS against next-event estimation of its triangles.
       const int light = light_of_object_[static_cast<size_t>(hit.object)];
@@ -231,7 +298,10 @@ Vec3 PathTracer::Li(
     if (bounces >= settings_.max_depth) {
       break;
     }
-    const bool transmissive = material.type == MaterialType::kDielectric;
+    const bool transmissive = Transmissive(material, shading);
+    if (!IsBlack(shading.normal)) {
+      hit.ns = Dot(shading.normal, hit.ng) < 0 ? -shading.normal : shading.normal;
+    }
     if (!transmissive && Dot(hit.ng, d) > 0) {
       // Opaque surfaces are two-sided: shade the side the ray arrives from.
       hit.ng = -hit.ng;
@@ -239,7 +309,7 @@ Vec3 PathTracer::Li(
     }
     const Frame frame = Frame::FromNormal(hit.ns);
     const Vec3 wo = frame.ToLocal(-d);
-    const AnyBsdf any_bsdf = MakeBsdf(material, hit, counters);
+    const AnyBsdf any_bsdf = MakeBsdf(material, shading);
     const Bsdf& bsdf = any_bsdf.get();
     if (mode != LightSampling::kBsdfOnly && !bsdf.IsDelta() && !scene_.lights.empty()) {
       radiance += beta * SampleDirect(bsdf, frame, wo, hit, transmissive, rng, counters);
@@ -287,8 +357,9 @@ PrimaryHit PathTracer::TracePrimary(const Vec3& origin,
     const Object& object = scene_.objects[static_cast<size_t>(hit.object)];
     primary.object = hit.object;
     primary.object_id = object.id;
-    primary.albedo =
-        BaseColor(scene_.materials[static_cast<size_t>(object.material)], hit, nullptr);
+    primary.albedo = Shade(scene_.materials[static_cast<size_t>(object.material)], hit, dir,
+                           hit.t * pixel_spread_, nullptr)
+                         .color;
   }
   return primary;
 }

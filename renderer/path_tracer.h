@@ -54,8 +54,21 @@ class PathTracer {
                           float time = 0) const;
 
  private:
-  AnyBsdf MakeBsdf(const Material& material, const SurfaceHit& hit, PathCounters* counters) const;
-  Vec3 BaseColor(const Material& material, const SurfaceHit& hit, PathCounters* counters) const;
+  // The BSDF inputs at a shading point: the material's fixed ones, or its shade tree's.
+  struct Shading {
+    Vec3 color;
+    float roughness = 0, metallic = 0, transmission = 0, ior = 1.5f;
+    Vec3 emission;         // front-side radiance from a shade tree (varying emission only)
+    Vec3 normal{0, 0, 0};  // shade-tree normal, world space; 0: the surface's
+  };
+  // `footprint`: the pixel's footprint in world units at the hit (for texture filtering).
+  Shading Shade(const Material& material,
+                const SurfaceHit& hit,
+                const Vec3& dir,
+                float footprint,
+                PathCounters* counters) const;
+  static AnyBsdf MakeBsdf(const Material& material, const Shading& s);
+  static bool Transmissive(const Material& material, const Shading& s);
   // Next-event estimate at a surface point, MIS-weighted against BSDF sampling.
   Vec3 SampleDirect(const Bsdf& bsdf,
                     const Frame& frame,
@@ -88,6 +101,7 @@ class PathTracer {
   std::vector<int> emitter_of_light_;  // index into emitters_, or -1
   std::vector<int> light_of_object_;   // the mesh light of an emitting object, or -1
   float epsilon_;                      // ray offset, scaled with the scene
+  float pixel_spread_ = 0;             // angle a pixel subtends at the camera (radians)
 };
 
 }  // namespace rendernode::renderer

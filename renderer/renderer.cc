@@ -17,8 +17,10 @@
 #include "common/status_macros.h"
 #include "renderer/cost_partition.h"
 #include "renderer/embree_scene.h"
+#include "renderer/mip_texture.h"
 #include "renderer/path_tracer.h"
 #include "renderer/sampling.h"
+#include "renderer/shade_material.h"
 
 namespace rendernode::renderer {
 namespace {
@@ -303,7 +305,14 @@ int64_t SceneMemory(const Scene& scene) {
   }
   for (const Material& m : scene.materials) {
     if (m.base_color_texture != nullptr && seen.insert(m.base_color_texture.get()).second) {
-      bytes += static_cast<int64_t>(m.base_color_texture->texels.size() * sizeof(Vec3));
+      bytes += m.base_color_texture->bytes();
+    }
+    if (m.shader != nullptr) {
+      for (const auto& t : m.shader->textures()) {
+        if (t != nullptr && seen.insert(t.get()).second) {
+          bytes += t->bytes();
+        }
+      }
     }
   }
   return bytes;

@@ -79,18 +79,25 @@ struct Camera {
 
 enum class MaterialType { kDiffuse, kConductor, kDielectric };
 
-// The inputs of the physically based BSDF. The shade-tree compiler will drive the same inputs.
+class MipTexture;
+class ShadeMaterial;
+
+// The inputs of the physically based BSDF: fixed, or driven per shading point by a shade tree.
 struct Material {
   std::string guid;
   std::string name;
   MaterialType type = MaterialType::kDiffuse;
   Vec3 base_color{0.8f, 0.8f, 0.8f};  // diffuse albedo, conductor F0, dielectric tint
-  std::shared_ptr<const Texture> base_color_texture;  // overrides base_color when set
+  std::shared_ptr<const MipTexture> base_color_texture;  // overrides base_color when set
   float roughness = 0;  // perceptual roughness in [0, 1]; GGX alpha = roughness^2
   float ior = 1.5f;     // dielectric index of refraction (outside medium: vacuum)
   // Radiance emitted from the front side (the geometric normal's side) of every surface with
   // this material: the object is then a mesh light (it still reflects with its BSDF).
   Vec3 emission{0, 0, 0};
+  // A compiled shade tree: when set it drives base colour, roughness, metallic, IOR,
+  // transmission, emission and normal at every shading point and the fields above only hold
+  // what it folds to constants (for the cost model; a constant emission makes a mesh light).
+  std::shared_ptr<const ShadeMaterial> shader;
 };
 
 // A procedural deformation of a mesh in object space: a travelling wave that moves every vertex
@@ -155,6 +162,7 @@ struct Scene {
   std::vector<Material> materials;
   std::vector<Object> objects;
   std::vector<Light> lights;
+  std::vector<std::string> warnings;  // e.g. what a shade-tree backend cannot honour
 };
 
 // Interpolates rigid keys (translation and scale linearly, rotation by slerp).

@@ -15,6 +15,8 @@
 #include "renderer/content_hash.h"
 #include "renderer/environment_map.h"
 #include "renderer/primitives.h"
+#include "renderer/shade_material.h"
+#include "renderer/shade_tree.h"
 #include "renderer/spectrum.h"
 
 namespace rendernode::renderer {
@@ -186,6 +188,9 @@ class SceneParser {
       return top.Error("camera", "required field is missing");
     }
     RN_RETURN_IF_ERROR(ParseCamera(top.Get("camera")));
+    if (top.Has("shader_blocks")) {
+      RN_RETURN_IF_ERROR(ParseShaderBlocks(top.Get("shader_blocks")));
+    }
     RN_RETURN_IF_ERROR(ParseArray(top, "materials", true, &SceneParser::ParseMaterial));
     RN_RETURN_IF_ERROR(ParseArray(top, "objects", false, &SceneParser::ParseObject));
     RN_RETURN_IF_ERROR(ParseArray(top, "lights", false, &SceneParser::ParseLight));
@@ -370,18 +375,125 @@ class SceneParser {
 
   absl::StatusOr<std::string> ResolveAsset(ObjectReader& r, const std::string& key) {
     RN_ASSIGN_OR_RETURN(const std::string rel, r.String(key, std::nullopt));
+    absl::StatusOr<std::string> file = ResolveFile(rel);
+    if (!file.ok()) {
+      return absl::Status(file.status().code(),
+                          absl::StrCat(path_, ": ", r.Field(key), ": ", file.status().message()));
+    }
+    return file;
+  }
+
+  // An asset path relative to the scene, checked and recorded for the content hash; errors
+  // without the field (the caller names it).
+  absl::StatusOr<std::string> ResolveFile(const std::string& rel) {
     const fs::path p = fs::path(rel).is_absolute() ? fs::path(rel) : fs::path(base_dir_) / rel;
     if (check_) {
-      if (absl::Status s = check_(p.string()); !s.ok()) {
-        return absl::Status(s.code(), absl::StrCat(path_, ": ", r.Field(key), ": ", s.message()));
-      }
+      RN_RETURN_IF_ERROR(check_(p.string()));
     }
     if (!fs::is_regular_file(p)) {
-      return absl::NotFoundError(
-          absl::StrCat(path_, ": ", r.Field(key), ": asset file not found: ", p.string()));
+      return absl::NotFoundError(absl::StrCat("asset file not found: ", p.string()));
     }
     assets_.push_back(p.string());
     return p.string();
+  }
+
+  class TextureResolver final : public ShadeTextureResolver {
+   public:
+    explicit TextureResolver(SceneParser& parser) : parser_(parser) {}
+    absl::StatusOr<std::string> Resolve(const std::string& file) override {
+      return parser_.ResolveFile(file);
+    }
+
+   private:
+    SceneParser& parser_;
+  };
+
+  // "shader_blocks": [{"name": ..., "inputs": {name: type}, "nodes": [...], "outputs": {...}}]
+  absl::Status ParseShaderBlocks(const json& value) {
+    if (!value.is_array()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path_, ": shader_blocks: expected an array, got ", Show(value)));
+    }
+    for (size_t i = 0; i < value.size(); ++i) {
+      const json& b = value[i];
+      const std::string where = absl::StrCat("shader_blocks[", i, "]");
+      if (!b.is_object() || !b.contains("name") || !b["name"].is_string()) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(path_, ": ", where, ".name: required: the block's name"));
+      }
+      const std::string name = b["name"].get<std::string>();
+      if (shader_blocks_.contains(name)) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(path_, ": ", where, ".name: duplicate shader block \"", name, "\""));
+      }
+      shader_blocks_[name] = &b;
+    }
+    return absl::OkStatus();
+  }
+
+  // A material driven by a shade tree: compiled, its textures loaded, its backend chosen.
+  absl::Status ParseGraphMaterial(ObjectReader& r, Material* m) {
+    const json& graph = r.Get("graph");
+    const std::string where = r.Field("graph");
+    ShadeBackend backend = ShadeBackend::kBytecode;
+    if (graph.is_object() && graph.contains("backend")) {
+      const json& b = graph["backend"];
+      if (b == "native") {
+        backend = ShadeBackend::kNative;
+      } else if (b != "bytecode") {
+        return r.Error(absl::StrCat(where, ".backend"),
+                       absl::StrCat("expected \"bytecode\" or \"native\", got ", Show(b)));
+      }
+    }
+    TextureResolver resolver(*this);
+    ShadeCompileOptions options;
+    options.file = path_;
+    options.where = where;
+    options.blocks = &shader_blocks_;
+    options.textures = &resolver;
+    RN_ASSIGN_OR_RETURN(ShadeCompileResult compiled, CompileShadeGraph(graph, options));
+    std::vector<std::shared_ptr<const MipTexture>> textures;
+    for (const ShadeTextureRef& t : compiled.program.textures) {
+      absl::StatusOr<std::shared_ptr<const MipTexture>> texture =
+          resources_.LoadMipTexture(t.file, t.color);
+      if (!texture.ok()) {
+        return absl::Status(texture.status().code(),
+                            absl::StrCat(path_, ": ", where, ": ", texture.status().message()));
+      }
+      textures.push_back(*texture);
+    }
+    // What folds to constants is also kept in the fixed fields (cost model, mesh lights).
+    std::array<float, 3> c;
+    if (compiled.program.ConstantOutput(ShadeOutput::kBaseColor, &c)) {
+      m->base_color = Vec3(c[0], c[1], c[2]);
+    }
+    if (compiled.program.ConstantOutput(ShadeOutput::kRoughness, &c)) {
+      m->roughness = std::clamp(c[0], 0.0f, 1.0f);
+    }
+    if (compiled.program.ConstantOutput(ShadeOutput::kEmission, &c)) {
+      m->emission = Vec3(std::max(c[0], 0.0f), std::max(c[1], 0.0f), std::max(c[2], 0.0f));
+    }
+    std::array<float, 3> metallic{0, 0, 0}, transmission{0, 0, 0};
+    const bool constant_metallic =
+        compiled.program.output(ShadeOutput::kMetallic) < 0 ||
+        compiled.program.ConstantOutput(ShadeOutput::kMetallic, &metallic);
+    const bool constant_transmission =
+        compiled.program.output(ShadeOutput::kTransmission) < 0 ||
+        compiled.program.ConstantOutput(ShadeOutput::kTransmission, &transmission);
+    m->type = !constant_metallic || !constant_transmission ? MaterialType::kDiffuse
+              : metallic[0] >= 1                           ? MaterialType::kConductor
+              : transmission[0] >= 1                       ? MaterialType::kDielectric
+                                                           : MaterialType::kDiffuse;
+    for (std::string& w : compiled.warnings) {
+      scene_.warnings.push_back(std::move(w));
+    }
+    std::string warning;
+    m->shader = ShadeMaterial::Create(std::move(compiled.program), std::move(textures), backend,
+                                      m->guid, resources_.cache_dir(), &warning);
+    if (!warning.empty()) {
+      scene_.warnings.push_back(absl::StrCat(path_, ": ", where, ": ", warning));
+    }
+    return absl::OkStatus();
   }
 
   // Emission: [r, g, b] in the working space, or {"blackbody": K | "spectrum": "file.csv" |
@@ -432,6 +544,17 @@ class SceneParser {
       return r.Error(r.Field("name"), absl::StrCat("duplicate material name \"", m.name, "\""));
     }
     m.guid = NameGuid(absl::StrCat(scene_.guid, ":material:", m.name));
+    if (r.Has("graph")) {
+      if (r.Has("type")) {
+        return r.Error(r.Field("type"),
+                       "a material has a type or a graph, not both (the graph drives the BSDF)");
+      }
+      RN_RETURN_IF_ERROR(ParseGraphMaterial(r, &m));
+      RN_RETURN_IF_ERROR(r.CheckNoUnknownKeys());
+      material_index_[m.name] = static_cast<int>(scene_.materials.size());
+      scene_.materials.push_back(std::move(m));
+      return absl::OkStatus();
+    }
     RN_ASSIGN_OR_RETURN(const std::string type, r.String("type", std::nullopt));
     if (type == "diffuse") {
       m.type = MaterialType::kDiffuse;
@@ -448,7 +571,7 @@ class SceneParser {
     RN_ASSIGN_OR_RETURN(m.base_color, r.Vector("base_color", default_color, 0.0, 1.0));
     if (r.Has("base_color_texture")) {
       RN_ASSIGN_OR_RETURN(const std::string file, ResolveAsset(r, "base_color_texture"));
-      RN_ASSIGN_OR_RETURN(m.base_color_texture, resources_.LoadTexture(file));
+      RN_ASSIGN_OR_RETURN(m.base_color_texture, resources_.LoadMipTexture(file));
     }
     const double default_roughness = m.type == MaterialType::kConductor ? 0.3 : 0.0;
     RN_ASSIGN_OR_RETURN(m.roughness, r.Number("roughness", default_roughness, 0.0, 1.0));
@@ -682,8 +805,8 @@ class SceneParser {
                                                        ".map_Kd: ", s.message()));
           }
         }
-        absl::StatusOr<std::shared_ptr<const Texture>> image =
-            resources_.LoadTexture(texture.string());
+        absl::StatusOr<std::shared_ptr<const MipTexture>> image =
+            resources_.LoadMipTexture(texture.string());
         if (!image.ok()) {
           return absl::Status(image.status().code(),
                               absl::StrCat(path_, ": ", r.Field("mesh"), ": ", mtl.name,
@@ -825,6 +948,7 @@ class SceneParser {
   ResourceManager& resources_;
   Scene scene_;
   std::map<std::string, int> material_index_;
+  ShadeBlockLibrary shader_blocks_;
   std::vector<std::string> assets_;
   const AssetCheck& check_;
 };

@@ -1561,7 +1561,9 @@ bool ShadeProgram::ConstantOutput(ShadeOutput o, std::array<float, 3>* value) co
   if (in.op != ShadeOp::kConstant) {
     return false;
   }
-  *value = in.imm;
+  if (value != nullptr) {
+    *value = in.imm;
+  }
   return true;
 }
 

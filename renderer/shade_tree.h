@@ -162,7 +162,7 @@ struct ShadeProgram {
   // The program as a graph in the scene format (one node per instruction), so that compiling it
   // again must give the same program.
   nlohmann::json ToGraph() const;
-  // True if output o is connected and folded to a constant; then *value gets it.
+  // True if output o is connected and folded to a constant; then *value (if given) gets it.
   bool ConstantOutput(ShadeOutput o, std::array<float, 3>* value) const;
   int output(ShadeOutput o) const { return outputs[static_cast<size_t>(o)]; }
 };

@@ -146,7 +146,8 @@ absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) 
   }
   RN_ASSIGN_OR_RETURN(impl->lock_fd, LockStateDir(state));
   RN_ASSIGN_OR_RETURN(impl->store, db::SqliteJobStore::Open((state / "rendernode.db").string()));
-  impl->resources = std::make_unique<renderer::ResourceManager>();
+  // Converted textures and compiled shaders; safe to delete when the daemon is stopped.
+  impl->resources = std::make_unique<renderer::ResourceManager>((state / "cache").string());
   impl->jobs = std::make_unique<JobManager>(*impl->store, *impl->resources, impl->config);
   impl->auth = std::make_unique<Authenticator>(impl->config.auth_tokens);
   AttachJobLogFiles((state / "logs").string(), 8u << 20);  // 8 MiB per job

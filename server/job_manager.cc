@@ -414,7 +414,13 @@ absl::StatusOr<renderer::Scene> JobManager::LoadAllowedScene(const std::string& 
     }
     return policy_.Check(asset, "asset");
   };
-  return renderer::LoadScene(scene_path, resources_, check);
+  absl::StatusOr<renderer::Scene> scene = renderer::LoadScene(scene_path, resources_, check);
+  if (scene.ok()) {
+    for (const std::string& warning : scene->warnings) {
+      spdlog::warn("{}", warning);
+    }
+  }
+  return scene;
 }
 
 absl::StatusOr<BundleInfo> JobManager::UploadBundle(

@@ -28,7 +28,7 @@ rendernode_add_test(renderer_tests
   LIBS rendernode::renderer GTest::gmock OpenImageIO::OpenImageIO)
 
 rendernode_add_test(shade_tree_tests
-  SOURCES renderer/shade_tree_test.cc
+  SOURCES renderer/shade_tree_test.cc renderer/shade_material_test.cc
   LIBS rendernode::renderer GTest::gmock nlohmann_json::nlohmann_json)
 
 rendernode_add_test(db_tests

@@ -184,6 +184,32 @@ TEST_F(DaemonTest, RendersTheSpectralScene) {
   EXPECT_TRUE(renderer::ReadImage(done.frames(0).beauty_exr()).ok());
 }
 
+TEST_F(DaemonTest, RendersTheShadeTreeScene) {
+  v1::Job job;
+  ASSERT_EQ(Submit(SmallJob("scenes/shaded/scene.json", 48, 4), &job), absl::StatusCode::kOk);
+  EXPECT_EQ(Watch(job.id()).back().job().state(), v1::JOB_STATE_SUCCEEDED);
+  const v1::Job done = Get(job.id());
+  ASSERT_EQ(done.frames_size(), 1);
+  EXPECT_GT(done.frames(0).mean_g(), 0.05);
+  // The wood texture was converted once into the node's texture cache, and the material that
+  // asks for the native backend was compiled into its shader cache (or fell back, saying so).
+  const std::filesystem::path cache = std::filesystem::path(state_.File("state")) / "cache";
+  int textures = 0, shaders = 0;
+  for (const auto& e : std::filesystem::directory_iterator(cache / "textures")) {
+    textures += e.path().extension() == ".exr";
+  }
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator(cache / "shaders", ec)) {
+    shaders += e.path().extension() == ".so";
+  }
+  EXPECT_EQ(textures, 1);
+  if (shaders == 0) {
+    EXPECT_THAT(daemon_->log(), HasSubstr("native backend unavailable"));
+  } else {
+    EXPECT_EQ(shaders, 1);
+  }
+}
+
 TEST_F(DaemonTest, RendersADeformingSceneRefittingItsBvhEveryFrame) {
   v1::SubmitJobRequest wave = SmallJob("scenes/wave/scene.json", 48, 2);
   wave.set_frame_start(1);

@@ -15,7 +15,7 @@ namespace {
 using testing::Chi2Test;
 
 // Significance 1% over all chi-square runs in this file (Sidak correction).
-constexpr int kChi2Runs = 12;
+constexpr int kChi2Runs = 15;
 const double kAlpha = 1 - std::pow(1 - 0.01, 1.0 / kChi2Runs);
 
 Vec3 Direction(float theta_degrees, float phi_degrees = 30) {
@@ -115,6 +115,13 @@ std::vector<Case> Cases() {
        -Direction(60)},
       {"dielectric_r08_out50", std::make_shared<DielectricBsdf>(1.7f, 0.64f, Vec3(1)),
        Direction(50)},
+      // Shade-tree blends of the lobes.
+      {"mix_diffuse_metal_30",
+       std::make_shared<MixBsdf>(Vec3(0.8f, 0.7f, 0.4f), 0.25f, 0.5f, 0.0f, 1.5f), Direction(30)},
+      {"mix_all_out45", std::make_shared<MixBsdf>(Vec3(0.9f), 0.25f, 0.3f, 0.5f, 1.5f),
+       Direction(45)},
+      {"mix_all_in40", std::make_shared<MixBsdf>(Vec3(0.9f), 0.36f, 0.2f, 0.7f, 1.4f),
+       -Direction(40)},
   };
 }
 
