@@ -18,3 +18,7 @@ target_link_libraries(rpc_load PRIVATE rendernode::server rendernode::warnings)
 add_executable(bvh_reuse bvh_reuse.cc)
 target_compile_definitions(bvh_reuse PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(bvh_reuse PRIVATE rendernode::renderer rendernode::warnings absl::strings)
+
+add_executable(shade_tree shade_tree.cc)
+target_compile_definitions(shade_tree PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(shade_tree PRIVATE rendernode::renderer rendernode::warnings absl::strings)

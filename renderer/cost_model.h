@@ -33,9 +33,10 @@ class MaterialCostModel {
 // the continuation probability (albedo, or the hemispherical Schlick average
 // F0 + (1 - F0) / 21 for metals), capped by max_depth; non-delta vertices add a shadow ray.
 // Shade-tree materials add StaticCost(program) x kShadeOpRayCost per interaction: one weighted
-// op (about 5 ns in the bytecode) against one ray (about 1 us on a small scene); bench/
-// shade_tree measures both on the machine at hand.
-inline constexpr double kShadeOpRayCost = 1.0 / 200;
+// op of the bytecode against one ray. bench/shade_tree measures both: 4.3 ns per op and 126 ns
+// per ray (one thread, a small scene) on the development machine, so 1/30; rays get dearer in
+// bigger scenes, and the fitted k_mat absorbs the difference.
+inline constexpr double kShadeOpRayCost = 1.0 / 30;
 
 class BuiltinMaterialCost final : public MaterialCostModel {
  public:

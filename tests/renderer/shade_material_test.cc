@@ -9,6 +9,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "renderer/cost_model.h"
 #include "renderer/mip_texture.h"
 #include "renderer/renderer.h"
 #include "renderer/scene_loader.h"
@@ -187,6 +188,33 @@ TEST_F(ShadeMaterialTest, SceneErrorsNameTheFileAndField) {
   EXPECT_THAT(error(floor + R"({"name": "ball", "graph": {"backend": "gpu", "nodes": [],
                   "outputs": {"base_color": 1}}})"),
               HasSubstr("materials[1].graph.backend: expected \"bytecode\" or \"native\""));
+}
+
+TEST_F(ShadeMaterialTest, TheCostModelChargesAGraphByItsOpsAndFetches) {
+  auto cost = [&](const std::string& nodes, const std::string& color) {
+    absl::StatusOr<Scene> s = Parse(Scene2(absl::StrCat(
+        R"({"name": "floor", "type": "diffuse"}, {"name": "ball", "graph": {"nodes": [)", nodes,
+        R"(], "outputs": {"base_color": )", color, "}}}")));
+    EXPECT_TRUE(s.ok()) << s.status();
+    RenderSettings settings;
+    settings.samples_per_pixel = 4;
+    return s.ok() ? BuiltinMaterialCost().Cost(s->materials[1], *s, settings) : 0.0;
+  };
+  const double constant = cost("", "[0.5, 0.5, 0.5]");
+  const double arithmetic = cost(R"({"id": "n", "op": "normal"},
+      {"id": "a", "op": "abs", "inputs": {"x": "n"}}, {"id": "s", "op": "sin", "inputs": {"x": "a"}})",
+                                 R"("s")");
+  const double fetch = cost(R"({"id": "t", "op": "texture", "file": "checker.png"})", R"("t")");
+  const double built_in = [&] {
+    absl::StatusOr<Scene> s = Parse(Scene2(R"({"name": "floor", "type": "diffuse"},
+        {"name": "ball", "type": "diffuse", "base_color": [0.5, 0.5, 0.5]})"));
+    RenderSettings settings;
+    settings.samples_per_pixel = 4;
+    return BuiltinMaterialCost().Cost(s->materials[1], *s, settings);
+  }();
+  EXPECT_DOUBLE_EQ(constant, built_in);  // a graph folded to constants costs nothing extra
+  EXPECT_GT(arithmetic, constant);
+  EXPECT_GT(fetch, arithmetic);
 }
 
 TEST_F(ShadeMaterialTest, TheNativeBackendRendersLikeTheBytecode) {
