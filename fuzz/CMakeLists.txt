@@ -20,6 +20,7 @@ find_package(OpenImageIO REQUIRED)
 find_package(OpenSSL REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(tinyobjloader CONFIG REQUIRED)
+find_package(TinyGLTF REQUIRED)
 find_package(TBB REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
@@ -44,8 +45,9 @@ rendernode_fuzzer(fuzz_scene_parser
           ${src}/renderer/spectrum.cc ${src}/renderer/environment_map.cc
           ${src}/renderer/mip_texture.cc ${src}/renderer/shade_tree.cc ${src}/renderer/shade_vm.cc
           ${src}/renderer/shade_emit.cc ${src}/renderer/shade_material.cc
-          ${src}/renderer/shade_native.cc
-  LIBS OpenImageIO::OpenImageIO tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json TBB::tbb
+          ${src}/renderer/shade_native.cc ${src}/renderer/gltf_import.cc
+  LIBS OpenImageIO::OpenImageIO tinyobjloader::tinyobjloader TinyGLTF::TinyGLTF
+       nlohmann_json::nlohmann_json TBB::tbb
        OpenSSL::Crypto absl::status absl::statusor absl::strings absl::str_format ${CMAKE_DL_LIBS})
 rendernode_fuzzer(fuzz_bundle_reader
   SOURCES bundle_reader_fuzzer.cc ${src}/server/bundle_store.cc

@@ -8,6 +8,7 @@ add_library(rendernode_renderer
     embree_scene.cc
     environment_map.cc
     gl_context.cc
+    gltf_import.cc
     image_io.cc
     lights.cc
     math.cc
@@ -36,6 +37,6 @@ target_include_directories(rendernode_renderer PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(rendernode_renderer
     PUBLIC rendernode::common absl::status absl::statusor
     PRIVATE rendernode::warnings embree TBB::tbb OpenImageIO::OpenImageIO
-            tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json OpenSSL::Crypto
+            tinyobjloader::tinyobjloader TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json OpenSSL::Crypto
             absl::strings absl::str_format PkgConfig::OSMESA ZLIB::ZLIB
             opencv_core opencv_imgproc opencv_video ${CMAKE_DL_LIBS})

@@ -71,6 +71,9 @@ std::optional<LightSample> SampleLight(const Light& light, const Vec3& p, std::a
     }
     case LightType::kMesh:
       return std::nullopt;  // sampled by the path tracer, which has the frame's triangles
+    case LightType::kDirectional:
+      return LightSample{-light.direction, std::numeric_limits<float>::infinity(), light.radiance,
+                         1, true};
     case LightType::kEnvironment: {
       if (light.environment_map != nullptr) {
         float pdf = 0;

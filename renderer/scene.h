@@ -125,7 +125,7 @@ struct Object {
   void DeformedMesh(float frame, std::vector<Vec3>* positions, std::vector<Vec3>* normals) const;
 };
 
-enum class LightType { kPoint, kQuad, kEnvironment, kMesh };
+enum class LightType { kPoint, kQuad, kEnvironment, kMesh, kDirectional };
 enum class Falloff { kInverseSquare, kNone };
 
 class EnvironmentMap;
@@ -150,6 +150,9 @@ struct Light {
   std::shared_ptr<const EnvironmentMap> environment_map;  // environment light from an image
   // Mesh light: the object whose material emits (the renderer samples its triangles by area).
   int object = -1;
+  // Directional light (a sun at infinity): light travels along `direction` (unit) and arrives
+  // with irradiance `radiance` (W/m^2 per channel) on a surface facing it.
+  Vec3 direction{0, -1, 0};
 };
 
 struct Scene {

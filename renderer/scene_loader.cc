@@ -14,6 +14,7 @@
 #include "common/status_macros.h"
 #include "renderer/content_hash.h"
 #include "renderer/environment_map.h"
+#include "renderer/gltf_import.h"
 #include "renderer/primitives.h"
 #include "renderer/shade_material.h"
 #include "renderer/shade_tree.h"
@@ -253,6 +254,7 @@ class SceneParser {
                      absl::StrCat("unknown filter \"", filter, "\" (expected box or gaussian)"));
     }
     if (r.Has("frames")) {
+      frames_given_ = true;
       const json& f = r.Get("frames");
       if (!f.is_array() || f.size() != 2 || !f[0].is_number_integer() ||
           !f[1].is_number_integer() || f[0].get<int64_t>() > f[1].get<int64_t>() ||
@@ -280,9 +282,74 @@ class SceneParser {
     return absl::OkStatus();
   }
 
+  // {"gltf": file, "camera": name or index}: a camera of a glTF file (animated with it), or a
+  // view framing the file's meshes if it has none.
+  absl::Status ParseGltfCamera(ObjectReader& r) {
+    RN_ASSIGN_OR_RETURN(const std::string file, ResolveAsset(r, "gltf"));
+    GltfImportOptions options;
+    options.name = "camera";
+    options.guid_prefix = scene_.guid;
+    options.cameras_only = true;
+    options.lights = false;
+    RN_ASSIGN_OR_RETURN(const double fps, r.Number("fps", 24.0, 1e-3, 1000.0));
+    options.fps = static_cast<float>(fps);
+    options.frame_offset = static_cast<float>(scene_.settings.frame_start);
+    options.resolve = [this](const std::string& p) { return ResolveFile(p); };
+    absl::StatusOr<GltfImport> g = ImportGltf(file, options, resources_);
+    if (g.ok() && g->cameras.empty()) {
+      options.cameras_only = false;  // to frame the meshes
+      g = ImportGltf(file, options, resources_);
+    }
+    if (!g.ok()) {
+      return absl::Status(g.status().code(),
+                          absl::StrCat(path_, ": ", r.Field("gltf"), ": ", g.status().message()));
+    }
+    Camera& camera = scene_.camera;
+    camera.guid = NameGuid(absl::StrCat(scene_.guid, ":camera"));
+    if (g->cameras.empty()) {
+      // Frame the bounds: a 40 degree view from the front, a little above.
+      const Vec3 center = (g->bounds_lo + g->bounds_hi) * 0.5f;
+      const float radius = std::max(1e-3f, Length(g->bounds_hi - g->bounds_lo) * 0.5f);
+      CameraKey key;
+      key.fov_y_degrees = 40;
+      key.look_at = center;
+      key.position = center + Vec3(0, 0.35f * radius, 1.15f * radius / std::tan(20 * kPi / 180));
+      camera.keys = {key};
+      scene_.warnings.push_back(absl::StrCat(path_, ": camera: ", file,
+                                             " has no camera; framing its meshes from the front"));
+    } else {
+      size_t pick = 0;
+      if (r.Has("camera")) {
+        const json& c = r.Get("camera");
+        bool found = false;
+        for (size_t i = 0; i < g->cameras.size(); ++i) {
+          if ((c.is_string() && g->cameras[i].first == c.get<std::string>()) ||
+              (c.is_number_integer() && c.get<int64_t>() == static_cast<int64_t>(i))) {
+            pick = i;
+            found = true;
+          }
+        }
+        if (!found) {
+          std::vector<std::string> names;
+          for (const auto& [n, unused] : g->cameras) {
+            names.push_back(n);
+          }
+          return r.Error(r.Field("camera"),
+                         absl::StrCat("no camera ", Show(c), " in ", file, " (it has ",
+                                      absl::StrJoin(names, ", "), ")"));
+        }
+      }
+      camera.keys = g->cameras[pick].second;
+    }
+    return r.CheckNoUnknownKeys();
+  }
+
   absl::Status ParseCamera(const json& value) {
     ObjectReader r(value, path_, "camera");
     RN_RETURN_IF_ERROR(r.CheckIsObject());
+    if (r.Has("gltf")) {
+      return ParseGltfCamera(r);
+    }
     RN_ASSIGN_OR_RETURN(const std::string type, r.String("type", "pinhole"));
     if (type != "pinhole" && type != "thin_lens") {
       return r.Error("camera.type", absl::StrCat("unknown camera type \"", type,
@@ -657,11 +724,84 @@ class SceneParser {
     return mesh;
   }
 
+  // {"name", "gltf": file, "transform", "fps", "frame_offset", "lights"}: the meshes of a glTF
+  // file (one object per primitive), its materials as shade trees and its punctual lights.
+  absl::Status ParseGltfObject(ObjectReader& r, const std::string& name) {
+    for (const char* key : {"material", "mesh", "primitive", "keyframes", "deform", "shape"}) {
+      if (r.Has(key)) {
+        return r.Error(r.Field(key), "not with gltf (the file brings its own; animate it there)");
+      }
+    }
+    RN_ASSIGN_OR_RETURN(const std::string file, ResolveAsset(r, "gltf"));
+    GltfImportOptions options;
+    options.name = name;
+    options.guid_prefix = scene_.guid;
+    RigidKey place;
+    if (r.Has("transform")) {
+      ObjectReader t(r.Get("transform"), path_, r.Field("transform"));
+      RN_RETURN_IF_ERROR(t.CheckIsObject());
+      RN_RETURN_IF_ERROR(ParseRigidKey(t, place, &place));
+      RN_RETURN_IF_ERROR(t.CheckNoUnknownKeys());
+    }
+    options.placement = Transform::FromTRS(place.translate, place.rotate, place.scale);
+    RN_ASSIGN_OR_RETURN(const double fps, r.Number("fps", 24.0, 1e-3, 1000.0));
+    RN_ASSIGN_OR_RETURN(const double offset,
+                        r.Number("frame_offset", scene_.settings.frame_start, -1e6, 1e6));
+    options.fps = static_cast<float>(fps);
+    options.frame_offset = static_cast<float>(offset);
+    if (r.Has("lights")) {
+      const json& l = r.Get("lights");
+      if (!l.is_boolean()) {
+        return r.Error(r.Field("lights"), absl::StrCat("expected true or false, got ", Show(l)));
+      }
+      options.lights = l.get<bool>();
+    }
+    RN_RETURN_IF_ERROR(r.CheckNoUnknownKeys());
+    options.resolve = [this](const std::string& p) { return ResolveFile(p); };
+    absl::StatusOr<GltfImport> g = ImportGltf(file, options, resources_);
+    if (!g.ok()) {
+      return absl::Status(g.status().code(),
+                          absl::StrCat(path_, ": ", r.Field("gltf"), ": ", g.status().message()));
+    }
+    const int first_material = static_cast<int>(scene_.materials.size());
+    for (Material& m : g->materials) {
+      if (material_index_.contains(m.name)) {
+        return r.Error(r.Field("name"), absl::StrCat("the glTF material \"", m.name,
+                                                     "\" clashes with a material of that name"));
+      }
+      material_index_[m.name] = static_cast<int>(scene_.materials.size());
+      scene_.materials.push_back(std::move(m));
+    }
+    for (GltfImport::Part& part : g->parts) {
+      Object o;
+      o.name = part.name;
+      o.guid = NameGuid(absl::StrCat(scene_.guid, ":object:", o.name, ":", scene_.objects.size()));
+      o.id = static_cast<uint32_t>(scene_.objects.size() + 1);
+      o.mesh = part.mesh;
+      o.material = first_material + part.material;
+      o.keys = std::move(part.keys);
+      scene_.objects.push_back(std::move(o));
+    }
+    for (Light& l : g->lights) {
+      scene_.lights.push_back(std::move(l));
+    }
+    for (std::string& w : g->warnings) {
+      scene_.warnings.push_back(std::move(w));
+    }
+    if (!frames_given_ && g->last_frame > static_cast<float>(scene_.settings.frame_end)) {
+      scene_.settings.frame_end = static_cast<int>(std::ceil(g->last_frame - 1e-3f));
+    }
+    return absl::OkStatus();
+  }
+
   absl::Status ParseObject(const json& value, const std::string& where) {
     ObjectReader r(value, path_, where);
     RN_RETURN_IF_ERROR(r.CheckIsObject());
     Object o;
     RN_ASSIGN_OR_RETURN(o.name, r.String("name", std::nullopt));
+    if (r.Has("gltf")) {
+      return ParseGltfObject(r, o.name);
+    }
     o.guid = NameGuid(absl::StrCat(scene_.guid, ":object:", o.name, ":", scene_.objects.size()));
     o.id = static_cast<uint32_t>(scene_.objects.size() + 1);
     // (name suffix, mesh, material) of every object this entry makes: one, or with an OBJ and
@@ -886,6 +1026,14 @@ class SceneParser {
         return r.Error(r.Field("falloff"), absl::StrCat("unknown falloff \"", falloff,
                                                         "\" (expected inverse_square or none)"));
       }
+    } else if (type == "directional") {
+      l.type = LightType::kDirectional;
+      RN_ASSIGN_OR_RETURN(const Vec3 direction, r.Vector("direction", std::nullopt, -kHuge, kHuge));
+      if (Length(direction) == 0) {
+        return r.Error(r.Field("direction"), "must not be the zero vector");
+      }
+      l.direction = Normalize(direction);
+      RN_ASSIGN_OR_RETURN(l.radiance, Emission(r, "irradiance"));
     } else if (type == "quad") {
       l.type = LightType::kQuad;
       RN_ASSIGN_OR_RETURN(l.corner, r.Vector("corner", std::nullopt, -kHuge, kHuge));
@@ -925,7 +1073,7 @@ class SceneParser {
     } else {
       return r.Error(r.Field("type"),
                      absl::StrCat("unknown light type \"", type,
-                                  "\" (expected point, spot, quad or environment)"));
+                                  "\" (expected point, spot, directional, quad or environment)"));
     }
     RN_RETURN_IF_ERROR(r.CheckNoUnknownKeys());
     scene_.lights.push_back(std::move(l));
@@ -949,6 +1097,7 @@ class SceneParser {
   Scene scene_;
   std::map<std::string, int> material_index_;
   ShadeBlockLibrary shader_blocks_;
+  bool frames_given_ = false;
   std::vector<std::string> assets_;
   const AssetCheck& check_;
 };
@@ -990,6 +1139,29 @@ absl::StatusOr<Scene> LoadScene(const std::string& path,
   std::ostringstream text;
   text << in.rdbuf();
   const fs::path absolute = fs::absolute(path, ec);
+  const std::string ext = absolute.extension().string();
+  if (ext == ".gltf" || ext == ".glb") {
+    // A glTF file as the scene: its meshes, materials, lights, camera and animation.
+    const std::string file = absolute.string();
+    const json wrapper = {{"name", absolute.stem().string()},
+                          {"camera", {{"gltf", file}}},
+                          {"materials", json::array()},
+                          {"objects", {{{"name", absolute.stem().string()}, {"gltf", file}}}}};
+    absl::StatusOr<Scene> scene =
+        ParseScene(wrapper.dump(), file, absolute.parent_path().string(), resources, check);
+    if (scene.ok() && std::none_of(scene->lights.begin(), scene->lights.end(),
+                                   [](const Light& l) { return l.type != LightType::kMesh; })) {
+      Light sky;
+      sky.type = LightType::kEnvironment;
+      sky.name = "default sky";
+      sky.guid = NameGuid(absl::StrCat(scene->guid, ":light:default-sky"));
+      sky.radiance = Vec3(1);
+      scene->lights.push_back(sky);
+      scene->warnings.push_back(
+          absl::StrCat(file, ": no lights; lit by a uniform white environment (radiance 1)"));
+    }
+    return scene;
+  }
   return ParseScene(text.str(), absolute.string(), absolute.parent_path().string(), resources,
                     check);
 }

@@ -366,7 +366,8 @@ class Compiler {
   }
 
   absl::Status CheckKeys(const Node& node, std::initializer_list<const char*> allowed) {
-    for (const auto& [key, unused] : node.value->items()) {
+    for (const auto& item : node.value->items()) {
+      const std::string& key = item.key();
       if (key == "id" || key == "op" ||
           std::find_if(allowed.begin(), allowed.end(), [&](const char* a) { return key == a; }) !=
               allowed.end()) {
@@ -385,7 +386,8 @@ class Compiler {
     if (!inputs.is_object()) {
       return Error(absl::StrCat(node.where, ".inputs"), "expected an object");
     }
-    for (const auto& [key, unused] : inputs.items()) {
+    for (const auto& item : inputs.items()) {
+      const std::string& key = item.key();
       if (std::find_if(expected.begin(), expected.end(), [&](const char* e) { return key == e; }) ==
           expected.end()) {
         return Error(absl::StrCat(node.where, ".inputs.", key),
@@ -822,7 +824,8 @@ class Compiler {
       }
       results.push_back({init.id, it->second.id});
     }
-    for (const auto& [name, unused] : by_name) {
+    for (const auto& entry : by_name) {
+      const std::string& name = entry.first;
       if (std::none_of(inits.begin(), inits.end(),
                        [&](const auto& i) { return i.first == name; })) {
         return Error(absl::StrCat(body_where, ".outputs.", name),

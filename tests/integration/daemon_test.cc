@@ -210,6 +210,28 @@ TEST_F(DaemonTest, RendersTheShadeTreeScene) {
   }
 }
 
+TEST_F(DaemonTest, RendersTheGltfSceneAndAGltfFileAsAScene) {
+  v1::SubmitJobRequest courtyard = SmallJob("scenes/gltf/scene.json", 48, 4);
+  courtyard.set_frame_start(12);
+  courtyard.set_frame_end(13);
+  v1::Job job;
+  ASSERT_EQ(Submit(courtyard, &job), absl::StatusCode::kOk);
+  EXPECT_EQ(Watch(job.id()).back().job().state(), v1::JOB_STATE_SUCCEEDED);
+  const v1::Job done = Get(job.id());
+  ASSERT_EQ(done.frames_size(), 2);
+  // The turntable turns: consecutive frames differ.
+  EXPECT_NE(done.frames(0).mean_r(), done.frames(1).mean_r());
+  EXPECT_GT(done.frames(0).mean_g(), 0.05);
+  // The .gltf itself, with its camera, lights and animation length.
+  v1::SubmitJobRequest gltf = SmallJob("scenes/gltf/courtyard.gltf", 32, 2);
+  gltf.set_frame_start(1);
+  gltf.set_frame_end(1);
+  v1::Job direct;
+  ASSERT_EQ(Submit(gltf, &direct), absl::StatusCode::kOk);
+  EXPECT_EQ(Watch(direct.id()).back().job().state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_GT(Get(direct.id()).frames(0).mean_g(), 0.02);
+}
+
 TEST_F(DaemonTest, RendersADeformingSceneRefittingItsBvhEveryFrame) {
   v1::SubmitJobRequest wave = SmallJob("scenes/wave/scene.json", 48, 2);
   wave.set_frame_start(1);
