@@ -1,5 +1,5 @@
-# libFuzzer targets for the two parsers that read untrusted input: the scene JSON parser and
-# the scene bundle (zip) reader. A separate project because it must be built with clang
+# libFuzzer targets for the parsers that read untrusted input: the scene JSON parser (with the
+# shade-tree compiler), the glTF importer and the scene bundle (zip) reader. A separate project because it must be built with clang
 # (-fsanitize=fuzzer); it compiles only the sources those parsers need, instrumented with
 # AddressSanitizer and UndefinedBehaviorSanitizer. Built and run by fuzz/run.sh.
 cmake_minimum_required(VERSION 3.20)
@@ -49,6 +49,15 @@ rendernode_fuzzer(fuzz_scene_parser
   LIBS OpenImageIO::OpenImageIO tinyobjloader::tinyobjloader TinyGLTF::TinyGLTF
        nlohmann_json::nlohmann_json TBB::tbb
        OpenSSL::Crypto absl::status absl::statusor absl::strings absl::str_format ${CMAKE_DL_LIBS})
+rendernode_fuzzer(fuzz_gltf_import
+  SOURCES gltf_import_fuzzer.cc ${src}/renderer/gltf_import.cc ${src}/renderer/resource_manager.cc
+          ${src}/renderer/scene.cc ${src}/renderer/content_hash.cc ${src}/renderer/math.cc
+          ${src}/renderer/mip_texture.cc ${src}/renderer/shade_tree.cc ${src}/renderer/shade_vm.cc
+          ${src}/renderer/shade_emit.cc ${src}/renderer/shade_material.cc
+          ${src}/renderer/shade_native.cc
+  LIBS OpenImageIO::OpenImageIO tinyobjloader::tinyobjloader TinyGLTF::TinyGLTF TBB::tbb
+       nlohmann_json::nlohmann_json OpenSSL::Crypto absl::status absl::statusor absl::strings
+       absl::str_format ${CMAKE_DL_LIBS})
 rendernode_fuzzer(fuzz_bundle_reader
   SOURCES bundle_reader_fuzzer.cc ${src}/server/bundle_store.cc
   LIBS PkgConfig::LIBZIP OpenSSL::Crypto absl::status absl::statusor absl::strings)

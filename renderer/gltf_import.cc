@@ -157,6 +157,10 @@ int Components(int type) {
   }
 }
 
+// Object transforms are sampled at most this often; animations at most this long.
+constexpr size_t kMaxSamples = 2000;
+constexpr double kMaxFrames = 1e6;
+
 class Importer {
  public:
   Importer(const std::string& file, const GltfImportOptions& options, ResourceManager& resources)
@@ -523,7 +527,11 @@ class Importer {
         channels_[{ch.target_node, ch.target_path}] = std::move(c);
       }
     }
-    if (times_.size() + end_time_ * options_.fps > 2000) {
+    if (end_time_ * options_.fps > kMaxFrames) {
+      return Error(absl::StrCat("the animation lasts ", end_time_, " s: more than ", kMaxFrames,
+                                " frames at ", options_.fps, " fps"));
+    }
+    if (static_cast<double>(times_.size()) + end_time_ * options_.fps > kMaxSamples) {
       Warn(
           "the animation is longer than 2000 frames and keys; objects are sampled at the first "
           "2000");
@@ -637,12 +645,13 @@ class Importer {
       // moves on an arc, which the renderer's per-key interpolation of the world transform
       // would cut as a chord.
       std::set<double> all(times_.begin(), times_.end());
-      for (double t = 0; t <= end_time_; t += 1 / static_cast<double>(options_.fps)) {
-        all.insert(t);
+      const auto frames = static_cast<int64_t>(end_time_ * options_.fps);  // bounded in Read
+      for (int64_t k = 0; k <= frames && all.size() < kMaxSamples; ++k) {
+        all.insert(static_cast<double>(k) / options_.fps);
       }
       times.assign(all.begin(), all.end());
-      if (times.size() > 2000) {
-        times.resize(2000);
+      if (times.size() > kMaxSamples) {
+        times.resize(kMaxSamples);
       }
     }
     std::vector<RigidKey> keys;

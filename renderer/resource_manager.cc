@@ -257,11 +257,12 @@ absl::StatusOr<std::shared_ptr<const MipTexture>> ResourceManager::LoadMipTextur
   }
   std::lock_guard lock(mu_);
   if (texture_system_ == nullptr) {
-    OIIO::TextureSystem* ts = OIIO::TextureSystem::create(/*shared=*/false);
+    // The process-wide TextureSystem (files are named by content, so managers can share it).
+    // It is never destroyed: OIIO 2.4's TextureSystem::destroy deletes through the base class
+    // (AddressSanitizer reports a new/delete type mismatch), and the shared one lives until exit.
+    OIIO::TextureSystem* ts = OIIO::TextureSystem::create(/*shared=*/true);
     ts->attribute("max_memory_MB", 1024.0f);
-    ts->attribute("autotile", 64);
-    texture_system_ = std::shared_ptr<void>(
-        ts, [](void* p) { OIIO::TextureSystem::destroy(static_cast<OIIO::TextureSystem*>(p)); });
+    texture_system_ = std::shared_ptr<void>(ts, [](void*) {});
   }
   auto* ts = static_cast<OIIO::TextureSystem*>(texture_system_.get());
   auto* handle = ts->get_texture_handle(OIIO::ustring(file.string()));

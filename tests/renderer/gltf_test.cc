@@ -10,6 +10,7 @@
 #include <absl/strings/str_cat.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "renderer/gltf_import.h"
 #include "renderer/scene_loader.h"
@@ -163,6 +164,30 @@ TEST_F(GltfTest, ErrorsNameTheFile) {
   std::string missing = Triangle();
   missing.replace(missing.find("data:"), missing.find("\"}]}") - missing.find("data:"), "nope.bin");
   EXPECT_THAT(error(missing), HasSubstr("nope.bin"));
+}
+
+TEST_F(GltfTest, AnEndlessAnimationIsRefusedNotSampledForever) {
+  // Found by fuzzing: key times up to 1e9 s made the importer sample 2.4e10 frames.
+  const float keys[8] = {0, 1e9f, 0, 0, 0, 1, 0, 0};  // times, then two translations
+  const std::string bytes(reinterpret_cast<const char*>(keys), sizeof keys);
+  nlohmann::json doc = nlohmann::json::parse(Triangle());
+  doc["buffers"].push_back(
+      {{"byteLength", 32},
+       {"uri", "data:application/octet-stream;base64," + absl::Base64Escape(bytes)}});
+  doc["bufferViews"].push_back({{"buffer", 1}, {"byteOffset", 0}, {"byteLength", 8}});
+  doc["bufferViews"].push_back({{"buffer", 1}, {"byteOffset", 8}, {"byteLength", 24}});
+  doc["accessors"].push_back(
+      {{"bufferView", 2}, {"componentType", 5126}, {"count", 2}, {"type", "SCALAR"}});
+  doc["accessors"].push_back(
+      {{"bufferView", 3}, {"componentType", 5126}, {"count", 2}, {"type", "VEC3"}});
+  doc["animations"] = {
+      {{"samplers", {{{"input", 2}, {"output", 3}}}},
+       {"channels", {{{"sampler", 0}, {"target", {{"node", 0}, {"path", "translation"}}}}}}}};
+  const std::string text = doc.dump();
+  absl::StatusOr<GltfImport> g = Import(dir_.Write("endless.gltf", text));
+  ASSERT_FALSE(g.ok());
+  EXPECT_THAT(std::string(g.status().message()),
+              HasSubstr("the animation lasts 1e+09 s: more than 1e+06 frames"));
 }
 
 TEST_F(GltfTest, TheResolverDecidesWhichExternalFilesAreRead) {
