@@ -46,6 +46,7 @@ rendernode_fuzzer(fuzz_scene_parser
           ${src}/renderer/mip_texture.cc ${src}/renderer/shade_tree.cc ${src}/renderer/shade_vm.cc
           ${src}/renderer/shade_emit.cc ${src}/renderer/shade_material.cc
           ${src}/renderer/shade_native.cc ${src}/renderer/gltf_import.cc
+          ${src}/renderer/realistic_lens.cc ${src}/renderer/bsdf.cc ${src}/renderer/sampling.cc
   LIBS OpenImageIO::OpenImageIO tinyobjloader::tinyobjloader TinyGLTF::TinyGLTF
        nlohmann_json::nlohmann_json TBB::tbb
        OpenSSL::Crypto absl::status absl::statusor absl::strings absl::str_format ${CMAKE_DL_LIBS})

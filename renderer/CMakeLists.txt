@@ -20,6 +20,7 @@ add_library(rendernode_renderer
     optical_flow.cc
     primitives.cc
     raster_counter.cc
+    realistic_lens.cc
     renderer.cc
     resource_manager.cc
     sampling.cc

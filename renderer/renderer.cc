@@ -19,6 +19,7 @@
 #include "renderer/embree_scene.h"
 #include "renderer/mip_texture.h"
 #include "renderer/path_tracer.h"
+#include "renderer/realistic_lens.h"
 #include "renderer/sampling.h"
 #include "renderer/shade_material.h"
 
@@ -124,8 +125,16 @@ struct FrameContext {
 // at that time, and a point on the lens (thin lens: every ray through the pixel's point on the
 // focal plane). Draws random numbers only for the features the camera has, so a pinhole
 // without motion blur renders exactly as before.
-void CameraRay(
-    const FrameContext& ctx, float fx, float fy, Pcg32& rng, Vec3* origin, Vec3* dir, float* time) {
+// `weight` (realistic lenses: vignetting; 0 when the lens blocks the ray) scales the sample.
+void CameraRay(const FrameContext& ctx,
+               float fx,
+               float fy,
+               Pcg32& rng,
+               Vec3* origin,
+               Vec3* dir,
+               float* time,
+               float* weight) {
+  *weight = 1;
   const Camera& camera = ctx.scene.camera;
   *time = 0;
   const Projection* projection = &ctx.current;
@@ -141,6 +150,23 @@ void CameraRay(
   }
   *origin = projection->pose.position;
   *dir = projection->Direction(fx, fy);
+  if (camera.lens != nullptr) {
+    // The film (sensor height, the image's aspect) behind the lens: the lens inverts the
+    // image, so the film point of the image's right edge is on the left.
+    const CameraPose& pose = projection->pose;
+    const float h = camera.lens->sensor_height();
+    const float w = h * projection->aspect;
+    const float film_x = -(fx / projection->width - 0.5f) * w;
+    const float film_y = -(0.5f - fy / projection->height) * h;
+    Vec3 o, d;
+    if (!camera.lens->GenerateRay(film_x, film_y, rng.Next2D(), &o, &d, weight)) {
+      *weight = 0;
+      return;
+    }
+    *origin = pose.position + pose.right * o.x + pose.up * o.y + pose.forward * o.z;
+    *dir = Normalize(pose.right * d.x + pose.up * d.y + pose.forward * d.z);
+    return;
+  }
   if (camera.thin_lens()) {
     const auto disk = SampleUniformDisk(rng.Next2D());
     const CameraPose& pose = projection->pose;
@@ -189,10 +215,13 @@ void RenderPixel(const FrameContext& ctx,
   for (int i = first; i < last; ++i) {
     const auto offset = PixelOffset(s.filter, rng);
     Vec3 origin, dir;
-    float time = 0;
+    float time = 0, weight = 1;
     CameraRay(ctx, static_cast<float>(x) + offset[0], static_cast<float>(y) + offset[1], rng,
-              &origin, &dir, &time);
-    Vec3 li = ctx.tracer.Li(origin, dir, rng, &work, time);
+              &origin, &dir, &time, &weight);
+    if (weight == 0) {
+      continue;  // blocked by the lens: a black sample
+    }
+    Vec3 li = ctx.tracer.Li(origin, dir, rng, &work, time) * weight;
     if (!IsFinite(li)) {
       ++counters->nonfinite;
       li = Vec3(0);

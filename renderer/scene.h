@@ -56,7 +56,10 @@ struct CameraPose {
   float tan_half_fov_y = 1;
 };
 
-// A pinhole, or a thin lens focused at `focus_distance`; a shutter open over part of the frame
+class RealisticLens;
+
+// A pinhole, or a thin lens focused at `focus_distance`, or a realistic lens (a traced lens
+// design; `position` is then the film's centre); a shutter open over part of the frame
 // interval (motion blur); an exposure multiplier on the radiance (photographic exposure).
 // Lens quantities are in scene units, taken to be metres.
 struct Camera {
@@ -68,7 +71,8 @@ struct Camera {
   // sample takes a time uniformly in it; rigid motion and the camera move with the time.
   float shutter_open = 0;
   float shutter_close = 0;
-  float exposure = 1;  // radiance to pixel value
+  float exposure = 1;                         // radiance to pixel value
+  std::shared_ptr<const RealisticLens> lens;  // set: rays are traced through this lens
 
   bool thin_lens() const { return aperture_radius > 0; }
   bool motion_blur() const { return shutter_close > shutter_open; }

@@ -16,6 +16,7 @@
 #include "renderer/environment_map.h"
 #include "renderer/gltf_import.h"
 #include "renderer/primitives.h"
+#include "renderer/realistic_lens.h"
 #include "renderer/shade_material.h"
 #include "renderer/shade_tree.h"
 #include "renderer/spectrum.h"
@@ -351,9 +352,10 @@ class SceneParser {
       return ParseGltfCamera(r);
     }
     RN_ASSIGN_OR_RETURN(const std::string type, r.String("type", "pinhole"));
-    if (type != "pinhole" && type != "thin_lens") {
-      return r.Error("camera.type", absl::StrCat("unknown camera type \"", type,
-                                                 "\" (expected \"pinhole\" or \"thin_lens\")"));
+    if (type != "pinhole" && type != "thin_lens" && type != "realistic") {
+      return r.Error("camera.type",
+                     absl::StrCat("unknown camera type \"", type,
+                                  "\" (expected \"pinhole\", \"thin_lens\" or \"realistic\")"));
     }
     Camera& camera = scene_.camera;
     camera.guid = NameGuid(absl::StrCat(scene_.guid, ":camera"));
@@ -384,6 +386,9 @@ class SceneParser {
       RN_ASSIGN_OR_RETURN(const double focus,
                           r.Number("focus_distance", look_distance, 1e-4, kHuge));
       camera.focus_distance = static_cast<float>(focus);
+    } else if (type == "realistic") {
+      RN_RETURN_IF_ERROR(ParseRealisticLens(r, base, &f_number));
+      base.fov_y_degrees = camera.lens->fov_y_degrees();
     } else {
       RN_ASSIGN_OR_RETURN(base.fov_y_degrees, r.Number("fov_y", std::nullopt, 0.01, 179.0));
     }
@@ -431,6 +436,52 @@ class SceneParser {
       scene_.camera.keys.push_back(key);
     }
     return r.CheckNoUnknownKeys();
+  }
+
+  // A realistic camera: "lens" (a lens description file, mm), "aperture_diameter_mm" (the
+  // stop; default the design's), "focus_distance" (metres from the film; default to look_at),
+  // "sensor_mm" ([w, h], default [36, 24]).
+  absl::Status ParseRealisticLens(ObjectReader& r, const CameraKey& base, double* f_number) {
+    if (r.Has("fov_y")) {
+      return r.Error(r.Field("fov_y"),
+                     "a realistic camera's field of view follows from its lens and sensor_mm; "
+                     "remove fov_y");
+    }
+    RN_ASSIGN_OR_RETURN(const std::string file, ResolveAsset(r, "lens"));
+    std::ifstream in(file);
+    std::ostringstream text;
+    text << in.rdbuf();
+    absl::StatusOr<std::vector<LensElement>> elements = RealisticLens::Parse(text.str(), file);
+    if (!elements.ok()) {
+      return absl::Status(elements.status().code(), absl::StrCat(path_, ": ", r.Field("lens"), ": ",
+                                                                 elements.status().message()));
+    }
+    double stop_mm = 0;
+    for (const LensElement& e : *elements) {
+      if (e.radius == 0) {
+        stop_mm = e.aperture_diameter;
+      }
+    }
+    RN_ASSIGN_OR_RETURN(const double aperture,
+                        r.Number("aperture_diameter_mm", stop_mm, 0.01, stop_mm));
+    RN_ASSIGN_OR_RETURN(const Vec3 sensor,
+                        r.Vector("sensor_mm", Vec3(36, 24, 0), 0, 1000, /*components=*/2));
+    if (sensor.y <= 0) {
+      return r.Error(r.Field("sensor_mm"), "the sensor height must be positive");
+    }
+    RN_ASSIGN_OR_RETURN(
+        const double focus,
+        r.Number("focus_distance", Length(base.look_at - base.position), 1e-3, kHuge));
+    absl::StatusOr<std::shared_ptr<const RealisticLens>> lens = RealisticLens::Create(
+        *elements, static_cast<float>(aperture), static_cast<float>(focus), sensor.y / 1000);
+    if (!lens.ok()) {
+      return absl::Status(lens.status().code(), absl::StrCat(path_, ": ", r.Field("lens"), ": ",
+                                                             file, ": ", lens.status().message()));
+    }
+    scene_.camera.lens = *lens;
+    scene_.camera.focus_distance = static_cast<float>(focus);
+    *f_number = (*lens)->focal_length() * 1000 / aperture;
+    return absl::OkStatus();
   }
 
   absl::Status CheckKeyArray(const ObjectReader& r, const json& keys, const std::string& field) {

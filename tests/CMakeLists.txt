@@ -24,7 +24,7 @@ rendernode_add_test(renderer_tests
           renderer/raster_counter_test.cc renderer/cost_model_test.cc
           renderer/performance_blend_test.cc renderer/checkpoint_test.cc renderer/camera_test.cc
           renderer/spectrum_test.cc renderer/environment_map_test.cc
-          renderer/mesh_light_test.cc
+          renderer/mesh_light_test.cc renderer/realistic_lens_test.cc
   LIBS rendernode::renderer GTest::gmock OpenImageIO::OpenImageIO)
 
 rendernode_add_test(shade_tree_tests
