@@ -353,7 +353,8 @@ bool EmbreeScene::Intersect(
   const Vec3& p2 = g.positions[tri[2]];
   Vec3 p = p0 * b0 + p1 * b1 + p2 * b2;
   Vec3 ng = Cross(p1 - p0, p2 - p0);
-  float world_area2 = Length(ng);  // twice the triangle's world-space area
+  float world_area2 = Length(ng);   // twice the triangle's world-space area
+  Vec3 e1 = p1 - p0, e2 = p2 - p0;  // edges, to world space below
   Vec3 ns(0);
   if (!g.normals.empty()) {
     ns = g.normals[tri[0]] * b0 + g.normals[tri[1]] * b1 + g.normals[tri[2]] * b2;
@@ -377,7 +378,9 @@ bool EmbreeScene::Intersect(
                   inv.m[2] * n.x + inv.m[6] * n.y + inv.m[10] * n.z);
     };
     p = xf.Point(p);
-    world_area2 = Length(Cross(xf.Vector(p1 - p0), xf.Vector(p2 - p0)));
+    e1 = xf.Vector(e1);
+    e2 = xf.Vector(e2);
+    world_area2 = Length(Cross(e1, e2));
     ng = normal(ng) * (mirrored_[o] ? -1.0f : 1.0f);
     ns = normal(ns);
   }
@@ -401,8 +404,18 @@ bool EmbreeScene::Intersect(
     const float uv_area2 =
         std::abs((t1[0] - t0[0]) * (t2[1] - t0[1]) - (t2[0] - t0[0]) * (t1[1] - t0[1]));
     hit->uv_per_world = world_area2 > 0 ? std::sqrt(uv_area2 / world_area2) : 0;
+    const float du1 = t1[0] - t0[0], dv1 = t1[1] - t0[1];
+    const float du2 = t2[0] - t0[0], dv2 = t2[1] - t0[1];
+    const float det = du1 * dv2 - du2 * dv1;
+    if (std::abs(det) > 1e-20f) {
+      hit->dpdu = (e1 * dv2 - e2 * dv1) / det;
+      hit->dpdv = (e2 * du1 - e1 * du2) / det;
+    } else {
+      hit->dpdu = hit->dpdv = Vec3(0);
+    }
   } else {
     hit->uv_per_world = 0;
+    hit->dpdu = hit->dpdv = Vec3(0);
   }
   hit->object = g.object;
   hit->light = g.light;

@@ -53,6 +53,9 @@ struct SurfaceHit {
   // Texture-space length per world-space length on this triangle (sqrt of the uv area over the
   // world area; 0 without uvs), for texture footprints.
   float uv_per_world = 0;
+  // World-space derivatives of the position with respect to u and v on this triangle (0 without
+  // uvs or for a degenerate uv mapping): the tangent frame of normal maps.
+  Vec3 dpdu{0, 0, 0}, dpdv{0, 0, 0};
   int object = -1;  // index into Scene::objects, or -1
   int light = -1;   // index into Scene::lights for emitters, or -1
   float time = 0;   // of the ray, in [0, 1] over the shutter interval

@@ -830,9 +830,34 @@ class Importer {
       }
       outputs["ior"] = Extension(mat->extensions, "KHR_materials_ior", "ior", 1.5);
       if (mat->normalTexture.index >= 0) {
-        Warn(absl::StrCat(what,
-                          ": normalTexture is ignored (tangent-space normal maps are not "
-                          "supported yet)"));
+        // Tangent space (+x toward increasing u, +y "up" the image, OpenGL convention), scaled
+        // in x and y by the texture's scale: n = normalize(T x + B y + N z).
+        RN_RETURN_IF_ERROR(
+            texture("normal_tex", mat->normalTexture.index, mat->normalTexture.texCoord, "linear"));
+        const double scale = mat->normalTexture.scale;
+        auto node = [&](const char* id, const char* op, json inputs) {
+          nodes.push_back({{"id", id}, {"op", op}, {"inputs", std::move(inputs)}});
+        };
+        node("nm2", "mul", {{"a", "normal_tex"}, {"b", 2}});
+        node("nm", "sub", {{"a", "nm2"}, {"b", 1}});
+        for (int k = 0; k < 3; ++k) {
+          nodes.push_back({{"id", std::string("nm") + "xyz"[k]},
+                           {"op", "component"},
+                           {"index", k},
+                           {"inputs", {{"x", "nm"}}}});
+        }
+        node("sx", "mul", {{"a", "nmx"}, {"b", scale}});
+        node("sy", "mul", {{"a", "nmy"}, {"b", scale}});
+        nodes.push_back({{"id", "frame_t"}, {"op", "tangent"}});
+        nodes.push_back({{"id", "frame_b"}, {"op", "bitangent"}});
+        nodes.push_back({{"id", "frame_n"}, {"op", "normal"}});
+        node("tx", "mul", {{"a", "frame_t"}, {"b", "sx"}});
+        node("by", "mul", {{"a", "frame_b"}, {"b", "sy"}});
+        node("nz", "mul", {{"a", "frame_n"}, {"b", "nmz"}});
+        node("txby", "add", {{"a", "tx"}, {"b", "by"}});
+        node("bent", "add", {{"a", "txby"}, {"b", "nz"}});
+        node("mapped_normal", "normalize", {{"x", "bent"}});
+        outputs["normal"] = "mapped_normal";
       }
       if (mat->occlusionTexture.index >= 0) {
         Warn(absl::StrCat(what,

@@ -1,7 +1,7 @@
 // glTF 2.0 (tinygltf): meshes, the node hierarchy's transforms, PBR metallic-roughness
 // materials mapped onto the shade tree, textures (external or embedded), cameras,
 // KHR_lights_punctual and animations of node transforms (translation, rotation, scale).
-// What is not supported (skins, morph targets, normal and occlusion maps, texture transforms,
+// What is not supported (skins, morph targets, occlusion maps, texture transforms,
 // second uv sets, non-triangle primitives) is skipped with a warning; a required extension
 // we do not know is an error.
 #ifndef RENDERNODE_RENDERER_GLTF_IMPORT_H_

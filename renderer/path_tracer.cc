@@ -123,6 +123,20 @@ PathTracer::Shading PathTracer::Shade(const Material& material,
                        ? static_cast<float>(scene_.objects[static_cast<size_t>(hit.object)].id)
                        : 0;
     in.footprint = uv_width;
+    // The tangent frame: u's direction made orthogonal to the shading normal, v's on the side
+    // the uv mapping puts it (mirrored uvs flip it); any frame without uvs.
+    const Vec3 t = hit.dpdu - hit.ns * Dot(hit.ns, hit.dpdu);
+    if (Dot(t, t) > 1e-20f) {
+      in.tangent = Normalize(t);
+      in.bitangent = Cross(hit.ns, in.tangent);
+      if (Dot(in.bitangent, hit.dpdv) < 0) {
+        in.bitangent = -in.bitangent;
+      }
+    } else {
+      const Frame frame = Frame::FromNormal(hit.ns);
+      in.tangent = frame.ToWorld(Vec3(1, 0, 0));
+      in.bitangent = frame.ToWorld(Vec3(0, 1, 0));
+    }
     ShadeOutputs out;
     material.shader->Eval(in, &out);
     if (counters != nullptr && material.shader->texture_fetches() > 0) {

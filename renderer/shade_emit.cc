@@ -187,8 +187,9 @@ class Emitter {
         return s + ")";
       }
       case ShadeOp::kInput: {
-        static constexpr const char* kNames[] = {"in_uv", "in_position", "in_normal", "in_view",
-                                                 "in_object_id"};
+        static constexpr const char* kNames[] = {"in_uv",       "in_position",  "in_normal",
+                                                 "in_view",     "in_object_id", "in_tangent",
+                                                 "in_bitangent"};
         return kNames[static_cast<int>(in.imm[0])];
       }
       case ShadeOp::kSplat:
@@ -309,7 +310,8 @@ std::string EmitGlsl(const ShadeProgram& program) {
   }
   absl::StrAppend(&out,
                   "void rn_material(vec2 in_uv, vec3 in_position, vec3 in_normal, vec3 in_view,\n"
-                  "                 float in_object_id, float in_footprint,\n"
+                  "                 float in_object_id, float in_footprint, vec3 in_tangent,\n"
+                  "                 vec3 in_bitangent,\n"
                   "                 inout vec3 out_base_color, inout float out_roughness,\n"
                   "                 inout float out_metallic, inout float out_ior,\n"
                   "                 inout float out_transmission, inout vec3 out_emission,\n"
@@ -337,6 +339,9 @@ std::string EmitCpp(const ShadeProgram& program, const std::string& symbol) {
       "  const vec3 in_normal(in[5], in[6], in[7]);\n",
       "  const vec3 in_view(in[8], in[9], in[10]);\n", "  const float in_object_id = in[11];\n",
       "  const float in_footprint = in[12];\n",
+      "  const vec3 in_tangent(in[13], in[14], in[15]);\n",
+      "  const vec3 in_bitangent(in[16], in[17], in[18]);\n",
+      "  (void)in_tangent; (void)in_bitangent;\n",
       "  (void)in_uv; (void)in_position; (void)in_normal; (void)in_view;\n",
       "  (void)in_object_id; (void)in_footprint;\n", "  auto rn_tex = [&](int k, vec2 uv) {\n",
       "    float rgb[3] = {0, 0, 0};\n",

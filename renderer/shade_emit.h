@@ -12,7 +12,8 @@ namespace rendernode::renderer {
 
 // GLSL 4.50 helpers + a function
 //   void rn_material(vec2 in_uv, vec3 in_position, vec3 in_normal, vec3 in_view,
-//                    float in_object_id, float in_footprint,
+//                    float in_object_id, float in_footprint, vec3 in_tangent,
+//                    vec3 in_bitangent,
 //                    inout vec3 out_base_color, inout float out_roughness,
 //                    inout float out_metallic, inout float out_ior, inout float out_transmission,
 //                    inout vec3 out_emission, inout vec3 out_normal,

@@ -22,15 +22,16 @@ void main() {
 }
 )";
 
-constexpr int kPacked = 4;  // RGBA32F textures (inputs) and targets (outputs)
+constexpr int kPackedIn = 5;  // RGBA32F textures of inputs (19 floats)
+constexpr int kPacked = 4;    // RGBA32F targets of outputs (14 floats)
 
-// Reads the 13 packed inputs from four textures, writes the 14 packed outputs to four targets,
+// Reads the 19 packed inputs from five textures, writes the 14 packed outputs to four targets,
 // starting from the ShadeOutputs defaults.
 std::string FragmentShader(const ShadeProgram& program) {
   const ShadeOutputs d;
   return absl::StrCat(
       "#version 450 compatibility\n", "uniform sampler2D rn_in0;\nuniform sampler2D rn_in1;\n",
-      "uniform sampler2D rn_in2;\nuniform sampler2D rn_in3;\n",
+      "uniform sampler2D rn_in2;\nuniform sampler2D rn_in3;\nuniform sampler2D rn_in4;\n",
       "layout(location = 0) out vec4 rn_out0;\nlayout(location = 1) out vec4 rn_out1;\n",
       "layout(location = 2) out vec4 rn_out2;\nlayout(location = 3) out vec4 rn_out3;\n",
       EmitGlsl(program),
@@ -38,11 +39,13 @@ std::string FragmentShader(const ShadeProgram& program) {
       "  ivec2 p = ivec2(gl_FragCoord.xy);\n"
       "  vec4 a = texelFetch(rn_in0, p, 0);\n  vec4 b = texelFetch(rn_in1, p, 0);\n"
       "  vec4 c = texelFetch(rn_in2, p, 0);\n  vec4 d = texelFetch(rn_in3, p, 0);\n",
-      "  vec3 base_color = vec3(", d.base_color.x, ", ", d.base_color.y, ", ", d.base_color.z,
-      ");\n", "  float roughness = ", d.roughness, ";\n  float metallic = ", d.metallic,
-      ";\n  float ior = ", d.ior, ";\n  float transmission = ", d.transmission, ";\n",
+      "  vec4 e = texelFetch(rn_in4, p, 0);\n", "  vec3 base_color = vec3(", d.base_color.x, ", ",
+      d.base_color.y, ", ", d.base_color.z, ");\n", "  float roughness = ", d.roughness,
+      ";\n  float metallic = ", d.metallic, ";\n  float ior = ", d.ior,
+      ";\n  float transmission = ", d.transmission, ";\n",
       "  vec3 emission = vec3(0.0);\n  vec3 normal = vec3(0.0);\n  float sss = 0.0;\n",
-      "  rn_material(a.xy, vec3(a.zw, b.x), b.yzw, c.xyz, c.w, d.x, base_color, roughness,\n"
+      "  rn_material(a.xy, vec3(a.zw, b.x), b.yzw, c.xyz, c.w, d.x, d.yzw, e.xyz, base_color,\n"
+      "              roughness,\n"
       "              metallic, ior, transmission, emission, normal, sss);\n"
       "  rn_out0 = vec4(base_color, roughness);\n"
       "  rn_out1 = vec4(metallic, ior, transmission, emission.x);\n"
@@ -98,20 +101,20 @@ absl::StatusOr<std::vector<ShadeOutputs>> GlslShadeRunner::Eval(
     return shader.status();
   }
   const size_t n = static_cast<size_t>(width_) * static_cast<size_t>(height_);
-  std::array<std::vector<float>, kPacked> in;
+  std::array<std::vector<float>, kPackedIn> in;
   for (auto& v : in) {
     v.assign(n * 4, 0.0f);
   }
   for (size_t i = 0; i < points.size(); ++i) {
-    float packed[16] = {};
+    float packed[4 * kPackedIn] = {};
     PackInputs(points[i], packed);
-    for (size_t k = 0; k < 16; ++k) {
+    for (size_t k = 0; k < 4 * kPackedIn; ++k) {
       in[k / 4][i * 4 + k % 4] = packed[k];
     }
   }
   std::vector<GLuint> gl_textures;
   glUseProgram(*shader);
-  for (int k = 0; k < kPacked; ++k) {
+  for (int k = 0; k < kPackedIn; ++k) {
     glActiveTexture(GL_TEXTURE0 + k);
     gl_textures.push_back(FloatTexture(width_, height_, in[static_cast<size_t>(k)].data()));
     glUniform1i(glGetUniformLocation(*shader, absl::StrCat("rn_in", k).c_str()), k);
@@ -123,7 +126,7 @@ absl::StatusOr<std::vector<ShadeOutputs>> GlslShadeRunner::Eval(
     for (const Vec3& c : t.texels) {
       rgb.insert(rgb.end(), {c.x, c.y, c.z});
     }
-    const int unit = kPacked + static_cast<int>(k);
+    const int unit = kPackedIn + static_cast<int>(k);
     glActiveTexture(GL_TEXTURE0 + unit);
     GLuint id = 0;
     glGenTextures(1, &id);
@@ -138,6 +141,9 @@ absl::StatusOr<std::vector<ShadeOutputs>> GlslShadeRunner::Eval(
     gl_textures.push_back(id);
     glUniform1i(glGetUniformLocation(*shader, absl::StrCat("rn_texture", k).c_str()), unit);
   }
+  // The render targets are made on a unit no sampler reads (binding them on the last input's
+  // unit would replace that input).
+  glActiveTexture(GL_TEXTURE0 + kPackedIn + static_cast<int>(textures.size()));
   std::array<GLuint, kPacked> targets{};
   GLuint framebuffer = 0;
   glGenFramebuffers(1, &framebuffer);

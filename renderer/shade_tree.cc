@@ -26,9 +26,10 @@ constexpr std::array<ShadeType, static_cast<size_t>(ShadeOutput::kCount)> kOutpu
     ShadeType::kVec3,  ShadeType::kFloat, ShadeType::kFloat, ShadeType::kFloat,
     ShadeType::kFloat, ShadeType::kVec3,  ShadeType::kVec3,  ShadeType::kFloat};
 constexpr std::array<const char*, static_cast<size_t>(ShadeInput::kCount)> kInputNames = {
-    "uv", "position", "normal", "view", "object_id"};
+    "uv", "position", "normal", "view", "object_id", "tangent", "bitangent"};
 constexpr std::array<ShadeType, static_cast<size_t>(ShadeInput::kCount)> kInputTypes = {
-    ShadeType::kVec2, ShadeType::kVec3, ShadeType::kVec3, ShadeType::kVec3, ShadeType::kFloat};
+    ShadeType::kVec2,  ShadeType::kVec3, ShadeType::kVec3, ShadeType::kVec3,
+    ShadeType::kFloat, ShadeType::kVec3, ShadeType::kVec3};
 
 // The bytecode addresses registers with 16 bits (with room for loop scratch registers).
 constexpr int kMaxProgramFloats = 32768;
@@ -119,8 +120,9 @@ const OpSpec* FindSpec(const std::string& name) {
 }
 
 std::string KnownOps() {
-  std::vector<std::string> names = {"constant", "uv", "position", "normal", "view", "object_id",
-                                    "texture",  "if", "for",      "block",  "splat"};
+  std::vector<std::string> names = {"constant",  "uv",      "position",  "normal",  "view",
+                                    "object_id", "tangent", "bitangent", "texture", "if",
+                                    "for",       "block",   "splat"};
   for (const OpSpec& s : Specs()) {
     names.push_back(s.name);
   }

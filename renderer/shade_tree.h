@@ -47,6 +47,10 @@ struct ShadeInputs {
   Vec3 view{0, 0, 1};  // toward the viewer
   float object_id = 0;
   float footprint = 0;
+  // Unit world-space directions of increasing u and v in the surface (orthogonal to `normal`;
+  // with `normal` the tangent frame of normal maps).
+  Vec3 tangent{1, 0, 0};
+  Vec3 bitangent{0, 1, 0};
 };
 
 // The BSDF inputs a graph drives. Unconnected outputs keep these defaults.
@@ -75,7 +79,16 @@ enum class ShadeOutput : uint8_t {
 const char* OutputName(ShadeOutput o);
 ShadeType OutputType(ShadeOutput o);
 
-enum class ShadeInput : uint8_t { kUv, kPosition, kNormal, kView, kObjectId, kCount };
+enum class ShadeInput : uint8_t {
+  kUv,
+  kPosition,
+  kNormal,
+  kView,
+  kObjectId,
+  kTangent,
+  kBitangent,
+  kCount
+};
 
 enum class ShadeOp : uint8_t {
   kConstant,

@@ -24,8 +24,10 @@ int OutputOffset(ShadeOutput o) {
 
 void PackInputs(const ShadeInputs& in, float* out) {
   const float values[kShadeInputFloats] = {
-      in.u,        in.v,      in.position.x, in.position.y, in.position.z, in.normal.x, in.normal.y,
-      in.normal.z, in.view.x, in.view.y,     in.view.z,     in.object_id,  in.footprint};
+      in.u,         in.v,           in.position.x,  in.position.y, in.position.z,
+      in.normal.x,  in.normal.y,    in.normal.z,    in.view.x,     in.view.y,
+      in.view.z,    in.object_id,   in.footprint,   in.tangent.x,  in.tangent.y,
+      in.tangent.z, in.bitangent.x, in.bitangent.y, in.bitangent.z};
   std::memcpy(out, values, sizeof values);
 }
 
@@ -299,6 +301,12 @@ void ShadeBytecode::Eval(const ShadeInputs& inputs,
             break;
           case ShadeInput::kView:
             d[0] = inputs.view.x, d[1] = inputs.view.y, d[2] = inputs.view.z;
+            break;
+          case ShadeInput::kTangent:
+            d[0] = inputs.tangent.x, d[1] = inputs.tangent.y, d[2] = inputs.tangent.z;
+            break;
+          case ShadeInput::kBitangent:
+            d[0] = inputs.bitangent.x, d[1] = inputs.bitangent.y, d[2] = inputs.bitangent.z;
             break;
           default:
             d[0] = inputs.object_id;

@@ -21,7 +21,8 @@ class ShadeTextureSampler {
 };
 
 // Inputs and outputs as flat float arrays (the native backend's calling convention).
-inline constexpr int kShadeInputFloats = 13;   // u v position normal view object_id footprint
+// u v position normal view object_id footprint tangent bitangent
+inline constexpr int kShadeInputFloats = 19;
 inline constexpr int kShadeOutputFloats = 14;  // ShadeOutputs field order
 void PackInputs(const ShadeInputs& in, float* out);
 // Writes the floats of the outputs `program` connects into `outputs`.

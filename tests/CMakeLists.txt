@@ -30,7 +30,7 @@ rendernode_add_test(renderer_tests
 rendernode_add_test(shade_tree_tests
   SOURCES renderer/shade_tree_test.cc renderer/shade_material_test.cc renderer/gltf_test.cc
   LIBS rendernode::renderer GTest::gmock nlohmann_json::nlohmann_json TinyGLTF::TinyGLTF
-       absl::strings)
+       absl::strings OpenImageIO::OpenImageIO)
 
 rendernode_add_test(db_tests
   SOURCES db/sqlite_job_store_test.cc

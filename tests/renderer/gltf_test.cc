@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include <OpenImageIO/imageio.h>
 #include <absl/strings/escaping.h>
 #include <absl/strings/str_cat.h>
 #include <gmock/gmock.h>
@@ -13,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "renderer/gltf_import.h"
+#include "renderer/renderer.h"
 #include "renderer/scene_loader.h"
 #include "renderer/shade_material.h"
 #include "tests/test_util.h"
@@ -188,6 +190,113 @@ TEST_F(GltfTest, AnEndlessAnimationIsRefusedNotSampledForever) {
   ASSERT_FALSE(g.ok());
   EXPECT_THAT(std::string(g.status().message()),
               HasSubstr("the animation lasts 1e+09 s: more than 1e+06 frames"));
+}
+
+// A 2 x 2 m floor quad (uv 0..1, normal +y) whose material may have a normal map, lit by a
+// 683 lux (1 W/m^2) sun straight down and seen from above.
+std::string Floor(const std::string& normal_map,
+                  std::vector<double> sun = {-0.7071068, 0, 0, 0.7071068}) {
+  const float p[12] = {-1, 0, -1, 1, 0, -1, 1, 0, 1, -1, 0, 1};
+  const float n[12] = {0, 1, 0, 0, 1, 0, 0, 1, 0, 0, 1, 0};
+  const float t[8] = {0, 0, 1, 0, 1, 1, 0, 1};
+  const uint16_t idx[6] = {0, 2, 1, 0, 3, 2};
+  std::string bytes;
+  for (const auto& [ptr, size] : std::vector<std::pair<const void*, size_t>>{
+           {p, sizeof p}, {n, sizeof n}, {t, sizeof t}, {idx, sizeof idx}}) {
+    bytes.append(static_cast<const char*>(ptr), size);
+  }
+  nlohmann::json material = {
+      {"pbrMetallicRoughness", {{"baseColorFactor", {0.5, 0.5, 0.5, 1}}, {"metallicFactor", 0}}}};
+  nlohmann::json doc = {
+      {"asset", {{"version", "2.0"}}},
+      {"extensionsUsed", {"KHR_lights_punctual"}},
+      {"scenes", {{{"nodes", {0, 1, 2}}}}},
+      {"nodes",
+       {{{"mesh", 0}},
+        {{"camera", 0}, {"translation", {0, 3, 0}}, {"rotation", {-0.7071068, 0, 0, 0.7071068}}},
+        {{"rotation", sun}, {"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}}}},
+      {"cameras", {{{"type", "perspective"}, {"perspective", {{"yfov", 0.3}, {"znear", 0.1}}}}}},
+      {"extensions",
+       {{"KHR_lights_punctual", {{"lights", {{{"type", "directional"}, {"intensity", 683}}}}}}}},
+      {"meshes",
+       {{{"primitives",
+          {{{"attributes", {{"POSITION", 0}, {"NORMAL", 1}, {"TEXCOORD_0", 2}}},
+            {"indices", 3},
+            {"material", 0}}}}}}},
+      {"materials", {material}},
+      {"accessors",
+       {{{"bufferView", 0}, {"componentType", 5126}, {"count", 4}, {"type", "VEC3"}},
+        {{"bufferView", 1}, {"componentType", 5126}, {"count", 4}, {"type", "VEC3"}},
+        {{"bufferView", 2}, {"componentType", 5126}, {"count", 4}, {"type", "VEC2"}},
+        {{"bufferView", 3}, {"componentType", 5123}, {"count", 6}, {"type", "SCALAR"}}}},
+      {"bufferViews",
+       {{{"buffer", 0}, {"byteOffset", 0}, {"byteLength", 48}},
+        {{"buffer", 0}, {"byteOffset", 48}, {"byteLength", 48}},
+        {{"buffer", 0}, {"byteOffset", 96}, {"byteLength", 32}},
+        {{"buffer", 0}, {"byteOffset", 128}, {"byteLength", 12}}}},
+      {"buffers",
+       {{{"byteLength", bytes.size()},
+         {"uri", "data:application/octet-stream;base64," + absl::Base64Escape(bytes)}}}}};
+  if (!normal_map.empty()) {
+    doc["materials"][0]["normalTexture"] = {{"index", 0}};
+    doc["textures"] = {{{"source", 0}}};
+    doc["images"] = {{{"uri", normal_map}}};
+  }
+  return doc.dump();
+}
+
+TEST_F(GltfTest, NormalMapsTiltTheShadingNormalInTheTangentFrame) {
+  // A constant tangent-space normal (0.6, 0, 0.8): tilted toward +u.
+  const std::string map = dir_.File("tilt.exr");
+  {
+    std::vector<float> texels(4 * 4 * 3);
+    for (size_t i = 0; i < 16; ++i) {
+      texels[3 * i] = 0.8f;  // (n + 1) / 2
+      texels[3 * i + 1] = 0.5f;
+      texels[3 * i + 2] = 0.9f;
+    }
+    auto out = OIIO::ImageOutput::create(map);
+    ASSERT_TRUE(out && out->open(map, OIIO::ImageSpec(4, 4, 3, OIIO::TypeDesc::FLOAT)));
+    ASSERT_TRUE(out->write_image(OIIO::TypeDesc::FLOAT, texels.data()));
+    out->close();
+  }
+  absl::StatusOr<GltfImport> g = Import(dir_.Write("mapped.gltf", Floor("tilt.exr")));
+  ASSERT_TRUE(g.ok()) << g.status();
+  ASSERT_TRUE(g->warnings.empty()) << g->warnings[0];
+  const ShadeMaterial& m = *g->materials[0].shader;
+  ShadeInputs in;
+  in.normal = Vec3(0, 1, 0);
+  in.tangent = Vec3(1, 0, 0);
+  in.bitangent = Vec3(0, 0, -1);
+  ShadeOutputs out;
+  m.Eval(in, &out);
+  EXPECT_NEAR(out.normal.x, 0.6f, 2e-3);  // half-float texels
+  EXPECT_NEAR(out.normal.y, 0.8f, 2e-3);
+  EXPECT_NEAR(out.normal.z, 0.0f, 2e-3);
+  // Rendered: under a sun straight down the floor is cos = 0.8 as bright as without the map.
+  auto mean = [&](const std::string& file) {
+    absl::StatusOr<Scene> s = LoadScene(file, resources_);
+    EXPECT_TRUE(s.ok()) << s.status();
+    RenderSettings settings;
+    settings.width = settings.height = 16;
+    settings.samples_per_pixel = 4;
+    settings.max_depth = 1;
+    Renderer renderer(RendererOptions{2});
+    absl::StatusOr<FrameResult> r = renderer.RenderFrame(*s, 1, settings, nullptr, nullptr);
+    EXPECT_TRUE(r.ok()) << r.status();
+    return r.ok() ? r->stats.mean_rgb.y : 0.0f;
+  };
+  const float flat = mean(dir_.Write("flat.gltf", Floor("")));
+  const float tilted = mean(dir_.File("mapped.gltf"));
+  EXPECT_NEAR(flat, 0.5f / kPi, 0.01f);  // albedo / pi x 1 W/m^2
+  EXPECT_NEAR(tilted / flat, 0.8f, 0.01f);
+  // A sun 45 degrees from +x: the map tilts the floor toward it (cos 0.99 against 0.707), so
+  // the tangent frame follows u across the surface.
+  const std::vector<double> from_x = {-0.65328, 0.27060, -0.27060, 0.65328};
+  const float flat45 = mean(dir_.Write("flat45.gltf", Floor("", from_x)));
+  const float toward = mean(dir_.Write("mapped45.gltf", Floor("tilt.exr", from_x)));
+  EXPECT_NEAR(flat45 / flat, 0.7071f, 0.01f);
+  EXPECT_NEAR(toward / flat45, (0.6f + 0.8f) * 0.7071f / 0.7071f, 0.02f);
 }
 
 TEST_F(GltfTest, TheResolverDecidesWhichExternalFilesAreRead) {

@@ -472,6 +472,8 @@ json RandomGraph(std::mt19937& rng, int size) {
   add({{"id", "n"}, {"op", "normal"}}, ShadeType::kVec3);
   add({{"id", "v"}, {"op", "view"}}, ShadeType::kVec3);
   add({{"id", "o"}, {"op", "object_id"}}, ShadeType::kFloat);
+  add({{"id", "tg"}, {"op", "tangent"}}, ShadeType::kVec3);
+  add({{"id", "bt"}, {"op", "bitangent"}}, ShadeType::kVec3);
   std::uniform_real_distribution<float> unit(0, 1);
   auto pick = [&](ShadeType t) -> std::string {
     std::vector<std::string> c;
@@ -568,6 +570,8 @@ std::vector<ShadeInputs> RandomInputs(std::mt19937& rng, int n) {
     in.normal = Normalize(Vec3(u(rng), u(rng), u(rng)));
     in.view = Normalize(Vec3(u(rng), u(rng), u(rng)));
     in.object_id = std::floor((u(rng) + 1) * 4);
+    in.tangent = Normalize(Cross(in.normal, Vec3(u(rng), u(rng), u(rng))));
+    in.bitangent = Cross(in.normal, in.tangent);
   }
   return points;
 }
