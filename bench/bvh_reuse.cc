@@ -23,11 +23,12 @@ namespace {
 
 using namespace rendernode::renderer;
 
-std::string HeavyScene(int segments) {
+std::string HeavyScene(int segments, double amplitude = 0.05, double wavelength = 1.0) {
   std::string objects =
       absl::StrCat(R"({"name": "field", "primitive": {"type": "sphere", "radius": 3, "segments": )",
                    segments * 4, R"(}, "material": "m", "transform": {"translate": [0, -3.2, -4]},
-      "deform": {"type": "wave", "amplitude": 0.05, "wavelength": 1.0, "period": 24}})");
+      "deform": {"type": "wave", "amplitude": )",
+                   amplitude, R"(, "wavelength": )", wavelength, R"(, "period": 24}})");
   for (int i = 0; i < 8; ++i) {
     const float x = -3.5f + static_cast<float>(i);
     absl::StrAppend(&objects, ",\n", R"({"name": "s)", i,
@@ -46,15 +47,18 @@ std::string HeavyScene(int segments) {
 }
 
 struct Run {
-  double bvh_ms = 0;      // mean per frame
-  double bvh_max_ms = 0;  // the worst frame (the first, for the reuse policy)
-  double mrays = 0;       // mean throughput of the tracing part
-  double seconds = 0;     // whole frames
-  int rebuilds = 0;       // frames that built (rather than reused or refitted) their BVHs
+  double bvh_ms = 0;        // mean per frame
+  double bvh_max_ms = 0;    // the worst frame (the first, for the reuse policy)
+  double mrays = 0;         // mean throughput of the tracing part
+  double seconds = 0;       // whole frames
+  int rebuilds = 0;         // frames that built (rather than reused or refitted) their BVHs
+  int swaps = 0;            // of those, frames that swapped in a tree rebuilt in the background
+  double later_max_ms = 0;  // the slowest frame after the first
 };
 
-Run RenderAll(const Scene& scene, const RenderSettings& s, int frames, bool reuse) {
-  Renderer renderer(RendererOptions{0, reuse});
+Run RenderAll(
+    const Scene& scene, const RenderSettings& s, int frames, bool reuse, bool async = false) {
+  Renderer renderer(RendererOptions{0, reuse, async});
   Run run;
   for (int f = 1; f <= frames; ++f) {
     absl::StatusOr<FrameResult> r = renderer.RenderFrame(scene, f, s, nullptr, nullptr);
@@ -68,6 +72,10 @@ Run RenderAll(const Scene& scene, const RenderSettings& s, int frames, bool reus
     const double trace = r->stats.render_seconds - r->stats.bvh_seconds;
     run.mrays += static_cast<double>(r->stats.rays) / trace / 1e6 / frames;
     run.rebuilds += r->stats.bvh_rebuilt ? 1 : 0;
+    run.swaps += r->stats.bvh_swapped ? 1 : 0;
+    if (f > 1) {
+      run.later_max_ms = std::max(run.later_max_ms, r->stats.render_seconds * 1000);
+    }
     run.seconds += r->stats.render_seconds;
   }
   return run;
@@ -128,6 +136,38 @@ int main(int argc, char** argv) {
     std::printf("| %s | reuse / rebuild | %.1fx less | | %.1f%% | %.2fx | |\n", c.name.c_str(),
                 rebuild.bvh_ms / std::max(1e-6, reuse.bvh_ms), 100 * reuse.mrays / rebuild.mrays,
                 rebuild.seconds / reuse.seconds);
+  }
+
+  // A deformation violent enough that refitted trees degrade and the policy rebuilds: in place
+  // (the frame waits for the SAH build) or in the background (frames keep refitting meanwhile).
+  absl::StatusOr<Scene> rough =
+      ParseScene(HeavyScene(quick ? 32 : 256, 0.6, 0.3), "rough.json", ".", resources);
+  if (!rough.ok()) {
+    std::fprintf(stderr, "rough: %s\n", rough.status().ToString().c_str());
+    return 1;
+  }
+  std::printf(
+      "\n| violent wave (amplitude 0.6, wavelength 0.3), 24 spp | rebuilds (of them swapped in) | "
+      "slowest frame after the first, ms | BVH ms/frame (mean) | Mrays/s | frame s (total) |\n"
+      "|---|---|---|---|---|---|\n");
+  // Enough samples that every frame traces the policy's minimum of rays.
+  RenderSettings dense = s;
+  dense.samples_per_pixel = quick ? 1 : 24;
+  Run sync_run, async_run;
+  for (int round = 0; round < (quick ? 1 : 2); ++round) {
+    const Run a = RenderAll(*rough, dense, frames, true, false);
+    const Run b = RenderAll(*rough, dense, frames, true, true);
+    if (round == 0 || a.seconds < sync_run.seconds) {
+      sync_run = a;
+    }
+    if (round == 0 || b.seconds < async_run.seconds) {
+      async_run = b;
+    }
+  }
+  for (const auto& [name, r] : {std::pair{"rebuild in place", sync_run},
+                                std::pair{"rebuild in the background", async_run}}) {
+    std::printf("| %s | %d (%d) | %.1f | %.2f | %.2f | %.2f |\n", name, r.rebuilds - 1, r.swaps,
+                r.later_max_ms, r.bvh_ms, r.mrays, r.seconds);
   }
   return 0;
 }

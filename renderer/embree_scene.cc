@@ -62,6 +62,15 @@ void Grow(const Vec3& p, Vec3* lo, Vec3* hi) {
 }  // namespace
 
 SceneGeometry::~SceneGeometry() {
+  for (auto& [index, pending] : pending_) {
+    const Refittable built = pending.get();  // waits for a running rebuild
+    if (built.geometry != nullptr) {
+      rtcReleaseGeometry(built.geometry);
+    }
+    if (built.scene != nullptr) {
+      rtcReleaseScene(built.scene);
+    }
+  }
   for (Part& part : parts_) {
     if (part.deforming != nullptr) {
       rtcReleaseGeometry(part.deforming);
@@ -180,11 +189,72 @@ absl::StatusOr<std::shared_ptr<SceneGeometry>> SceneGeometry::Build(
   return result;
 }
 
+SceneGeometry::Refittable SceneGeometry::BuildRefittable(
+    RTCDeviceTy* device,
+    std::vector<Vec3> positions,
+    std::vector<std::array<uint32_t, 3>> triangles) {
+  Refittable r;
+  RTCGeometry geom = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
+  auto* vertices = static_cast<float*>(rtcSetNewGeometryBuffer(
+      geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), positions.size()));
+  auto* indices = static_cast<uint32_t*>(rtcSetNewGeometryBuffer(
+      geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(uint32_t), triangles.size()));
+  if (vertices == nullptr || indices == nullptr) {
+    rtcReleaseGeometry(geom);
+    return r;
+  }
+  for (size_t i = 0; i < positions.size(); ++i) {
+    vertices[3 * i] = positions[i].x;
+    vertices[3 * i + 1] = positions[i].y;
+    vertices[3 * i + 2] = positions[i].z;
+  }
+  for (size_t i = 0; i < triangles.size(); ++i) {
+    for (size_t k = 0; k < 3; ++k) {
+      indices[3 * i + k] = triangles[i][k];
+    }
+  }
+  rtcSetGeometryBuildQuality(geom, RTC_BUILD_QUALITY_REFIT);
+  rtcCommitGeometry(geom);
+  r.scene = rtcNewScene(device);
+  rtcSetSceneBuildQuality(r.scene, RTC_BUILD_QUALITY_LOW);
+  rtcSetSceneFlags(r.scene, RTC_SCENE_FLAG_DYNAMIC);
+  rtcAttachGeometry(r.scene, geom);
+  r.geometry = geom;  // the reference the part keeps (the scene holds its own)
+  rtcCommitScene(r.scene);
+  return r;
+}
+
+void SceneGeometry::SwapInFinishedRebuilds() {
+  for (auto it = pending_.begin(); it != pending_.end();) {
+    if (it->second.wait_for(std::chrono::seconds(0)) != std::future_status::ready) {
+      ++it;
+      continue;
+    }
+    const Refittable built = it->second.get();
+    Part& part = parts_[it->first];
+    if (built.scene == nullptr) {
+      rebuild_next_ = true;  // the background build failed: rebuild in place
+    } else {
+      rtcReleaseGeometry(part.deforming);
+      rtcReleaseScene(part.scene);
+      part.scene = built.scene;
+      part.deforming = built.geometry;
+    }
+    it = pending_.erase(it);
+  }
+}
+
 absl::StatusOr<bool> SceneGeometry::Deform(const Scene& scene, float frame, EmbreeDevice& device) {
   if (deforming_parts_ == 0 || frame == deformed_frame_) {
     return false;
   }
-  const bool rebuild = rebuild_next_;
+  // A background rebuild that has finished replaces its part's tree (refitted below to this
+  // frame); one still running leaves the old tree refitting.
+  const bool had_pending = !pending_.empty();
+  SwapInFinishedRebuilds();
+  const bool swapped = had_pending && pending_.empty() && !rebuild_next_;
+  const bool async = async_rebuild_ && rebuild_next_ && pending_.empty();
+  const bool rebuild = rebuild_next_ && !async;
   std::vector<Vec3> positions, normals;
   for (Part& part : parts_) {
     if (part.deforming == nullptr) {
@@ -215,11 +285,22 @@ absl::StatusOr<bool> SceneGeometry::Deform(const Scene& scene, float frame, Embr
   }
   RN_RETURN_IF_ERROR(device.TakeError());
   deformed_frame_ = frame;
-  if (rebuild) {
+  if (async) {
+    // Build fresh trees of this frame's vertices in the background; frames go on refitting.
+    for (size_t i = 0; i < parts_.size(); ++i) {
+      if (parts_[i].deforming != nullptr) {
+        pending_[i] = std::async(std::launch::async, &SceneGeometry::BuildRefittable, device.get(),
+                                 parts_[i].shapes[0].positions, parts_[i].shapes[0].triangles);
+      }
+    }
+    rebuild_next_ = false;
+  }
+  if (rebuild || swapped) {
     rebuild_next_ = false;
     measure_fresh_ = true;
+    last_rebuild_async_ = swapped;
   }
-  return rebuild;
+  return rebuild || swapped;
 }
 
 void SceneGeometry::ReportThroughput(double rays_per_second, int64_t rays) {

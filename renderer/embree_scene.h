@@ -7,7 +7,9 @@
 #ifndef RENDERNODE_RENDERER_EMBREE_SCENE_H_
 #define RENDERNODE_RENDERER_EMBREE_SCENE_H_
 
+#include <future>
 #include <limits>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -69,6 +71,8 @@ struct SurfaceHit {
 // Embree ignores REFIT otherwise), and rebuilt (SAH) when the refitted tree has got slow: when
 // a frame's tracing throughput falls below kRefitTolerance of the throughput measured right
 // after the last rebuild, in rays per CPU second of the render threads (RebuildPolicy below).
+// With asynchronous rebuilds that SAH build runs on a background thread while frames keep
+// refitting the old tree, and is swapped in (and refitted) at the first frame after it is done.
 //
 // Thread-safety: shared by any number of frames and threads, except that Deform must not run
 // while any frame traces it (Renderer serialises frames of deforming scenes).
@@ -92,8 +96,23 @@ class SceneGeometry {
   bool Matches(const Scene& scene) const;
   bool deforms() const { return deforming_parts_ > 0; }
   // Moves the deforming meshes to `frame` and refits (or, per the policy, rebuilds) their BVHs.
-  // Returns whether it rebuilt. Does nothing for the frame it is already at.
+  // Returns whether this frame's trees are fresh (rebuilt, or swapped for a finished
+  // asynchronous rebuild). Does nothing for the frame it is already at.
   absl::StatusOr<bool> Deform(const Scene& scene, float frame, EmbreeDevice& device);
+  // Rebuild asynchronously: when the policy asks for a rebuild, a fresh SAH tree of the
+  // current vertices is built on a background thread while frames keep refitting the old one;
+  // the first Deform after it is done swaps it in (and refits it to that frame). Off: the next
+  // Deform rebuilds in place, stalling its frame for the build.
+  void set_async_rebuild(bool async) { async_rebuild_ = async; }
+  // Whether the last fresh tree came from an asynchronous rebuild, and whether one is running.
+  bool last_rebuild_async() const { return last_rebuild_async_; }
+  bool rebuild_running() const { return !pending_.empty(); }
+  // Waits for running background rebuilds (the next Deform swaps them in).
+  void FinishRebuilds() const {
+    for (const auto& [index, pending] : pending_) {
+      pending.wait();
+    }
+  }
   // The tracing throughput (rays per CPU second) of the frame just rendered with this geometry:
   // the policy's input. Frames of fewer than kPolicyMinRays rays are too short to time and are
   // ignored.
@@ -117,6 +136,15 @@ class SceneGeometry {
     Vec3 lo, hi;                // bounds, in the part's space
     RTCGeometryTy* deforming = nullptr;  // the refittable mesh of a deforming object
   };
+  // A deforming part's refittable scene and mesh built from `positions` (background-safe).
+  struct Refittable {
+    RTCSceneTy* scene = nullptr;
+    RTCGeometryTy* geometry = nullptr;
+  };
+  static Refittable BuildRefittable(RTCDeviceTy* device,
+                                    std::vector<Vec3> positions,
+                                    std::vector<std::array<uint32_t, 3>> triangles);
+  void SwapInFinishedRebuilds();
   SceneGeometry() = default;
   // With `refit`, the geometry is kept (Part::deforming) to be refitted every frame.
   absl::Status Attach(Part& part, Shape shape, EmbreeDevice& device, bool refit = false);
@@ -131,6 +159,9 @@ class SceneGeometry {
   double fresh_rays_per_second_ = 0;
   bool measure_fresh_ = true;
   bool rebuild_next_ = false;
+  bool async_rebuild_ = false;
+  bool last_rebuild_async_ = false;
+  std::map<size_t, std::future<Refittable>> pending_;  // part index -> background rebuild
 };
 
 class EmbreeScene {

@@ -124,33 +124,44 @@ float RealisticLens::fov_y_degrees() const {
   return 2 * std::atan(sensor_height_ / (2 * focal_length_)) * 180 / kPi;
 }
 
+// The ray meets interface `e` whose vertex is at z: stops there, or refracts from eta_from into
+// eta_to; false if it misses the surface, falls outside its aperture or reflects totally.
+bool RealisticLens::PassInterface(
+    const LensElement& e, float z, float eta_from, float eta_to, Ray* r) {
+  float t = 0;
+  Vec3 n;
+  if (e.radius == 0) {
+    if (r->d.z == 0) {
+      return false;
+    }
+    t = (z - r->o.z) / r->d.z;
+    if (!(t > 0)) {
+      return false;
+    }
+  } else if (!IntersectSurface(e.radius, z - e.radius, r->o, r->d, &t, &n)) {
+    return false;
+  }
+  const Vec3 p = r->o + r->d * t;
+  const float half = e.aperture_diameter / 2;
+  if (p.x * p.x + p.y * p.y > half * half) {
+    return false;
+  }
+  r->o = p;
+  return e.radius == 0 || RefractThrough(r->d, n, eta_from, eta_to, &r->d);
+}
+
 bool RealisticLens::TraceFromFilm(const Ray& in, Ray* out) const {
+  // From the film (z = 0) through the elements back to front, toward +z.
+  if (in.d.z <= 0) {
+    return false;
+  }
   Ray r = in;
   float z = 0;
   for (size_t k = elements_.size(); k-- > 0;) {
-    const LensElement& e = elements_[k];
-    z += e.thickness;
-    float t = 0;
-    Vec3 n;
-    if (e.radius == 0) {
-      if (r.d.z <= 0) {
-        return false;
-      }
-      t = (z - r.o.z) / r.d.z;
-    } else if (!IntersectSurface(e.radius, z - e.radius, r.o, r.d, &t, &n)) {
+    z += elements_[k].thickness;
+    const float eta_to = k > 0 ? Medium(elements_[k - 1]) : 1.0f;
+    if (!PassInterface(elements_[k], z, Medium(elements_[k]), eta_to, &r)) {
       return false;
-    }
-    const Vec3 p = r.o + r.d * t;
-    const float half = e.aperture_diameter / 2;
-    if (p.x * p.x + p.y * p.y > half * half) {
-      return false;
-    }
-    r.o = p;
-    if (e.radius != 0) {
-      const float eta_t = k > 0 ? Medium(elements_[k - 1]) : 1.0f;
-      if (!RefractThrough(r.d, n, Medium(e), eta_t, &r.d)) {
-        return false;
-      }
     }
   }
   *out = r;
@@ -158,33 +169,18 @@ bool RealisticLens::TraceFromFilm(const Ray& in, Ray* out) const {
 }
 
 bool RealisticLens::TraceFromScene(const Ray& in, Ray* out) const {
+  // From the scene through the elements front to back, toward -z.
+  if (in.d.z >= 0) {
+    return false;
+  }
   Ray r = in;
   float z = front_z();
   for (size_t k = 0; k < elements_.size(); ++k) {
-    const LensElement& e = elements_[k];
-    float t = 0;
-    Vec3 n;
-    if (e.radius == 0) {
-      if (r.d.z >= 0) {
-        return false;
-      }
-      t = (z - r.o.z) / r.d.z;
-    } else if (!IntersectSurface(e.radius, z - e.radius, r.o, r.d, &t, &n)) {
+    const float eta_from = k > 0 ? Medium(elements_[k - 1]) : 1.0f;
+    if (!PassInterface(elements_[k], z, eta_from, Medium(elements_[k]), &r)) {
       return false;
     }
-    const Vec3 p = r.o + r.d * t;
-    const float half = e.aperture_diameter / 2;
-    if (p.x * p.x + p.y * p.y > half * half) {
-      return false;
-    }
-    r.o = p;
-    if (e.radius != 0) {
-      const float eta_i = k > 0 ? Medium(elements_[k - 1]) : 1.0f;
-      if (!RefractThrough(r.d, n, eta_i, Medium(e), &r.d)) {
-        return false;
-      }
-    }
-    z -= e.thickness;
+    z -= elements_[k].thickness;
   }
   *out = r;
   return true;

@@ -67,6 +67,7 @@ class RealisticLens {
   struct Ray {
     Vec3 o, d;
   };
+  static bool PassInterface(const LensElement& e, float z, float eta_from, float eta_to, Ray* r);
   bool TraceFromFilm(const Ray& in, Ray* out) const;
   bool TraceFromScene(const Ray& in, Ray* out) const;
   // Principal plane and focal point z of the lens seen from the scene side ([0]) and the film

@@ -404,9 +404,12 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
   // Deforming meshes are moved to this frame in place: no other frame may trace meanwhile.
   std::unique_lock<std::mutex> deform_lock;
   bool refitted = false;
+  bool swapped = false;
   if (shared->deforms()) {
     deform_lock = std::unique_lock<std::mutex>(deform_mu_);
+    shared->set_async_rebuild(options_.async_rebuild);
     RN_ASSIGN_OR_RETURN(const bool rebuilt, shared->Deform(scene, f, *device_));
+    swapped = rebuilt && shared->last_rebuild_async();
     refitted = !rebuilt && !built;
     built = built || rebuilt;
   }
@@ -416,6 +419,7 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
   result.stats.bvh_seconds = SecondsSince(start);
   result.stats.bvh_rebuilt = built;
   result.stats.bvh_refitted = refitted;
+  result.stats.bvh_swapped = swapped;
 
   const PathTracer tracer(scene, *geometry, settings);
   FrameContext ctx{scene,

@@ -93,6 +93,7 @@ struct FrameStats {
   double bvh_seconds = 0;     // acceleration structures for this frame
   bool bvh_rebuilt = false;   // the scene's BVHs were built (not reused from a frame before)
   bool bvh_refitted = false;  // deforming meshes were refitted (not rebuilt) to this frame
+  bool bvh_swapped = false;   // a tree rebuilt in the background was swapped in at this frame
   int tiles = 0;
   Vec3 mean_rgb;
 };
@@ -108,6 +109,12 @@ struct RendererOptions {
   // Keep the acceleration structure of the last scene across frames (static geometry built
   // once, animated rigid objects as instances). false rebuilds everything every frame.
   bool reuse_geometry = true;
+  // Rebuild degraded deforming BVHs on a background thread while frames keep refitting the old
+  // ones (SceneGeometry::set_async_rebuild) instead of stalling the next frame for the build.
+  // Off by default: the build then competes with render threads that already use every core
+  // (bench/bvh_reuse on 2 cores: no stalls, but 17% lower throughput and 14% more total time);
+  // worth it where cores are left idle.
+  bool async_rebuild = false;
 };
 
 // The tiles of a frame in the order a dynamic queue hands them to threads (see

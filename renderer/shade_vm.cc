@@ -288,25 +288,30 @@ void ShadeBytecode::Eval(const ShadeInputs& inputs,
         break;
       case Vm::kInput: {
         float* d = r + c.dst;
+        auto put = [d](const Vec3& v) {
+          d[0] = v.x;
+          d[1] = v.y;
+          d[2] = v.z;
+        };
         switch (static_cast<ShadeInput>(static_cast<int>(c.imm))) {
           case ShadeInput::kUv:
             d[0] = inputs.u;
             d[1] = inputs.v;
             break;
           case ShadeInput::kPosition:
-            d[0] = inputs.position.x, d[1] = inputs.position.y, d[2] = inputs.position.z;
+            put(inputs.position);
             break;
           case ShadeInput::kNormal:
-            d[0] = inputs.normal.x, d[1] = inputs.normal.y, d[2] = inputs.normal.z;
+            put(inputs.normal);
             break;
           case ShadeInput::kView:
-            d[0] = inputs.view.x, d[1] = inputs.view.y, d[2] = inputs.view.z;
+            put(inputs.view);
             break;
           case ShadeInput::kTangent:
-            d[0] = inputs.tangent.x, d[1] = inputs.tangent.y, d[2] = inputs.tangent.z;
+            put(inputs.tangent);
             break;
           case ShadeInput::kBitangent:
-            d[0] = inputs.bitangent.x, d[1] = inputs.bitangent.y, d[2] = inputs.bitangent.z;
+            put(inputs.bitangent);
             break;
           default:
             d[0] = inputs.object_id;

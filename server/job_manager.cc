@@ -1142,7 +1142,8 @@ db::FrameRecord JobManager::RenderOneFrame(
       frame.aov_exr = paths.aov_exr;
       frame.render_seconds = result->stats.render_seconds;
       JobsLog()->info("[job {}] frame {}: BVH {} in {:.2f} ms", job.id, frame.frame,
-                      result->stats.bvh_rebuilt    ? "built"
+                      result->stats.bvh_swapped    ? "swapped in (rebuilt in the background)"
+                      : result->stats.bvh_rebuilt  ? "built"
                       : result->stats.bvh_refitted ? "refitted"
                                                    : "reused",
                       1000 * result->stats.bvh_seconds);

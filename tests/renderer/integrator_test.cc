@@ -596,6 +596,49 @@ TEST(RendererTest, ASlowRefittedTreeIsRebuiltAtTheNextFrame) {
   EXPECT_FALSE(*g.Deform(scene, 7, device));
 }
 
+TEST(RendererTest, AnAsynchronousRebuildIsSwappedInWhenDoneAndTracesLikeAFreshBuild) {
+  ResourceManager resources;
+  const Scene scene = MustParse(kWavingSheet, resources);
+  EmbreeDevice device;
+  absl::StatusOr<std::shared_ptr<SceneGeometry>> geometry = SceneGeometry::Build(scene, device);
+  ASSERT_TRUE(geometry.ok()) << geometry.status();
+  SceneGeometry& g = **geometry;
+  g.set_async_rebuild(true);
+  EXPECT_FALSE(*g.Deform(scene, 1, device));
+  g.ReportThroughput(100, SceneGeometry::kPolicyMinRays);
+  EXPECT_FALSE(*g.Deform(scene, 2, device));
+  g.ReportThroughput(60, SceneGeometry::kPolicyMinRays);  // degraded
+  EXPECT_FALSE(*g.Deform(scene, 3, device));  // refitted, while a rebuild starts in the background
+  EXPECT_TRUE(g.rebuild_running());
+  g.FinishRebuilds();
+  EXPECT_TRUE(*g.Deform(scene, 4, device));  // the rebuilt tree, refitted to frame 4
+  EXPECT_TRUE(g.last_rebuild_async());
+  EXPECT_FALSE(g.rebuild_running());
+  EXPECT_FALSE(*g.Deform(scene, 5, device));  // refitting again
+  // The swapped tree finds the same surface as a tree built for frame 5 from scratch.
+  absl::StatusOr<std::shared_ptr<SceneGeometry>> fresh = SceneGeometry::Build(scene, device, 5.0f);
+  ASSERT_TRUE(fresh.ok());
+  absl::StatusOr<std::unique_ptr<EmbreeScene>> a = EmbreeScene::Build(scene, 5, device, *geometry);
+  absl::StatusOr<std::unique_ptr<EmbreeScene>> b = EmbreeScene::Build(scene, 5, device, *fresh);
+  ASSERT_TRUE(a.ok() && b.ok());
+  const CameraPose pose = scene.camera.PoseAt(5);
+  int hits = 0;
+  for (int y = 0; y < 16; ++y) {
+    for (int x = 0; x < 16; ++x) {
+      const Vec3 dir =
+          Normalize(pose.forward + pose.right * ((x - 7.5f) / 16) + pose.up * ((y - 7.5f) / 16));
+      SurfaceHit ha, hb;
+      const bool in_a = (*a)->Intersect(pose.position, dir, 1e30f, &ha, 0);
+      ASSERT_EQ(in_a, (*b)->Intersect(pose.position, dir, 1e30f, &hb, 0));
+      if (in_a) {
+        EXPECT_NEAR(ha.t, hb.t, 1e-4f * hb.t);
+        ++hits;
+      }
+    }
+  }
+  EXPECT_GT(hits, 50);
+}
+
 TEST(RendererTest, RejectsSettingsThatCannotRender) {
   ResourceManager resources;
   const Scene scene = MustParse(FurnaceScene(R"({"name": "m", "type": "diffuse"})"), resources);
