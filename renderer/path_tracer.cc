@@ -126,7 +126,9 @@ PathTracer::Shading PathTracer::Shade(const Material& material,
     // The tangent frame: u's direction made orthogonal to the shading normal, v's on the side
     // the uv mapping puts it (mirrored uvs flip it); any frame without uvs.
     const Vec3 t = hit.dpdu - hit.ns * Dot(hit.ns, hit.dpdu);
-    if (Dot(t, t) > 1e-20f) {
+    if (!material.shader->uses_tangent_frame()) {
+      // Not read by this graph.
+    } else if (Dot(t, t) > 1e-20f) {
       in.tangent = Normalize(t);
       in.bitangent = Cross(hit.ns, in.tangent);
       if (Dot(in.bitangent, hit.dpdv) < 0) {

@@ -16,7 +16,14 @@ ShadeMaterial::ShadeMaterial(ShadeProgram program,
       bytecode_(*program_),
       textures_(std::move(textures)),
       static_cost_(StaticCost(*program_)),
-      texture_fetches_(TextureFetches(*program_)) {}
+      texture_fetches_(TextureFetches(*program_)) {
+  for (const ShadeInstr& in : program_->instrs) {
+    const auto input = static_cast<ShadeInput>(static_cast<int>(in.imm[0]));
+    uses_tangent_frame_ =
+        uses_tangent_frame_ || (in.op == ShadeOp::kInput &&
+                                (input == ShadeInput::kTangent || input == ShadeInput::kBitangent));
+  }
+}
 
 ShadeMaterial::~ShadeMaterial() = default;
 

@@ -43,6 +43,8 @@ class ShadeMaterial final : public ShadeTextureSampler {
   }
   double static_cost() const { return static_cost_; }
   double texture_fetches() const { return texture_fetches_; }
+  // Whether the graph reads the tangent or bitangent input (the caller may skip the frame).
+  bool uses_tangent_frame() const { return uses_tangent_frame_; }
   int64_t texture_bytes() const;
   const std::vector<std::shared_ptr<const MipTexture>>& textures() const { return textures_; }
 
@@ -54,6 +56,7 @@ class ShadeMaterial final : public ShadeTextureSampler {
   std::vector<std::shared_ptr<const MipTexture>> textures_;
   double static_cost_ = 0;
   double texture_fetches_ = 0;
+  bool uses_tangent_frame_ = false;
 };
 
 }  // namespace rendernode::renderer

@@ -5,6 +5,7 @@
 
 #include <filesystem>
 
+#include <OpenImageIO/imageio.h>
 #include <absl/strings/str_cat.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -166,6 +167,46 @@ TEST_F(ShadeMaterialTest, TexturesAreMipFilteredOverTheFootprint) {
   EXPECT_NEAR(fine.y, texel.y, 2e-3f);  // half-float texels
   // Loaded again: the same texture from the cache.
   EXPECT_EQ(resources_.LoadMipTexture(kSource + "/scenes/materials/checker.png")->get(), t->get());
+}
+
+TEST_F(ShadeMaterialTest, EveryTextureFormatGoesThroughTheTextureSystemLinearised) {
+  // One mid-grey texel value per format: 8-bit formats are sRGB-encoded (0.5 -> 0.214), float
+  // formats linear. Written with OpenImageIO, read back through MIP-mapped lookups.
+  struct Format {
+    const char* ext;
+    bool srgb;
+    float tolerance;
+  };
+  const Format formats[] = {{"png", true, 3e-3f},
+                            {"tga", true, 3e-3f},
+                            {"jpg", true, 0.02f},
+                            {"exr", false, 2e-3f},
+                            {"hdr", false, 0.01f}};
+  const fs::path dir = fs::temp_directory_path() / absl::StrCat("texture-formats-", getpid());
+  fs::create_directories(dir);
+  for (const Format& f : formats) {
+    const std::string file = (dir / absl::StrCat("grey.", f.ext)).string();
+    std::vector<float> texels(8 * 8 * 3, 0.5f);
+    auto out = OIIO::ImageOutput::create(file);
+    ASSERT_TRUE(out != nullptr) << f.ext;
+    const OIIO::TypeDesc type = f.srgb ? OIIO::TypeDesc::UINT8 : OIIO::TypeDesc::FLOAT;
+    ASSERT_TRUE(out->open(file, OIIO::ImageSpec(8, 8, 3, type))) << f.ext;
+    ASSERT_TRUE(out->write_image(OIIO::TypeDesc::FLOAT, texels.data())) << f.ext;
+    out->close();
+    absl::StatusOr<std::shared_ptr<const MipTexture>> t = resources_.LoadMipTexture(file);
+    ASSERT_TRUE(t.ok()) << f.ext << ": " << t.status();
+    const float expected = f.srgb ? 0.2140f : 0.5f;  // sRGB 128/255 decoded, or as stored
+    EXPECT_NEAR((*t)->Sample(0.3f, 0.6f, 0).y, expected, f.tolerance) << f.ext;
+    EXPECT_NEAR((*t)->Sample(0.3f, 0.6f, 0.5f).y, expected, f.tolerance) << f.ext;
+    // Asked to take the texels as data, an 8-bit file is not decoded.
+    if (f.srgb) {
+      absl::StatusOr<std::shared_ptr<const MipTexture>> data =
+          resources_.LoadMipTexture(file, TextureColorSpace::kLinear);
+      ASSERT_TRUE(data.ok());
+      EXPECT_NEAR((*data)->Sample(0.3f, 0.6f, 0).y, 128.0f / 255, f.tolerance) << f.ext;
+    }
+  }
+  fs::remove_all(dir);
 }
 
 TEST_F(ShadeMaterialTest, SceneErrorsNameTheFileAndField) {
