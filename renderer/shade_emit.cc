@@ -173,7 +173,7 @@ class Emitter {
  private:
   static std::string V(int id) { return absl::StrCat("v", id); }
 
-  std::string Value(const ShadeInstr& in, int id) {
+  std::string Value(const ShadeInstr& in) {
     auto a = [&](int k) { return V(in.args[static_cast<size_t>(k)]); };
     switch (in.op) {
       case ShadeOp::kConstant: {
@@ -219,7 +219,6 @@ class Emitter {
         for (int k = 0; k < s->arity; ++k) {
           absl::StrAppend(&call, k > 0 ? ", " : "", a(k));
         }
-        (void)id;
         return call + ")";
       }
     }
@@ -284,7 +283,7 @@ class Emitter {
           break;
         }
         default:
-          Line(depth, absl::StrCat(Type(in.type), " ", V(id), " = ", Value(in, id), ";"));
+          Line(depth, absl::StrCat(Type(in.type), " ", V(id), " = ", Value(in), ";"));
           break;
       }
     }

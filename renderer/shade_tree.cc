@@ -164,7 +164,6 @@ struct Scope {
   std::map<std::string, Node> nodes;  // id -> node
   std::vector<Node*> order;           // as listed
   std::map<std::string, Value> names;
-  std::string block;  // the compound block this scope is the body of, if any
 };
 
 class Compiler {
@@ -187,7 +186,7 @@ class Compiler {
     Emitter emitter{&top, nullptr, {}};
     Scope scope;
     scope.emitter = &emitter;
-    RN_RETURN_IF_ERROR(LowerBody(graph, where, &scope, {}));
+    RN_RETURN_IF_ERROR(LowerBody(graph, where, &scope));
     if (!graph.contains("outputs") || !graph["outputs"].is_object()) {
       return Error(absl::StrCat(where, ".outputs"),
                    "required: an object naming the BSDF inputs the graph drives");
@@ -241,10 +240,7 @@ class Compiler {
   }
 
   // Lowers every node of a body ({"nodes": [...]}) in order, into `scope`.
-  absl::Status LowerBody(const json& body,
-                         const std::string& where,
-                         Scope* scope,
-                         const std::set<std::string>& reserved) {
+  absl::Status LowerBody(const json& body, const std::string& where, Scope* scope) {
     if (!body.contains("nodes")) {
       return absl::OkStatus();
     }
@@ -263,7 +259,7 @@ class Compiler {
         return Error(absl::StrCat(at, ".id"),
                      absl::StrCat("invalid id \"", id, "\" (non-empty, without '.')"));
       }
-      if (scope->nodes.contains(id) || scope->names.contains(id) || reserved.contains(id)) {
+      if (scope->nodes.contains(id) || scope->names.contains(id)) {
         return Error(absl::StrCat(at, ".id"), absl::StrCat("duplicate id \"", id, "\""));
       }
       Node& node = scope->nodes[id];
@@ -694,7 +690,7 @@ class Compiler {
       Scope body;
       body.outer = &scope;
       body.emitter = &emitters[b];
-      RN_RETURN_IF_ERROR(LowerBody(n[key], where, &body, {}));
+      RN_RETURN_IF_ERROR(LowerBody(n[key], where, &body));
       RN_ASSIGN_OR_RETURN(outs[b], BodyOutputs(n[key], where, body));
     }
     // Both branches must define the same outputs with the same types.
@@ -809,7 +805,7 @@ class Compiler {
       carried.imm[0] = static_cast<float>(k);
       body.names[inits[k].first] = EmitRaw(emitter, carried);
     }
-    RN_RETURN_IF_ERROR(LowerBody(n["body"], body_where, &body, {}));
+    RN_RETURN_IF_ERROR(LowerBody(n["body"], body_where, &body));
     RN_ASSIGN_OR_RETURN(const auto outs, BodyOutputs(n["body"], body_where, body));
     std::map<std::string, Value> by_name(outs.begin(), outs.end());
     std::vector<std::array<int, 2>> results;
@@ -894,10 +890,9 @@ class Compiler {
     const std::string where = absl::StrCat(options_.blocks_where, ".", name);
     Scope body;
     body.emitter = emitter;
-    body.block = name;
     body.names = params;
     block_stack_.push_back(name);
-    absl::Status status = LowerBody(block, where, &body, {});
+    absl::Status status = LowerBody(block, where, &body);
     absl::StatusOr<std::vector<std::pair<std::string, Value>>> outs =
         status.ok() ? BodyOutputs(block, where, body) : status;
     block_stack_.pop_back();
