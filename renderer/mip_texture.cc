@@ -28,8 +28,9 @@ Vec3 MipTexture::Sample(float u, float v, float width) const {
   options.mipmode = OIIO::TextureOpt::MipModeTrilinear;
   float rgb[3] = {0, 0, 0};
   // OIIO's t runs down the image; ours up. An isotropic footprint.
-  if (!system->texture(handle, system->get_perthread_info(), options, u, 1 - v, width, 0, 0, width,
-                       3, rgb)) {
+  // The per-thread state of the (process-wide) TextureSystem, looked up once per thread.
+  thread_local OIIO::TextureSystem::Perthread* const perthread = system->get_perthread_info();
+  if (!system->texture(handle, perthread, options, u, 1 - v, width, 0, 0, width, 3, rgb)) {
     (void)system->geterror();  // cleared; a failed lookup is black
     return Vec3(0);
   }

@@ -29,6 +29,21 @@ absl::Status ReadString(const toml::table& t,
   return Error(path, prefix + key, "expected a string");
 }
 
+absl::Status ReadBool(const toml::table& t,
+                      const std::string& key,
+                      const std::string& path,
+                      const std::string& prefix,
+                      bool* out) {
+  const toml::node* node = t.get(key);
+  if (node == nullptr)
+    return absl::OkStatus();
+  if (const auto* v = node->as_boolean()) {
+    *out = v->get();
+    return absl::OkStatus();
+  }
+  return Error(path, prefix + key, "expected true or false");
+}
+
 template <typename Int>
 absl::Status ReadInt(const toml::table& t,
                      const std::string& key,
@@ -80,15 +95,16 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
                                                    std::string(e.description())));
   }
   if (absl::Status s = CheckKeys(root,
-                                 {"listen", "state_dir", "threads", "limits", "checkpoint",
-                                  "security", "paths", "metrics"},
+                                 {"listen", "state_dir", "threads", "async_bvh_rebuild", "limits",
+                                  "checkpoint", "security", "paths", "metrics"},
                                  path, "");
       !s.ok()) {
     return s;
   }
   for (absl::Status s : {ReadString(root, "listen", path, "", &c->listen),
                          ReadString(root, "state_dir", path, "", &c->state_dir),
-                         ReadInt(root, "threads", path, "", 0, 1024, &c->render_threads)}) {
+                         ReadInt(root, "threads", path, "", 0, 1024, &c->render_threads),
+                         ReadBool(root, "async_bvh_rebuild", path, "", &c->async_bvh_rebuild)}) {
     if (!s.ok())
       return s;
   }

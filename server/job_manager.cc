@@ -219,8 +219,8 @@ JobManager::JobManager(db::JobStore& store, renderer::ResourceManager& resources
       bundles_((fs::path(config_.state_dir) / "bundles").string(),
                BundleLimits{config_.limits.max_bundle_mb << 20, config_.limits.max_bundle_mb << 22,
                             100000}),
-      renderer_(
-          std::make_unique<renderer::Renderer>(renderer::RendererOptions{config_.render_threads})),
+      renderer_(std::make_unique<renderer::Renderer>(renderer::RendererOptions{
+          config_.render_threads, /*reuse_geometry=*/true, config_.async_bvh_rebuild})),
       estimator_(std::make_unique<CostEstimator>(store_, *renderer_)),
       started_(std::chrono::steady_clock::now()),
       cores_total_(config_.render_threads > 0 ? config_.render_threads : HardwareCores()),

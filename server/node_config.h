@@ -36,6 +36,8 @@ struct NodeConfig {
   std::string listen = kDefaultListen;
   std::string state_dir;   // database, outputs and logs live here
   int render_threads = 0;  // 0 = all cores
+  // Rebuild degraded deforming BVHs on a background thread (renderer::RendererOptions).
+  bool async_bvh_rebuild = false;
   Limits limits;
   CheckpointConfig checkpoint;
   std::vector<std::string> auth_tokens;  // non-empty: every RPC needs one of them

@@ -24,6 +24,7 @@ TEST(ConfigFileTest, TheExampleDocumentsTheDefaults) {
   EXPECT_EQ(config.listen, defaults.listen);
   EXPECT_EQ(config.state_dir, defaults.state_dir);
   EXPECT_EQ(config.render_threads, defaults.render_threads);
+  EXPECT_EQ(config.async_bvh_rebuild, defaults.async_bvh_rebuild);
   EXPECT_EQ(config.limits.max_width, defaults.limits.max_width);
   EXPECT_EQ(config.limits.max_height, defaults.limits.max_height);
   EXPECT_EQ(config.limits.max_pixels, defaults.limits.max_pixels);
@@ -85,8 +86,11 @@ TEST(ConfigFileTest, ReadsTheCheckpointTable) {
 
 TEST(ConfigFileTest, AppliesOnlyWhatTheFileSets) {
   NodeConfig config;
-  ASSERT_TRUE(ApplyConfigText("threads = 3\n[limits]\nmax_depth = 9\n", "n.toml", &config).ok());
+  ASSERT_TRUE(ApplyConfigText("threads = 3\nasync_bvh_rebuild = true\n[limits]\nmax_depth = 9\n",
+                              "n.toml", &config)
+                  .ok());
   EXPECT_EQ(config.render_threads, 3);
+  EXPECT_TRUE(config.async_bvh_rebuild);
   EXPECT_EQ(config.limits.max_depth, 9);
   EXPECT_EQ(config.listen, NodeConfig{}.listen);
 }
@@ -99,6 +103,7 @@ TEST(ConfigFileTest, BadFilesNameTheKey) {
            {"lisen = \"x\"", "n.toml: lisen: unknown key"},
            {"[limits]\nmax_spp = 4", "n.toml: limits.max_spp: unknown key"},
            {"threads = \"four\"", "threads: expected an integer"},
+           {"async_bvh_rebuild = \"yes\"", "async_bvh_rebuild: expected true or false"},
            {"threads = 5000", "threads: value 5000 is outside"},
            {"listen = 3", "listen: expected a string"},
            {"limits = 3", "limits: expected a table"},
