@@ -882,31 +882,8 @@ class Importer {
     compile.where = absl::StrCat(what, " (as a shade tree)");
     const json graph = {{"nodes", nodes}, {"outputs", outputs}};
     RN_ASSIGN_OR_RETURN(ShadeCompileResult compiled, CompileShadeGraph(graph, compile));
-    std::vector<std::shared_ptr<const MipTexture>> textures;
-    for (const ShadeTextureRef& t : compiled.program.textures) {
-      absl::StatusOr<std::shared_ptr<const MipTexture>> loaded =
-          resources_.LoadMipTexture(t.file, t.color);
-      if (!loaded.ok()) {
-        return absl::Status(loaded.status().code(),
-                            absl::StrCat(file_, ": ", what, ": ", loaded.status().message()));
-      }
-      textures.push_back(*loaded);
-    }
-    std::array<float, 3> c;
-    if (compiled.program.ConstantOutput(ShadeOutput::kBaseColor, &c)) {
-      m.base_color = Vec3(std::clamp(c[0], 0.0f, 1.0f), std::clamp(c[1], 0.0f, 1.0f),
-                          std::clamp(c[2], 0.0f, 1.0f));
-    }
-    if (compiled.program.ConstantOutput(ShadeOutput::kEmission, &c)) {
-      m.emission = Vec3(std::max(c[0], 0.0f), std::max(c[1], 0.0f), std::max(c[2], 0.0f));
-    }
-    m.roughness = static_cast<float>(std::clamp(roughness, 0.0, 1.0));
-    m.type = metallic >= 1 && compiled.program.ConstantOutput(ShadeOutput::kMetallic, nullptr)
-                 ? MaterialType::kConductor
-                 : MaterialType::kDiffuse;
-    m.shader =
-        ShadeMaterial::Create(std::move(compiled.program), std::move(textures),
-                              ShadeBackend::kBytecode, m.guid, resources_.cache_dir(), nullptr);
+    RN_RETURN_IF_ERROR(AttachShadeTree(std::move(compiled.program), ShadeBackend::kBytecode,
+                                       resources_, absl::StrCat(file_, ": ", what), &m, nullptr));
     const int at = static_cast<int>(out_.materials.size());
     out_.materials.push_back(std::move(m));
     if (index >= 0) {

@@ -570,44 +570,12 @@ class SceneParser {
     options.blocks = &shader_blocks_;
     options.textures = &resolver;
     RN_ASSIGN_OR_RETURN(ShadeCompileResult compiled, CompileShadeGraph(graph, options));
-    std::vector<std::shared_ptr<const MipTexture>> textures;
-    for (const ShadeTextureRef& t : compiled.program.textures) {
-      absl::StatusOr<std::shared_ptr<const MipTexture>> texture =
-          resources_.LoadMipTexture(t.file, t.color);
-      if (!texture.ok()) {
-        return absl::Status(texture.status().code(),
-                            absl::StrCat(path_, ": ", where, ": ", texture.status().message()));
-      }
-      textures.push_back(*texture);
-    }
-    // What folds to constants is also kept in the fixed fields (cost model, mesh lights).
-    std::array<float, 3> c;
-    if (compiled.program.ConstantOutput(ShadeOutput::kBaseColor, &c)) {
-      m->base_color = Vec3(c[0], c[1], c[2]);
-    }
-    if (compiled.program.ConstantOutput(ShadeOutput::kRoughness, &c)) {
-      m->roughness = std::clamp(c[0], 0.0f, 1.0f);
-    }
-    if (compiled.program.ConstantOutput(ShadeOutput::kEmission, &c)) {
-      m->emission = Vec3(std::max(c[0], 0.0f), std::max(c[1], 0.0f), std::max(c[2], 0.0f));
-    }
-    std::array<float, 3> metallic{0, 0, 0}, transmission{0, 0, 0};
-    const bool constant_metallic =
-        compiled.program.output(ShadeOutput::kMetallic) < 0 ||
-        compiled.program.ConstantOutput(ShadeOutput::kMetallic, &metallic);
-    const bool constant_transmission =
-        compiled.program.output(ShadeOutput::kTransmission) < 0 ||
-        compiled.program.ConstantOutput(ShadeOutput::kTransmission, &transmission);
-    m->type = !constant_metallic || !constant_transmission ? MaterialType::kDiffuse
-              : metallic[0] >= 1                           ? MaterialType::kConductor
-              : transmission[0] >= 1                       ? MaterialType::kDielectric
-                                                           : MaterialType::kDiffuse;
     for (std::string& w : compiled.warnings) {
       scene_.warnings.push_back(std::move(w));
     }
     std::string warning;
-    m->shader = ShadeMaterial::Create(std::move(compiled.program), std::move(textures), backend,
-                                      m->guid, resources_.cache_dir(), &warning);
+    RN_RETURN_IF_ERROR(AttachShadeTree(std::move(compiled.program), backend, resources_,
+                                       absl::StrCat(path_, ": ", where), m, &warning));
     if (!warning.empty()) {
       scene_.warnings.push_back(absl::StrCat(path_, ": ", where, ": ", warning));
     }

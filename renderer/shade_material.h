@@ -10,6 +10,8 @@
 #include <absl/status/statusor.h>
 
 #include "renderer/mip_texture.h"
+#include "renderer/resource_manager.h"
+#include "renderer/scene.h"
 #include "renderer/shade_tree.h"
 #include "renderer/shade_vm.h"
 
@@ -58,6 +60,17 @@ class ShadeMaterial final : public ShadeTextureSampler {
   double texture_fetches_ = 0;
   bool uses_tangent_frame_ = false;
 };
+
+// Makes `program` drive `material`: loads its textures (errors prefixed with `where`), keeps
+// what folds to constants in the material's fixed fields (base colour, roughness, emission:
+// the cost model and mesh lights read them; the type from constant metallic/transmission) and
+// attaches the compiled shader. *warning (if given) says why a native backend fell back.
+absl::Status AttachShadeTree(ShadeProgram program,
+                             ShadeBackend backend,
+                             ResourceManager& resources,
+                             const std::string& where,
+                             Material* material,
+                             std::string* warning);
 
 }  // namespace rendernode::renderer
 
