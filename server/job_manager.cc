@@ -351,6 +351,17 @@ absl::Status JobManager::Start() {
          !ec && it != fs::directory_iterator(); it.increment(ec)) {
       removed += RemoveStaleTemporaries(it->path(), "");
     }
+    // Half-written converted textures, compiled shaders and glTF images ("<name>.tmp-<pid>...").
+    for (const char* cache : {"textures", "shaders", "gltf-images"}) {
+      std::error_code cache_ec;
+      for (auto it = fs::directory_iterator(state / "cache" / cache, cache_ec);
+           !cache_ec && it != fs::directory_iterator(); it.increment(cache_ec)) {
+        if (it->path().filename().string().find(".tmp-") != std::string::npos) {
+          std::error_code ignored;
+          removed += fs::remove(it->path(), ignored) ? 1 : 0;
+        }
+      }
+    }
     if (removed > 0) {
       ServerLog()->info("removed {} temporary file(s) left by an interrupted run", removed);
     }

@@ -3,6 +3,7 @@
 
 #include <chrono>
 #include <filesystem>
+#include <fstream>
 #include <thread>
 
 #include <gmock/gmock.h>
@@ -116,6 +117,27 @@ TEST_F(JobManagerTest, RendersEveryFrameAndRecordsIt) {
   EXPECT_FALSE(CostEstimator::DecompressMap("garbage", 10).ok());
   EXPECT_THAT(done.frames[0].beauty_exr,
               HasSubstr(dir_.path().string() + "/outputs/" + done.job.id));
+}
+
+TEST_F(JobManagerTest, HalfWrittenCacheFilesAreSweptAtStart) {
+  namespace fs = std::filesystem;
+  const fs::path cache = dir_.path() / "cache";
+  for (const char* sub : {"textures", "shaders", "gltf-images"}) {
+    fs::create_directories(cache / sub);
+  }
+  const std::vector<fs::path> stale = {cache / "textures" / "ab12-auto.exr.tmp-77-0.exr",
+                                       cache / "shaders" / "m.tmp-77-0.so",
+                                       cache / "gltf-images" / "cd34.png.tmp-77"};
+  const fs::path kept = cache / "textures" / "ab12-auto.exr";
+  for (const fs::path& p : stale) {
+    std::ofstream(p) << "half";
+  }
+  std::ofstream(kept) << "whole";
+  Restart();
+  for (const fs::path& p : stale) {
+    EXPECT_FALSE(fs::exists(p)) << p;
+  }
+  EXPECT_TRUE(fs::exists(kept));
 }
 
 TEST_F(JobManagerTest, BadRequestsAreRejectedAndStoreNothing) {
