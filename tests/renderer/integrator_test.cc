@@ -571,13 +571,22 @@ TEST(RendererTest, DeformingMeshesAreRefittedToEachFrameAndMatchAFreshBuild) {
   }
 }
 
-TEST(RendererTest, ASlowRefittedTreeIsRebuiltAtTheNextFrame) {
+// The waving sheet's geometry, built once per test, for driving the rebuild policy by hand.
+class DeformingGeometryTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    absl::StatusOr<std::shared_ptr<SceneGeometry>> built = SceneGeometry::Build(scene, device);
+    ASSERT_TRUE(built.ok()) << built.status();
+    geometry = *std::move(built);
+  }
   ResourceManager resources;
   const Scene scene = MustParse(kWavingSheet, resources);
   EmbreeDevice device;
-  absl::StatusOr<std::shared_ptr<SceneGeometry>> geometry = SceneGeometry::Build(scene, device);
-  ASSERT_TRUE(geometry.ok()) << geometry.status();
-  SceneGeometry& g = **geometry;
+  std::shared_ptr<SceneGeometry> geometry;
+};
+
+TEST_F(DeformingGeometryTest, ASlowRefittedTreeIsRebuiltAtTheNextFrame) {
+  SceneGeometry& g = *geometry;
   EXPECT_FALSE(*g.Deform(scene, 1, device));               // refit
   g.ReportThroughput(100, SceneGeometry::kPolicyMinRays);  // the reference
   EXPECT_FALSE(*g.Deform(scene, 2, device));
@@ -596,13 +605,8 @@ TEST(RendererTest, ASlowRefittedTreeIsRebuiltAtTheNextFrame) {
   EXPECT_FALSE(*g.Deform(scene, 7, device));
 }
 
-TEST(RendererTest, AnAsynchronousRebuildIsSwappedInWhenDoneAndTracesLikeAFreshBuild) {
-  ResourceManager resources;
-  const Scene scene = MustParse(kWavingSheet, resources);
-  EmbreeDevice device;
-  absl::StatusOr<std::shared_ptr<SceneGeometry>> geometry = SceneGeometry::Build(scene, device);
-  ASSERT_TRUE(geometry.ok()) << geometry.status();
-  SceneGeometry& g = **geometry;
+TEST_F(DeformingGeometryTest, AnAsynchronousRebuildIsSwappedInWhenDoneAndTracesLikeAFreshBuild) {
+  SceneGeometry& g = *geometry;
   g.set_async_rebuild(true);
   EXPECT_FALSE(*g.Deform(scene, 1, device));
   g.ReportThroughput(100, SceneGeometry::kPolicyMinRays);
@@ -618,7 +622,7 @@ TEST(RendererTest, AnAsynchronousRebuildIsSwappedInWhenDoneAndTracesLikeAFreshBu
   // The swapped tree finds the same surface as a tree built for frame 5 from scratch.
   absl::StatusOr<std::shared_ptr<SceneGeometry>> fresh = SceneGeometry::Build(scene, device, 5.0f);
   ASSERT_TRUE(fresh.ok());
-  absl::StatusOr<std::unique_ptr<EmbreeScene>> a = EmbreeScene::Build(scene, 5, device, *geometry);
+  absl::StatusOr<std::unique_ptr<EmbreeScene>> a = EmbreeScene::Build(scene, 5, device, geometry);
   absl::StatusOr<std::unique_ptr<EmbreeScene>> b = EmbreeScene::Build(scene, 5, device, *fresh);
   ASSERT_TRUE(a.ok() && b.ok());
   const CameraPose pose = scene.camera.PoseAt(5);
