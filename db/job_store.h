@@ -3,6 +3,7 @@
 #ifndef RENDERNODE_DB_JOB_STORE_H_
 #define RENDERNODE_DB_JOB_STORE_H_
 
+#include <functional>
 #include <map>
 #include <optional>
 #include <string>
@@ -27,6 +28,14 @@ class JobStore {
   // Newest first, at most `limit`, optionally only one state.
   virtual absl::StatusOr<std::vector<JobRecord>> ListJobs(int limit,
                                                           std::optional<JobState> state) = 0;
+  // Newest first, optionally only one state, starting after job `after_id` (empty: from the
+  // newest), at most `limit`: visits each job with its count of done frames, row by row, until
+  // `visit` returns false. `visit` must not call the store. INVALID_ARGUMENT for an unknown
+  // `after_id`.
+  virtual absl::Status ForEachJob(std::optional<JobState> state,
+                                  const std::string& after_id,
+                                  int limit,
+                                  const std::function<bool(const JobRecord&, int)>& visit) = 0;
   // Jobs to run, oldest first (queued ones).
   virtual absl::StatusOr<std::vector<JobRecord>> QueuedJobs() = 0;
   // How many jobs are in each state.
@@ -42,9 +51,11 @@ class JobStore {
   virtual absl::Status UpdateFrame(const FrameRecord& frame) = 0;
   // Cancels every frame of the job that has not finished.
   virtual absl::Status CancelPendingFrames(const std::string& job_id, double now) = 0;
-  // After a crash: running jobs become queued again and running frames pending. Returns how
-  // many jobs were requeued.
-  virtual absl::StatusOr<int> RecoverInterrupted() = 0;
+  // After a crash: every frame that was running counts one crash more; one that has now
+  // crashed more than `max_crashes` times fails, and so does its job (its other unfinished
+  // frames are cancelled): the crash-loop breaker. The other running frames become pending
+  // and their jobs queued again.
+  virtual absl::StatusOr<Recovery> RecoverInterrupted(int max_crashes) = 0;
   virtual absl::StatusOr<std::optional<SceneRecord>> GetScene(const std::string& path) = 0;
   // The done frame with a performance image of a scene (content hash) at this resolution whose
   // frame number is nearest `frame` (most recent first on ties); empty if there is none.

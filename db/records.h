@@ -6,6 +6,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace rendernode::db {
 
@@ -63,6 +64,18 @@ struct FrameRecord {
   std::string pi_exr;  // the performance image
   std::string error;
   double mean_r = 0, mean_g = 0, mean_b = 0;
+};
+
+// What start-up found of the previous run: frames that were running when it died.
+struct CrashedFrame {
+  std::string job_id;
+  int frame = 0;
+  int crashes = 0;      // times the daemon died while rendering it, this one included
+  bool failed = false;  // over the limit: the frame and its job failed
+};
+struct Recovery {
+  int requeued = 0;  // jobs queued again
+  std::vector<CrashedFrame> crashed;
 };
 
 // Summary of one performance-image channel of a frame (renderer/performance_image.h names).

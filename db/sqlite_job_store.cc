@@ -9,6 +9,12 @@
 namespace rendernode::db {
 namespace {
 
+// The most frames one job may have, whatever the node's configured limit (a bound on work
+// done inside one transaction).
+constexpr int64_t kMaxFramesPerJob = 1000000;
+
+// Columns of kJobColumns (ReadJob reads them in order).
+constexpr int kJobColumnCount = 26;
 constexpr const char* kJobColumns =
     "id, state, name, scene_path, scene_hash, frame_start, frame_end, width, height, "
     "samples_per_pixel, max_depth, seed, filter, output_dir, created_at, started_at, "
@@ -217,6 +223,23 @@ CREATE TABLE node_settings (
 );
 ALTER TABLE jobs ADD COLUMN memory_limit_bytes INTEGER NOT NULL DEFAULT 0;
 )sql"},
+      {9, "crash counts of frames (the crash-loop breaker)",
+       R"sql(
+ALTER TABLE frames ADD COLUMN crashes INTEGER NOT NULL DEFAULT 0;
+)sql"},
+      {10, "done-frame counts kept on jobs (listing without frame queries)",
+       R"sql(
+ALTER TABLE jobs ADD COLUMN frames_done INTEGER NOT NULL DEFAULT 0;
+UPDATE jobs SET frames_done =
+    (SELECT COUNT(*) FROM frames WHERE frames.job_id = jobs.id AND frames.state = 'done');
+CREATE TRIGGER frames_done_count AFTER UPDATE OF state ON frames
+    WHEN (NEW.state = 'done') <> (OLD.state = 'done')
+BEGIN
+  UPDATE jobs SET frames_done = frames_done + (CASE WHEN NEW.state = 'done' THEN 1 ELSE -1 END)
+      WHERE id = NEW.job_id;
+END;
+CREATE INDEX jobs_by_time ON jobs (created_at DESC);
+)sql"},
   };
   return kMigrations;
 }
@@ -287,8 +310,14 @@ absl::Status SqliteJobStore::InsertJob(const JobRecord& j) {
   RN_RETURN_IF_ERROR(s.Run());
   RN_ASSIGN_OR_RETURN(Statement row, conn_->Prepare("INSERT INTO frames (job_id, frame, state) "
                                                     "VALUES (?, ?, 'pending')"));
-  for (int frame = j.frame_start; frame <= j.frame_end; ++frame) {
-    RN_RETURN_IF_ERROR(row.Reset().Bind(1, j.id).BindInt(2, frame).Run());
+  // 64-bit: a range ending at INT_MAX must end the loop (the job manager bounds ranges; the
+  // store does not rely on it).
+  if (static_cast<int64_t>(j.frame_end) - j.frame_start >= kMaxFramesPerJob) {
+    return absl::InvalidArgumentError(absl::StrCat("frame range ", j.frame_start, "-", j.frame_end,
+                                                   " has more than ", kMaxFramesPerJob, " frames"));
+  }
+  for (int64_t frame = j.frame_start; frame <= j.frame_end; ++frame) {
+    RN_RETURN_IF_ERROR(row.Reset().Bind(1, j.id).BindInt(2, static_cast<int>(frame)).Run());
   }
   RN_ASSIGN_OR_RETURN(
       Statement scene,
@@ -332,6 +361,46 @@ absl::StatusOr<std::vector<JobRecord>> SqliteJobStore::ListJobs(int limit,
                                   "DESC, rowid DESC LIMIT ?2")));
   s.Bind(1, state ? ToString(*state) : std::string_view()).BindInt(2, limit);
   return QueryJobs(s);
+}
+
+absl::Status SqliteJobStore::ForEachJob(std::optional<JobState> state,
+                                        const std::string& after_id,
+                                        int limit,
+                                        const std::function<bool(const JobRecord&, int)>& visit) {
+  std::lock_guard lock(mu_);
+  double after_created = 0;
+  int64_t after_rowid = 0;
+  if (!after_id.empty()) {
+    RN_ASSIGN_OR_RETURN(Statement a,
+                        conn_->Prepare("SELECT created_at, rowid FROM jobs WHERE id = ?"));
+    a.Bind(1, after_id);
+    RN_ASSIGN_OR_RETURN(const bool found, a.Step());
+    if (!found) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("page_token \"", after_id.substr(0, 64), "\" names no job"));
+    }
+    after_created = a.Double(0);
+    after_rowid = a.Int(1);
+  }
+  // frames_done is kept by a trigger: no per-job frame query (migration 10).
+  RN_ASSIGN_OR_RETURN(
+      Statement s,
+      conn_->Prepare(absl::StrCat(
+          "SELECT ", kJobColumns,
+          ", frames_done FROM jobs WHERE (?1 = '' OR state = ?1) AND (?3 = '' OR "
+          "(created_at, rowid) < (?4, ?5)) ORDER BY created_at DESC, rowid DESC LIMIT ?2")));
+  s.Bind(1, state ? ToString(*state) : std::string_view()).BindInt(2, limit).Bind(3, after_id);
+  s.Bind(4, after_created).Bind(5, after_rowid);
+  for (;;) {
+    RN_ASSIGN_OR_RETURN(const bool row, s.Step());
+    if (!row) {
+      return absl::OkStatus();
+    }
+    const JobRecord job = ReadJob(s);
+    if (!visit(job, static_cast<int>(s.Int(kJobColumnCount)))) {
+      return absl::OkStatus();
+    }
+  }
 }
 
 absl::StatusOr<std::vector<JobRecord>> SqliteJobStore::QueuedJobs() {
@@ -406,16 +475,55 @@ absl::Status SqliteJobStore::CancelPendingFrames(const std::string& job_id, doub
   return s.Bind(1, job_id).Bind(2, now).Run();
 }
 
-absl::StatusOr<int> SqliteJobStore::RecoverInterrupted() {
+absl::StatusOr<Recovery> SqliteJobStore::RecoverInterrupted(int max_crashes) {
   std::lock_guard lock(mu_);
   Transaction tx(*conn_);
   RN_RETURN_IF_ERROR(tx.begin_status());
   RN_RETURN_IF_ERROR(
+      conn_->Exec("UPDATE frames SET crashes = crashes + 1 WHERE state = 'running'"));
+  Recovery recovery;
+  {
+    RN_ASSIGN_OR_RETURN(Statement s, conn_->Prepare("SELECT job_id, frame, crashes FROM frames "
+                                                    "WHERE state = 'running' ORDER BY job_id, "
+                                                    "frame"));
+    for (;;) {
+      RN_ASSIGN_OR_RETURN(const bool row, s.Step());
+      if (!row) {
+        break;
+      }
+      CrashedFrame& c = recovery.crashed.emplace_back();
+      c.job_id = s.Text(0);
+      c.frame = static_cast<int>(s.Int(1));
+      c.crashes = static_cast<int>(s.Int(2));
+      c.failed = c.crashes > max_crashes;
+    }
+  }
+  for (const CrashedFrame& c : recovery.crashed) {
+    if (!c.failed) {
+      continue;
+    }
+    const std::string error =
+        absl::StrCat("the daemon died ", c.crashes, " times while rendering frame ", c.frame,
+                     " (more than limits.max_frame_crashes = ", max_crashes, "); not run again");
+    RN_ASSIGN_OR_RETURN(Statement f, conn_->Prepare("UPDATE frames SET state = 'failed', "
+                                                    "error = ?3 WHERE job_id = ?1 AND frame = ?2"));
+    RN_RETURN_IF_ERROR(f.Bind(1, c.job_id).BindInt(2, c.frame).Bind(3, error).Run());
+    RN_ASSIGN_OR_RETURN(Statement rest, conn_->Prepare("UPDATE frames SET state = 'cancelled' "
+                                                       "WHERE job_id = ?1 AND state IN "
+                                                       "('pending', 'running')"));
+    RN_RETURN_IF_ERROR(rest.Bind(1, c.job_id).Run());
+    RN_ASSIGN_OR_RETURN(Statement j, conn_->Prepare("UPDATE jobs SET state = 'failed', error = ?2, "
+                                                    "finished_at = ?3 WHERE id = ?1"));
+    const double now =
+        std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+    RN_RETURN_IF_ERROR(j.Bind(1, c.job_id).Bind(2, error).Bind(3, now).Run());
+  }
+  RN_RETURN_IF_ERROR(
       conn_->Exec("UPDATE frames SET state = 'pending', started_at = 0 WHERE state = 'running'"));
   RN_RETURN_IF_ERROR(conn_->Exec("UPDATE jobs SET state = 'queued' WHERE state = 'running'"));
-  const int requeued = static_cast<int>(conn_->Changes());
+  recovery.requeued = static_cast<int>(conn_->Changes());
   RN_RETURN_IF_ERROR(tx.Commit());
-  return requeued;
+  return recovery;
 }
 
 absl::StatusOr<std::optional<SceneRecord>> SqliteJobStore::GetScene(const std::string& path) {

@@ -31,6 +31,10 @@ class SqliteJobStore final : public JobStore {
   absl::StatusOr<JobRecord> GetJob(const std::string& id) override;
   absl::StatusOr<std::vector<JobRecord>> ListJobs(int limit,
                                                   std::optional<JobState> state) override;
+  absl::Status ForEachJob(std::optional<JobState> state,
+                          const std::string& after_id,
+                          int limit,
+                          const std::function<bool(const JobRecord&, int)>& visit) override;
   absl::StatusOr<std::vector<JobRecord>> QueuedJobs() override;
   absl::StatusOr<std::vector<FrameRecord>> ListFrames(const std::string& job_id) override;
   absl::Status SetJobState(const std::string& id,
@@ -39,7 +43,7 @@ class SqliteJobStore final : public JobStore {
                            double now) override;
   absl::Status UpdateFrame(const FrameRecord& frame) override;
   absl::Status CancelPendingFrames(const std::string& job_id, double now) override;
-  absl::StatusOr<int> RecoverInterrupted() override;
+  absl::StatusOr<Recovery> RecoverInterrupted(int max_crashes) override;
   absl::StatusOr<std::optional<SceneRecord>> GetScene(const std::string& path) override;
   absl::StatusOr<int> SchemaVersion() override;
   absl::StatusOr<std::map<JobState, int>> CountJobs() override;

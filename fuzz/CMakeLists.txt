@@ -1,5 +1,7 @@
 # libFuzzer targets for the parsers that read untrusted input: the scene JSON parser (with the
-# shade-tree compiler), the glTF importer and the scene bundle (zip) reader. A separate project because it must be built with clang
+# shade-tree compiler), the glTF importer, the scene bundle (zip) reader, the OBJ/MTL loader,
+# image headers (texture loading under a memory budget) and the shade-tree compiler on its own.
+# A separate project because it must be built with clang
 # (-fsanitize=fuzzer); it compiles only the sources those parsers need, instrumented with
 # AddressSanitizer and UndefinedBehaviorSanitizer. Built and run by fuzz/run.sh.
 cmake_minimum_required(VERSION 3.20)
@@ -38,8 +40,17 @@ function(rendernode_fuzzer name)
 endfunction()
 
 set(src ${RENDERNODE_SOURCE_DIR})
+# What loading any asset needs: the file gate, bounded JSON, the resource manager.
+set(asset_sources ${src}/renderer/file_gate.cc ${src}/renderer/json_text.cc
+                  ${src}/renderer/resource_manager.cc ${src}/renderer/scene.cc
+                  ${src}/renderer/content_hash.cc ${src}/renderer/math.cc
+                  ${src}/renderer/mip_texture.cc)
+set(asset_libs OpenImageIO::OpenImageIO tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json
+               TBB::tbb OpenSSL::Crypto absl::status absl::statusor absl::strings
+               absl::str_format)
 rendernode_fuzzer(fuzz_scene_parser
   SOURCES scene_parser_fuzzer.cc ${src}/renderer/scene_loader.cc
+          ${src}/renderer/file_gate.cc ${src}/renderer/json_text.cc
           ${src}/renderer/resource_manager.cc ${src}/renderer/scene.cc
           ${src}/renderer/primitives.cc ${src}/renderer/content_hash.cc ${src}/renderer/math.cc
           ${src}/renderer/spectrum.cc ${src}/renderer/environment_map.cc
@@ -52,6 +63,7 @@ rendernode_fuzzer(fuzz_scene_parser
        OpenSSL::Crypto absl::status absl::statusor absl::strings absl::str_format ${CMAKE_DL_LIBS})
 rendernode_fuzzer(fuzz_gltf_import
   SOURCES gltf_import_fuzzer.cc ${src}/renderer/gltf_import.cc ${src}/renderer/resource_manager.cc
+          ${src}/renderer/file_gate.cc ${src}/renderer/json_text.cc
           ${src}/renderer/scene.cc ${src}/renderer/content_hash.cc ${src}/renderer/math.cc
           ${src}/renderer/mip_texture.cc ${src}/renderer/shade_tree.cc ${src}/renderer/shade_vm.cc
           ${src}/renderer/shade_emit.cc ${src}/renderer/shade_material.cc
@@ -62,3 +74,14 @@ rendernode_fuzzer(fuzz_gltf_import
 rendernode_fuzzer(fuzz_bundle_reader
   SOURCES bundle_reader_fuzzer.cc ${src}/server/bundle_store.cc
   LIBS PkgConfig::LIBZIP OpenSSL::Crypto absl::status absl::statusor absl::strings)
+rendernode_fuzzer(fuzz_obj_loader
+  SOURCES obj_loader_fuzzer.cc ${asset_sources}
+  LIBS ${asset_libs})
+rendernode_fuzzer(fuzz_image_header
+  SOURCES image_header_fuzzer.cc ${asset_sources}
+  LIBS ${asset_libs})
+rendernode_fuzzer(fuzz_shade_graph
+  SOURCES shade_graph_fuzzer.cc ${src}/renderer/shade_tree.cc ${src}/renderer/json_text.cc
+          ${src}/renderer/mip_texture.cc
+  LIBS OpenImageIO::OpenImageIO nlohmann_json::nlohmann_json absl::status absl::statusor
+       absl::strings absl::str_format)

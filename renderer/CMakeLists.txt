@@ -7,9 +7,11 @@ add_library(rendernode_renderer
     cost_partition.cc
     embree_scene.cc
     environment_map.cc
+    file_gate.cc
     gl_context.cc
     gltf_import.cc
     image_io.cc
+    json_text.cc
     lights.cc
     math.cc
     mip_texture.cc

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -14,6 +15,7 @@
 
 #include "common/status_macros.h"
 #include "renderer/content_hash.h"
+#include "renderer/json_text.h"
 #include "renderer/shade_material.h"
 #include "renderer/shade_tree.h"
 
@@ -160,6 +162,8 @@ int Components(int type) {
 // Object transforms are sampled at most this often; animations at most this long.
 constexpr size_t kMaxSamples = 2000;
 constexpr double kMaxFrames = 1e6;
+// Node hierarchies are walked recursively; real ones nest a few dozen levels.
+constexpr size_t kMaxNodeDepth = 256;
 
 class Importer {
  public:
@@ -245,13 +249,27 @@ class Importer {
       return false;
     }
     self->read_files_.push_back(*resolved);
-    std::ifstream in(*resolved, std::ios::binary);
-    if (!in) {
-      *err = absl::StrCat("cannot read ", *resolved);
+    absl::StatusOr<std::string> bytes = self->options_.gate.Read(*resolved);
+    if (!bytes.ok()) {
+      *err = std::string(bytes.status().message());
+      self->refused_ = bytes.status();
       return false;
     }
-    out->assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    out->assign(bytes->begin(), bytes->end());
     return true;
+  }
+
+  // The JSON of a .gltf, or the first chunk of a .glb (12-byte header, then length, type, data).
+  static std::string_view JsonChunk(std::string_view bytes, bool binary) {
+    if (!binary) {
+      return bytes;
+    }
+    if (bytes.size() < 20) {
+      return {};
+    }
+    uint32_t length = 0;
+    std::memcpy(&length, bytes.data() + 12, sizeof(length));
+    return bytes.substr(20, std::min<size_t>(length, bytes.size() - 20));
   }
 
   absl::Status Load() {
@@ -262,12 +280,13 @@ class Importer {
     loader.SetFsCallbacks(fs_callbacks);
     std::string err, warn;
     const std::string ext = fs::path(file_).extension().string();
-    // The top-level file is read here (the asset check has already passed it).
-    std::ifstream in(file_, std::ios::binary);
-    if (!in) {
-      return absl::NotFoundError(absl::StrCat("cannot open ", file_));
+    absl::StatusOr<std::string> read = options_.gate.Read(file_);
+    if (!read.ok()) {
+      return read.status();
     }
-    const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const std::string& bytes = *read;
+    // tinygltf walks the JSON recursively (extras become nested Values): bound its depth first.
+    RN_RETURN_IF_ERROR(CheckJsonDepth(JsonChunk(bytes, ext == ".glb"), file_));
     bool ok = false;
     if (ext == ".glb") {
       ok = loader.LoadBinaryFromMemory(&model_, &err, &warn,
@@ -324,6 +343,13 @@ class Importer {
     if (a.sparse.isSparse) {
       return Error(absl::StrCat(what, ": accessor ", index, " is sparse (not supported)"));
     }
+    // Bounded before anything is allocated: an accessor cannot hold more elements than its
+    // buffer has bytes (nor, without a buffer, more than the job's budget allows).
+    const size_t max_count =
+        static_cast<size_t>(options_.gate.budget()) / (4 * static_cast<size_t>(n));
+    if (a.count > max_count) {
+      return Error(absl::StrCat(what, ": accessor ", index, " claims ", a.count, " elements"));
+    }
     std::vector<float> out(a.count * static_cast<size_t>(n), 0.0f);
     if (a.bufferView < 0) {
       return out;  // all zeros, as the specification says
@@ -340,7 +366,11 @@ class Importer {
     const size_t element = static_cast<size_t>(size) * static_cast<size_t>(n);
     const size_t stride = v.byteStride > 0 ? v.byteStride : element;
     const size_t start = v.byteOffset + a.byteOffset;
-    if (a.count > 0 && (start + (a.count - 1) * stride + element > data.size() ||
+    // Each term is below the buffer's size before any sum, so the sums cannot wrap around.
+    const bool inside = v.byteOffset <= data.size() && a.byteOffset <= data.size() &&
+                        stride <= data.size() && element <= data.size() &&
+                        v.byteLength <= data.size() && a.count <= data.size();
+    if (a.count > 0 && (!inside || start + (a.count - 1) * stride + element > data.size() ||
                         a.byteOffset + (a.count - 1) * stride + element > v.byteLength)) {
       return Error(absl::StrCat(what, ": accessor ", index, " reads past its buffer"));
     }
@@ -695,7 +725,7 @@ class Importer {
         static_cast<size_t>(image.bufferView) < model_.bufferViews.size()) {
       const tinygltf::BufferView& v = model_.bufferViews[static_cast<size_t>(image.bufferView)];
       const auto& data = model_.buffers.at(static_cast<size_t>(v.buffer)).data;
-      if (v.byteOffset + v.byteLength > data.size()) {
+      if (v.byteOffset > data.size() || v.byteLength > data.size() - v.byteOffset) {
         return Error(absl::StrCat(what, ": image ", t.source, " reads past its buffer"));
       }
       bytes.assign(data.begin() + static_cast<std::ptrdiff_t>(v.byteOffset),
@@ -883,7 +913,8 @@ class Importer {
     const json graph = {{"nodes", nodes}, {"outputs", outputs}};
     RN_ASSIGN_OR_RETURN(ShadeCompileResult compiled, CompileShadeGraph(graph, compile));
     RN_RETURN_IF_ERROR(AttachShadeTree(std::move(compiled.program), ShadeBackend::kBytecode,
-                                       resources_, absl::StrCat(file_, ": ", what), &m, nullptr));
+                                       resources_, absl::StrCat(file_, ": ", what), &m, nullptr,
+                                       options_.gate));
     const int at = static_cast<int>(out_.materials.size());
     out_.materials.push_back(std::move(m));
     if (index >= 0) {
@@ -915,6 +946,10 @@ class Importer {
     }
     if (std::find(path->begin(), path->end(), index) != path->end()) {
       return Error(absl::StrCat("nodes[", index, "] is its own ancestor"));
+    }
+    if (path->size() >= kMaxNodeDepth) {
+      return Error(absl::StrCat("nodes[", index, "]: the node hierarchy nests more than ",
+                                kMaxNodeDepth, " levels deep"));
     }
     path->push_back(index);
     const tinygltf::Node& n = model_.nodes[static_cast<size_t>(index)];
@@ -1047,7 +1082,14 @@ class Importer {
 absl::StatusOr<GltfImport> ImportGltf(const std::string& file,
                                       const GltfImportOptions& options,
                                       ResourceManager& resources) {
-  return Importer(file, options, resources).Run();
+  try {
+    return Importer(file, options, resources).Run();
+  } catch (const std::exception& e) {
+    // tinygltf's containers throw (at(), bad_alloc) on inputs the checks above did not foresee:
+    // a malformed file fails its job, never the process.
+    return absl::InvalidArgumentError(
+        absl::StrCat(file, ": not a valid glTF 2.0 file: ", Snippet(e.what(), 120)));
+  }
 }
 
 }  // namespace rendernode::renderer

@@ -14,6 +14,7 @@
 
 #include <absl/status/statusor.h>
 
+#include "renderer/file_gate.h"
 #include "renderer/resource_manager.h"
 #include "renderer/scene.h"
 
@@ -30,6 +31,8 @@ struct GltfImportOptions {
   // Decides whether an external file (buffer, image) the glTF references may be read, as the
   // scene's asset check; returns its absolute path and records it for the content hash.
   std::function<absl::StatusOr<std::string>(const std::string& path)> resolve;
+  // Every file is opened through it (the glTF file itself included).
+  FileGate gate;
 };
 
 struct GltfImport {

@@ -7,6 +7,7 @@
 #include <absl/strings/str_cat.h>
 
 #include "renderer/bsdf.h"
+#include "renderer/json_text.h"
 #include "renderer/sampling.h"
 
 namespace rendernode::renderer {
@@ -84,15 +85,16 @@ absl::StatusOr<std::vector<LensElement>> RealisticLens::Parse(const std::string&
     LensElement e;
     std::string rest;
     if (!(fields >> e.radius >> e.thickness >> e.ior >> e.aperture_diameter) || (fields >> rest)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(file, ": line ", number,
-                       ": expected \"radius thickness ior aperture\" (mm), got \"", line, "\""));
+      return absl::InvalidArgumentError(absl::StrCat(
+          file, ": line ", number, ": expected \"radius thickness ior aperture\" (mm), got \"",
+          Snippet(line), "\""));
     }
     if (!std::isfinite(e.radius) || !(e.thickness >= 0) || !(e.ior == 0 || e.ior >= 1) ||
         !(e.aperture_diameter > 0) || e.thickness > 1e4f || e.ior > 4) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          file, ": line ", number,
-          ": thickness must be >= 0, ior 0 (air) or in [1, 4], aperture > 0, got \"", line, "\""));
+      return absl::InvalidArgumentError(
+          absl::StrCat(file, ": line ", number,
+                       ": thickness must be >= 0, ior 0 (air) or in [1, 4], aperture > 0, got \"",
+                       Snippet(line), "\""));
     }
     if (e.radius != 0 && std::abs(e.radius) < e.aperture_diameter / 2) {
       return absl::InvalidArgumentError(absl::StrCat(file, ": line ", number,

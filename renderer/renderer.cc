@@ -500,8 +500,13 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
       const TileRect& tile = tiles[t];
       TileCounters counters;
       const int64_t cpu_start = ThreadCpuNanoseconds();
+      // Checked per pixel as well: one tile of an expensive scene can take minutes, and a
+      // cancelled frame (or a node shutting down) must stop within a second.
       for (int y = tile.y0; y < tile.y1; ++y) {
         for (int x = tile.x0; x < tile.x1; ++x) {
+          if (cancel != nullptr && cancel->IsCancelled()) {
+            return;
+          }
           RenderPixel(ctx, x, y, first, last, final_pass, &acc, &images, &counters);
         }
       }

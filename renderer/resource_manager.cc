@@ -9,6 +9,7 @@
 #include <fstream>
 #include <sstream>
 
+#include <OpenImageIO/filesystem.h>
 #include <OpenImageIO/imagebuf.h>
 #include <OpenImageIO/imagebufalgo.h>
 #include <OpenImageIO/imageio.h>
@@ -17,6 +18,7 @@
 
 #include "common/status_macros.h"
 #include "renderer/content_hash.h"
+#include "renderer/json_text.h"
 
 namespace rendernode::renderer {
 namespace fs = std::filesystem;
@@ -26,14 +28,110 @@ float SrgbToLinear(float c) {
   return c <= 0.04045f ? c / 12.92f : std::pow((c + 0.055f) / 1.055f, 2.4f);
 }
 
+// No image side may exceed this, whatever the budget.
+constexpr int64_t kMaxImageSide = 65536;
+
+// RESOURCE_EXHAUSTED when decoding a width x height image of `channels` floats (and its linear
+// RGB copy) would not fit `budget` bytes; INVALID_ARGUMENT for absurd dimensions.
+absl::Status CheckImageSize(
+    const std::string& path, int64_t width, int64_t height, int64_t channels, int64_t budget) {
+  if (width < 1 || height < 1 || channels < 1 || width > kMaxImageSide || height > kMaxImageSide ||
+      channels > 64) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": image of ", width, "x", height, "x",
+                                                   channels, " (at most ", kMaxImageSide,
+                                                   " pixels a side)"));
+  }
+  const int64_t bytes = width * height * (channels + 3) * static_cast<int64_t>(sizeof(float));
+  if (bytes > budget) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat(path, ": a ", width, "x", height, " image needs ", bytes >> 20,
+                     " MiB to decode; the job's budget is ", budget >> 20, " MiB"));
+  }
+  return absl::OkStatus();
+}
+
+// Values beyond this are refused in geometry: Embree's float arithmetic means nothing there.
+constexpr float kMaxCoordinate = 1e15f;
+// Faces with more corners are refused before triangulation (which is quadratic in them).
+constexpr int kMaxFaceCorners = 4096;
+
+bool Finite(const std::vector<float>& values, size_t* bad) {
+  for (size_t i = 0; i < values.size(); ++i) {
+    if (!std::isfinite(values[i]) || std::abs(values[i]) > kMaxCoordinate) {
+      *bad = i;
+      return false;
+    }
+  }
+  return true;
+}
+
+// Every vertex, normal and uv finite; named by its OBJ statement and 1-based number.
+absl::Status CheckFinite(const tinyobj::attrib_t& attrib, const std::string& file) {
+  size_t bad = 0;
+  if (!Finite(attrib.vertices, &bad)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        file, ": v ", bad / 3 + 1, ": coordinate is not finite or beyond +-", kMaxCoordinate));
+  }
+  if (!Finite(attrib.normals, &bad)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(file, ": vn ", bad / 3 + 1, ": component is not finite"));
+  }
+  if (!Finite(attrib.texcoords, &bad)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(file, ": vt ", bad / 2 + 1, ": component is not finite"));
+  }
+  return absl::OkStatus();
+}
+
+// Faces of more than kMaxFaceCorners corners, found by one pass over the text.
+absl::Status CheckFaceSizes(std::string_view text, const std::string& file) {
+  int64_t line = 1;
+  for (size_t at = 0; at < text.size(); ++line) {
+    size_t end = text.find('\n', at);
+    end = end == std::string_view::npos ? text.size() : end;
+    const std::string_view l = text.substr(at, end - at);
+    if (l.size() > 2 && l[0] == 'f' && (l[1] == ' ' || l[1] == '\t')) {
+      int corners = 0;
+      bool in_token = false;
+      for (const char c : l.substr(1)) {
+        const bool space = c == ' ' || c == '\t' || c == '\r';
+        corners += !space && !in_token ? 1 : 0;
+        in_token = !space;
+      }
+      if (corners > kMaxFaceCorners) {
+        return absl::InvalidArgumentError(absl::StrCat(file, ": line ", line, ": a face of ",
+                                                       corners, " corners (at most ",
+                                                       kMaxFaceCorners, ")"));
+      }
+    }
+    at = end + 1;
+  }
+  return absl::OkStatus();
+}
+
 // One shape of a tinyobj result as an indexed mesh, sharing vertices with identical
-// position/normal/uv index triples.
-std::shared_ptr<Mesh> ConvertShape(const tinyobj::attrib_t& attrib, const tinyobj::shape_t& shape) {
+// position/normal/uv index triples. Every index is checked against its array: tinyobj turns
+// relative (negative) and out-of-range indices into numbers it does not check.
+absl::StatusOr<std::shared_ptr<Mesh>> ConvertShape(const tinyobj::attrib_t& attrib,
+                                                   const tinyobj::shape_t& shape,
+                                                   const std::string& file) {
+  const auto count = [](const std::vector<float>& v, size_t n) {
+    return static_cast<int64_t>(v.size() / n);
+  };
+  const int64_t vertices = count(attrib.vertices, 3), normals = count(attrib.normals, 3),
+                texcoords = count(attrib.texcoords, 2);
   auto mesh = std::make_shared<Mesh>();
   std::map<std::tuple<int, int, int>, uint32_t> remap;
   bool has_normals = true;
   bool has_uvs = true;
   for (const tinyobj::index_t& idx : shape.mesh.indices) {
+    if (idx.vertex_index < 0 || idx.vertex_index >= vertices || idx.normal_index >= normals ||
+        idx.texcoord_index >= texcoords) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(file, ": shape \"", Snippet(shape.name), "\": a face refers to vertex ",
+                       idx.vertex_index + 1, ", uv ", idx.texcoord_index + 1, ", normal ",
+                       idx.normal_index + 1, " of ", vertices, ", ", texcoords, ", ", normals));
+    }
     has_normals = has_normals && idx.normal_index >= 0;
     has_uvs = has_uvs && idx.texcoord_index >= 0;
   }
@@ -64,6 +162,41 @@ std::shared_ptr<Mesh> ConvertShape(const tinyobj::attrib_t& attrib, const tinyob
   }
   return mesh;
 }
+
+// `mtllib` files read through the job's gate, relative to the OBJ's directory; the files read
+// are remembered so a cached OBJ is checked again for the next job.
+class GatedMaterialReader final : public tinyobj::MaterialReader {
+ public:
+  GatedMaterialReader(fs::path dir, const FileGate& gate) : dir_(std::move(dir)), gate_(gate) {}
+
+  bool operator()(const std::string& name,
+                  std::vector<tinyobj::material_t>* materials,
+                  std::map<std::string, int>* names,
+                  std::string* warn,
+                  std::string* err) override {
+    const fs::path file = fs::path(name).is_absolute() ? fs::path(name) : dir_ / name;
+    absl::StatusOr<std::string> text = gate_.Read(file.string());
+    if (!text.ok()) {
+      if (!absl::IsNotFound(text.status())) {
+        status_ = text.status();
+      }
+      // A missing MTL is a warning in tinyobj (the materials fall back to defaults).
+      return false;
+    }
+    files_.push_back(file.string());
+    std::istringstream in(*text);
+    tinyobj::LoadMtl(names, materials, &in, warn, err);
+    return true;
+  }
+  const absl::Status& status() const { return status_; }
+  const std::vector<std::string>& files() const { return files_; }
+
+ private:
+  const fs::path dir_;
+  const FileGate& gate_;
+  absl::Status status_;
+  std::vector<std::string> files_;
+};
 
 }  // namespace
 
@@ -114,29 +247,47 @@ absl::StatusOr<ResourceManager::Key> ResourceManager::KeyFor(const std::string& 
   return key;
 }
 
-absl::StatusOr<std::shared_ptr<const ObjFile>> ResourceManager::LoadObj(const std::string& path) {
+absl::StatusOr<std::shared_ptr<const ObjFile>> ResourceManager::LoadObj(const std::string& path,
+                                                                        const FileGate& gate) {
   RN_ASSIGN_OR_RETURN(const Key key, KeyFor(path));
   {
     std::lock_guard lock(mu_);
     if (auto it = objs_.find(key); it != objs_.end()) {
+      // Loaded for another job: its MTL files must pass this job's check too.
+      for (const std::string& mtl : it->second->mtl_files) {
+        RN_RETURN_IF_ERROR(gate.Allow(mtl));
+      }
       return it->second;
     }
   }
-  tinyobj::ObjReaderConfig config;
-  config.triangulate = true;
-  config.vertex_color = false;
-  config.mtl_search_path = fs::path(key.path).parent_path().string();
-  tinyobj::ObjReader reader;
-  if (!reader.ParseFromFile(key.path, config)) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": cannot parse OBJ: ", reader.Error()));
+  RN_ASSIGN_OR_RETURN(const std::string text, gate.Read(path));
+  RN_RETURN_IF_ERROR(CheckFaceSizes(text, path));
+  tinyobj::attrib_t attrib;
+  std::vector<tinyobj::shape_t> shapes;
+  std::vector<tinyobj::material_t> materials;
+  std::string warn, err;
+  GatedMaterialReader mtl(fs::path(key.path).parent_path(), gate);
+  std::istringstream in(text);
+  const bool parsed = tinyobj::LoadObj(&attrib, &shapes, &materials, &warn, &err, &in, &mtl,
+                                       /*triangulate=*/true, /*default_vcols_fallback=*/false);
+  if (!mtl.status().ok()) {
+    return absl::Status(mtl.status().code(),
+                        absl::StrCat(path, ": mtllib: ", mtl.status().message()));
   }
+  if (!parsed) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": cannot parse OBJ: ", Snippet(err, 200)));
+  }
+  RN_RETURN_IF_ERROR(CheckFinite(attrib, path));
   auto obj = std::make_shared<ObjFile>();
-  for (const tinyobj::shape_t& shape : reader.GetShapes()) {
-    obj->shapes.emplace_back(shape.name, ConvertShape(reader.GetAttrib(), shape));
+  obj->mtl_files = mtl.files();
+  for (const tinyobj::shape_t& shape : shapes) {
+    RN_ASSIGN_OR_RETURN(std::shared_ptr<Mesh> mesh, ConvertShape(attrib, shape, path));
+    obj->shapes.emplace_back(shape.name, std::move(mesh));
     obj->shape_material.push_back(shape.mesh.material_ids.empty() ? -1
                                                                   : shape.mesh.material_ids[0]);
   }
-  for (const tinyobj::material_t& m : reader.GetMaterials()) {
+  for (const tinyobj::material_t& m : materials) {
     ObjMaterial out;
     out.name = m.name;
     out.kd = Vec3(m.diffuse[0], m.diffuse[1], m.diffuse[2]);
@@ -165,22 +316,29 @@ ResourceManager::ResourceManager(std::string cache_dir) : cache_dir_(std::move(c
 
 ResourceManager::~ResourceManager() = default;
 
-absl::StatusOr<std::shared_ptr<const Texture>> ResourceManager::LoadTexture(
-    const std::string& path, TextureColorSpace color) {
+absl::StatusOr<std::shared_ptr<const Texture>> ResourceManager::LoadTexture(const std::string& path,
+                                                                            TextureColorSpace color,
+                                                                            const FileGate& gate) {
   RN_ASSIGN_OR_RETURN(const Key key, KeyFor(path));
   {
     std::lock_guard lock(mu_);
     if (auto it = textures_.find({key, color}); it != textures_.end()) {
+      RN_RETURN_IF_ERROR(gate.Allow(key.path));
       return it->second;
     }
   }
-  auto input = OIIO::ImageInput::open(key.path);
+  // Decoded from the bytes read through the gate (the name picks the format), and only after
+  // its header's dimensions fit the job's budget: a small file can claim a huge image.
+  RN_ASSIGN_OR_RETURN(std::string bytes, gate.Read(key.path));
+  OIIO::Filesystem::IOMemReader memory(bytes.data(), bytes.size());
+  auto input = OIIO::ImageInput::open(key.path, nullptr, &memory);
   if (!input) {
     return absl::InvalidArgumentError(
-        absl::StrCat(path, ": cannot read image: ", OIIO::geterror()));
+        absl::StrCat(path, ": cannot read image: ", Snippet(OIIO::geterror(), 200)));
   }
   const OIIO::ImageSpec& spec = input->spec();
   const int channels = spec.nchannels;
+  RN_RETURN_IF_ERROR(CheckImageSize(path, spec.width, spec.height, channels, gate.budget()));
   std::vector<float> pixels(static_cast<size_t>(spec.width) * spec.height * channels);
   if (!input->read_image(0, 0, 0, channels, OIIO::TypeDesc::FLOAT, pixels.data())) {
     return absl::InvalidArgumentError(
@@ -209,20 +367,23 @@ absl::StatusOr<std::shared_ptr<const Texture>> ResourceManager::LoadTexture(
 }
 
 absl::StatusOr<std::shared_ptr<const MipTexture>> ResourceManager::LoadMipTexture(
-    const std::string& path, TextureColorSpace color) {
+    const std::string& path, TextureColorSpace color, const FileGate& gate) {
   RN_ASSIGN_OR_RETURN(const Key key, KeyFor(path));
   {
     std::lock_guard lock(mu_);
     if (auto it = mip_textures_.find({key, color}); it != mip_textures_.end()) {
+      RN_RETURN_IF_ERROR(gate.Allow(key.path));
+      RN_RETURN_IF_ERROR(
+          CheckImageSize(path, it->second->width(), it->second->height(), 3, gate.budget()));
       return it->second;
     }
   }
-  RN_ASSIGN_OR_RETURN(const std::string hash, FileHash(path));
+  RN_ASSIGN_OR_RETURN(const std::string hash, FileHash(path, gate));
   const fs::path dir = fs::path(cache_dir_) / "textures";
   const fs::path file = dir / absl::StrCat(hash.substr(0, 32), "-", ColorSpaceName(color), ".exr");
   std::error_code ec;
   if (!fs::exists(file, ec)) {
-    RN_ASSIGN_OR_RETURN(const std::shared_ptr<const Texture> image, LoadTexture(path, color));
+    RN_ASSIGN_OR_RETURN(const std::shared_ptr<const Texture> image, LoadTexture(path, color, gate));
     fs::create_directories(dir, ec);
     if (ec) {
       return absl::UnavailableError(
@@ -291,21 +452,18 @@ absl::StatusOr<std::shared_ptr<const MipTexture>> ResourceManager::LoadMipTextur
   return mip_textures_.try_emplace({key, color}, std::move(texture)).first->second;
 }
 
-absl::StatusOr<std::string> ResourceManager::FileHash(const std::string& path) {
+absl::StatusOr<std::string> ResourceManager::FileHash(const std::string& path,
+                                                      const FileGate& gate) {
   RN_ASSIGN_OR_RETURN(const Key key, KeyFor(path));
   {
     std::lock_guard lock(mu_);
     if (auto it = hashes_.find(key); it != hashes_.end()) {
+      RN_RETURN_IF_ERROR(gate.Allow(key.path));
       return it->second;
     }
   }
-  std::ifstream in(key.path, std::ios::binary);
-  if (!in) {
-    return absl::NotFoundError(absl::StrCat("cannot open ", path));
-  }
-  std::ostringstream bytes;
-  bytes << in.rdbuf();
-  std::string hash = Sha256Hex(bytes.str());
+  RN_ASSIGN_OR_RETURN(const std::string bytes, gate.Read(key.path));
+  std::string hash = Sha256Hex(bytes);
   std::lock_guard lock(mu_);
   return hashes_.try_emplace(key, std::move(hash)).first->second;
 }

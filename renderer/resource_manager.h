@@ -14,6 +14,7 @@
 
 #include <absl/status/statusor.h>
 
+#include "renderer/file_gate.h"
 #include "renderer/mip_texture.h"
 #include "renderer/scene.h"
 
@@ -34,7 +35,8 @@ struct ObjMaterial {
 struct ObjFile {
   std::vector<std::pair<std::string, std::shared_ptr<const Mesh>>> shapes;
   std::vector<ObjMaterial> materials;
-  std::vector<int> shape_material;  // per shape: index into materials of its first face, or -1
+  std::vector<int> shape_material;     // per shape: index into materials of its first face, or -1
+  std::vector<std::string> mtl_files;  // the MTL files read with it
 
   std::shared_ptr<const Mesh> Find(const std::string& name) const;
   // All shapes merged into one mesh.
@@ -51,17 +53,26 @@ class ResourceManager {
   ResourceManager& operator=(const ResourceManager&) = delete;
 
   // NOT_FOUND if the file is missing, INVALID_ARGUMENT if it cannot be parsed.
-  absl::StatusOr<std::shared_ptr<const ObjFile>> LoadObj(const std::string& path);
-  // Textures are converted to linear RGB: 8-bit and sRGB-tagged images are linearised.
+  // Every file is read through `gate` (the OBJ, its MTL files); a face index outside its array,
+  // a non-finite vertex, normal or uv and a face of more than 4096 corners are INVALID_ARGUMENT.
+  absl::StatusOr<std::shared_ptr<const ObjFile>> LoadObj(const std::string& path,
+                                                         const FileGate& gate = {});
+  // Textures are converted to linear RGB: 8-bit and sRGB-tagged images are linearised. The
+  // file is read through `gate`; an image whose header claims more pixels than the gate's
+  // budget allows is RESOURCE_EXHAUSTED before any pixel is decoded.
   absl::StatusOr<std::shared_ptr<const Texture>> LoadTexture(
-      const std::string& path, TextureColorSpace color = TextureColorSpace::kAuto);
+      const std::string& path,
+      TextureColorSpace color = TextureColorSpace::kAuto,
+      const FileGate& gate = {});
   // The same image as a MIP-mapped texture for the TextureSystem (converted into the cache
   // directory once per source content and colour space).
   absl::StatusOr<std::shared_ptr<const MipTexture>> LoadMipTexture(
-      const std::string& path, TextureColorSpace color = TextureColorSpace::kAuto);
+      const std::string& path,
+      TextureColorSpace color = TextureColorSpace::kAuto,
+      const FileGate& gate = {});
   const std::string& cache_dir() const { return cache_dir_; }
   // SHA-256 (hex) of a file's bytes, cached like the assets.
-  absl::StatusOr<std::string> FileHash(const std::string& path);
+  absl::StatusOr<std::string> FileHash(const std::string& path, const FileGate& gate = {});
 
   // How many times a file was actually read from disk (for tests and statistics).
   int64_t disk_loads() const;

@@ -15,6 +15,7 @@
 #include "renderer/content_hash.h"
 #include "renderer/environment_map.h"
 #include "renderer/gltf_import.h"
+#include "renderer/json_text.h"
 #include "renderer/primitives.h"
 #include "renderer/realistic_lens.h"
 #include "renderer/shade_material.h"
@@ -28,8 +29,7 @@ using nlohmann::json;
 namespace {
 
 std::string Show(const json& value) {
-  std::string s = value.dump();
-  return s.size() > 60 ? s.substr(0, 57) + "..." : s;
+  return ShowJson(value);
 }
 
 // A JSON object being read: remembers which keys were consumed so that unknown keys can be
@@ -168,12 +168,12 @@ class SceneParser {
               std::string base_dir,
               std::string text_hash,
               ResourceManager& resources,
-              const AssetCheck& check)
+              const FileGate& gate)
       : path_(std::move(path)),
         base_dir_(std::move(base_dir)),
         text_hash_(std::move(text_hash)),
         resources_(resources),
-        check_(check) {}
+        gate_(gate) {}
 
   absl::StatusOr<Scene> Parse(const json& root) {
     ObjectReader top(root, path_, "");
@@ -296,6 +296,7 @@ class SceneParser {
     options.fps = static_cast<float>(fps);
     options.frame_offset = static_cast<float>(scene_.settings.frame_start);
     options.resolve = [this](const std::string& p) { return ResolveFile(p); };
+    options.gate = gate_;
     absl::StatusOr<GltfImport> g = ImportGltf(file, options, resources_);
     if (g.ok() && g->cameras.empty()) {
       options.cameras_only = false;  // to frame the meshes
@@ -448,10 +449,12 @@ class SceneParser {
                      "remove fov_y");
     }
     RN_ASSIGN_OR_RETURN(const std::string file, ResolveAsset(r, "lens"));
-    std::ifstream in(file);
-    std::ostringstream text;
-    text << in.rdbuf();
-    absl::StatusOr<std::vector<LensElement>> elements = RealisticLens::Parse(text.str(), file);
+    absl::StatusOr<std::string> text = gate_.Read(file);
+    if (!text.ok()) {
+      return absl::Status(text.status().code(), absl::StrCat(path_, ": ", r.Field("lens"), ": ",
+                                                             text.status().message()));
+    }
+    absl::StatusOr<std::vector<LensElement>> elements = RealisticLens::Parse(*text, file);
     if (!elements.ok()) {
       return absl::Status(elements.status().code(), absl::StrCat(path_, ": ", r.Field("lens"), ": ",
                                                                  elements.status().message()));
@@ -505,9 +508,7 @@ class SceneParser {
   // without the field (the caller names it).
   absl::StatusOr<std::string> ResolveFile(const std::string& rel) {
     const fs::path p = fs::path(rel).is_absolute() ? fs::path(rel) : fs::path(base_dir_) / rel;
-    if (check_) {
-      RN_RETURN_IF_ERROR(check_(p.string()));
-    }
+    RN_RETURN_IF_ERROR(gate_.Allow(p.string()));
     if (!fs::is_regular_file(p)) {
       return absl::NotFoundError(absl::StrCat("asset file not found: ", p.string()));
     }
@@ -575,7 +576,7 @@ class SceneParser {
     }
     std::string warning;
     RN_RETURN_IF_ERROR(AttachShadeTree(std::move(compiled.program), backend, resources_,
-                                       absl::StrCat(path_, ": ", where), m, &warning));
+                                       absl::StrCat(path_, ": ", where), m, &warning, gate_));
     if (!warning.empty()) {
       scene_.warnings.push_back(absl::StrCat(path_, ": ", where, ": ", warning));
     }
@@ -603,7 +604,7 @@ class SceneParser {
       color = BlackbodyRgb(kelvin);
     } else if (e.Has("spectrum")) {
       RN_ASSIGN_OR_RETURN(const std::string file, ResolveAsset(e, "spectrum"));
-      absl::StatusOr<SampledSpectrum> spectrum = ReadSpectrumCsv(file);
+      absl::StatusOr<SampledSpectrum> spectrum = ReadSpectrumCsv(file, gate_);
       if (!spectrum.ok()) {
         return absl::Status(
             spectrum.status().code(),
@@ -657,7 +658,8 @@ class SceneParser {
     RN_ASSIGN_OR_RETURN(m.base_color, r.Vector("base_color", default_color, 0.0, 1.0));
     if (r.Has("base_color_texture")) {
       RN_ASSIGN_OR_RETURN(const std::string file, ResolveAsset(r, "base_color_texture"));
-      RN_ASSIGN_OR_RETURN(m.base_color_texture, resources_.LoadMipTexture(file));
+      RN_ASSIGN_OR_RETURN(m.base_color_texture,
+                          resources_.LoadMipTexture(file, TextureColorSpace::kAuto, gate_));
     }
     const double default_roughness = m.type == MaterialType::kConductor ? 0.3 : 0.0;
     RN_ASSIGN_OR_RETURN(m.roughness, r.Number("roughness", default_roughness, 0.0, 1.0));
@@ -703,7 +705,8 @@ class SceneParser {
     }
     if (has_mesh) {
       RN_ASSIGN_OR_RETURN(const std::string file, ResolveAsset(r, "mesh"));
-      RN_ASSIGN_OR_RETURN(const std::shared_ptr<const ObjFile> obj, resources_.LoadObj(file));
+      RN_ASSIGN_OR_RETURN(const std::shared_ptr<const ObjFile> obj,
+                          resources_.LoadObj(file, gate_));
       if (!r.Has("shape")) {
         return obj->shapes.size() == 1 ? obj->shapes.front().second : obj->Merged();
       }
@@ -777,6 +780,7 @@ class SceneParser {
     }
     RN_RETURN_IF_ERROR(r.CheckNoUnknownKeys());
     options.resolve = [this](const std::string& p) { return ResolveFile(p); };
+    options.gate = gate_;
     absl::StatusOr<GltfImport> g = ImportGltf(file, options, resources_);
     if (!g.ok()) {
       return absl::Status(g.status().code(),
@@ -907,7 +911,7 @@ class SceneParser {
   absl::StatusOr<std::vector<std::tuple<std::string, std::shared_ptr<const Mesh>, int>>> MtlParts(
       ObjectReader& r) {
     RN_ASSIGN_OR_RETURN(const std::string file, ResolveAsset(r, "mesh"));
-    RN_ASSIGN_OR_RETURN(const std::shared_ptr<const ObjFile> obj, resources_.LoadObj(file));
+    RN_ASSIGN_OR_RETURN(const std::shared_ptr<const ObjFile> obj, resources_.LoadObj(file, gate_));
     std::string only;
     if (r.Has("shape")) {
       RN_ASSIGN_OR_RETURN(only, r.String("shape", std::nullopt));
@@ -958,14 +962,8 @@ class SceneParser {
       m.base_color = mtl.kd;
       if (!mtl.map_kd.empty()) {
         const fs::path texture = fs::path(obj_file).parent_path() / mtl.map_kd;
-        if (check_) {
-          if (absl::Status s = check_(texture.string()); !s.ok()) {
-            return absl::Status(s.code(), absl::StrCat(path_, ": ", r.Field("mesh"), ": ", mtl.name,
-                                                       ".map_Kd: ", s.message()));
-          }
-        }
         absl::StatusOr<std::shared_ptr<const MipTexture>> image =
-            resources_.LoadMipTexture(texture.string());
+            resources_.LoadMipTexture(texture.string(), TextureColorSpace::kAuto, gate_);
         if (!image.ok()) {
           return absl::Status(image.status().code(),
                               absl::StrCat(path_, ": ", r.Field("mesh"), ": ", mtl.name,
@@ -1067,7 +1065,8 @@ class SceneParser {
       if (r.Has("map")) {
         // A lat-long image (linear radiance), scaled by `radiance` (default 1).
         RN_ASSIGN_OR_RETURN(const std::string file, ResolveAsset(r, "map"));
-        absl::StatusOr<std::shared_ptr<const Texture>> image = resources_.LoadTexture(file);
+        absl::StatusOr<std::shared_ptr<const Texture>> image =
+            resources_.LoadTexture(file, TextureColorSpace::kAuto, gate_);
         if (!image.ok()) {
           return absl::Status(image.status().code(), absl::StrCat(path_, ": ", r.Field("map"), ": ",
                                                                   image.status().message()));
@@ -1102,7 +1101,7 @@ class SceneParser {
   absl::Status ComputeContentHash() {
     std::string all = text_hash_;
     for (const std::string& asset : assets_) {
-      RN_ASSIGN_OR_RETURN(const std::string h, resources_.FileHash(asset));
+      RN_ASSIGN_OR_RETURN(const std::string h, resources_.FileHash(asset, gate_));
       absl::StrAppend(&all, h);
     }
     scene_.content_hash = assets_.empty() ? all : Sha256Hex(all);
@@ -1118,7 +1117,7 @@ class SceneParser {
   ShadeBlockLibrary shader_blocks_;
   bool frames_given_ = false;
   std::vector<std::string> assets_;
-  const AssetCheck& check_;
+  const FileGate& gate_;
 };
 
 }  // namespace
@@ -1127,36 +1126,30 @@ absl::StatusOr<Scene> ParseScene(std::string_view text,
                                  const std::string& path,
                                  const std::string& base_dir,
                                  ResourceManager& resources,
-                                 const AssetCheck& check) {
+                                 const FileGate& gate) {
   json root;
+  RN_RETURN_IF_ERROR(ParseJsonText(text, path, &root));
   try {
-    root = json::parse(text);
-  } catch (const json::exception& e) {
-    // parse_error, and out_of_range for numbers beyond double (found by fuzzing).
-    return absl::InvalidArgumentError(absl::StrCat(path, ": malformed JSON: ", e.what()));
-  }
-  try {
-    return SceneParser(path, base_dir, Sha256Hex(text), resources, check).Parse(root);
+    return SceneParser(path, base_dir, Sha256Hex(text), resources, gate).Parse(root);
   } catch (const json::exception& e) {
     // The parser checks types before reading values; this is a last line of defence so that a
     // scene can never take the daemon down.
-    return absl::InvalidArgumentError(absl::StrCat(path, ": invalid scene: ", e.what()));
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": invalid scene: ", Snippet(e.what(), 200)));
   }
 }
 
 absl::StatusOr<Scene> LoadScene(const std::string& path,
                                 ResourceManager& resources,
-                                const AssetCheck& check) {
+                                const FileGate& gate) {
   std::error_code ec;
   if (!fs::is_regular_file(path, ec)) {
     return absl::NotFoundError(absl::StrCat("scene file not found: ", path));
   }
-  std::ifstream in(path, std::ios::binary);
-  if (!in) {
-    return absl::NotFoundError(absl::StrCat("cannot open scene file: ", path));
+  absl::StatusOr<std::string> text = gate.Read(path);
+  if (!text.ok()) {
+    return text.status();
   }
-  std::ostringstream text;
-  text << in.rdbuf();
   const fs::path absolute = fs::absolute(path, ec);
   const std::string ext = absolute.extension().string();
   if (ext == ".gltf" || ext == ".glb") {
@@ -1167,7 +1160,7 @@ absl::StatusOr<Scene> LoadScene(const std::string& path,
                           {"materials", json::array()},
                           {"objects", {{{"name", absolute.stem().string()}, {"gltf", file}}}}};
     absl::StatusOr<Scene> scene =
-        ParseScene(wrapper.dump(), file, absolute.parent_path().string(), resources, check);
+        ParseScene(wrapper.dump(), file, absolute.parent_path().string(), resources, gate);
     if (scene.ok() && std::none_of(scene->lights.begin(), scene->lights.end(),
                                    [](const Light& l) { return l.type != LightType::kMesh; })) {
       Light sky;
@@ -1181,8 +1174,7 @@ absl::StatusOr<Scene> LoadScene(const std::string& path,
     }
     return scene;
   }
-  return ParseScene(text.str(), absolute.string(), absolute.parent_path().string(), resources,
-                    check);
+  return ParseScene(*text, absolute.string(), absolute.parent_path().string(), resources, gate);
 }
 
 }  // namespace rendernode::renderer

@@ -11,25 +11,22 @@
 
 #include <absl/status/statusor.h>
 
+#include "renderer/file_gate.h"
 #include "renderer/resource_manager.h"
 #include "renderer/scene.h"
 
 namespace rendernode::renderer {
 
-// Decides whether an asset file may be read (e.g. confinement to allowed directories); its
-// error is returned as is, prefixed with the scene file and field naming the asset.
-using AssetCheck = std::function<absl::Status(const std::string& path)>;
-
 absl::StatusOr<Scene> LoadScene(const std::string& path,
                                 ResourceManager& resources,
-                                const AssetCheck& check = nullptr);
+                                const FileGate& gate = {});
 
 // Parses scene text; relative asset paths resolve against `base_dir`; errors name `path`.
 absl::StatusOr<Scene> ParseScene(std::string_view text,
                                  const std::string& path,
                                  const std::string& base_dir,
                                  ResourceManager& resources,
-                                 const AssetCheck& check = nullptr);
+                                 const FileGate& gate = {});
 
 }  // namespace rendernode::renderer
 

@@ -70,11 +70,12 @@ absl::Status AttachShadeTree(ShadeProgram program,
                              ResourceManager& resources,
                              const std::string& where,
                              Material* m,
-                             std::string* warning) {
+                             std::string* warning,
+                             const FileGate& gate) {
   std::vector<std::shared_ptr<const MipTexture>> textures;
   for (const ShadeTextureRef& t : program.textures) {
     absl::StatusOr<std::shared_ptr<const MipTexture>> texture =
-        resources.LoadMipTexture(t.file, t.color);
+        resources.LoadMipTexture(t.file, t.color, gate);
     if (!texture.ok()) {
       return absl::Status(texture.status().code(),
                           absl::StrCat(where, ": ", texture.status().message()));

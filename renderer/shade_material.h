@@ -9,6 +9,7 @@
 
 #include <absl/status/statusor.h>
 
+#include "renderer/file_gate.h"
 #include "renderer/mip_texture.h"
 #include "renderer/resource_manager.h"
 #include "renderer/scene.h"
@@ -70,7 +71,8 @@ absl::Status AttachShadeTree(ShadeProgram program,
                              ResourceManager& resources,
                              const std::string& where,
                              Material* material,
-                             std::string* warning);
+                             std::string* warning,
+                             const FileGate& gate = {});
 
 }  // namespace rendernode::renderer
 

@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/status_macros.h"
+#include "renderer/json_text.h"
 #include "renderer/shade_ops.h"
 
 namespace rendernode::renderer {
@@ -35,8 +36,7 @@ constexpr std::array<ShadeType, static_cast<size_t>(ShadeInput::kCount)> kInputT
 constexpr int kMaxProgramFloats = 32768;
 
 std::string Show(const json& value) {
-  std::string s = value.dump();
-  return s.size() > 60 ? s.substr(0, 57) + "..." : s;
+  return ShowJson(value);
 }
 
 // How the inputs of a user-facing op are typed.
@@ -166,6 +166,11 @@ struct Scope {
   std::map<std::string, Value> names;
 };
 
+double BlockCost(const ShadeProgram& p, const ShadeBlock& b, bool fetches_only);
+
+// Compound blocks are instantiated recursively; deeper call chains are refused.
+constexpr size_t kMaxBlockNesting = 64;
+
 class Compiler {
  public:
   explicit Compiler(const ShadeCompileOptions& options) : options_(options) {}
@@ -227,6 +232,15 @@ class Compiler {
       return Error(where, absl::StrCat("the graph is too large: ", program_.instrs.size(),
                                        " instructions need ", floats, " registers (at most ",
                                        kMaxProgramFloats, ")"));
+    }
+    // Loops multiply: four nested loops of 1024 are 10^12 operations per shading point, a
+    // frame that never ends. The cost backend's count bounds one evaluation.
+    if (const double cost = BlockCost(program_, program_.body, false); cost > options_.max_cost) {
+      return Error(
+          where,
+          absl::StrCat("one evaluation of the graph costs ", absl::StrFormat("%.3g", cost),
+                       " weighted operations (at most ", absl::StrFormat("%.3g", options_.max_cost),
+                       "); reduce its loop counts or nesting"));
     }
     result_.stats.instructions = static_cast<int>(program_.instrs.size());
     result_.stats.dead_removed = emitted - result_.stats.instructions - discarded_;
@@ -885,6 +899,10 @@ class Compiler {
       return Error(caller,
                    absl::StrCat("recursion: block ", absl::StrJoin(start, path.end(), " -> "),
                                 " (blocks may nest but not call themselves)"));
+    }
+    if (block_stack_.size() >= kMaxBlockNesting) {
+      return Error(caller, absl::StrCat("blocks nest more than ", kMaxBlockNesting,
+                                        " calls deep (block ", Snippet(name), ")"));
     }
     const json& block = *options_.blocks->at(name);
     const std::string where = absl::StrCat(options_.blocks_where, ".", name);

@@ -204,6 +204,11 @@ class ShadeTextureResolver {
   virtual absl::StatusOr<std::string> Resolve(const std::string& file) = 0;
 };
 
+// The default bound on one evaluation of a graph, in StaticCost's weighted operations: a loop
+// of 1024 iterations over a body of ~100 operations. Beyond it, every shading point would cost
+// more than thousands of rays.
+inline constexpr double kMaxShadeCost = 1e5;
+
 struct ShadeCompileOptions {
   std::string file;   // for error messages: the scene file
   std::string where;  // field path of the graph, e.g. materials[2].graph
@@ -211,6 +216,8 @@ struct ShadeCompileOptions {
   std::string blocks_where = "shader_blocks";
   ShadeTextureResolver* textures = nullptr;  // null: texture nodes resolve "file" as given
   int max_loop_count = 1024;
+  // Bound on StaticCost of the compiled program (weighted operations per evaluation).
+  double max_cost = kMaxShadeCost;
 };
 
 // INVALID_ARGUMENT with "file: where.nodes[i] ("id").field: what" on any error.

@@ -7,6 +7,8 @@
 
 #include <absl/strings/str_cat.h>
 
+#include "renderer/json_text.h"
+
 namespace rendernode::renderer {
 namespace {
 
@@ -79,11 +81,14 @@ double Evaluate(const SampledSpectrum& s, double nm) {
   return v0 + t * (v1 - v0);
 }
 
-absl::StatusOr<SampledSpectrum> ReadSpectrumCsv(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) {
-    return absl::NotFoundError(absl::StrCat("spectrum file not found: ", path));
+absl::StatusOr<SampledSpectrum> ReadSpectrumCsv(const std::string& path, const FileGate& gate) {
+  absl::StatusOr<std::string> text = gate.Read(path);
+  if (!text.ok()) {
+    return absl::IsNotFound(text.status())
+               ? absl::NotFoundError(absl::StrCat("spectrum file not found: ", path))
+               : text.status();
   }
+  std::istringstream in(*text);
   SampledSpectrum samples;
   bool header = false;
   std::string line;
@@ -104,7 +109,7 @@ absl::StatusOr<SampledSpectrum> ReadSpectrumCsv(const std::string& path) {
         continue;
       }
       return absl::InvalidArgumentError(absl::StrCat(
-          path, ":", number, ": expected \"wavelength_nm,value\", got \"", line, "\""));
+          path, ":", number, ": expected \"wavelength_nm,value\", got \"", Snippet(line), "\""));
     }
     if (!std::isfinite(nm) || !std::isfinite(value) || nm <= 0 || value < 0) {
       return absl::InvalidArgumentError(

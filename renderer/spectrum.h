@@ -16,6 +16,7 @@
 
 #include <absl/status/statusor.h>
 
+#include "renderer/file_gate.h"
 #include "renderer/math.h"
 
 namespace rendernode::renderer {
@@ -40,7 +41,7 @@ using SampledSpectrum = std::vector<std::pair<double, double>>;
 // NOT_FOUND if the file is missing; INVALID_ARGUMENT naming the file and line for a malformed
 // or non-increasing line, a negative value, fewer than two samples, or an all-zero spectrum in
 // the visible range.
-absl::StatusOr<SampledSpectrum> ReadSpectrumCsv(const std::string& path);
+absl::StatusOr<SampledSpectrum> ReadSpectrumCsv(const std::string& path, const FileGate& gate = {});
 double Evaluate(const SampledSpectrum& spectrum, double nm);
 
 }  // namespace rendernode::renderer

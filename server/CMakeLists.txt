@@ -10,6 +10,7 @@ add_library(rendernode_server
     logging.cc
     metrics.cc
     node_config.cc
+    output_dir.cc
     path_policy.cc
     render_node_service.cc)
 add_library(rendernode::server ALIAS rendernode_server)

@@ -1,5 +1,8 @@
 #include "server/auth.h"
 
+#include <algorithm>
+#include <cctype>
+
 namespace rendernode::server {
 
 bool ConstantTimeEquals(std::string_view a, std::string_view b) {
@@ -23,11 +26,19 @@ absl::Status Authenticator::Check(const grpc::ServerContext& context) const {
     return absl::UnauthenticatedError("this node requires a bearer token (authorization metadata)");
   }
   const std::string_view value(it->second.data(), it->second.size());
-  constexpr std::string_view kPrefix = "Bearer ";
-  if (value.substr(0, kPrefix.size()) != kPrefix) {
+  // The scheme is case-insensitive (RFC 7235 section 2.1); one or more spaces follow it.
+  constexpr std::string_view kScheme = "bearer";
+  const bool bearer = value.size() > kScheme.size() && value[kScheme.size()] == ' ' &&
+                      std::equal(kScheme.begin(), kScheme.end(), value.begin(), [](char a, char b) {
+                        return a == std::tolower(static_cast<unsigned char>(b));
+                      });
+  if (!bearer) {
     return absl::UnauthenticatedError("authorization metadata must be \"Bearer <token>\"");
   }
-  const std::string_view token = value.substr(kPrefix.size());
+  std::string_view token = value.substr(kScheme.size());
+  while (!token.empty() && token.front() == ' ') {
+    token.remove_prefix(1);
+  }
   bool ok = false;
   for (const std::string& t : tokens_) {
     ok |= ConstantTimeEquals(token, t);  // check every token: no early exit

@@ -58,6 +58,9 @@ std::string UnsafeName(std::string_view name) {
   if (name.empty()) {
     return "empty name";
   }
+  if (name.size() > 1024) {
+    return "a name longer than 1024 bytes";
+  }
   if (name.front() == '/') {
     return "absolute path";
   }
@@ -81,6 +84,9 @@ std::string UnsafeName(std::string_view name) {
     if (part == "..") {
       return "'..' path component";
     }
+    if (part.size() > 255) {
+      return "a path component longer than 255 bytes";
+    }
     start = slash + 1;
   }
   for (char c : name) {
@@ -92,6 +98,20 @@ std::string UnsafeName(std::string_view name) {
 }
 
 }  // namespace
+
+// What an archive may inflate to: the node's cap, and for archives beyond a few MiB of output,
+// at most max_ratio times the archive's size.
+int64_t MaxInflated(const std::string& archive, const BundleLimits& limits) {
+  std::error_code ec;
+  const auto size = static_cast<int64_t>(fs::file_size(archive, ec));
+  const int64_t by_ratio =
+      ec ? limits.max_unpacked_bytes
+         : std::max(BundleLimits::kRatioFreeBytes,
+                    size > limits.max_unpacked_bytes / std::max<int64_t>(1, limits.max_ratio)
+                        ? limits.max_unpacked_bytes
+                        : size * limits.max_ratio);
+  return std::min(limits.max_unpacked_bytes, by_ratio);
+}
 
 absl::StatusOr<std::vector<BundleEntry>> InspectBundle(const std::string& archive,
                                                        const BundleLimits& limits) {
@@ -107,6 +127,7 @@ absl::StatusOr<std::vector<BundleEntry>> InspectBundle(const std::string& archiv
   std::vector<BundleEntry> entries;
   std::set<std::string> names;
   int64_t total = 0;
+  const int64_t max_inflated = MaxInflated(archive, limits);
   for (zip_int64_t i = 0; i < count; ++i) {
     zip_stat_t st;
     zip_stat_init(&st);
@@ -140,10 +161,10 @@ absl::StatusOr<std::vector<BundleEntry>> InspectBundle(const std::string& archiv
       return absl::InvalidArgumentError(
           absl::StrCat(archive, ": entry \"", name, "\" appears twice"));
     }
-    if (e.size < 0 || e.size > limits.max_unpacked_bytes - total) {
-      return absl::ResourceExhaustedError(
-          absl::StrCat(archive, ": unpacks to more than ", limits.max_unpacked_bytes >> 20,
-                       " MiB (entry \"", name, "\" declares ", st.size, " bytes)"));
+    if (e.size < 0 || e.size > max_inflated - total) {
+      return absl::ResourceExhaustedError(absl::StrCat(archive, ": unpacks to more than ",
+                                                       max_inflated >> 20, " MiB (entry \"", name,
+                                                       "\" declares ", st.size, " bytes)"));
     }
     total += e.size;
     entries.push_back(std::move(e));
@@ -182,6 +203,7 @@ absl::Status ExtractBundle(const std::string& archive,
     return s;
   };
   int64_t inflated = 0;
+  const int64_t max_inflated = MaxInflated(archive, limits);
   std::string buffer(static_cast<size_t>(kIoChunk), '\0');
   for (size_t i = 0; i < entries.size(); ++i) {
     const BundleEntry& e = entries[i];
@@ -224,10 +246,10 @@ absl::Status ExtractBundle(const std::string& archive,
       }
       entry_bytes += n;
       inflated += n;
-      if (entry_bytes > e.size || inflated > limits.max_unpacked_bytes) {
+      if (entry_bytes > e.size || inflated > max_inflated) {
         status = absl::ResourceExhaustedError(
             absl::StrCat(archive, ": entry \"", e.name, "\" inflates beyond its declared size or ",
-                         "the bundle beyond ", limits.max_unpacked_bytes >> 20, " MiB"));
+                         "the bundle beyond ", max_inflated >> 20, " MiB"));
         break;
       }
       for (zip_int64_t done = 0; done < n;) {
@@ -245,12 +267,21 @@ absl::Status ExtractBundle(const std::string& archive,
         break;
       }
     }
-    if (status.ok() && ::fsync(fd) != 0) {
-      status = IoError(absl::StrCat("cannot write ", target.string()), errno);
-    }
     ::close(fd);
     if (!status.ok()) {
       return fail(status);
+    }
+  }
+  // One sync for the whole bundle: an fsync per file made 20,000 small files take 40 s.
+  {
+    const int dir = ::open(tmp.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    const bool synced = dir >= 0 && ::syncfs(dir) == 0;
+    const int error = errno;
+    if (dir >= 0) {
+      ::close(dir);
+    }
+    if (!synced) {
+      return fail(IoError(absl::StrCat("cannot sync ", tmp.string()), error));
     }
   }
   fs::rename(tmp, dest, ec);
@@ -265,6 +296,7 @@ absl::Status ExtractBundle(const std::string& archive,
 }
 
 struct BundleStore::Upload::State {
+  std::function<bool(const std::string&)> in_use;
   std::string spool;
   int fd = -1;
   int64_t bytes = 0;
@@ -289,7 +321,8 @@ BundleStore::Upload::~Upload() {
   }
 }
 
-absl::StatusOr<std::unique_ptr<BundleStore::Upload>> BundleStore::Begin() {
+absl::StatusOr<std::unique_ptr<BundleStore::Upload>> BundleStore::Begin(
+    std::function<bool(const std::string& id)> in_use) {
   std::error_code ec;
   fs::create_directories(root_, ec);
   if (ec) {
@@ -301,6 +334,7 @@ absl::StatusOr<std::unique_ptr<BundleStore::Upload>> BundleStore::Begin() {
   if (fd < 0) {
     return IoError(absl::StrCat("cannot create a spool file in ", root_), errno);
   }
+  upload->state_->in_use = std::move(in_use);
   upload->state_->fd = fd;
   upload->state_->spool = pattern;
   upload->state_->sha = EVP_MD_CTX_new();
@@ -365,9 +399,13 @@ absl::StatusOr<BundleInfo> BundleStore::Upload::Finish() {
   info.archive_bytes = s.bytes;
   std::error_code ec;
   if (fs::is_directory(info.directory, ec)) {
-    RN_ASSIGN_OR_RETURN(info, store_.Find(id));
-    info.already_present = true;
-    return info;
+    if (fs::exists(store_.MarkerPath(id), ec)) {
+      RN_ASSIGN_OR_RETURN(info, store_.Find(id));
+      info.already_present = true;
+      return info;
+    }
+    // Unpacked before but never validated (the node died meanwhile): start afresh.
+    store_.Remove(id);
   }
   RN_ASSIGN_OR_RETURN(const std::vector<BundleEntry> entries,
                       InspectBundle(s.spool, store_.limits_));
@@ -380,6 +418,11 @@ absl::StatusOr<BundleInfo> BundleStore::Upload::Finish() {
     return absl::InvalidArgumentError(
         "the bundle has no scene.json at its top level (zip the scene's directory contents)");
   }
+  int64_t unpacked = 0;
+  for (const BundleEntry& e : entries) {
+    unpacked += e.size;
+  }
+  RN_RETURN_IF_ERROR(store_.MakeRoom(unpacked, s.in_use));
   RN_RETURN_IF_ERROR(ExtractBundle(s.spool, info.directory, store_.limits_));
   return info;
 }
@@ -394,9 +437,11 @@ absl::StatusOr<BundleInfo> BundleStore::Find(const std::string& id) const {
   info.directory = (fs::path(root_) / id).string();
   info.scene_path = (fs::path(info.directory) / "scene.json").string();
   std::error_code ec;
-  if (!fs::is_regular_file(info.scene_path, ec)) {
+  if (!fs::is_regular_file(info.scene_path, ec) || !fs::exists(MarkerPath(id), ec)) {
     return absl::NotFoundError(absl::StrCat("no bundle ", id, " on this node (upload it first)"));
   }
+  // Its use is its age for eviction.
+  ::utimensat(AT_FDCWD, MarkerPath(id).c_str(), nullptr, 0);
   for (auto it = fs::recursive_directory_iterator(info.directory, ec);
        !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
     if (it->is_regular_file(ec)) {
@@ -412,7 +457,119 @@ void BundleStore::Remove(const std::string& id) {
     return;
   }
   std::error_code ec;
+  fs::remove(MarkerPath(id), ec);
   fs::remove_all(fs::path(root_) / id, ec);
+}
+
+std::string BundleStore::MarkerPath(const std::string& id) const {
+  return (fs::path(root_) / (id + ".validated")).string();
+}
+
+absl::Status BundleStore::MarkValidated(const std::string& id) {
+  const std::string marker = MarkerPath(id);
+  const int fd = ::open(marker.c_str(), O_WRONLY | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0644);
+  if (fd < 0 || ::fsync(fd) != 0) {
+    const int error = errno;
+    if (fd >= 0) {
+      ::close(fd);
+    }
+    return IoError(absl::StrCat("cannot record bundle ", id, " as validated"), error);
+  }
+  ::close(fd);
+  const int dir = ::open(root_.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dir >= 0) {
+    ::fsync(dir);
+    ::close(dir);
+  }
+  return absl::OkStatus();
+}
+
+namespace {
+
+bool IsBundleId(const std::string& name) {
+  return name.size() == 64 && name.find_first_not_of("0123456789abcdef") == std::string::npos;
+}
+
+int64_t TreeBytes(const fs::path& dir) {
+  int64_t bytes = 0;
+  std::error_code ec;
+  for (auto it = fs::recursive_directory_iterator(dir, ec);
+       !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
+    if (it->is_regular_file(ec)) {
+      bytes += static_cast<int64_t>(it->file_size(ec));
+    }
+  }
+  return bytes;
+}
+
+}  // namespace
+
+int BundleStore::RemoveUnvalidated() {
+  int removed = 0;
+  std::error_code ec;
+  for (auto it = fs::directory_iterator(root_, ec); !ec && it != fs::directory_iterator();
+       it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    std::error_code marker_ec;
+    if (IsBundleId(name) && !fs::exists(MarkerPath(name), marker_ec)) {
+      Remove(name);
+      ++removed;
+    }
+  }
+  return removed;
+}
+
+int64_t BundleStore::StoredBytes() const {
+  return TreeBytes(root_);
+}
+
+absl::Status BundleStore::MakeRoom(int64_t bytes,
+                                   const std::function<bool(const std::string&)>& in_use) {
+  if (limits_.max_total_bytes <= 0) {
+    return absl::OkStatus();
+  }
+  if (bytes > limits_.max_total_bytes) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat("the bundle unpacks to ", bytes >> 20, " MiB, more than the ",
+                     limits_.max_total_bytes >> 20, " MiB all bundles may take on this node"));
+  }
+  struct Stored {
+    fs::file_time_type used;
+    std::string id;
+    int64_t bytes;
+  };
+  std::vector<Stored> stored;
+  int64_t total = 0;
+  std::error_code ec;
+  for (auto it = fs::directory_iterator(root_, ec); !ec && it != fs::directory_iterator();
+       it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (!IsBundleId(name)) {
+      continue;
+    }
+    std::error_code time_ec;
+    const auto used = fs::last_write_time(MarkerPath(name), time_ec);
+    stored.push_back({time_ec ? fs::file_time_type::min() : used, name, TreeBytes(it->path())});
+    total += stored.back().bytes;
+  }
+  std::sort(stored.begin(), stored.end(),
+            [](const Stored& a, const Stored& b) { return a.used < b.used; });
+  for (const Stored& s : stored) {
+    if (total + bytes <= limits_.max_total_bytes) {
+      break;
+    }
+    if (in_use == nullptr || in_use(s.id)) {
+      continue;
+    }
+    Remove(s.id);
+    total -= s.bytes;
+  }
+  if (total + bytes > limits_.max_total_bytes) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "no room for the bundle: ", total >> 20, " MiB of bundles that queued jobs need, ",
+        bytes >> 20, " MiB more would exceed the ", limits_.max_total_bytes >> 20, " MiB budget"));
+  }
+  return absl::OkStatus();
 }
 
 }  // namespace rendernode::server

@@ -11,6 +11,7 @@
 #define RENDERNODE_SERVER_BUNDLE_STORE_H_
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <string_view>
@@ -21,9 +22,16 @@
 namespace rendernode::server {
 
 struct BundleLimits {
-  int64_t max_archive_bytes = int64_t{4} << 30;
-  int64_t max_unpacked_bytes = int64_t{16} << 30;
+  int64_t max_archive_bytes = int64_t{1} << 30;
+  int64_t max_unpacked_bytes = int64_t{4} << 30;
   int max_files = 100000;
+  // Beyond kRatioFreeBytes, an archive may inflate to at most this many times its size: real
+  // scene assets (meshes, EXRs) compress 2-20x; a zip bomb compresses 1000x.
+  int64_t max_ratio = 100;
+  static constexpr int64_t kRatioFreeBytes = int64_t{64} << 20;
+  // All stored bundles together; the least recently used ones no job needs are evicted to
+  // make room for a new one. 0: no budget.
+  int64_t max_total_bytes = int64_t{32} << 30;
 };
 
 struct BundleEntry {
@@ -59,6 +67,8 @@ class BundleStore {
   BundleStore(std::string root, BundleLimits limits);
 
   // One upload in progress: bytes are spooled to a temporary file and hashed as they arrive.
+  // Extraction writes every file, then syncs the file system once (not once per file) before
+  // the bundle is renamed into place.
   class Upload {
    public:
     ~Upload();
@@ -78,15 +88,31 @@ class BundleStore {
     std::unique_ptr<State> state_;
   };
 
-  absl::StatusOr<std::unique_ptr<Upload>> Begin();
-  // The scene of a stored bundle: INVALID_ARGUMENT for a malformed id, NOT_FOUND if unknown.
+  // `in_use` tells whether a queued or running job still needs a bundle (those are never
+  // evicted); null: every bundle is in use.
+  absl::StatusOr<std::unique_ptr<Upload>> Begin(
+      std::function<bool(const std::string& id)> in_use = nullptr);
+  // The scene of a stored, validated bundle: INVALID_ARGUMENT for a malformed id, NOT_FOUND if
+  // unknown or never validated (an upload whose validation was interrupted is not usable).
   absl::StatusOr<BundleInfo> Find(const std::string& id) const;
+  // Records that the bundle's scene loaded: from now on Find returns it. Durable on return.
+  absl::Status MarkValidated(const std::string& id);
   // Deletes a bundle (used when its scene turns out to be invalid).
   void Remove(const std::string& id);
+  // At start-up: deletes bundles whose validation never finished. Returns how many.
+  int RemoveUnvalidated();
+  // Bytes of the stored bundles.
+  int64_t StoredBytes() const;
   const std::string& root() const { return root_; }
   const BundleLimits& limits() const { return limits_; }
 
  private:
+  // "<root>/<id>.validated": present once the bundle's scene loaded.
+  std::string MarkerPath(const std::string& id) const;
+  // Evicts the least recently used bundles `in_use` does not claim until `bytes` more fit the
+  // budget; RESOURCE_EXHAUSTED if they cannot.
+  absl::Status MakeRoom(int64_t bytes, const std::function<bool(const std::string&)>& in_use);
+
   const std::string root_;
   const BundleLimits limits_;
 };

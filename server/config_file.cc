@@ -94,17 +94,20 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
                                                    e.source().begin.column, ": ",
                                                    std::string(e.description())));
   }
-  if (absl::Status s = CheckKeys(root,
-                                 {"listen", "state_dir", "threads", "async_bvh_rebuild", "limits",
-                                  "checkpoint", "security", "paths", "metrics"},
-                                 path, "");
+  if (absl::Status s = CheckKeys(
+          root,
+          {"listen", "state_dir", "threads", "async_bvh_rebuild", "shutdown_grace_seconds",
+           "limits", "checkpoint", "security", "paths", "metrics"},
+          path, "");
       !s.ok()) {
     return s;
   }
-  for (absl::Status s : {ReadString(root, "listen", path, "", &c->listen),
-                         ReadString(root, "state_dir", path, "", &c->state_dir),
-                         ReadInt(root, "threads", path, "", 0, 1024, &c->render_threads),
-                         ReadBool(root, "async_bvh_rebuild", path, "", &c->async_bvh_rebuild)}) {
+  for (absl::Status s :
+       {ReadString(root, "listen", path, "", &c->listen),
+        ReadString(root, "state_dir", path, "", &c->state_dir),
+        ReadInt(root, "threads", path, "", 0, 1024, &c->render_threads),
+        ReadBool(root, "async_bvh_rebuild", path, "", &c->async_bvh_rebuild),
+        ReadInt(root, "shutdown_grace_seconds", path, "", 0, 3600, &c->shutdown_grace_seconds)}) {
     if (!s.ok())
       return s;
   }
@@ -115,11 +118,12 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
     }
     Limits& l = c->limits;
     const std::string p = "limits.";
-    if (absl::Status s = CheckKeys(
-            *limits,
-            {"max_width", "max_height", "max_pixels", "max_samples_per_pixel", "max_depth",
-             "max_frames_per_job", "max_queue_length", "max_job_memory_mb", "max_bundle_mb"},
-            path, p);
+    if (absl::Status s =
+            CheckKeys(*limits,
+                      {"max_width", "max_height", "max_pixels", "max_samples_per_pixel",
+                       "max_depth", "max_frames_per_job", "max_queue_length", "max_job_memory_mb",
+                       "max_bundle_mb", "max_bundles_total_mb", "max_frame_crashes"},
+                      path, p);
         !s.ok()) {
       return s;
     }
@@ -132,7 +136,9 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
           ReadInt(*limits, "max_frames_per_job", path, p, 1, 1 << 24, &l.max_frames_per_job),
           ReadInt(*limits, "max_queue_length", path, p, 1, 1 << 24, &l.max_queue_length),
           ReadInt(*limits, "max_job_memory_mb", path, p, 0, 1LL << 30, &l.max_job_memory_mb),
-          ReadInt(*limits, "max_bundle_mb", path, p, 1, 1LL << 30, &l.max_bundle_mb)}) {
+          ReadInt(*limits, "max_bundle_mb", path, p, 1, 1LL << 30, &l.max_bundle_mb),
+          ReadInt(*limits, "max_bundles_total_mb", path, p, 0, 1LL << 30, &l.max_bundles_total_mb),
+          ReadInt(*limits, "max_frame_crashes", path, p, 0, 1000, &l.max_frame_crashes)}) {
       if (!s.ok())
         return s;
     }

@@ -5,6 +5,7 @@
 #include <atomic>
 #include <cmath>
 #include <filesystem>
+#include <limits>
 #include <random>
 
 #include <absl/strings/numbers.h>
@@ -23,6 +24,7 @@
 #include "renderer/scene_loader.h"
 #include "server/host_info.h"
 #include "server/logging.h"
+#include "server/output_dir.h"
 
 namespace rendernode::server {
 namespace fs = std::filesystem;
@@ -34,6 +36,46 @@ std::string NewJobId() {
       (static_cast<uint64_t>(rd()) << 32) ^ rd() ^
       static_cast<uint64_t>(std::chrono::system_clock::now().time_since_epoch().count()));
   return absl::StrFormat("%012x", gen() & 0xffffffffffffULL);
+}
+
+// Frame numbers a job may name (the scene format's range).
+constexpr int64_t kMaxFrameNumber = 1000000;
+// Free text in a request: bounded, without NUL bytes or control characters.
+constexpr size_t kMaxNameBytes = 256;
+constexpr size_t kMaxPathBytes = 4096;
+constexpr size_t kMaxPathComponentBytes = 255;  // NAME_MAX of Linux file systems
+
+absl::Status CheckPathText(const std::string& path, const char* field) {
+  if (path.find('\0') != std::string::npos) {
+    return absl::InvalidArgumentError(absl::StrCat(field, " contains a NUL byte"));
+  }
+  if (path.size() > kMaxPathBytes) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, " has ", path.size(), " bytes (at most ", kMaxPathBytes, ")"));
+  }
+  for (const auto& component : fs::path(path)) {
+    if (component.native().size() > kMaxPathComponentBytes) {
+      return absl::InvalidArgumentError(absl::StrCat(field, " has a component of ",
+                                                     component.native().size(), " bytes (at most ",
+                                                     kMaxPathComponentBytes, ")"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status CheckName(const std::string& name, const char* field) {
+  if (name.size() > kMaxNameBytes) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, " has ", name.size(), " bytes (at most ", kMaxNameBytes, ")"));
+  }
+  for (const char c : name) {
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, " contains a control character (\\x",
+                       absl::Hex(static_cast<unsigned char>(c), absl::kZeroPad2), ")"));
+    }
+  }
+  return absl::OkStatus();
 }
 
 // True if `dir` exists as a writable directory or could be created under a writable ancestor.
@@ -218,7 +260,7 @@ JobManager::JobManager(db::JobStore& store, renderer::ResourceManager& resources
       policy_(config_.roots, config_.state_dir),
       bundles_((fs::path(config_.state_dir) / "bundles").string(),
                BundleLimits{config_.limits.max_bundle_mb << 20, config_.limits.max_bundle_mb << 22,
-                            100000}),
+                            100000, 100, config_.limits.max_bundles_total_mb << 20}),
       renderer_(std::make_unique<renderer::Renderer>(renderer::RendererOptions{
           config_.render_threads, /*reuse_geometry=*/true, config_.async_bvh_rebuild})),
       estimator_(std::make_unique<CostEstimator>(store_, *renderer_)),
@@ -256,8 +298,8 @@ std::string JobManager::CheckpointPath(const std::string& job_id, int frame) con
 
 void JobManager::RemoveCheckpoints(const db::JobRecord& job) {
   std::error_code ec;
-  for (int f = job.frame_start; f <= job.frame_end; ++f) {
-    fs::remove(CheckpointPath(job.id, f), ec);
+  for (int64_t f = job.frame_start; f <= job.frame_end; ++f) {
+    fs::remove(CheckpointPath(job.id, static_cast<int>(f)), ec);
   }
 }
 
@@ -318,7 +360,9 @@ absl::StatusOr<NodeSnapshot> JobManager::ChangeLockedCores(int delta) {
   }
   {
     std::lock_guard lock(mu_);
-    locked_cores_ = std::clamp(locked_cores_ + delta, 0, cores_total_);
+    // 64-bit: LockCores(INT_MAX) twice must not wrap around to "nothing locked".
+    locked_cores_ =
+        static_cast<int>(std::clamp<int64_t>(int64_t{locked_cores_} + delta, 0, cores_total_));
     work_hint_ = true;  // unlocking may let queued work start
   }
   PersistNodeSettings();
@@ -339,13 +383,30 @@ void JobManager::Notify() {
 }
 
 absl::Status JobManager::Start() {
-  RN_ASSIGN_OR_RETURN(const int requeued, store_.RecoverInterrupted());
+  RN_ASSIGN_OR_RETURN(const db::Recovery recovery,
+                      store_.RecoverInterrupted(config_.limits.max_frame_crashes));
+  const int requeued = recovery.requeued;
+  for (const db::CrashedFrame& c : recovery.crashed) {
+    // A frame that was RUNNING at start-up is a crash: the daemon did not stop it.
+    const std::string what = c.failed
+                                 ? absl::StrCat("failed: crashed ", c.crashes, " times (limit ",
+                                                config_.limits.max_frame_crashes, ")")
+                                 : absl::StrCat("runs again (crash ", c.crashes, " of at most ",
+                                                config_.limits.max_frame_crashes, ")");
+    JobsLog()->warn("[job {}] frame {} was running when the daemon died; {}", c.job_id, c.frame,
+                    what);
+    ServerLog()->warn("crash recovery: job {} frame {} {}", c.job_id, c.frame, what);
+  }
   {
     // The state directory is ours alone (it is locked): whatever temporaries are there were
     // left by a crash.
     const fs::path state(config_.state_dir);
     int removed = RemoveStaleTemporaries(state / "checkpoints", "") +
                   RemoveStaleTemporaries(state / "bundles", "");
+    if (const int unvalidated = bundles_.RemoveUnvalidated(); unvalidated > 0) {
+      ServerLog()->warn("removed {} bundle(s) whose validation did not finish (a crash?)",
+                        unvalidated);
+    }
     std::error_code ec;
     for (auto it = fs::directory_iterator(state / "outputs", ec);
          !ec && it != fs::directory_iterator(); it.increment(ec)) {
@@ -405,12 +466,25 @@ void JobManager::Shutdown() {
     stop_worker_ = true;
   }
   changed_.notify_all();
+  {
+    // The running frame stops at its next sample pass; one whose pass would outlast the grace
+    // period is cancelled (and requeued, not cancelled as a job) so that shutdown is bounded.
+    std::unique_lock lock(mu_);
+    const auto grace = std::chrono::seconds(config_.shutdown_grace_seconds);
+    if (!changed_.wait_for(lock, grace, [&] { return !running_.has_value(); })) {
+      ServerLog()->warn("the running frame did not reach a sample pass within {} s: stopping it",
+                        config_.shutdown_grace_seconds);
+      shutdown_cancelled_ = true;
+      running_->cancel->Cancel();
+    }
+  }
   if (worker_.joinable()) {
     worker_.join();
   }
 }
 
-absl::StatusOr<renderer::Scene> JobManager::LoadAllowedScene(const std::string& scene_path) {
+absl::StatusOr<renderer::Scene> JobManager::LoadAllowedScene(const std::string& scene_path,
+                                                             int64_t memory_budget) {
   RN_RETURN_IF_ERROR(policy_.Check(scene_path, "scene_path"));
   std::string bundle_dir;
   if (IsWithin(scene_path, bundles_.root())) {
@@ -425,18 +499,54 @@ absl::StatusOr<renderer::Scene> JobManager::LoadAllowedScene(const std::string& 
     }
     return policy_.Check(asset, "asset");
   };
-  absl::StatusOr<renderer::Scene> scene = renderer::LoadScene(scene_path, resources_, check);
+  // Every file the scene names is opened through this gate; each may take the job's memory.
+  const renderer::FileGate gate(check, memory_budget > 0 ? memory_budget : FrameMemoryLimit());
+  absl::StatusOr<renderer::Scene> scene = renderer::LoadScene(scene_path, resources_, gate);
   if (scene.ok()) {
     for (const std::string& warning : scene->warnings) {
       spdlog::warn("{}", warning);
     }
+    return scene;
   }
-  return scene;
+  // Errors go to clients: they name files inside a bundle relative to it, and never the
+  // node's state directory (the daemon log has the full message).
+  ServerLog()->info("scene {} refused: {}", scene_path, std::string(scene.status().message()));
+  std::string message(scene.status().message());
+  auto replace_all = [&](const std::string& from, const std::string& to) {
+    for (size_t at = message.find(from); !from.empty() && at != std::string::npos;
+         at = message.find(from, at + to.size())) {
+      message.replace(at, from.size(), to);
+    }
+  };
+  if (!bundle_dir.empty()) {
+    replace_all(bundle_dir + "/", "");
+    replace_all(CanonicalPath(bundle_dir) + "/", "");
+  }
+  replace_all(CanonicalPath(config_.state_dir), "<state>");
+  replace_all(config_.state_dir, "<state>");
+  return absl::Status(scene.status().code(), message);
 }
 
 absl::StatusOr<BundleInfo> JobManager::UploadBundle(
     const std::function<absl::StatusOr<bool>(std::string*)>& next) {
-  RN_ASSIGN_OR_RETURN(std::unique_ptr<BundleStore::Upload> upload, bundles_.Begin());
+  // A bundle a queued or running job names is never evicted to make room for this one.
+  auto in_use = [this](const std::string& id) {
+    const std::string dir = (fs::path(bundles_.root()) / id).string();
+    for (const db::JobState state : {db::JobState::kQueued, db::JobState::kRunning}) {
+      absl::StatusOr<std::vector<db::JobRecord>> jobs =
+          store_.ListJobs(std::numeric_limits<int>::max(), state);
+      if (!jobs.ok()) {
+        return true;
+      }
+      for (const db::JobRecord& job : *jobs) {
+        if (IsWithin(job.scene_path, dir)) {
+          return true;
+        }
+      }
+    }
+    return false;
+  };
+  RN_ASSIGN_OR_RETURN(std::unique_ptr<BundleStore::Upload> upload, bundles_.Begin(in_use));
   std::string chunk;
   for (;;) {
     chunk.clear();
@@ -452,13 +562,11 @@ absl::StatusOr<BundleInfo> JobManager::UploadBundle(
     if (!info.already_present) {
       bundles_.Remove(info.id);
     }
-    // Name the file inside the bundle, not the node's storage path.
-    std::string message(scene.status().message());
-    for (size_t at = message.find(info.directory + "/"); at != std::string::npos;
-         at = message.find(info.directory + "/")) {
-      message.replace(at, info.directory.size() + 1, "");
-    }
-    return absl::Status(scene.status().code(), absl::StrCat("bundle: ", message));
+    return absl::Status(scene.status().code(), absl::StrCat("bundle: ", scene.status().message()));
+  }
+  if (!info.already_present) {
+    // Only now may jobs use it: a bundle whose validation crashed the node is not usable.
+    RN_RETURN_IF_ERROR(bundles_.MarkValidated(info.id));
   }
   ServerLog()->info("bundle {} {}: {} files, {} bytes", info.id,
                     info.already_present ? "already present" : "stored", info.files,
@@ -478,9 +586,19 @@ absl::Status JobManager::Validate(const JobRequest& r, db::JobRecord* job) {
   if (requested_path.empty()) {
     return absl::InvalidArgumentError("scene_path (or bundle_id) is required");
   }
+  RN_RETURN_IF_ERROR(CheckPathText(requested_path, "scene_path"));
+  RN_RETURN_IF_ERROR(CheckName(r.name, "name"));
   std::error_code ec;
   const std::string scene_path = fs::absolute(requested_path, ec).lexically_normal().string();
-  RN_ASSIGN_OR_RETURN(const renderer::Scene scene, LoadAllowedScene(scene_path));
+  if (r.memory_limit_bytes < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("memory_limit_mb must not be negative, got ", r.memory_limit_bytes >> 20));
+  }
+  RN_ASSIGN_OR_RETURN(
+      const renderer::Scene scene,
+      LoadAllowedScene(
+          scene_path, std::min(r.memory_limit_bytes > 0 ? r.memory_limit_bytes : FrameMemoryLimit(),
+                               FrameMemoryLimit())));
   const renderer::RenderSettings& d = scene.settings;
   const Limits& limits = config_.limits;
 
@@ -507,6 +625,11 @@ absl::Status JobManager::Validate(const JobRequest& r, db::JobRecord* job) {
   if (job->max_depth < 1) {
     return absl::InvalidArgumentError(
         absl::StrCat("max_depth must be at least 1, got ", job->max_depth));
+  }
+  if (job->frame_start < -kMaxFrameNumber || job->frame_end > kMaxFrameNumber) {
+    return absl::InvalidArgumentError(absl::StrCat("frame range ", job->frame_start, "-",
+                                                   job->frame_end, " is outside [",
+                                                   -kMaxFrameNumber, ", ", kMaxFrameNumber, "]"));
   }
   if (job->frame_end < job->frame_start) {
     return absl::InvalidArgumentError(absl::StrCat("frame range ", job->frame_start, "-",
@@ -550,10 +673,6 @@ absl::Status JobManager::Validate(const JobRequest& r, db::JobRecord* job) {
   job->priority = r.priority;
   job->deadline = r.deadline;
   const int64_t node_memory = FrameMemoryLimit();
-  if (r.memory_limit_bytes < 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("memory_limit_mb must not be negative, got ", r.memory_limit_bytes >> 20));
-  }
   if (r.memory_limit_bytes > node_memory) {
     return absl::ResourceExhaustedError(absl::StrCat("memory_limit_mb ", r.memory_limit_bytes >> 20,
                                                      " exceeds this node's per-frame limit of ",
@@ -586,7 +705,8 @@ absl::Status JobManager::Validate(const JobRequest& r, db::JobRecord* job) {
   }
   if (!r.output_dir.empty()) {
     const fs::path out = fs::absolute(r.output_dir, ec).lexically_normal();
-    RN_RETURN_IF_ERROR(policy_.Check(out.string(), "output_dir"));
+    RN_RETURN_IF_ERROR(CheckPathText(out.string(), "output_dir"));
+    RN_RETURN_IF_ERROR(policy_.CheckOutputDir(out.string(), ""));
     if (!CanCreateDirectory(out)) {
       return absl::InvalidArgumentError(
           absl::StrCat("output_dir ", out.string(), " is not a writable directory"));
@@ -627,10 +747,10 @@ absl::StatusOr<JobSnapshot> JobManager::Submit(const JobRequest& request) {
   // The reply describes the job as it was queued, whatever the worker does with it meanwhile.
   JobSnapshot snapshot;
   snapshot.job = job;
-  for (int f = job.frame_start; f <= job.frame_end; ++f) {
+  for (int64_t f = job.frame_start; f <= job.frame_end; ++f) {
     db::FrameRecord& frame = snapshot.frames.emplace_back();
     frame.job_id = job.id;
-    frame.frame = f;
+    frame.frame = static_cast<int>(f);
   }
   {
     std::lock_guard lock(mu_);
@@ -682,15 +802,33 @@ absl::StatusOr<JobSnapshot> JobManager::Get(const std::string& id) {
   return snap;
 }
 
-absl::StatusOr<std::vector<JobSnapshot>> JobManager::List(int limit,
-                                                          std::optional<db::JobState> state) {
-  RN_ASSIGN_OR_RETURN(const std::vector<db::JobRecord> jobs, store_.ListJobs(limit, state));
-  std::vector<JobSnapshot> result;
-  for (const db::JobRecord& job : jobs) {
-    RN_ASSIGN_OR_RETURN(JobSnapshot snap, Get(job.id));
-    result.push_back(std::move(snap));
+absl::Status JobManager::ListJobs(std::optional<db::JobState> state,
+                                  const std::string& after_id,
+                                  int limit,
+                                  const std::function<bool(const JobSnapshot&)>& visit) {
+  std::optional<std::pair<std::string, LiveFrame>> live;
+  {
+    std::lock_guard lock(mu_);
+    if (running_ && running_->live) {
+      live.emplace(running_->job_id, *running_->live);
+    }
   }
-  return result;
+  return store_.ForEachJob(state, after_id, limit, [&](const db::JobRecord& job, int done) {
+    JobSnapshot snap;
+    snap.job = job;
+    snap.frames_done = done;
+    const double total =
+        std::max<double>(1.0, static_cast<double>(job.frame_end) - job.frame_start + 1);
+    double live_fraction = 0;
+    if (live && live->first == job.id && job.state == db::JobState::kRunning &&
+        live->second.samples_total > 0) {
+      snap.live = live->second;
+      live_fraction = static_cast<double>(live->second.samples_done) / live->second.samples_total;
+    }
+    snap.progress =
+        job.state == db::JobState::kSucceeded ? 1.0 : std::min(1.0, (done + live_fraction) / total);
+    return visit(snap);
+  });
 }
 
 absl::StatusOr<JobSnapshot> JobManager::Cancel(const std::string& id) {
@@ -840,7 +978,7 @@ void JobManager::RunJob(const db::JobRecord& job) {
   Notify();
   JobsLog()->info("[job {}] running", job.id);
 
-  absl::StatusOr<renderer::Scene> scene = LoadAllowedScene(job.scene_path);
+  absl::StatusOr<renderer::Scene> scene = LoadAllowedScene(job.scene_path, job.memory_limit_bytes);
   if (!scene.ok()) {
     JobsLog()->error("[job {}] failed: {}", job.id, std::string(scene.status().message()));
     finish(db::JobState::kFailed, std::string(scene.status().message()));
@@ -995,11 +1133,19 @@ absl::StatusOr<db::CostConstantsRecord> JobManager::GetCostConstants(
 
 absl::Status JobManager::SetCostConstants(const std::string& scene_path,
                                           db::CostConstantsRecord constants) {
-  for (double v :
-       {constants.t_t, constants.t_a, constants.k_geo, constants.k_mat, constants.t_sample}) {
-    if (!(v >= 0) || !std::isfinite(v)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("cost constants must be finite and non-negative, got ", v));
+  // Bounded so that no estimate can overflow to infinity: per-operation times are at most a
+  // second (they are microseconds), scale factors at most 10^6.
+  const std::pair<const char*, double> fields[] = {{"t_t", constants.t_t},
+                                                   {"t_a", constants.t_a},
+                                                   {"t_sample", constants.t_sample},
+                                                   {"k_geo", constants.k_geo / 1e6},
+                                                   {"k_mat", constants.k_mat / 1e6}};
+  for (const auto& [name, v] : fields) {
+    if (!(v >= 0 && v <= 1)) {
+      const bool scale = name[0] == 'k';
+      return absl::InvalidArgumentError(absl::StrCat("cost constant ", name, " must be in [0, ",
+                                                     scale ? "1e6" : "1 s", "], got ",
+                                                     scale ? v * 1e6 : v));
     }
   }
   constants.scene_hash.clear();
@@ -1075,11 +1221,29 @@ db::FrameRecord JobManager::RenderOneFrame(
   } else {
     JobsLog()->info("[job {}] frame {} started", job.id, frame.frame);
   }
+  // The output directory is checked now, when it is written, and written through its
+  // descriptor: what it was at submission proves nothing about what it is today.
+  absl::StatusOr<OutputDirectory> out_dir = OutputDirectory::Open(
+      job.output_dir, [&](const std::string& p) { return policy_.CheckOutputDir(p, job.id); });
+  if (!out_dir.ok()) {
+    frame.state = db::FrameState::kFailed;
+    frame.finished_at = Now();
+    frame.error = std::string(out_dir.status().message());
+    JobsLog()->error("[job {}] frame {} failed: {}", job.id, frame.frame, frame.error);
+    if (absl::Status s = store_.UpdateFrame(frame); !s.ok()) {
+      JobsLog()->error("[job {}] cannot record frame {}: {}", job.id, frame.frame, s.ToString());
+    }
+    std::lock_guard lock(mu_);
+    ++totals_.frames_failed;
+    return frame;
+  }
+  const std::string stem = renderer::OutputStem(job.scene_path);
   const renderer::FrameOutputPaths paths =
-      renderer::OutputPathsFor(job.output_dir, renderer::OutputStem(job.scene_path), frame.frame);
+      renderer::OutputPathsFor(out_dir->WritePath(""), stem, frame.frame);
+  const renderer::FrameOutputPaths recorded =
+      renderer::OutputPathsFor(out_dir->real_path(), stem, frame.frame);
   // A crash while this frame's files were written (possibly outside the state directory).
-  RemoveStaleTemporaries(fs::path(paths.beauty_exr).parent_path(),
-                         fs::path(paths.beauty_exr).stem().string() + ".");
+  RemoveStaleTemporaries(out_dir->WritePath(""), fs::path(paths.beauty_exr).stem().string() + ".");
   const int64_t memory_limit =
       job.memory_limit_bytes > 0 ? job.memory_limit_bytes : FrameMemoryLimit();
   {
@@ -1113,8 +1277,15 @@ db::FrameRecord JobManager::RenderOneFrame(
       scene, frame.frame, settings, &progress, cancel.get(), resume ? &*resume : nullptr);
   resume.reset();
   frame.finished_at = Now();
-  if (absl::IsAborted(result.status())) {
-    // Stopped between passes for a drain, a shutdown or locked cores; checkpointed if it could.
+  bool stopped_for_shutdown;
+  {
+    std::lock_guard lock(mu_);
+    stopped_for_shutdown = shutdown_cancelled_;
+  }
+  if (absl::IsAborted(result.status()) ||
+      (absl::IsCancelled(result.status()) && stopped_for_shutdown)) {
+    // Stopped between passes for a drain, a shutdown or locked cores (checkpointed if it
+    // could), or cancelled mid-pass by a shutdown that could not wait: it runs again.
     frame.state = db::FrameState::kPending;
     frame.finished_at = 0;
     JobsLog()->info(
@@ -1146,11 +1317,11 @@ db::FrameRecord JobManager::RenderOneFrame(
       frame.state = db::FrameState::kFailed;
       frame.error = std::string(written.message());
     } else {
-      frame.pi_exr = paths.pi_exr;
+      frame.pi_exr = recorded.pi_exr;
       frame.state = db::FrameState::kDone;
-      frame.beauty_exr = paths.beauty_exr;
-      frame.beauty_png = paths.beauty_png;
-      frame.aov_exr = paths.aov_exr;
+      frame.beauty_exr = recorded.beauty_exr;
+      frame.beauty_png = recorded.beauty_png;
+      frame.aov_exr = recorded.aov_exr;
       frame.render_seconds = result->stats.render_seconds;
       JobsLog()->info("[job {}] frame {}: BVH {} in {:.2f} ms", job.id, frame.frame,
                       result->stats.bvh_swapped    ? "swapped in (rebuilt in the background)"

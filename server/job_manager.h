@@ -166,7 +166,13 @@ class JobManager {
   // limits, UNAVAILABLE while draining. Nothing is stored on error.
   absl::StatusOr<JobSnapshot> Submit(const JobRequest& request);
   absl::StatusOr<JobSnapshot> Get(const std::string& id);
-  absl::StatusOr<std::vector<JobSnapshot>> List(int limit, std::optional<db::JobState> state);
+  // Jobs newest first, optionally in one state, after job `after_id` (empty: from the newest),
+  // at most `limit`; their frames are not read (frames_done and progress are set). Streams:
+  // `visit` gets one job at a time and returns false to stop.
+  absl::Status ListJobs(std::optional<db::JobState> state,
+                        const std::string& after_id,
+                        int limit,
+                        const std::function<bool(const JobSnapshot&)>& visit);
   // FAILED_PRECONDITION if the job already ended. Waits (bounded) for a running frame to stop.
   absl::StatusOr<JobSnapshot> Cancel(const std::string& id);
   NodeSnapshot Status();
@@ -228,7 +234,9 @@ class JobManager {
   absl::Status Validate(const JobRequest& request, db::JobRecord* job);
   // Loads a scene a job names: PERMISSION_DENIED outside the allowed roots; the assets of a
   // bundle's scene must stay inside that bundle.
-  absl::StatusOr<renderer::Scene> LoadAllowedScene(const std::string& scene_path);
+  // `memory_budget` bounds each file read and image decoded (0: the node's frame limit).
+  absl::StatusOr<renderer::Scene> LoadAllowedScene(const std::string& scene_path,
+                                                   int64_t memory_budget = 0);
   absl::StatusOr<JobSnapshot> SnapshotLocked(const std::string& id);
   void Notify();
   double Now() const;
@@ -255,7 +263,8 @@ class JobManager {
   std::mutex mu_;
   std::condition_variable changed_;  // any job changed, or work arrived
   uint64_t generation_ = 0;
-  bool stop_worker_ = false;  // shutting down
+  bool stop_worker_ = false;         // shutting down
+  bool shutdown_cancelled_ = false;  // the running frame was cancelled by Shutdown
   std::optional<DrainMode> drain_;
   int locked_cores_ = 0;
   const int cores_total_;

@@ -5,16 +5,52 @@
 #include <mutex>
 #include <set>
 
+#include <spdlog/pattern_formatter.h>
 #include <spdlog/sinks/base_sink.h>
 #include <spdlog/sinks/stdout_sinks.h>
 
 namespace rendernode::server {
 namespace {
 
+// The message with control characters escaped (\n, \r, \t, \xNN): a scene path or a job name
+// holding a newline must not forge a log line.
+class EscapedMessage final : public spdlog::custom_flag_formatter {
+ public:
+  void format(const spdlog::details::log_msg& msg,
+              const std::tm&,
+              spdlog::memory_buf_t& dest) override {
+    static constexpr char kHex[] = "0123456789abcdef";
+    for (const char c : std::string_view(msg.payload.data(), msg.payload.size())) {
+      const auto u = static_cast<unsigned char>(c);
+      if (u >= 0x20 && u != 0x7f) {
+        dest.push_back(c);
+        continue;
+      }
+      const char* named = c == '\n' ? "\\n" : c == '\r' ? "\\r" : c == '\t' ? "\\t" : nullptr;
+      if (named != nullptr) {
+        dest.append(named, named + 2);
+      } else {
+        const char hex[4] = {'\\', 'x', kHex[u >> 4], kHex[u & 15]};
+        dest.append(hex, hex + 4);
+      }
+    }
+  }
+  std::unique_ptr<custom_flag_formatter> clone() const override {
+    return std::make_unique<EscapedMessage>();
+  }
+};
+
+// `pattern` with %* for the escaped message.
+std::unique_ptr<spdlog::formatter> Formatter(const std::string& pattern) {
+  auto formatter = std::make_unique<spdlog::pattern_formatter>();
+  formatter->add_flag<EscapedMessage>('*').set_pattern(pattern);
+  return formatter;
+}
+
 std::shared_ptr<spdlog::logger> Make(const char* name) {
   static const auto sink = std::make_shared<spdlog::sinks::stderr_sink_mt>();
   auto logger = std::make_shared<spdlog::logger>(name, sink);
-  logger->set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ [%n] %v");
+  logger->set_formatter(Formatter("%Y-%m-%dT%H:%M:%S.%e %^%l%$ [%n] %*"));
   logger->flush_on(spdlog::level::info);
   return logger;
 }
@@ -84,7 +120,7 @@ void AttachJobLogFiles(const std::string& dir, uint64_t cap_bytes) {
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   auto sink = std::make_shared<JobFileSink>(dir, cap_bytes);
-  sink->set_pattern("%Y-%m-%dT%H:%M:%S.%e %l %v");
+  sink->set_formatter(Formatter("%Y-%m-%dT%H:%M:%S.%e %l %*"));
   JobsLog()->sinks().push_back(std::move(sink));
 }
 

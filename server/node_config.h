@@ -22,7 +22,11 @@ struct Limits {
   // Memory one frame may use (frame buffers, scene, textures), MiB. 0: 90% of physical memory.
   // A job may ask for less; a frame that would need more fails with RESOURCE_EXHAUSTED.
   long long max_job_memory_mb = 0;
-  long long max_bundle_mb = 4096;  // uploaded scene archives (unpacked: 4x this)
+  long long max_bundle_mb = 1024;  // uploaded scene archives (unpacked: 4x this, 100x the archive)
+  long long max_bundles_total_mb = 32768;  // all stored bundles; LRU ones no job needs go
+  // A frame that was running when the daemon died more often than this fails with its job
+  // instead of running again (the crash-loop breaker).
+  int max_frame_crashes = 2;
 };
 
 // Progressive rendering: frames render in passes of samples and are checkpointed to
@@ -38,6 +42,10 @@ struct NodeConfig {
   int render_threads = 0;  // 0 = all cores
   // Rebuild degraded deforming BVHs on a background thread (renderer::RendererOptions).
   bool async_bvh_rebuild = false;
+  // On SIGTERM the running frame stops at its next sample pass (checkpointed); one still
+  // rendering after this many seconds is stopped mid-pass and requeued. Keep the systemd unit's
+  // TimeoutStopSec above it.
+  int shutdown_grace_seconds = 60;
   Limits limits;
   CheckpointConfig checkpoint;
   std::vector<std::string> auth_tokens;  // non-empty: every RPC needs one of them

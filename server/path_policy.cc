@@ -5,11 +5,13 @@
 #include <absl/strings/str_cat.h>
 #include <absl/strings/str_join.h>
 
+#include "common/status_macros.h"
+#include "server/logging.h"
+
 namespace rendernode::server {
 namespace fs = std::filesystem;
-namespace {
 
-std::string Canonical(const std::string& path) {
+std::string CanonicalPath(const std::string& path) {
   std::error_code ec;
   fs::path p = fs::weakly_canonical(fs::absolute(path, ec), ec);
   if (ec) {
@@ -22,8 +24,6 @@ std::string Canonical(const std::string& path) {
   return s;
 }
 
-}  // namespace
-
 bool IsWithin(const std::string& path, const std::string& root) {
   if (root == "/") {
     return !path.empty() && path[0] == '/';
@@ -33,12 +33,12 @@ bool IsWithin(const std::string& path, const std::string& root) {
 }
 
 PathPolicy::PathPolicy(const std::vector<std::string>& roots, const std::string& state_dir)
-    : confined_(!roots.empty()) {
+    : confined_(!roots.empty()), state_dir_(state_dir.empty() ? "" : CanonicalPath(state_dir)) {
   for (const std::string& root : roots) {
-    roots_.push_back(Canonical(root));
+    roots_.push_back(CanonicalPath(root));
   }
   if (confined_ && !state_dir.empty()) {
-    roots_.push_back(Canonical(state_dir));
+    roots_.push_back(CanonicalPath(state_dir));
   }
 }
 
@@ -46,16 +46,35 @@ absl::Status PathPolicy::Check(const std::string& path, std::string_view what) c
   if (!confined_) {
     return absl::OkStatus();
   }
-  const std::string canonical = Canonical(path);
+  const std::string canonical = CanonicalPath(path);
   for (const std::string& root : roots_) {
     if (IsWithin(canonical, root)) {
       return absl::OkStatus();
     }
   }
+  ServerLog()->warn("refused {} {} ({}): outside the roots {}", what, path, canonical,
+                    absl::StrJoin(roots_, ", "));
   return absl::PermissionDeniedError(
-      absl::StrCat(std::string(what), " ", path,
-                   canonical != path ? absl::StrCat(" (", canonical, ")") : std::string(),
-                   " is outside this node's allowed roots: ", absl::StrJoin(roots_, ", ")));
+      absl::StrCat(std::string(what), " ", path, " is outside this node's allowed roots"));
+}
+
+absl::Status PathPolicy::CheckOutputDir(const std::string& path,
+                                        const std::string& default_output_of) const {
+  RN_RETURN_IF_ERROR(Check(path, "output_dir"));
+  if (state_dir_.empty()) {
+    return absl::OkStatus();
+  }
+  const std::string canonical = CanonicalPath(path);
+  if (!IsWithin(canonical, state_dir_)) {
+    return absl::OkStatus();
+  }
+  const std::string own = state_dir_ + "/outputs/" + default_output_of;
+  if (!default_output_of.empty() && canonical == own) {
+    return absl::OkStatus();
+  }
+  ServerLog()->warn("refused output_dir {} ({}): inside the state directory", path, canonical);
+  return absl::PermissionDeniedError(absl::StrCat(
+      "output_dir ", path, " is inside this node's state directory, which is not for outputs"));
 }
 
 }  // namespace rendernode::server

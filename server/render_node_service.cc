@@ -12,11 +12,13 @@
 #include <string>
 #include <thread>
 
+#include <sys/stat.h>
 #include <sys/sysinfo.h>
 
 #include "common/status_macros.h"
 #include "server/host_info.h"
 #include "server/logging.h"
+#include "server/output_dir.h"
 
 #ifndef RENDERNODE_VERSION
 #define RENDERNODE_VERSION "unknown"
@@ -372,13 +374,36 @@ grpc::Status RenderNodeService::ListJobs(grpc::ServerContext* context,
     if (request->page_size() < 0) {
       return absl::InvalidArgumentError("page_size must not be negative");
     }
-    const int limit = request->page_size() == 0 ? 100 : request->page_size();
-    absl::StatusOr<std::vector<JobSnapshot>> jobs = jobs_.List(limit, FromProto(request->state()));
-    if (!jobs.ok()) {
-      return jobs.status();
-    }
-    for (const JobSnapshot& snap : *jobs) {
-      ToProto(snap, response->add_jobs());
+    // Pages are bounded by rows and by bytes: a reply never nears gRPC's message limit,
+    // whatever the jobs' names and paths hold.
+    constexpr int kMaxPageSize = 1000;
+    constexpr size_t kMaxPageBytes = 1 << 20;
+    const int limit =
+        request->page_size() == 0 ? 100 : std::min(request->page_size(), kMaxPageSize);
+    std::string last_id;
+    int listed = 0;
+    bool more = false;
+    RN_RETURN_IF_ERROR(jobs_.ListJobs(
+        FromProto(request->state()), request->page_token(), limit + 1,
+        [&](const JobSnapshot& snap) {
+          if (listed == limit) {
+            more = true;
+            return false;
+          }
+          v1::Job job;
+          ToProto(snap, &job);
+          if (listed > 0 && response->ByteSizeLong() + job.ByteSizeLong() > kMaxPageBytes) {
+            more = true;
+            return false;
+          }
+          job.set_frames_total(snap.job.frame_end - snap.job.frame_start + 1);
+          *response->add_jobs() = std::move(job);
+          last_id = snap.job.id;
+          ++listed;
+          return true;
+        }));
+    if (more) {
+      response->set_next_page_token(last_id);
     }
     return absl::OkStatus();
   });
@@ -550,36 +575,40 @@ grpc::Status RenderNodeService::FetchOutput(grpc::ServerContext* context,
       default:
         return absl::InvalidArgumentError("unknown output kind");
     }
-    std::ifstream in(path, std::ios::binary);
-    std::error_code ec;
-    const auto size = std::filesystem::file_size(path, ec);
-    if (!in || ec) {
+    // Only the file the node wrote, never what a symlink planted in its place points to.
+    absl::StatusOr<UniqueFd> fd = OpenWrittenOutput(path);
+    if (!fd.ok()) {
+      return fd.status();
+    }
+    struct stat st {};
+    if (::fstat(fd->get(), &st) != 0) {
       return absl::DataLossError("output file " + path + " is missing");
     }
+    const int64_t size = st.st_size;
     constexpr size_t kChunk = 1 << 20;
     std::string buffer(kChunk, '\0');
     int64_t offset = 0;
     bool first = true;
-    while (first || offset < static_cast<int64_t>(size)) {
-      in.read(buffer.data(), static_cast<std::streamsize>(kChunk));
-      const std::streamsize got = in.gcount();
-      if (got <= 0 && !first) {
+    while (first || offset < size) {
+      const ssize_t got = ::read(fd->get(), buffer.data(), kChunk);
+      if (got < 0 || (got == 0 && !first)) {
         return absl::DataLossError("output file " + path + " shrank while being sent");
       }
       v1::OutputChunk chunk;
       if (first) {
         chunk.set_file_name(std::filesystem::path(path).filename().string());
-        chunk.set_total_size(static_cast<int64_t>(size));
+        chunk.set_total_size(size);
       }
       chunk.set_offset(offset);
-      chunk.set_data(buffer.data(), static_cast<size_t>(std::max<std::streamsize>(0, got)));
+      chunk.set_data(buffer.data(), static_cast<size_t>(got));
       if (!writer->Write(chunk)) {
         return absl::CancelledError("the client went away");
       }
       offset += got;
       first = false;
-      if (got <= 0)
+      if (got == 0) {
         break;
+      }
     }
     return absl::OkStatus();
   });
@@ -652,19 +681,21 @@ grpc::Status RenderNodeService::GetPerformanceImage(grpc::ServerContext* context
       channel->set_p99(c.p99);
     }
     if (request->include_exr()) {
-      std::error_code ec;
-      const auto size = std::filesystem::file_size(pi->pi_exr, ec);
-      if (ec) {
-        return absl::DataLossError("performance image " + pi->pi_exr +
-                                   " is missing: " + ec.message());
+      absl::StatusOr<UniqueFd> fd = OpenWrittenOutput(pi->pi_exr);
+      if (!fd.ok()) {
+        return fd.status();
       }
+      struct stat st {};
+      if (::fstat(fd->get(), &st) != 0) {
+        return absl::DataLossError("performance image " + pi->pi_exr + " is missing");
+      }
+      const auto size = static_cast<size_t>(st.st_size);
       if (static_cast<int64_t>(size) > kMaxInlineExrBytes) {
         return absl::ResourceExhaustedError("performance image " + pi->pi_exr + " is " +
                                             std::to_string(size) + " bytes, over the reply limit");
       }
-      std::ifstream in(pi->pi_exr, std::ios::binary);
       std::string bytes(size, '\0');
-      if (!in.read(bytes.data(), static_cast<std::streamsize>(size))) {
+      if (::pread(fd->get(), bytes.data(), size, 0) != static_cast<ssize_t>(size)) {
         return absl::DataLossError("cannot read performance image " + pi->pi_exr);
       }
       response->set_exr(std::move(bytes));

@@ -146,9 +146,12 @@ TEST(SqliteJobStoreTest, RecoversJobsInterruptedByACrash) {
     // The process dies here: no clean shutdown, the connection is simply dropped.
   }
   auto store = *SqliteJobStore::Open(path);
-  auto requeued = store->RecoverInterrupted();
-  ASSERT_TRUE(requeued.ok());
-  EXPECT_EQ(*requeued, 1);
+  auto recovery = store->RecoverInterrupted(/*max_crashes=*/2);
+  ASSERT_TRUE(recovery.ok());
+  EXPECT_EQ(recovery->requeued, 1);
+  ASSERT_EQ(recovery->crashed.size(), 1u);
+  EXPECT_EQ(recovery->crashed[0].crashes, 1);
+  EXPECT_FALSE(recovery->crashed[0].failed);
   EXPECT_EQ(store->GetJob("run")->state, JobState::kQueued);
   EXPECT_EQ(store->GetJob("wait")->state, JobState::kQueued);
   EXPECT_EQ(store->GetJob("done")->state, JobState::kSucceeded);

@@ -120,7 +120,15 @@ TEST(CrashTest, RandomKill9NeverLosesDuplicatesOrCorruptsWork) {
         ++done_lines[std::stoi(m[1].str())];
       }
     }
-    for (const v1::Frame& f : job.frames()) {
+    // Listings carry no frames: read the job whole.
+    v1::Job whole;
+    {
+      grpc::ClientContext context;
+      v1::GetJobRequest get;
+      get.set_job_id(job.id());
+      ASSERT_TRUE(stub->GetJob(&context, get, &whole).ok());
+    }
+    for (const v1::Frame& f : whole.frames()) {
       EXPECT_EQ(f.state(), v1::FRAME_STATE_DONE) << job.id() << " frame " << f.frame();
       EXPECT_LE(done_lines[f.frame()], 1) << job.id() << " frame " << f.frame() << " done twice";
       auto beauty = renderer::ReadImage(f.beauty_exr());

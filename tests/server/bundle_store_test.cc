@@ -116,6 +116,9 @@ TEST(BundleStoreTest, StoresByContentHashAndReuploadIsIdempotent) {
   EXPECT_TRUE(fs::is_regular_file(first->scene_path));
   EXPECT_EQ(ReadFile(fs::path(first->directory) / "checker.png"),
             ReadFile(testing::SourcePath("scenes/materials/checker.png")));
+  // Not usable until validated (the job manager validates its scene first).
+  EXPECT_TRUE(absl::IsNotFound(store.Find(first->id).status()));
+  ASSERT_TRUE(store.MarkValidated(first->id).ok());
   absl::StatusOr<BundleInfo> again = upload(bytes);
   ASSERT_TRUE(again.ok());
   EXPECT_EQ(again->id, first->id);
@@ -123,12 +126,13 @@ TEST(BundleStoreTest, StoresByContentHashAndReuploadIsIdempotent) {
   EXPECT_TRUE(store.Find(first->id).ok());
   EXPECT_TRUE(absl::IsNotFound(store.Find(std::string(64, 'a')).status()));
   EXPECT_TRUE(absl::IsInvalidArgument(store.Find("../../etc").status()));
-  // Only the bundle is left in the store: no spool or unpack directories.
+  // Only the bundle and its validation mark are left in the store: no spool or unpack
+  // directories.
   int entries = 0;
   for ([[maybe_unused]] const auto& e : fs::directory_iterator(dir.File("bundles"))) {
     ++entries;
   }
-  EXPECT_EQ(entries, 1);
+  EXPECT_EQ(entries, 2);
 
   // An archive without scene.json, and one beyond the size limit.
   ASSERT_TRUE(testing::WriteZip(dir.File("n.zip"), {{"other.json", "{}"}}));
@@ -209,8 +213,8 @@ TEST_F(BundleJobTest, AnUploadedBundleRendersAndItsAssetsStayInside) {
   EXPECT_TRUE(absl::IsNotFound(missing.status())) << missing.status();
   EXPECT_THAT(std::string(missing.status().message()), HasSubstr("bundle: scene.json"));
   int bundles = 0;
-  for ([[maybe_unused]] const auto& e : fs::directory_iterator(dir_.File("state/bundles"))) {
-    ++bundles;
+  for (const auto& e : fs::directory_iterator(dir_.File("state/bundles"))) {
+    bundles += e.is_directory() ? 1 : 0;
   }
   EXPECT_EQ(bundles, 1);  // only the good one
 }

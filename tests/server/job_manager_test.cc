@@ -25,7 +25,7 @@ class JobManagerTest : public ::testing::Test {
  protected:
   void SetUp() override {
     store_ = *db::SqliteJobStore::Open(dir_.File("rendernode.db"));
-    config_.state_dir = dir_.path().string();
+    config_.state_dir = dir_.File("state");
     config_.limits.max_samples_per_pixel = 256;
     config_.limits.max_frames_per_job = 10;
     config_.limits.max_width = 512;
@@ -116,12 +116,12 @@ TEST_F(JobManagerTest, RendersEveryFrameAndRecordsIt) {
   EXPECT_NEAR(sum, (*complexity)->predicted_seconds, 1e-6 + 1e-4 * sum);
   EXPECT_FALSE(CostEstimator::DecompressMap("garbage", 10).ok());
   EXPECT_THAT(done.frames[0].beauty_exr,
-              HasSubstr(dir_.path().string() + "/outputs/" + done.job.id));
+              HasSubstr(dir_.path().string() + "/state/outputs/" + done.job.id));
 }
 
 TEST_F(JobManagerTest, HalfWrittenCacheFilesAreSweptAtStart) {
   namespace fs = std::filesystem;
-  const fs::path cache = dir_.path() / "cache";
+  const fs::path cache = dir_.path() / "state" / "cache";
   for (const char* sub : {"textures", "shaders", "gltf-images"}) {
     fs::create_directories(cache / sub);
   }
@@ -341,7 +341,7 @@ TEST_F(JobManagerTest, ARestartContinuesTheFrameFromItsCheckpointToTheSameImage)
   ASSERT_TRUE(job.ok()) << job.status();
   WaitForTiles(job->job.id);
   jobs_->Shutdown();  // checkpoints at the next pass
-  const std::string checkpoint = dir_.File("checkpoints/" + job->job.id + "." +
+  const std::string checkpoint = dir_.File("state/checkpoints/" + job->job.id + "." +
                                            std::to_string(job->job.frame_start) + ".ckpt");
   ASSERT_TRUE(std::filesystem::exists(checkpoint));
   auto stopped = jobs_->Get(job->job.id);
@@ -378,13 +378,13 @@ TEST_F(JobManagerTest, ACorruptCheckpointIsIgnoredAndTheFrameStartsOver) {
   ASSERT_TRUE(jobs_->LockCores(-1).ok());
   auto job = jobs_->Submit(r);
   ASSERT_TRUE(job.ok());
-  dir_.Write("checkpoints/" + job->job.id + ".1.ckpt", "RNCKPT01 torn");
+  dir_.Write("state/checkpoints/" + job->job.id + ".1.ckpt", "RNCKPT01 torn");
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
   EXPECT_EQ(jobs_->Get(job->job.id)->job.state, db::JobState::kQueued);
   ASSERT_TRUE(jobs_->UnlockCores(-1).ok());
   const JobSnapshot done = WaitForEnd(job->job.id);
   ASSERT_EQ(done.job.state, db::JobState::kSucceeded) << done.job.error;
-  EXPECT_FALSE(std::filesystem::exists(dir_.File("checkpoints/" + job->job.id + ".1.ckpt")));
+  EXPECT_FALSE(std::filesystem::exists(dir_.File("state/checkpoints/" + job->job.id + ".1.ckpt")));
 }
 
 TEST_F(JobManagerTest, ImmediateDrainCheckpointsAndResumeFinishes) {
@@ -446,8 +446,8 @@ TEST_F(JobManagerTest, LazyDrainFinishesTheRunningFrame) {
   }
   EXPECT_GE(done, 1);  // the frame in flight was finished
   EXPECT_LT(done, 4);
-  EXPECT_FALSE(std::filesystem::exists(dir_.File("checkpoints")) &&
-               !std::filesystem::is_empty(dir_.File("checkpoints")));
+  EXPECT_FALSE(std::filesystem::exists(dir_.File("state/checkpoints")) &&
+               !std::filesystem::is_empty(dir_.File("state/checkpoints")));
   jobs_->Resume();
   EXPECT_EQ(WaitForEnd(job->job.id).job.state, db::JobState::kSucceeded);
 }

@@ -1,0 +1,62 @@
+#include "renderer/file_gate.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+
+#include <absl/strings/str_cat.h>
+#include <sys/stat.h>
+
+#include "common/unique_fd.h"
+
+namespace rendernode::renderer {
+
+absl::Status FileGate::Allow(const std::string& path) const {
+  return check ? check(path) : absl::OkStatus();
+}
+
+absl::StatusOr<std::string> FileGate::Read(const std::string& path) const {
+  // O_NONBLOCK: opening a FIFO must not wait for a writer; it is refused below.
+  const UniqueFd fd(::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK | O_NOCTTY));
+  if (fd.get() < 0) {
+    return absl::NotFoundError(absl::StrCat("cannot open ", path, ": ", std::strerror(errno)));
+  }
+  if (check) {
+    const std::string opened = OpenedPath(fd.get());
+    if (opened.empty()) {
+      return absl::PermissionDeniedError(absl::StrCat(path, ": cannot tell which file was opened"));
+    }
+    if (absl::Status s = check(opened); !s.ok()) {
+      return s;
+    }
+  }
+  struct stat st {};
+  if (::fstat(fd.get(), &st) != 0 || !S_ISREG(st.st_mode)) {
+    return absl::InvalidArgumentError(absl::StrCat(path, " is not a regular file"));
+  }
+  if (st.st_size > budget()) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        path, " has ", st.st_size >> 20, " MiB; the job's budget is ", budget() >> 20, " MiB"));
+  }
+  std::string bytes(static_cast<size_t>(st.st_size), '\0');
+  size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::read(fd.get(), bytes.data() + done, bytes.size() - done);
+    if (n < 0 && errno == EINTR) {
+      continue;
+    }
+    if (n < 0) {
+      return absl::UnavailableError(absl::StrCat("cannot read ", path, ": ", std::strerror(errno)));
+    }
+    if (n == 0) {
+      break;  // the file shrank while being read
+    }
+    done += static_cast<size_t>(n);
+  }
+  bytes.resize(done);
+  return bytes;
+}
+
+}  // namespace rendernode::renderer
