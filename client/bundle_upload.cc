@@ -23,9 +23,17 @@ bool ZipDirectory(const fs::path& dir, const std::string& archive) {
     return false;
   }
   std::error_code ec;
-  for (auto it = fs::recursive_directory_iterator(
-           dir, fs::directory_options::follow_directory_symlink, ec);
+  // Symlinks are refused, as the node refuses them in bundles: following one would pack its
+  // target (a link to "." packs the tree again, forever), which the node would not see.
+  for (auto it = fs::recursive_directory_iterator(dir, ec);
        !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
+    if (it->is_symlink(ec)) {
+      std::cerr << "error: " << it->path().string()
+                << " is a symbolic link; a bundle holds only regular files and directories "
+                   "(copy the target in instead)\n";
+      zip_discard(z);
+      return false;
+    }
     if (!it->is_regular_file(ec)) {
       continue;
     }

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -39,7 +40,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string inside = dir.string() + "/";
   const rendernode::renderer::FileGate gate(
       [&](const std::string& path) {
-        if (path.rfind(inside, 0) != 0) {
+        // The directory itself is opened for an empty mtllib name (and then refused as not a
+        // regular file).
+        if (path.rfind(inside, 0) != 0 && path + "/" != inside) {
+          std::fprintf(stderr, "opened outside the directory: %s\n", path.c_str());
           std::abort();  // a file outside the directory was about to be opened
         }
         return absl::OkStatus();

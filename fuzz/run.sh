@@ -14,7 +14,8 @@ for target in scene_parser gltf_import bundle_reader obj_loader image_header sha
   artifacts="$build/artifacts/$target"
   mkdir -p "$artifacts"
   echo "fuzz: $target for ${seconds}s"
-  if ! RENDERNODE_SOURCE_DIR="$src" "$build/fuzz_$target" -max_total_time="$seconds" \
+  if ! RENDERNODE_SOURCE_DIR="$src" LSAN_OPTIONS="suppressions=$src/fuzz/lsan.supp" \
+      "$build/fuzz_$target" -max_total_time="$seconds" \
       -timeout=10 -rss_limit_mb=2048 -max_len=65536 -print_final_stats=1 \
       -artifact_prefix="$artifacts/" "$scratch" "$src/fuzz/corpus/$target" 2> "$build/$target.log"; then
     tail -n 60 "$build/$target.log"

@@ -13,6 +13,17 @@
 
 namespace rendernode::renderer {
 
+absl::Status FileGate::Charge(int64_t bytes, const std::string& what) const {
+  const int64_t total = charged_->fetch_add(bytes) + bytes;
+  if (total > budget()) {
+    charged_->fetch_sub(bytes);
+    return absl::ResourceExhaustedError(
+        absl::StrCat(what, ": ", bytes >> 20, " MiB more of textures would take the job to ",
+                     total >> 20, " MiB; its budget is ", budget() >> 20, " MiB"));
+  }
+  return absl::OkStatus();
+}
+
 absl::Status FileGate::Allow(const std::string& path) const {
   return check ? check(path) : absl::OkStatus();
 }

@@ -7,8 +7,10 @@
 #ifndef RENDERNODE_RENDERER_FILE_GATE_H_
 #define RENDERNODE_RENDERER_FILE_GATE_H_
 
+#include <atomic>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -38,6 +40,12 @@ struct FileGate {
   // The whole file: NOT_FOUND if it cannot be opened, INVALID_ARGUMENT if it is not a regular
   // file, the check's error if it lies outside, RESOURCE_EXHAUSTED beyond the budget.
   absl::StatusOr<std::string> Read(const std::string& path) const;
+  // Counts `bytes` the job keeps (decoded textures) against the budget, across every copy of
+  // this gate: RESOURCE_EXHAUSTED naming `what` once the total would exceed it.
+  absl::Status Charge(int64_t bytes, const std::string& what) const;
+
+ private:
+  std::shared_ptr<std::atomic<int64_t>> charged_ = std::make_shared<std::atomic<int64_t>>(0);
 };
 
 }  // namespace rendernode::renderer

@@ -960,6 +960,16 @@ class Importer {
     std::vector<RigidKey> keys;
     if (n.mesh >= 0 || n.camera >= 0 || n.extensions.contains("KHR_lights_punctual")) {
       keys = Keys(*path);
+      // Finite values can still compose to infinities (a scale of 1e30 under another).
+      for (const RigidKey& k : keys) {
+        const float values[] = {k.translate.x, k.translate.y, k.translate.z, k.rotate.x, k.rotate.y,
+                                k.rotate.z,    k.rotate.w,    k.scale.x,     k.scale.y,  k.scale.z};
+        if (!std::all_of(std::begin(values), std::end(values),
+                         [](float v) { return std::isfinite(v) && std::abs(v) <= 1e15f; })) {
+          return Error(absl::StrCat("nodes[", index, "] (\"", Snippet(node_name),
+                                    "\"): its transform is not finite (or beyond 1e15)"));
+        }
+      }
     }
     if (n.mesh >= 0 && !options_.cameras_only) {
       if (static_cast<size_t>(n.mesh) >= model_.meshes.size()) {

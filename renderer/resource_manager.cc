@@ -28,8 +28,9 @@ float SrgbToLinear(float c) {
   return c <= 0.04045f ? c / 12.92f : std::pow((c + 0.055f) / 1.055f, 2.4f);
 }
 
-// No image side may exceed this, whatever the budget.
+// No image side may exceed this, nor an image have more pixels (16384^2), whatever the budget.
 constexpr int64_t kMaxImageSide = 65536;
+constexpr int64_t kMaxImagePixels = int64_t{1} << 28;
 
 // RESOURCE_EXHAUSTED when decoding a width x height image of `channels` floats (and its linear
 // RGB copy) would not fit `budget` bytes; INVALID_ARGUMENT for absurd dimensions.
@@ -41,6 +42,11 @@ absl::Status CheckImageSize(
                                                    channels, " (at most ", kMaxImageSide,
                                                    " pixels a side)"));
   }
+  if (width * height > kMaxImagePixels) {
+    return absl::ResourceExhaustedError(absl::StrCat(path, ": a ", width, "x", height,
+                                                     " image has more than this node's limit of ",
+                                                     kMaxImagePixels, " pixels per texture"));
+  }
   const int64_t bytes = width * height * (channels + 3) * static_cast<int64_t>(sizeof(float));
   if (bytes > budget) {
     return absl::ResourceExhaustedError(
@@ -48,6 +54,10 @@ absl::Status CheckImageSize(
                      " MiB to decode; the job's budget is ", budget >> 20, " MiB"));
   }
   return absl::OkStatus();
+}
+
+int64_t TextureBytes(const Texture& t) {
+  return static_cast<int64_t>(t.texels.size() * sizeof(Vec3));
 }
 
 // Values beyond this are refused in geometry: Embree's float arithmetic means nothing there.
@@ -324,6 +334,7 @@ absl::StatusOr<std::shared_ptr<const Texture>> ResourceManager::LoadTexture(cons
     std::lock_guard lock(mu_);
     if (auto it = textures_.find({key, color}); it != textures_.end()) {
       RN_RETURN_IF_ERROR(gate.Allow(key.path));
+      RN_RETURN_IF_ERROR(gate.Charge(TextureBytes(*it->second), path));
       return it->second;
     }
   }
@@ -361,6 +372,7 @@ absl::StatusOr<std::shared_ptr<const Texture>> ResourceManager::LoadTexture(cons
     }
     texture->texels[i] = c;
   }
+  RN_RETURN_IF_ERROR(gate.Charge(TextureBytes(*texture), path));
   std::lock_guard lock(mu_);
   ++disk_loads_;
   return textures_.try_emplace({key, color}, std::move(texture)).first->second;

@@ -157,13 +157,17 @@ absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
+  // gRPC binds with SO_REUSEPORT by default: a second daemon on the same port would share it
+  // (and its requests) silently. Without it the second one fails to start.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.AddListeningPort(impl->config.listen, credentials, &impl->port);
   builder.RegisterService(impl->service.get());
   builder.SetMaxSendMessageSize(
       static_cast<int>(RenderNodeService::kMaxInlineExrBytes + (1 << 20)));
   impl->server = builder.BuildAndStart();
   if (impl->server == nullptr || impl->port == 0) {
-    return absl::UnavailableError(absl::StrCat("cannot listen on ", impl->config.listen));
+    return absl::UnavailableError(absl::StrCat("cannot listen on ", impl->config.listen,
+                                               " (is another daemon using the port?)"));
   }
   RN_RETURN_IF_ERROR(impl->jobs->Start());
   if (!impl->config.metrics_listen.empty()) {

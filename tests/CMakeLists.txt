@@ -25,7 +25,9 @@ rendernode_add_test(renderer_tests
           renderer/performance_blend_test.cc renderer/checkpoint_test.cc renderer/camera_test.cc
           renderer/spectrum_test.cc renderer/environment_map_test.cc
           renderer/mesh_light_test.cc renderer/realistic_lens_test.cc
-  LIBS rendernode::renderer GTest::gmock OpenImageIO::OpenImageIO)
+          renderer/hostile_input_test.cc
+  LIBS rendernode::renderer GTest::gmock OpenImageIO::OpenImageIO nlohmann_json::nlohmann_json
+       ZLIB::ZLIB absl::strings)
 
 rendernode_add_test(shade_tree_tests
   SOURCES renderer/shade_tree_test.cc renderer/shade_material_test.cc renderer/gltf_test.cc
@@ -64,6 +66,7 @@ target_link_libraries(rendernode_test_protos PUBLIC protobuf::libprotobuf gRPC::
 rendernode_add_test(integration_tests
   SOURCES integration/daemon_process.cc integration/daemon_test.cc integration/cli_test.cc
           integration/node_control_test.cc integration/tls_test.cc integration/crash_test.cc
+          integration/hostile_test.cc
   LIBS rendernode::proto rendernode_test_protos rendernode::renderer GTest::gmock PkgConfig::LIBZIP)
 add_dependencies(integration_tests rendernoded rendernode)
 

@@ -165,6 +165,73 @@ TEST(SqliteJobStoreTest, RecoversJobsInterruptedByACrash) {
   EXPECT_EQ(queued[0].id, "run");
 }
 
+TEST(SqliteJobStoreTest, AFrameRunningAtTooManyCrashesFailsItsJob) {
+  testing::TempDir dir;
+  auto store = *SqliteJobStore::Open(dir.File("store.db"));
+  ASSERT_TRUE(store->InsertJob(MakeJob("loop", 1, 1, 3)).ok());
+  for (int crash = 1; crash <= 3; ++crash) {
+    ASSERT_TRUE(store->SetJobState("loop", JobState::kRunning, "", 10).ok());
+    FrameRecord f = (*store->ListFrames("loop"))[0];
+    f.state = FrameState::kRunning;
+    ASSERT_TRUE(store->UpdateFrame(f).ok());
+    const absl::StatusOr<Recovery> r = store->RecoverInterrupted(/*max_crashes=*/2);
+    ASSERT_TRUE(r.ok()) << r.status();
+    ASSERT_EQ(r->crashed.size(), 1u);
+    EXPECT_EQ(r->crashed[0].crashes, crash);
+    EXPECT_EQ(r->crashed[0].failed, crash > 2);
+  }
+  const JobRecord job = *store->GetJob("loop");
+  EXPECT_EQ(job.state, JobState::kFailed);
+  EXPECT_NE(job.error.find("died 3 times while rendering frame 1"), std::string::npos) << job.error;
+  const auto frames = *store->ListFrames("loop");
+  EXPECT_EQ(frames[0].state, FrameState::kFailed);
+  EXPECT_EQ(frames[1].state, FrameState::kCancelled);  // never started
+}
+
+TEST(SqliteJobStoreTest, RangesEndingAtIntMaxStayBounded) {
+  testing::TempDir dir;
+  auto store = *SqliteJobStore::Open(dir.File("store.db"));
+  JobRecord edge = MakeJob("edge", 1, 2147483645, 2147483647);
+  ASSERT_TRUE(store->InsertJob(edge).ok());  // three frames; the loop ends
+  EXPECT_EQ(store->ListFrames("edge")->size(), 3u);
+  EXPECT_TRUE(
+      absl::IsInvalidArgument(store->InsertJob(MakeJob("huge", 2, -2147483647 - 1, 2147483647))));
+}
+
+TEST(SqliteJobStoreTest, ListingsCountDoneFramesWithoutReadingThem) {
+  testing::TempDir dir;
+  auto store = *SqliteJobStore::Open(dir.File("store.db"));
+  ASSERT_TRUE(store->InsertJob(MakeJob("a", 1, 1, 4)).ok());
+  ASSERT_TRUE(store->InsertJob(MakeJob("b", 2, 1, 2)).ok());
+  auto frames = *store->ListFrames("a");
+  for (int i : {0, 2}) {
+    frames[static_cast<size_t>(i)].state = FrameState::kDone;
+    ASSERT_TRUE(store->UpdateFrame(frames[static_cast<size_t>(i)]).ok());
+  }
+  frames[0].state = FrameState::kPending;  // a done frame reset (counted down again)
+  ASSERT_TRUE(store->UpdateFrame(frames[0]).ok());
+  std::vector<std::pair<std::string, int>> seen;
+  ASSERT_TRUE(store
+                  ->ForEachJob(std::nullopt, "", 10,
+                               [&](const JobRecord& j, int done) {
+                                 seen.emplace_back(j.id, done);
+                                 return true;
+                               })
+                  .ok());
+  EXPECT_EQ(seen, (std::vector<std::pair<std::string, int>>{{"b", 0}, {"a", 1}}));
+  seen.clear();
+  ASSERT_TRUE(store
+                  ->ForEachJob(std::nullopt, "b", 10,
+                               [&](const JobRecord& j, int done) {
+                                 seen.emplace_back(j.id, done);
+                                 return true;
+                               })
+                  .ok());
+  EXPECT_EQ(seen, (std::vector<std::pair<std::string, int>>{{"a", 1}}));
+  EXPECT_TRUE(absl::IsInvalidArgument(
+      store->ForEachJob(std::nullopt, "nope", 10, [](const JobRecord&, int) { return true; })));
+}
+
 TEST(SqliteJobStoreTest, CancelPendingFramesLeavesFinishedOnes) {
   testing::TempDir dir;
   auto store = *SqliteJobStore::Open(dir.File("store.db"));

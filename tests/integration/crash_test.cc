@@ -18,6 +18,7 @@
 #include <gmock/gmock.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 
 #include "renderer/image_io.h"
 #include "tests/integration/daemon_process.h"
@@ -46,7 +47,10 @@ v1::SubmitJobRequest CrashJob(int n) {
 TEST(CrashTest, RandomKill9NeverLosesDuplicatesOrCorruptsWork) {
   TempDir dir;
   const std::string config =
-      dir.Write("c.toml", "[checkpoint]\nsamples_per_pass = 2\ninterval_seconds = 0\n");
+      dir.Write("c.toml",
+                "[checkpoint]\nsamples_per_pass = 2\ninterval_seconds = 0\n"
+                // Kills land mid-frame on purpose: the crash-loop breaker must not fail jobs.
+                "[limits]\nmax_frame_crashes = 1000\n");
   const std::string state = dir.File("state");
   std::mt19937 rng(20261213);
   std::set<std::string> acknowledged;
@@ -154,6 +158,56 @@ TEST(CrashTest, RandomKill9NeverLosesDuplicatesOrCorruptsWork) {
     EXPECT_NE(it->path().extension(), ".ckpt") << it->path();
   }
   std::printf("crash test: %d finished frames checked\n", frames_checked);
+}
+
+// The crash-loop breaker: a frame that was running each time the daemon died is not run a
+// third time (limits.max_frame_crashes = 1 here); its job fails with the reason, and the job's
+// log records every crash.
+TEST(CrashTest, AFrameRunningAtEveryCrashFailsItsJobInsteadOfLooping) {
+  TempDir dir;
+  const std::string config = dir.Write("c.toml", "[limits]\nmax_frame_crashes = 1\n");
+  const std::string state = dir.File("state");
+  v1::SubmitJobRequest slow;
+  slow.set_scene_path(SourcePath("tests/hostile/expensive.json"));
+  std::string id;
+  auto state_of = [&](v1::RenderNode::Stub& stub) {
+    grpc::ClientContext context;
+    v1::GetJobRequest get;
+    get.set_job_id(id);
+    v1::Job job;
+    EXPECT_TRUE(stub.GetJob(&context, get, &job).ok());
+    return job;
+  };
+  for (int crash = 0; crash < 2; ++crash) {
+    DaemonProcess daemon(state, {"--config", config});
+    ASSERT_TRUE(daemon.Start()) << daemon.log();
+    auto stub = daemon.Stub();
+    if (id.empty()) {
+      grpc::ClientContext context;
+      v1::SubmitJobResponse response;
+      ASSERT_TRUE(stub->SubmitJob(&context, slow, &response).ok());
+      id = response.job().id();
+    }
+    // Kill it once the frame is rendering.
+    for (int i = 0; i < 600 && state_of(*stub).state() != v1::JOB_STATE_RUNNING; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    ASSERT_EQ(state_of(*stub).state(), v1::JOB_STATE_RUNNING) << daemon.log();
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    ASSERT_TRUE(WIFSIGNALED(daemon.Stop(SIGKILL)));
+  }
+  DaemonProcess daemon(state, {"--config", config});
+  ASSERT_TRUE(daemon.Start()) << daemon.log();
+  auto stub = daemon.Stub();
+  const v1::Job job = state_of(*stub);
+  EXPECT_EQ(job.state(), v1::JOB_STATE_FAILED);
+  EXPECT_THAT(job.error(), ::testing::HasSubstr("the daemon died 2 times while rendering frame 1"));
+  EXPECT_THAT(daemon.log(), ::testing::HasSubstr("was running when the daemon died"));
+  std::ifstream log(state + "/logs/" + id + ".log");
+  const std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+  EXPECT_THAT(text, ::testing::HasSubstr("runs again (crash 1 of at most 1)"));
+  EXPECT_THAT(text, ::testing::HasSubstr("failed: crashed 2 times"));
+  daemon.Stop(SIGTERM);
 }
 
 }  // namespace

@@ -117,6 +117,62 @@ TEST(ShadeTreeErrors, RecursionBetweenBlocks) {
   ExpectError(g, {"recursion: block ping -> pong -> ping"}, blocks);
 }
 
+// `depth` for loops of `count` nested in one another, each adding sin(index) to its accumulator.
+json NestedLoops(int depth, int count) {
+  json body = {{"nodes",
+                {{{"id", "s"}, {"op", "sin"}, {"inputs", {{"x", "index"}}}},
+                 {{"id", "a"}, {"op", "add"}, {"inputs", {{"a", "acc"}, {"b", "s"}}}}}},
+               {"outputs", {{"acc", "a"}}}};
+  for (int d = 1; d < depth; ++d) {
+    body = {{"nodes",
+             {{{"id", "l"},
+               {"op", "for"},
+               {"count", count},
+               {"accumulators", {{"acc", 0}}},
+               {"body", body}},
+              {{"id", "a"}, {"op", "add"}, {"inputs", {{"a", "acc"}, {"b", "l.acc"}}}}}},
+            {"outputs", {{"acc", "a"}}}};
+  }
+  return {{"nodes",
+           {{{"id", "outer"},
+             {"op", "for"},
+             {"count", count},
+             {"accumulators", {{"acc", 0}}},
+             {"body", body}}}},
+          {"outputs", {{"base_color", "outer.acc"}}}};
+}
+
+TEST(ShadeTreeErrors, AGraphCostingMoreThanTheBoundIsRefused) {
+  // Four nested loops of 1024: ~10^12 operations per shading point, a frame that never ends.
+  ExpectError(NestedLoops(4, 1024), {"materials[0].graph", "weighted operations (at most 1e+05)"});
+  // Two nested loops of 64 (~20,000 operations) are fine, and the cost backend counts them.
+  const ShadeProgram p = MustCompile(NestedLoops(2, 64));
+  EXPECT_GT(StaticCost(p), 64.0 * 64.0);
+  EXPECT_LE(StaticCost(p), kMaxShadeCost);
+}
+
+TEST(ShadeTreeErrors, BlockCallChainsAreBounded) {
+  // b0 calls b1 calls ... b99: distinct blocks, no recursion, but a call chain 100 deep.
+  json blocks = json::object();
+  for (int i = 0; i < 100; ++i) {
+    json nodes = json::array();
+    std::string out = "x";
+    if (i + 1 < 100) {
+      nodes.push_back({{"id", "c"},
+                       {"op", "block"},
+                       {"block", absl::StrCat("b", i + 1)},
+                       {"inputs", {{"x", "x"}}}});
+      out = "c";
+    }
+    blocks[absl::StrCat("b", i)] = {
+        {"inputs", {{"x", "float"}}}, {"nodes", nodes}, {"outputs", {{"value", out}}}};
+  }
+  const json g = {
+      {"nodes", {{{"id", "k"}, {"op", "block"}, {"block", "b0"}, {"inputs", {{"x", 1}}}}}},
+      {"outputs", {{"base_color", "k"}}}};
+  ExpectError(g, {"blocks nest more than 64 calls deep"}, blocks);
+}
+
 TEST(ShadeTreeErrors, TypeMismatchesAreNotCoerced) {
   // vec2 + vec3.
   ExpectError({{"nodes",

@@ -6,10 +6,12 @@
 #include <fstream>
 #include <iterator>
 #include <regex>
+#include <set>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "common/status_macros.h"
 #include "db/sqlite_job_store.h"
 #include "renderer/resource_manager.h"
 #include "server/job_manager.h"
@@ -90,6 +92,57 @@ TEST(BundleReaderTest, EnforcesSizeAndCountLimits) {
   EXPECT_EQ(fs::file_size(dir.File("out/b.bin")), 1u << 20);
 }
 
+TEST(BundleStoreTest, TheStoreBudgetEvictsBundlesNoJobNeeds) {
+  testing::TempDir dir;
+  BundleLimits limits;
+  limits.max_total_bytes = 3000;  // room for one of the bundles below
+  BundleStore store(dir.File("bundles"), limits);
+  std::set<std::string> needed;
+  auto upload = [&](const std::string& filler) -> absl::StatusOr<BundleInfo> {
+    const std::string zip = dir.File("b.zip");
+    EXPECT_TRUE(testing::WriteZip(zip, {{"scene.json", "{}"}, {"data.bin", filler}}));
+    auto u = store.Begin([&](const std::string& id) { return needed.contains(id); });
+    if (!u.ok()) {
+      return u.status();
+    }
+    RN_RETURN_IF_ERROR((*u)->Append(ReadFile(zip)));
+    RN_ASSIGN_OR_RETURN(BundleInfo info, (*u)->Finish());
+    RN_RETURN_IF_ERROR(store.MarkValidated(info.id));
+    return info;
+  };
+  absl::StatusOr<BundleInfo> a = upload(std::string(2000, 'a'));
+  ASSERT_TRUE(a.ok()) << a.status();
+  absl::StatusOr<BundleInfo> b = upload(std::string(2000, 'b'));
+  ASSERT_TRUE(b.ok()) << b.status();
+  EXPECT_TRUE(absl::IsNotFound(store.Find(a->id).status()));  // evicted for b
+  EXPECT_TRUE(store.Find(b->id).ok());
+  needed.insert(b->id);  // a queued job names b: it stays, and c does not fit
+  absl::StatusOr<BundleInfo> c = upload(std::string(2000, 'c'));
+  EXPECT_TRUE(absl::IsResourceExhausted(c.status())) << c.status();
+  EXPECT_TRUE(store.Find(b->id).ok());
+}
+
+TEST(BundleStoreTest, ArchivesInflatingFarBeyondTheirSizeAreRefused) {
+  testing::TempDir dir;
+  // 100 MiB of zeros compress to ~100 KB: beyond 64 MiB, at most 100x the archive.
+  const std::string zip = dir.File("bomb.zip");
+  ASSERT_TRUE(testing::WriteZip(zip, {{"scene.json", "{}"}, {"z.bin", std::string(100 << 20, 0)}}));
+  const absl::Status s = ExtractBundle(zip, dir.File("out"), BundleLimits{});
+  EXPECT_TRUE(absl::IsResourceExhausted(s)) << s;
+  EXPECT_FALSE(fs::exists(dir.File("out")));
+  // The same bytes in a larger archive (incompressible padding) are within the ratio.
+  std::string noise(2 << 20, '\0');
+  uint32_t x = 12345;
+  for (char& c : noise) {
+    x = x * 1664525u + 1013904223u;
+    c = static_cast<char>(x >> 24);
+  }
+  const std::string padded = dir.File("padded.zip");
+  ASSERT_TRUE(testing::WriteZip(
+      padded, {{"scene.json", "{}"}, {"z.bin", std::string(100 << 20, 0)}, {"noise.bin", noise}}));
+  EXPECT_TRUE(ExtractBundle(padded, dir.File("out2"), BundleLimits{}).ok());
+}
+
 TEST(BundleStoreTest, StoresByContentHashAndReuploadIsIdempotent) {
   testing::TempDir dir;
   const std::string archive = dir.File("m.zip");
@@ -116,8 +169,14 @@ TEST(BundleStoreTest, StoresByContentHashAndReuploadIsIdempotent) {
   EXPECT_TRUE(fs::is_regular_file(first->scene_path));
   EXPECT_EQ(ReadFile(fs::path(first->directory) / "checker.png"),
             ReadFile(testing::SourcePath("scenes/materials/checker.png")));
-  // Not usable until validated (the job manager validates its scene first).
+  // Not usable until validated (the job manager validates its scene first); one whose
+  // validation never finished (the node died) is swept at start-up.
   EXPECT_TRUE(absl::IsNotFound(store.Find(first->id).status()));
+  EXPECT_EQ(store.RemoveUnvalidated(), 1);
+  EXPECT_FALSE(fs::exists(first->directory));
+  first = upload(bytes);
+  ASSERT_TRUE(first.ok()) << first.status();
+  EXPECT_FALSE(first->already_present);
   ASSERT_TRUE(store.MarkValidated(first->id).ok());
   absl::StatusOr<BundleInfo> again = upload(bytes);
   ASSERT_TRUE(again.ok());
