@@ -7,6 +7,9 @@
 // the slowdown includes the load generator's own CPU ("client CPU s"); on a farm the manager
 // queries from another machine.
 //
+// Then ListJobs alone, closed loop, against stores of 1,000 jobs (1 frame each) and of 1,030
+// jobs of which 30 have 10,000 frames: queries/s, latency and the daemon's RSS.
+//
 // Usage: rpc_load [--quick] [--clients N] [--rates R1,R2,...]
 #include <time.h>
 
@@ -25,6 +28,7 @@
 
 #include "rendernode/v1/render_node.grpc.pb.h"
 #include "server/daemon.h"
+#include "server/host_info.h"
 
 namespace {
 
@@ -196,6 +200,102 @@ double RenderUnderLoad(
   return job.frames(0).render_seconds();
 }
 
+// Closed-loop ListJobs (page of `page` jobs) from `clients` clients for `seconds`.
+Load ListLoad(const std::string& address, int clients, int page, double seconds) {
+  std::vector<std::vector<double>> latencies(static_cast<size_t>(clients));
+  std::vector<int64_t> errors(static_cast<size_t>(clients), 0);
+  std::vector<std::thread> threads;
+  const auto start = Clock::now();
+  const auto end =
+      start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+  for (int c = 0; c < clients; ++c) {
+    threads.emplace_back([&, c] {
+      auto stub = NewStub(address);
+      while (Clock::now() < end) {
+        grpc::ClientContext context;
+        v1::ListJobsRequest q;
+        q.set_page_size(page);
+        v1::ListJobsResponse r;
+        const auto t0 = Clock::now();
+        const grpc::Status s = stub->ListJobs(&context, q, &r);
+        latencies[static_cast<size_t>(c)].push_back(
+            std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+        if (!s.ok() || r.jobs_size() != page) {
+          ++errors[static_cast<size_t>(c)];
+        }
+      }
+    });
+  }
+  for (std::thread& t : threads) {
+    t.join();
+  }
+  Load load;
+  std::vector<double> all;
+  for (size_t c = 0; c < latencies.size(); ++c) {
+    all.insert(all.end(), latencies[c].begin(), latencies[c].end());
+    load.errors += errors[c];
+  }
+  std::sort(all.begin(), all.end());
+  load.calls = static_cast<int64_t>(all.size());
+  if (!all.empty()) {
+    load.achieved_qps = static_cast<double>(all.size()) /
+                        std::chrono::duration<double>(Clock::now() - start).count();
+    load.p50_ms = all[all.size() / 2];
+    load.p99_ms = all[std::min(all.size() - 1, all.size() * 99 / 100)];
+    load.max_ms = all.back();
+  }
+  return load;
+}
+
+// Fills the store with `jobs` queued jobs of `frames` frames each (cores locked: they stay
+// queued) and measures ListJobs against it.
+void ListingTable(const std::string& address, bool quick) {
+  auto stub = NewStub(address);
+  {
+    grpc::ClientContext context;
+    v1::LockCoresRequest lock;
+    lock.set_all(true);
+    v1::NodeReport report;
+    (void)stub->LockCores(&context, lock, &report);
+  }
+  std::printf(
+      "\nListJobs against a full store (closed loop, %d clients, cores locked so the jobs stay "
+      "queued)\n\n| jobs stored | frames per job | page | q/s | p50 ms | p99 ms | max ms | errors "
+      "| daemon RSS MiB |\n|---|---|---|---|---|---|---|---|---|\n",
+      quick ? 2 : 8);
+  int stored = 0;
+  const std::vector<std::pair<int, int>> stores =
+      quick ? std::vector<std::pair<int, int>>{{100, 1}}
+            : std::vector<std::pair<int, int>>{{1000, 1}, {1030, 10000}};
+  for (const auto& [jobs, frames] : stores) {
+    for (; stored < jobs; ++stored) {
+      v1::SubmitJobRequest r;
+      r.set_scene_path(std::string(RENDERNODE_SOURCE_DIR) + "/scenes/cornell-box/scene.json");
+      r.set_width(16);
+      r.set_height(16);
+      r.set_samples_per_pixel(1);
+      r.set_frame_start(1);
+      r.set_frame_end(frames);
+      r.set_name("listing job " + std::to_string(stored));
+      grpc::ClientContext context;
+      v1::SubmitJobResponse response;
+      const grpc::Status s = stub->SubmitJob(&context, r, &response);
+      if (!s.ok()) {
+        std::fprintf(stderr, "submit failed: %s\n", s.error_message().c_str());
+        std::exit(1);
+      }
+    }
+    for (int page : {20, 100}) {
+      const Load load = ListLoad(address, quick ? 2 : 8, page, quick ? 1.0 : 5.0);
+      std::printf("| %d | %d | %d | %.0f | %.2f | %.2f | %.2f | %lld | %.0f |\n", jobs, frames,
+                  page, load.achieved_qps, load.p50_ms, load.p99_ms, load.max_ms,
+                  static_cast<long long>(load.errors),
+                  static_cast<double>(rendernode::server::ProcessRssBytes()) / (1 << 20));
+      std::fflush(stdout);
+    }
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -233,6 +333,7 @@ int main(int argc, char** argv) {
   config.listen = "127.0.0.1:0";
   config.state_dir = state.string();
   config.render_threads = 2;
+  config.limits.max_queue_length = 2000;  // the listing table stores more than the default
   auto daemon = rendernode::server::Daemon::Start(config);
   if (!daemon.ok()) {
     std::fprintf(stderr, "cannot start the daemon: %s\n", daemon.status().ToString().c_str());
@@ -265,6 +366,7 @@ int main(int argc, char** argv) {
     std::fflush(stdout);
     before = after;
   }
+  ListingTable(address, quick);
   (*daemon)->Shutdown();
   daemon->reset();
   std::error_code ec;

@@ -15,6 +15,7 @@ packages=(
   libspdlog-dev libfmt-dev libcli11-dev nlohmann-json3-dev
   libtinyobjloader-dev libtinygltf-dev libzip-dev libtomlplusplus-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  prometheus-cpp-dev
 )
 
 missing=()

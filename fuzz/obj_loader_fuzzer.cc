@@ -1,11 +1,10 @@
 // Feeds arbitrary bytes to the OBJ/MTL loader as an OBJ file beside a fixed MTL file and an MTL
 // file of the same bytes, through a gate confined to the fuzz directory. Invariant: the loader
 // returns a status or a mesh whose every triangle indexes its own vertices and whose every
-// vertex is finite; it never crashes, leaks or opens a file outside the directory.
+// vertex is finite; it never crashes, leaks or reads a file outside the directory.
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
-#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -22,6 +21,7 @@ const fs::path& Dir() {
     const fs::path d = fs::temp_directory_path() / "rendernode-fuzz-obj";
     fs::create_directories(d / "inside");
     std::ofstream(d / "inside" / "fixed.mtl") << "newmtl m\nKd 0.5 0.5 0.5\n";
+    std::ofstream(d / "outside.mtl") << "newmtl leaked\nKd 1 0 0\n";
     return d / "inside";
   }();
   return dir;
@@ -37,21 +37,23 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const fs::path obj = dir / ("input" + std::to_string(serial++ % 4) + ".obj");
   std::ofstream(obj, std::ios::binary | std::ios::trunc) << "mtllib fixed.mtl fuzz.mtl\n" << bytes;
   std::ofstream(dir / "fuzz.mtl", std::ios::binary | std::ios::trunc) << bytes;
+  // Confined as the daemon confines jobs: anything outside the directory is refused, so no
+  // material of the MTL file beside it (whose only material is "leaked") may ever be loaded.
   const std::string inside = dir.string() + "/";
   const rendernode::renderer::FileGate gate(
       [&](const std::string& path) {
-        // The directory itself is opened for an empty mtllib name (and then refused as not a
-        // regular file).
-        if (path.rfind(inside, 0) != 0 && path + "/" != inside) {
-          std::fprintf(stderr, "opened outside the directory: %s\n", path.c_str());
-          std::abort();  // a file outside the directory was about to be opened
-        }
-        return absl::OkStatus();
+        return path.rfind(inside, 0) == 0 ? absl::OkStatus()
+                                          : absl::PermissionDeniedError("outside");
       },
       int64_t{256} << 20);
   rendernode::renderer::ResourceManager resources((dir / "cache").string());
   auto loaded = resources.LoadObj(obj.string(), gate);
   if (loaded.ok()) {
+    for (const auto& m : (*loaded)->materials) {
+      if (m.name == "leaked") {
+        std::abort();  // a file outside the directory was read
+      }
+    }
     for (const auto& [name, mesh] : (*loaded)->shapes) {
       for (const auto& t : mesh->triangles) {
         for (uint32_t v : t) {

@@ -29,27 +29,35 @@ absl::Status FileGate::Allow(const std::string& path) const {
 }
 
 absl::StatusOr<std::string> FileGate::Read(const std::string& path) const {
-  // O_NONBLOCK: opening a FIFO must not wait for a writer; it is refused below.
-  const UniqueFd fd(::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK | O_NOCTTY));
-  if (fd.get() < 0) {
+  // O_PATH first: the file is located, not opened, so nothing outside the roots is opened
+  // (opening some devices has effects: a tape rewinds, a watchdog starts) and a FIFO cannot
+  // block. The check sees where the kernel resolved it; only then is that same inode opened
+  // for reading, through the descriptor.
+  const UniqueFd located(::open(path.c_str(), O_PATH | O_CLOEXEC));
+  if (!located.valid()) {
     return absl::NotFoundError(absl::StrCat("cannot open ", path, ": ", std::strerror(errno)));
   }
   if (check) {
-    const std::string opened = OpenedPath(fd.get());
+    const std::string opened = OpenedPath(located.get());
     if (opened.empty()) {
-      return absl::PermissionDeniedError(absl::StrCat(path, ": cannot tell which file was opened"));
+      return absl::PermissionDeniedError(absl::StrCat(path, ": cannot tell which file it is"));
     }
     if (absl::Status s = check(opened); !s.ok()) {
       return s;
     }
   }
   struct stat st {};
-  if (::fstat(fd.get(), &st) != 0 || !S_ISREG(st.st_mode)) {
+  if (::fstat(located.get(), &st) != 0 || !S_ISREG(st.st_mode)) {
     return absl::InvalidArgumentError(absl::StrCat(path, " is not a regular file"));
   }
   if (st.st_size > budget()) {
     return absl::ResourceExhaustedError(absl::StrCat(
         path, " has ", st.st_size >> 20, " MiB; the job's budget is ", budget() >> 20, " MiB"));
+  }
+  const UniqueFd fd(::open(absl::StrCat("/proc/self/fd/", located.get()).c_str(),
+                           O_RDONLY | O_CLOEXEC | O_NOCTTY));
+  if (!fd.valid()) {
+    return absl::NotFoundError(absl::StrCat("cannot open ", path, ": ", std::strerror(errno)));
   }
   std::string bytes(static_cast<size_t>(st.st_size), '\0');
   size_t done = 0;

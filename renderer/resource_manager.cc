@@ -56,6 +56,32 @@ absl::Status CheckImageSize(
   return absl::OkStatus();
 }
 
+// PNG chunks whose declared length runs past the end of the file: libpng allocates a chunk's
+// declared length before reading it (a 400-byte file claimed a 2 GB tEXt chunk; found by
+// fuzzing), so they are refused before the decoder sees them.
+absl::Status CheckPngChunks(std::string_view bytes, const std::string& path) {
+  constexpr std::string_view kSignature("\x89PNG\r\n\x1a\n", 8);
+  if (bytes.substr(0, kSignature.size()) != kSignature) {
+    return absl::OkStatus();  // not a PNG: its own reader decides
+  }
+  for (size_t at = kSignature.size(); at + 8 <= bytes.size();) {
+    const auto u = [&](size_t i) {
+      return static_cast<uint32_t>(static_cast<unsigned char>(bytes[i]));
+    };
+    const uint64_t length = (u(at) << 24) | (u(at + 1) << 16) | (u(at + 2) << 8) | u(at + 3);
+    if (length > bytes.size() - at - 8) {
+      return absl::InvalidArgumentError(absl::StrCat(path, ": corrupt PNG: a chunk at byte ", at,
+                                                     " claims ", length, " bytes of ",
+                                                     bytes.size() - at - 8, " left"));
+    }
+    if (bytes.substr(at + 4, 4) == "IEND") {
+      break;
+    }
+    at += 12 + length;
+  }
+  return absl::OkStatus();
+}
+
 int64_t TextureBytes(const Texture& t) {
   return static_cast<int64_t>(t.texels.size() * sizeof(Vec3));
 }
@@ -341,6 +367,7 @@ absl::StatusOr<std::shared_ptr<const Texture>> ResourceManager::LoadTexture(cons
   // Decoded from the bytes read through the gate (the name picks the format), and only after
   // its header's dimensions fit the job's budget: a small file can claim a huge image.
   RN_ASSIGN_OR_RETURN(std::string bytes, gate.Read(key.path));
+  RN_RETURN_IF_ERROR(CheckPngChunks(bytes, path));
   OIIO::Filesystem::IOMemReader memory(bytes.data(), bytes.size());
   auto input = OIIO::ImageInput::open(key.path, nullptr, &memory);
   if (!input) {

@@ -19,7 +19,7 @@ target_compile_definitions(rendernode_server PRIVATE RENDERNODE_VERSION="${PROJE
 target_link_libraries(rendernode_server
     PUBLIC rendernode::proto rendernode::db rendernode::renderer spdlog::spdlog
     PRIVATE rendernode::warnings gRPC::grpc++_reflection absl::strings absl::str_format ZLIB::ZLIB
-            tomlplusplus::tomlplusplus PkgConfig::LIBZIP OpenSSL::Crypto)
+            tomlplusplus::tomlplusplus PkgConfig::LIBZIP OpenSSL::Crypto prometheus-cpp::pull)
 
 add_executable(rendernoded main.cc)
 target_link_libraries(rendernoded PRIVATE rendernode::server rendernode::warnings CLI11::CLI11)

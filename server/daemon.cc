@@ -12,6 +12,7 @@
 #include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/security/server_credentials.h>
 #include <grpcpp/server_builder.h>
+#include <prometheus/metric_family.h>
 #include <sys/file.h>
 
 #include "common/status_macros.h"
@@ -173,7 +174,7 @@ absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) 
   if (!impl->config.metrics_listen.empty()) {
     Impl* raw = impl.get();
     RN_ASSIGN_OR_RETURN(impl->metrics, MetricsServer::Start(impl->config.metrics_listen, [raw] {
-                          return RenderMetrics(*raw->jobs, raw->rpc_metrics);
+                          return CollectMetrics(*raw->jobs, raw->rpc_metrics);
                         }));
     if (!IsLoopbackListen(impl->config.metrics_listen)) {
       ServerLog()->warn("the metrics endpoint {} is unauthenticated and beyond loopback",

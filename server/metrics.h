@@ -1,6 +1,7 @@
-// Prometheus metrics: RPC counts and latencies recorded by the service, and a small HTTP
-// endpoint (GET /metrics, text exposition format 0.0.4) that renders them together with the
-// node's queue, jobs by state, render totals and capacity. Off unless [metrics] listen is set.
+// Prometheus metrics: RPC counts and latencies recorded by the service, and the HTTP endpoint
+// (GET /metrics, text exposition format 0.0.4, prometheus-cpp) that serves them together with
+// the node's queue, jobs by state, render totals and capacity. Off unless [metrics] listen is
+// set.
 #ifndef RENDERNODE_SERVER_METRICS_H_
 #define RENDERNODE_SERVER_METRICS_H_
 
@@ -13,9 +14,13 @@
 #include <mutex>
 #include <string>
 #include <string_view>
-#include <thread>
+#include <vector>
 
 #include <absl/status/statusor.h>
+
+namespace prometheus {
+struct MetricFamily;
+}  // namespace prometheus
 
 namespace rendernode::server {
 
@@ -28,7 +33,7 @@ class RpcMetrics {
       0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10};
   void Record(std::string_view method, int code, double seconds);
   // Appends the rendernode_rpc_* families.
-  void Render(std::string* out) const;
+  void Collect(std::vector<prometheus::MetricFamily>* out) const;
 
  private:
   struct Method {
@@ -41,30 +46,27 @@ class RpcMetrics {
   std::map<std::string, Method, std::less<>> methods_;
 };
 
-// The whole exposition: node gauges, job counts, render totals, RPC metrics.
-std::string RenderMetrics(JobManager& jobs, const RpcMetrics& rpcs);
+// Every family: node gauges, job counts, render totals, RPC metrics.
+std::vector<prometheus::MetricFamily> CollectMetrics(JobManager& jobs, const RpcMetrics& rpcs);
 
-// Serves GET /metrics on `listen` (host:port; port 0 picks one) from its own thread, one
-// connection at a time with a 2 s I/O timeout per connection.
+// Serves GET /metrics on `listen` (host:port; port 0 picks one) through prometheus-cpp's pull
+// exposer (civetweb): scrapes are served by a pool of threads with a request timeout, so a
+// client that sends a byte a second ties up one thread for at most that timeout and never the
+// endpoint.
 class MetricsServer {
  public:
-  static absl::StatusOr<std::unique_ptr<MetricsServer>> Start(const std::string& listen,
-                                                              std::function<std::string()> render);
+  static absl::StatusOr<std::unique_ptr<MetricsServer>> Start(
+      const std::string& listen, std::function<std::vector<prometheus::MetricFamily>()> collect);
   ~MetricsServer();
   MetricsServer(const MetricsServer&) = delete;
   MetricsServer& operator=(const MetricsServer&) = delete;
   int port() const { return port_; }
 
  private:
-  MetricsServer(int fd, int port, std::function<std::string()> render);
-  void Serve();
-  void Handle(int client);
-
-  const int fd_;
-  const int port_;
-  const std::function<std::string()> render_;
-  std::atomic<bool> stop_{false};
-  std::thread thread_;
+  struct Impl;
+  MetricsServer(std::unique_ptr<Impl> impl, int port);
+  std::unique_ptr<Impl> impl_;
+  int port_;
 };
 
 }  // namespace rendernode::server

@@ -3,6 +3,7 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <filesystem>
 #include <regex>
@@ -174,9 +175,10 @@ TEST(MetricsTest, ServesPrometheusTextWithRenderAndRpcCounters) {
                        &out),
             2);
 
-  const std::string metrics = HttpRequest(port, "GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n");
+  const std::string metrics =
+      HttpRequest(port, "GET /metrics HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
   EXPECT_THAT(metrics, HasSubstr("HTTP/1.1 200 OK"));
-  EXPECT_THAT(metrics, HasSubstr("Content-Type: text/plain; version=0.0.4"));
+  EXPECT_THAT(metrics, HasSubstr("Content-Type: text/plain"));
   EXPECT_THAT(metrics, HasSubstr("# TYPE rendernode_frames_total counter"));
   EXPECT_THAT(metrics, HasSubstr("rendernode_frames_total{result=\"done\"} 1\n"));
   EXPECT_THAT(metrics, HasSubstr("rendernode_jobs{state=\"succeeded\"} 1\n"));
@@ -195,10 +197,37 @@ TEST(MetricsTest, ServesPrometheusTextWithRenderAndRpcCounters) {
   ASSERT_TRUE(std::regex_search(metrics, m, rays));
   EXPECT_GT(std::stod(m[1].str()), 2048);
 
-  EXPECT_THAT(HttpRequest(port, "GET /other HTTP/1.1\r\n\r\n"), HasSubstr("404 Not Found"));
-  EXPECT_THAT(HttpRequest(port, "POST /metrics HTTP/1.1\r\n\r\n"), HasSubstr("405"));
-  EXPECT_EQ(HttpRequest(port, "garbage"), "");  // no request line end: dropped after the timeout
-  EXPECT_THAT(HttpRequest(port, "GET /metrics HTTP/1.1\r\n\r\n"), HasSubstr("200 OK"));
+  EXPECT_THAT(HttpRequest(port, "GET /other HTTP/1.1\r\nConnection: close\r\n\r\n"),
+              HasSubstr("404"));
+
+  // A client sending a byte every 300 ms holds one connection; scrapes are served meanwhile
+  // (the hand-written server it replaced served one connection at a time, so a client like
+  // this one blocked it as long as it kept sending).
+  std::atomic<bool> slow_done{false};
+  std::thread slow([&] {
+    const int fd = socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_port = htons(static_cast<uint16_t>(port));
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    if (connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0) {
+      for (const char c : std::string("GET /metrics HTTP/1.1")) {
+        if (send(fd, &c, 1, MSG_NOSIGNAL) != 1) {
+          break;
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(300));
+      }
+    }
+    close(fd);
+    slow_done = true;
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_THAT(HttpRequest(port, "GET /metrics HTTP/1.1\r\nConnection: close\r\n\r\n"),
+                HasSubstr("rendernode_up 1"));
+  }
+  EXPECT_FALSE(slow_done) << "the scrapes waited for the slow client";
+  slow.join();
 }
 
 }  // namespace
