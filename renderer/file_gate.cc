@@ -13,13 +13,22 @@
 
 namespace rendernode::renderer {
 
-absl::Status FileGate::Charge(int64_t bytes, const std::string& what) const {
-  const int64_t total = charged_->fetch_add(bytes) + bytes;
+absl::Status FileGate::Charge(int64_t bytes,
+                              const std::string& what,
+                              const std::string& key) const {
+  std::lock_guard lock(charged_->mu);
+  if (!key.empty() && charged_->keys.contains(key)) {
+    return absl::OkStatus();
+  }
+  const int64_t total = charged_->bytes + bytes;
   if (total > budget()) {
-    charged_->fetch_sub(bytes);
-    return absl::ResourceExhaustedError(
-        absl::StrCat(what, ": ", bytes >> 20, " MiB more of textures would take the job to ",
-                     total >> 20, " MiB; its budget is ", budget() >> 20, " MiB"));
+    return absl::ResourceExhaustedError(absl::StrCat(
+        what, ": ", bytes >> 20, " MiB more of textures and meshes would take the scene to ",
+        total >> 20, " MiB; the job's budget is ", budget() >> 20, " MiB"));
+  }
+  charged_->bytes = total;
+  if (!key.empty()) {
+    charged_->keys.insert(key);
   }
   return absl::OkStatus();
 }

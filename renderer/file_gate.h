@@ -7,10 +7,11 @@
 #ifndef RENDERNODE_RENDERER_FILE_GATE_H_
 #define RENDERNODE_RENDERER_FILE_GATE_H_
 
-#include <atomic>
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <mutex>
+#include <set>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -40,12 +41,18 @@ struct FileGate {
   // The whole file: NOT_FOUND if it cannot be opened, INVALID_ARGUMENT if it is not a regular
   // file, the check's error if it lies outside, RESOURCE_EXHAUSTED beyond the budget.
   absl::StatusOr<std::string> Read(const std::string& path) const;
-  // Counts `bytes` the job keeps (decoded textures) against the budget, across every copy of
-  // this gate: RESOURCE_EXHAUSTED naming `what` once the total would exceed it.
-  absl::Status Charge(int64_t bytes, const std::string& what) const;
+  // Counts `bytes` the job keeps (decoded textures, generated meshes) against the budget,
+  // across every copy of this gate: RESOURCE_EXHAUSTED naming `what` once the total would exceed
+  // it. A non-empty `key` (a file's path) is charged once however often it is used.
+  absl::Status Charge(int64_t bytes, const std::string& what, const std::string& key = {}) const;
 
  private:
-  std::shared_ptr<std::atomic<int64_t>> charged_ = std::make_shared<std::atomic<int64_t>>(0);
+  struct Charged {
+    std::mutex mu;
+    int64_t bytes = 0;
+    std::set<std::string> keys;
+  };
+  std::shared_ptr<Charged> charged_ = std::make_shared<Charged>();
 };
 
 }  // namespace rendernode::renderer

@@ -360,7 +360,7 @@ absl::StatusOr<std::shared_ptr<const Texture>> ResourceManager::LoadTexture(cons
     std::lock_guard lock(mu_);
     if (auto it = textures_.find({key, color}); it != textures_.end()) {
       RN_RETURN_IF_ERROR(gate.Allow(key.path));
-      RN_RETURN_IF_ERROR(gate.Charge(TextureBytes(*it->second), path));
+      RN_RETURN_IF_ERROR(gate.Charge(TextureBytes(*it->second), path, key.path));
       return it->second;
     }
   }
@@ -399,7 +399,7 @@ absl::StatusOr<std::shared_ptr<const Texture>> ResourceManager::LoadTexture(cons
     }
     texture->texels[i] = c;
   }
-  RN_RETURN_IF_ERROR(gate.Charge(TextureBytes(*texture), path));
+  RN_RETURN_IF_ERROR(gate.Charge(TextureBytes(*texture), path, key.path));
   std::lock_guard lock(mu_);
   ++disk_loads_;
   return textures_.try_emplace({key, color}, std::move(texture)).first->second;

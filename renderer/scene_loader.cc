@@ -730,6 +730,10 @@ class SceneParser {
     if (type == "sphere") {
       RN_ASSIGN_OR_RETURN(const double radius, p.Number("radius", 1.0, 1e-6, kHuge));
       RN_ASSIGN_OR_RETURN(const int64_t segments, p.Integer("segments", 64, 3, 4096));
+      // Counted against the job's memory before it is built: 4096 segments are ~1 GB, and a
+      // scene may hold many spheres. (Vertex: position, normal, uv; two triangles a quad.)
+      RN_RETURN_IF_ERROR(gate_.Charge(segments * segments * (32 + 2 * 12),
+                                      absl::StrCat(path_, ": ", p.Field("segments"))));
       mesh = MakeSphere(static_cast<float>(radius), static_cast<int>(segments));
     } else if (type == "plane") {
       RN_ASSIGN_OR_RETURN(const double size, p.Number("size", 1.0, 1e-6, kHuge));

@@ -159,6 +159,12 @@ TEST_F(CliTest, UploadsABundleAndRendersItOnTheNode) {
   EXPECT_THAT(out, HasSubstr("../../outside.txt"));
   EXPECT_FALSE(std::filesystem::exists(dir_.File("outside.txt")));
   EXPECT_EQ(Cli("status", &out), 0);
+  // A directory holding a symlink (here one to itself, which once packed the tree forever) is
+  // refused before anything is sent.
+  std::filesystem::copy(SourcePath("scenes/materials"), dir_.File("linked"));
+  std::filesystem::create_directory_symlink(".", dir_.File("linked/again"));
+  EXPECT_EQ(Cli("upload " + dir_.File("linked"), &out), 2) << out;
+  EXPECT_THAT(out, HasSubstr("is a symbolic link"));
 }
 
 TEST(CliRootsTest, ScenesOutsideTheRootsAreRefused) {

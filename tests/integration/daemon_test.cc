@@ -610,6 +610,22 @@ TEST(DaemonAuthTest, TokensAreRequiredWhenConfiguredAndBeyondLoopback) {
     EXPECT_EQ(listed.jobs_size(), 0);
   }
   EXPECT_TRUE(submit("correct-horse-battery-staple").ok());
+  {
+    // The scheme is case-insensitive (RFC 7235); the token is not.
+    for (const char* header :
+         {"bearer correct-horse-battery-staple", "BEARER  correct-horse-battery-staple"}) {
+      grpc::ClientContext context;
+      context.AddMetadata("authorization", header);
+      v1::NodeStatus status;
+      EXPECT_TRUE(stub->GetNodeStatus(&context, v1::GetNodeStatusRequest(), &status).ok())
+          << header;
+    }
+    grpc::ClientContext context;
+    context.AddMetadata("authorization", "bearer CORRECT-HORSE-BATTERY-STAPLE");
+    v1::NodeStatus status;
+    EXPECT_EQ(stub->GetNodeStatus(&context, v1::GetNodeStatusRequest(), &status).error_code(),
+              grpc::StatusCode::UNAUTHENTICATED);
+  }
   std::string out;
   // Capacity control and uploads are guarded too; a refused drain or lock changes nothing.
   const std::string cli = std::string(RENDERNODE_CLI_PATH) + " --node " + daemon.address() + " ";

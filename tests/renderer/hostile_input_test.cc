@@ -213,6 +213,29 @@ TEST_F(HostileInputTest, ImagesLargerThanTheBudgetAreRefusedFromTheirHeader) {
                   .ok());
 }
 
+TEST_F(HostileInputTest, TexturesAndMeshesCountAgainstOneBudgetPerScene) {
+  const FileGate gate(nullptr, 100);
+  EXPECT_TRUE(gate.Charge(60, "a.png", "/a.png").ok());
+  EXPECT_TRUE(gate.Charge(60, "a.png again", "/a.png").ok());  // one file is charged once
+  const FileGate copy = gate;                                  // copies share the count
+  EXPECT_TRUE(absl::IsResourceExhausted(copy.Charge(60, "b.png", "/b.png")));
+  // A scene of fine spheres: each within the range, together beyond a 64 MiB job.
+  std::string objects;
+  for (int i = 0; i < 4; ++i) {
+    absl::StrAppend(&objects, i ? "," : "", R"({"name": "s)", i,
+                    R"(", "material": "m", "primitive": {"type": "sphere", "segments": 1024}})");
+  }
+  const std::string scene = dir_.Write(
+      "root/spheres.json",
+      absl::StrCat(R"({"camera": {"position": [0, 0, 3], "look_at": [0, 0, 0], "fov_y": 40},
+        "materials": [{"name": "m", "type": "diffuse"}], "objects": [)",
+                   objects, "]}"));
+  const absl::Status s = LoadScene(scene, resources_, Inside(dir_.File("root"), 64 << 20)).status();
+  EXPECT_TRUE(absl::IsResourceExhausted(s)) << s;
+  EXPECT_THAT(std::string(s.message()), HasSubstr("objects[1].primitive.segments"));
+  EXPECT_TRUE(LoadScene(scene, resources_).ok());  // the default budget holds them
+}
+
 TEST_F(HostileInputTest, GltfWithDeepJsonOrAbsurdAccessorsIsRefused) {
   const std::string deep = dir_.Write(
       "root/deep.gltf", absl::StrCat(R"({"asset": {"version": "2.0"}, "extras": )",

@@ -212,6 +212,30 @@ TEST_F(JobManagerTest, AFailingFrameFailsTheJobAndTheManagerKeepsServing) {
   EXPECT_EQ(WaitForEnd(next->job.id).job.state, db::JobState::kSucceeded);
 }
 
+TEST_F(JobManagerTest, ShutdownStopsAFrameInALongPassAfterTheGracePeriod) {
+  // One pass of every sample of a slow scene: no pass boundary to stop at for hours.
+  config_.checkpoint.samples_per_pass = 1 << 20;
+  config_.shutdown_grace_seconds = 1;
+  config_.limits.max_samples_per_pixel = 1 << 20;
+  Restart();
+  JobRequest r = Small("tests/hostile/expensive.json");
+  r.width = r.height = 64;
+  r.samples_per_pixel = 1 << 16;
+  auto job = jobs_->Submit(r);
+  ASSERT_TRUE(job.ok()) << job.status();
+  // Rendering (no tile of it finishes for hours).
+  ASSERT_TRUE(jobs_
+                  ->Watch(
+                      job->job.id, [](const JobSnapshot& s) { return !s.live.has_value(); },
+                      [] { return false; })
+                  .ok());
+  jobs_->Shutdown();  // returns once the frame has stopped
+  auto stopped = jobs_->Get(job->job.id);
+  ASSERT_TRUE(stopped.ok());
+  EXPECT_EQ(stopped->job.state, db::JobState::kQueued);  // requeued, not cancelled
+  EXPECT_EQ(stopped->frames[0].state, db::FrameState::kPending);
+}
+
 TEST_F(JobManagerTest, CancelsQueuedAndRunningJobs) {
   auto running = jobs_->Submit(Big());
   auto queued = jobs_->Submit(Small());
