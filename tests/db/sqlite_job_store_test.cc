@@ -210,24 +210,19 @@ TEST(SqliteJobStoreTest, ListingsCountDoneFramesWithoutReadingThem) {
   }
   frames[0].state = FrameState::kPending;  // a done frame reset (counted down again)
   ASSERT_TRUE(store->UpdateFrame(frames[0]).ok());
-  std::vector<std::pair<std::string, int>> seen;
-  ASSERT_TRUE(store
-                  ->ForEachJob(std::nullopt, "", 10,
-                               [&](const JobRecord& j, int done) {
-                                 seen.emplace_back(j.id, done);
-                                 return true;
-                               })
-                  .ok());
-  EXPECT_EQ(seen, (std::vector<std::pair<std::string, int>>{{"b", 0}, {"a", 1}}));
-  seen.clear();
-  ASSERT_TRUE(store
-                  ->ForEachJob(std::nullopt, "b", 10,
-                               [&](const JobRecord& j, int done) {
-                                 seen.emplace_back(j.id, done);
-                                 return true;
-                               })
-                  .ok());
-  EXPECT_EQ(seen, (std::vector<std::pair<std::string, int>>{{"a", 1}}));
+  auto list = [&](const std::string& after) {
+    std::vector<std::pair<std::string, int>> seen;
+    EXPECT_TRUE(store
+                    ->ForEachJob(std::nullopt, after, 10,
+                                 [&](const JobRecord& j, int done) {
+                                   seen.emplace_back(j.id, done);
+                                   return true;
+                                 })
+                    .ok());
+    return seen;
+  };
+  EXPECT_EQ(list(""), (std::vector<std::pair<std::string, int>>{{"b", 0}, {"a", 1}}));
+  EXPECT_EQ(list("b"), (std::vector<std::pair<std::string, int>>{{"a", 1}}));
   EXPECT_TRUE(absl::IsInvalidArgument(
       store->ForEachJob(std::nullopt, "nope", 10, [](const JobRecord&, int) { return true; })));
 }

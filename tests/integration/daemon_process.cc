@@ -8,6 +8,7 @@
 #include <regex>
 
 #include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
 #include <sys/wait.h>
 
 namespace rendernode::testing {
@@ -96,6 +97,15 @@ std::unique_ptr<v1::RenderNode::Stub> DaemonProcess::Stub() const {
 std::string DaemonProcess::log() const {
   std::lock_guard lock(mu_);
   return log_;
+}
+
+v1::Job GetJob(v1::RenderNode::Stub& stub, const std::string& id) {
+  grpc::ClientContext context;
+  v1::GetJobRequest request;
+  request.set_job_id(id);
+  v1::Job job;
+  EXPECT_TRUE(stub.GetJob(&context, request, &job).ok()) << "GetJob " << id;
+  return job;
 }
 
 int RunCommand(const std::string& command, std::string* output) {

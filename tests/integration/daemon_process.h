@@ -38,6 +38,9 @@ class DaemonProcess {
   std::string log_;
 };
 
+// GetJob through `stub` (a failed call is a test failure; an empty Job comes back).
+v1::Job GetJob(v1::RenderNode::Stub& stub, const std::string& id);
+
 // Runs a command through the shell; returns its exit code and fills `output` with stdout and
 // stderr.
 int RunCommand(const std::string& command, std::string* output);

@@ -57,14 +57,7 @@ class DaemonTest : public ::testing::Test {
     return static_cast<absl::StatusCode>(status.error_code());
   }
 
-  v1::Job Get(const std::string& id) {
-    grpc::ClientContext context;
-    v1::GetJobRequest request;
-    request.set_job_id(id);
-    v1::Job job;
-    EXPECT_TRUE(stub_->GetJob(&context, request, &job).ok());
-    return job;
-  }
+  v1::Job Get(const std::string& id) { return GetJob(*stub_, id); }
 
   // Reads the WatchJob stream to its end (or until `until` returns true).
   std::vector<v1::JobEvent> Watch(const std::string& id,

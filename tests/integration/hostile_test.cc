@@ -137,13 +137,11 @@ class HostileTest : public ::testing::Test {
     return r;
   }
 
+  v1::Job GetJob(const std::string& id) { return testing::GetJob(*stub_, id); }
+
   v1::Job WaitForEnd(const std::string& id) {
     for (int i = 0; i < 1200; ++i) {
-      grpc::ClientContext context;
-      v1::GetJobRequest request;
-      request.set_job_id(id);
-      v1::Job job;
-      EXPECT_TRUE(stub_->GetJob(&context, request, &job).ok());
+      const v1::Job job = GetJob(id);
       if (job.state() != v1::JOB_STATE_QUEUED && job.state() != v1::JOB_STATE_RUNNING) {
         return job;
       }
@@ -304,15 +302,7 @@ TEST_F(HostileTest, UnboundedWorkAndMemoryAreRefusedOrStopped) {
   // Expensive but allowed: CancelJob stops it mid-tile (Cancel waits for the frame to stop).
   const Reply slow = Submit(Job("expensive.json"));
   ASSERT_EQ(slow.code, grpc::StatusCode::OK) << slow.message;
-  for (int i = 0; i < 400; ++i) {
-    grpc::ClientContext context;
-    v1::GetJobRequest get;
-    get.set_job_id(slow.job.id());
-    v1::Job now;
-    ASSERT_TRUE(stub_->GetJob(&context, get, &now).ok());
-    if (now.state() == v1::JOB_STATE_RUNNING) {
-      break;
-    }
+  for (int i = 0; i < 400 && GetJob(slow.job.id()).state() != v1::JOB_STATE_RUNNING; ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
