@@ -716,7 +716,8 @@ absl::Status JobManager::Validate(const JobRequest& r, db::JobRecord* job) {
   return absl::OkStatus();
 }
 
-absl::StatusOr<JobSnapshot> JobManager::Submit(const JobRequest& request) {
+absl::StatusOr<JobSnapshot> JobManager::Submit(const JobRequest& request,
+                                               const std::function<bool()>& abandoned) {
   {
     std::lock_guard lock(mu_);
     if (stop_worker_) {
@@ -729,6 +730,11 @@ absl::StatusOr<JobSnapshot> JobManager::Submit(const JobRequest& request) {
   }
   db::JobRecord job;
   RN_RETURN_IF_ERROR(Validate(request, &job));
+  if (abandoned && abandoned()) {
+    // Validation of a large scene can outlast the client's deadline: a job nobody waits for
+    // the answer to is not stored behind its back.
+    return absl::CancelledError("the client gave up before the job was validated; not stored");
+  }
   RN_ASSIGN_OR_RETURN(const auto counts, store_.CountJobs());
   const auto queued = counts.find(db::JobState::kQueued);
   if (queued != counts.end() && queued->second >= config_.limits.max_queue_length) {

@@ -164,7 +164,10 @@ class JobManager {
 
   // INVALID_ARGUMENT / NOT_FOUND for a bad scene or request, RESOURCE_EXHAUSTED beyond the
   // limits, UNAVAILABLE while draining. Nothing is stored on error.
-  absl::StatusOr<JobSnapshot> Submit(const JobRequest& request);
+  // `abandoned` (if given) is asked once validation is done: a client that gave up meanwhile
+  // (deadline passed, connection gone) gets CANCELLED and nothing is stored.
+  absl::StatusOr<JobSnapshot> Submit(const JobRequest& request,
+                                     const std::function<bool()>& abandoned = nullptr);
   absl::StatusOr<JobSnapshot> Get(const std::string& id);
   // Jobs newest first, optionally in one state, after job `after_id` (empty: from the newest),
   // at most `limit`; their frames are not read (frames_done and progress are set). Streams:

@@ -325,7 +325,8 @@ grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
     }
     r.memory_limit_bytes = request->memory_limit_mb() << 20;
     r.bundle_id = request->bundle_id();
-    absl::StatusOr<JobSnapshot> snap = jobs_.Submit(r);
+    absl::StatusOr<JobSnapshot> snap =
+        jobs_.Submit(r, [context] { return context->IsCancelled(); });
     if (!snap.ok()) {
       ServerLog()->warn("SubmitJob rejected {}: {}", r.scene_path, snap.status().ToString());
     }

@@ -194,6 +194,13 @@ TEST_F(JobManagerTest, BadRequestsAreRejectedAndStoreNothing) {
   EXPECT_TRUE(store_->ListJobs(100, std::nullopt)->empty());
 }
 
+TEST_F(JobManagerTest, AJobWhoseClientGaveUpDuringValidationIsNotStored) {
+  const absl::StatusOr<JobSnapshot> r = jobs_->Submit(Small(), [] { return true; });
+  EXPECT_TRUE(absl::IsCancelled(r.status())) << r.status();
+  EXPECT_TRUE(store_->ListJobs(100, std::nullopt)->empty());
+  EXPECT_TRUE(jobs_->Submit(Small(), [] { return false; }).ok());
+}
+
 TEST_F(JobManagerTest, AFailingFrameFailsTheJobAndTheManagerKeepsServing) {
   // Keep the worker busy, queue a job, then make its output directory unusable.
   auto blocker = jobs_->Submit(Big());
