@@ -17,11 +17,24 @@
 #include "renderer/performance_warp.h"
 #include "renderer/renderer.h"
 #include "server/host_info.h"
+#include "server/output_dir.h"
 
 namespace rendernode::server {
 namespace {
 
+// A reference frame's files live in job output directories, inside the roots where anyone can
+// replace them: read only what the node wrote (no symlink in its place, same real path).
+absl::StatusOr<renderer::PerformanceImage> ReadReferencePi(const std::string& pi_exr) {
+  if (absl::StatusOr<UniqueFd> fd = OpenWrittenOutput(pi_exr); !fd.ok()) {
+    return fd.status();
+  }
+  return renderer::ReadPerformanceImage(pi_exr);
+}
+
 absl::StatusOr<std::vector<uint32_t>> ReadObjectIds(const std::string& aov_exr) {
+  if (absl::StatusOr<UniqueFd> fd = OpenWrittenOutput(aov_exr); !fd.ok()) {
+    return absl::DataLossError(absl::StrCat("reference AOVs unusable: ", fd.status().message()));
+  }
   absl::StatusOr<renderer::DecodedImage> aov = renderer::ReadImage(aov_exr);
   if (!aov.ok()) {
     return absl::DataLossError(absl::StrCat("reference AOVs unreadable: ", aov.status().message()));
@@ -70,7 +83,7 @@ absl::StatusOr<ReferenceMap> CostEstimator::LoadReference(const db::ReferenceFra
                                                           int frame,
                                                           const renderer::RenderSettings& settings,
                                                           const renderer::FrameImages* aovs) {
-  absl::StatusOr<renderer::PerformanceImage> pi = renderer::ReadPerformanceImage(ref.pi_exr);
+  absl::StatusOr<renderer::PerformanceImage> pi = ReadReferencePi(ref.pi_exr);
   if (!pi.ok()) {
     return absl::DataLossError(
         absl::StrCat("reference performance image unreadable: ", pi.status().message()));
@@ -175,7 +188,7 @@ absl::Status CostEstimator::MeasureReuse(const renderer::Scene& scene,
   if (!ref || ref->frame == frame) {
     return absl::OkStatus();  // nothing to compare with, or no motion to learn from
   }
-  absl::StatusOr<renderer::PerformanceImage> pi = renderer::ReadPerformanceImage(ref->pi_exr);
+  absl::StatusOr<renderer::PerformanceImage> pi = ReadReferencePi(ref->pi_exr);
   if (!pi.ok()) {
     return absl::DataLossError(
         absl::StrCat("reference performance image unreadable: ", pi.status().message()));

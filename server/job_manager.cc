@@ -78,6 +78,14 @@ absl::Status CheckName(const std::string& name, const char* field) {
   return absl::OkStatus();
 }
 
+std::string ReplaceAll(std::string text, const std::string& from, const std::string& to) {
+  for (size_t at = text.find(from); !from.empty() && at != std::string::npos;
+       at = text.find(from, at + to.size())) {
+    text.replace(at, from.size(), to);
+  }
+  return text;
+}
+
 // True if `dir` exists as a writable directory or could be created under a writable ancestor.
 bool CanCreateDirectory(const fs::path& dir) {
   std::error_code ec;
@@ -508,26 +516,34 @@ absl::StatusOr<renderer::Scene> JobManager::LoadAllowedScene(const std::string& 
     }
     return scene;
   }
-  // Errors go to clients: they name files inside a bundle relative to it, and never the
-  // node's state directory (the daemon log has the full message).
+  // Errors go to clients: they name files inside a bundle relative to it (the daemon log has
+  // the full message).
   ServerLog()->info("scene {} refused: {}", scene_path, std::string(scene.status().message()));
   std::string message(scene.status().message());
-  auto replace_all = [&](const std::string& from, const std::string& to) {
-    for (size_t at = message.find(from); !from.empty() && at != std::string::npos;
-         at = message.find(from, at + to.size())) {
-      message.replace(at, from.size(), to);
-    }
-  };
   if (!bundle_dir.empty()) {
-    replace_all(bundle_dir + "/", "");
-    replace_all(CanonicalPath(bundle_dir) + "/", "");
+    message =
+        ReplaceAll(ReplaceAll(message, bundle_dir + "/", ""), CanonicalPath(bundle_dir) + "/", "");
   }
-  replace_all(CanonicalPath(config_.state_dir), "<state>");
-  replace_all(config_.state_dir, "<state>");
-  return absl::Status(scene.status().code(), message);
+  return ForClient(absl::Status(scene.status().code(), message));
+}
+
+absl::Status JobManager::ForClient(const absl::Status& status) const {
+  if (status.ok()) {
+    return status;
+  }
+  const std::string message = ReplaceAll(
+      ReplaceAll(std::string(status.message()), CanonicalPath(config_.state_dir), "<state>"),
+      config_.state_dir, "<state>");
+  return absl::Status(status.code(), message);
 }
 
 absl::StatusOr<BundleInfo> JobManager::UploadBundle(
+    const std::function<absl::StatusOr<bool>(std::string*)>& next) {
+  absl::StatusOr<BundleInfo> stored = StoreBundle(next);
+  return stored.ok() ? stored : ForClient(stored.status());
+}
+
+absl::StatusOr<BundleInfo> JobManager::StoreBundle(
     const std::function<absl::StatusOr<bool>(std::string*)>& next) {
   // A bundle a queued or running job names is never evicted to make room for this one.
   auto in_use = [this](const std::string& id) {
@@ -729,7 +745,7 @@ absl::StatusOr<JobSnapshot> JobManager::Submit(const JobRequest& request,
     }
   }
   db::JobRecord job;
-  RN_RETURN_IF_ERROR(Validate(request, &job));
+  RN_RETURN_IF_ERROR(ForClient(Validate(request, &job)));
   if (abandoned && abandoned()) {
     // Validation of a large scene can outlast the client's deadline: a job nobody waits for
     // the answer to is not stored behind its back.
@@ -1079,7 +1095,7 @@ absl::StatusOr<FrameEstimate> JobManager::Estimate(const JobRequest& request,
     return absl::InvalidArgumentError(absl::StrCat("split must be in [0, 4096], got ", split));
   }
   db::JobRecord job;
-  RN_RETURN_IF_ERROR(Validate(request, &job));
+  RN_RETURN_IF_ERROR(ForClient(Validate(request, &job)));
   RN_ASSIGN_OR_RETURN(const renderer::Scene scene, LoadAllowedScene(job.scene_path));
   const renderer::RenderSettings settings = SettingsFor(job);
   const int wanted = frame != 0 ? frame : job.frame_start;

@@ -235,6 +235,10 @@ class JobManager {
                          int frame,
                          const renderer::PerformanceImage& pi);
   absl::Status Validate(const JobRequest& request, db::JobRecord* job);
+  absl::StatusOr<BundleInfo> StoreBundle(
+      const std::function<absl::StatusOr<bool>(std::string*)>& next);
+  // `status` as a client may see it: the state directory's path replaced by "<state>".
+  absl::Status ForClient(const absl::Status& status) const;
   // Loads a scene a job names: PERMISSION_DENIED outside the allowed roots; the assets of a
   // bundle's scene must stay inside that bundle.
   // `memory_budget` bounds each file read and image decoded (0: the node's frame limit).
