@@ -119,6 +119,7 @@ struct FrameContext {
   Projection previous;
   std::vector<Transform> world_to_object;  // current frame, per object
   std::vector<Transform> previous_object_to_world;
+  const CancellationToken* cancel = nullptr;  // checked between samples
 };
 
 // The camera ray of one sample: a time in the shutter interval (motion blur), the camera pose
@@ -213,6 +214,9 @@ void RenderPixel(const FrameContext& ctx,
   PathCounters work;
   const float exposure = ctx.scene.camera.exposure;
   for (int i = first; i < last; ++i) {
+    if (ctx.cancel != nullptr && ctx.cancel->IsCancelled()) {
+      return;  // the frame is discarded: nothing of this pixel is kept
+    }
     const auto offset = PixelOffset(s.filter, rng);
     Vec3 origin, dir;
     float time = 0, weight = 1;
@@ -429,7 +433,8 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
                    Projection(scene.camera.PoseAt(f), settings.width, settings.height),
                    Projection(scene.camera.PoseAt(f - 1), settings.width, settings.height),
                    {},
-                   {}};
+                   {},
+                   cancel};
   for (size_t i = 0; i < scene.objects.size(); ++i) {
     ctx.world_to_object.push_back(geometry->object_transforms()[i].Inverse());
     ctx.previous_object_to_world.push_back(scene.objects[i].TransformAt(f - 1));
