@@ -256,7 +256,10 @@ void ListingTable(const std::string& address, bool quick) {
     v1::LockCoresRequest lock;
     lock.set_all(true);
     v1::NodeReport report;
-    (void)stub->LockCores(&context, lock, &report);
+    if (const grpc::Status s = stub->LockCores(&context, lock, &report); !s.ok()) {
+      std::fprintf(stderr, "lock cores failed: %s\n", s.error_message().c_str());
+      std::exit(1);
+    }
   }
   std::printf(
       "\nListJobs against a full store (closed loop, %d clients, cores locked so the jobs stay "

@@ -1150,10 +1150,6 @@ absl::StatusOr<Scene> LoadScene(const std::string& path,
   if (!fs::is_regular_file(path, ec)) {
     return absl::NotFoundError(absl::StrCat("scene file not found: ", path));
   }
-  absl::StatusOr<std::string> text = gate.Read(path);
-  if (!text.ok()) {
-    return text.status();
-  }
   const fs::path absolute = fs::absolute(path, ec);
   const std::string ext = absolute.extension().string();
   if (ext == ".gltf" || ext == ".glb") {
@@ -1178,7 +1174,9 @@ absl::StatusOr<Scene> LoadScene(const std::string& path,
     }
     return scene;
   }
-  return ParseScene(*text, absolute.string(), absolute.parent_path().string(), resources, gate);
+  // (A glTF scene is read once, by the importer, through the same gate.)
+  RN_ASSIGN_OR_RETURN(const std::string text, gate.Read(path));
+  return ParseScene(text, absolute.string(), absolute.parent_path().string(), resources, gate);
 }
 
 }  // namespace rendernode::renderer

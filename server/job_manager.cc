@@ -545,22 +545,28 @@ absl::StatusOr<BundleInfo> JobManager::UploadBundle(
 
 absl::StatusOr<BundleInfo> JobManager::StoreBundle(
     const std::function<absl::StatusOr<bool>(std::string*)>& next) {
-  // A bundle a queued or running job names is never evicted to make room for this one.
-  auto in_use = [this](const std::string& id) {
-    const std::string dir = (fs::path(bundles_.root()) / id).string();
-    for (const db::JobState state : {db::JobState::kQueued, db::JobState::kRunning}) {
-      absl::StatusOr<std::vector<db::JobRecord>> jobs =
-          store_.ListJobs(std::numeric_limits<int>::max(), state);
-      if (!jobs.ok()) {
-        return true;
-      }
-      for (const db::JobRecord& job : *jobs) {
-        if (IsWithin(job.scene_path, dir)) {
-          return true;
+  // A bundle a queued or running job names is never evicted to make room for this one. The
+  // jobs are read once, when eviction first asks (not once per stored bundle).
+  std::optional<std::vector<std::string>> needed;  // scene paths; empty optional: not read yet
+  bool unreadable = false;
+  auto in_use = [&](const std::string& id) {
+    if (!needed) {
+      needed.emplace();
+      for (const db::JobState state : {db::JobState::kQueued, db::JobState::kRunning}) {
+        absl::StatusOr<std::vector<db::JobRecord>> jobs =
+            store_.ListJobs(std::numeric_limits<int>::max(), state);
+        if (!jobs.ok()) {
+          unreadable = true;
+          continue;
+        }
+        for (const db::JobRecord& job : *jobs) {
+          needed->push_back(job.scene_path);
         }
       }
     }
-    return false;
+    const std::string dir = (fs::path(bundles_.root()) / id).string();
+    return unreadable || std::any_of(needed->begin(), needed->end(),
+                                     [&](const std::string& p) { return IsWithin(p, dir); });
   };
   RN_ASSIGN_OR_RETURN(std::unique_ptr<BundleStore::Upload> upload, bundles_.Begin(in_use));
   std::string chunk;
@@ -610,11 +616,11 @@ absl::Status JobManager::Validate(const JobRequest& r, db::JobRecord* job) {
     return absl::InvalidArgumentError(
         absl::StrCat("memory_limit_mb must not be negative, got ", r.memory_limit_bytes >> 20));
   }
-  RN_ASSIGN_OR_RETURN(
-      const renderer::Scene scene,
-      LoadAllowedScene(
-          scene_path, std::min(r.memory_limit_bytes > 0 ? r.memory_limit_bytes : FrameMemoryLimit(),
-                               FrameMemoryLimit())));
+  const int64_t node_memory = FrameMemoryLimit();
+  RN_ASSIGN_OR_RETURN(const renderer::Scene scene,
+                      LoadAllowedScene(scene_path, r.memory_limit_bytes > 0
+                                                       ? std::min(r.memory_limit_bytes, node_memory)
+                                                       : node_memory));
   const renderer::RenderSettings& d = scene.settings;
   const Limits& limits = config_.limits;
 
@@ -688,7 +694,6 @@ absl::Status JobManager::Validate(const JobRequest& r, db::JobRecord* job) {
   }
   job->priority = r.priority;
   job->deadline = r.deadline;
-  const int64_t node_memory = FrameMemoryLimit();
   if (r.memory_limit_bytes > node_memory) {
     return absl::ResourceExhaustedError(absl::StrCat("memory_limit_mb ", r.memory_limit_bytes >> 20,
                                                      " exceeds this node's per-frame limit of ",

@@ -245,7 +245,8 @@ void ToProto(const JobSnapshot& snap, v1::Job* job) {
     frame->set_mean_b(f.mean_b);
   }
   job->set_frames_done(snap.frames_done);
-  job->set_frames_total(static_cast<int>(snap.frames.size()));
+  // From the range: listings carry no frames, and a job has one frame row per frame of it.
+  job->set_frames_total(r.frame_end - r.frame_start + 1);
   job->set_progress(snap.progress);
   job->set_eta_seconds(snap.eta_seconds);
 }
@@ -397,7 +398,6 @@ grpc::Status RenderNodeService::ListJobs(grpc::ServerContext* context,
             more = true;
             return false;
           }
-          job.set_frames_total(snap.job.frame_end - snap.job.frame_start + 1);
           *response->add_jobs() = std::move(job);
           last_id = snap.job.id;
           ++listed;
