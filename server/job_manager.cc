@@ -682,6 +682,10 @@ absl::Status JobManager::Validate(const JobRequest& r, db::JobRecord* job) {
   job->scene_hash = scene.content_hash;
   job->seed = r.seed.value_or(d.seed);
   job->filter = std::string(renderer::PixelFilterName(r.filter.value_or(d.filter)));
+  if (r.name.empty()) {
+    // The scene's own name becomes the job's: bounded like a requested one (listings carry it).
+    RN_RETURN_IF_ERROR(CheckName(scene.name, "the scene's name"));
+  }
   job->name = r.name.empty() ? scene.name : r.name;
   job->subdivision = std::string(renderer::SubdivisionName(r.subdivision));
   if (r.priority < -1000 || r.priority > 1000) {

@@ -194,6 +194,22 @@ TEST_F(JobManagerTest, BadRequestsAreRejectedAndStoreNothing) {
   EXPECT_TRUE(store_->ListJobs(100, std::nullopt)->empty());
 }
 
+TEST_F(JobManagerTest, AScenesOwnNameIsBoundedLikeARequestedOne) {
+  JobRequest r = Small();
+  r.scene_path =
+      dir_.Write("named/scene.json",
+                 R"({"name": ")" + std::string(4 << 20, 'n') +
+                     R"(", "camera": {"position": [0,0,3], "look_at": [0,0,0], "fov_y": 40},
+      "materials": [{"name": "m", "type": "diffuse"}],
+      "objects": [{"name": "o", "primitive": {"type": "sphere"}, "material": "m"}]})");
+  const absl::StatusOr<JobSnapshot> refused = jobs_->Submit(r);
+  EXPECT_TRUE(absl::IsInvalidArgument(refused.status())) << refused.status();
+  EXPECT_THAT(std::string(refused.status().message()),
+              HasSubstr("the scene's name has 4194304 bytes"));
+  r.name = "shot 12";  // a requested name replaces it
+  EXPECT_TRUE(jobs_->Submit(r).ok());
+}
+
 TEST_F(JobManagerTest, AJobWhoseClientGaveUpDuringValidationIsNotStored) {
   const absl::StatusOr<JobSnapshot> r = jobs_->Submit(Small(), [] { return true; });
   EXPECT_TRUE(absl::IsCancelled(r.status())) << r.status();
