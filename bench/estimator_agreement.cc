@@ -7,9 +7,9 @@
 #include <cstdlib>
 #include <string>
 
-#include "renderer/renderer.h"
-#include "renderer/resource_manager.h"
-#include "renderer/scene_loader.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/resource_manager.h"
+#include "renderer/io/scene_loader.h"
 
 namespace {
 

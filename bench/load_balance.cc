@@ -18,12 +18,12 @@
 #include <string>
 #include <vector>
 
-#include "renderer/cost_model.h"
-#include "renderer/cost_partition.h"
-#include "renderer/performance_warp.h"
-#include "renderer/renderer.h"
-#include "renderer/resource_manager.h"
-#include "renderer/scene_loader.h"
+#include "renderer/cost/cost_model.h"
+#include "renderer/cost/performance_warp.h"
+#include "renderer/frame/cost_partition.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/resource_manager.h"
+#include "renderer/io/scene_loader.h"
 
 namespace {
 

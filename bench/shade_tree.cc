@@ -6,7 +6,7 @@
 // weighted op in the bytecode against one ray (the cost model's kShadeOpRayCost).
 //
 // Usage: shade_tree [--quick]
-#include "renderer/shade_tree.h"
+#include "renderer/shade/shade_tree.h"
 
 #include <algorithm>
 #include <chrono>
@@ -18,11 +18,11 @@
 
 #include <absl/strings/str_cat.h>
 
-#include "renderer/cost_model.h"
-#include "renderer/renderer.h"
-#include "renderer/resource_manager.h"
-#include "renderer/scene_loader.h"
-#include "renderer/shade_material.h"
+#include "renderer/cost/cost_model.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/resource_manager.h"
+#include "renderer/io/scene_loader.h"
+#include "renderer/shade/shade_material.h"
 
 namespace {
 

@@ -11,10 +11,10 @@
 
 #include <absl/strings/str_format.h>
 
-#include "renderer/image_io.h"
-#include "renderer/renderer.h"
-#include "renderer/resource_manager.h"
-#include "renderer/scene_loader.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/image_io.h"
+#include "renderer/io/resource_manager.h"
+#include "renderer/io/scene_loader.h"
 
 namespace rendernode::client {
 namespace fs = std::filesystem;

@@ -1,5 +1,7 @@
-# Header-only helpers shared by every module (status macros).
-add_library(rendernode_common INTERFACE)
+# Helpers shared by every module: status macros, file descriptors, strict JSON parsing.
+add_library(rendernode_common json_text.cc)
 add_library(rendernode::common ALIAS rendernode_common)
-target_include_directories(rendernode_common INTERFACE ${PROJECT_SOURCE_DIR})
-target_link_libraries(rendernode_common INTERFACE absl::status absl::statusor)
+target_include_directories(rendernode_common PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(rendernode_common
+    PUBLIC absl::status absl::statusor nlohmann_json::nlohmann_json
+    PRIVATE rendernode::warnings absl::strings)

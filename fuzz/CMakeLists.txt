@@ -40,37 +40,27 @@ function(rendernode_fuzzer name)
 endfunction()
 
 set(src ${RENDERNODE_SOURCE_DIR})
+set(r ${src}/renderer)
 # What loading any asset needs: the file gate, bounded JSON, the resource manager.
-set(asset_sources ${src}/renderer/file_gate.cc ${src}/renderer/json_text.cc
-                  ${src}/renderer/resource_manager.cc ${src}/renderer/scene.cc
-                  ${src}/renderer/content_hash.cc ${src}/renderer/math.cc
-                  ${src}/renderer/mip_texture.cc)
+set(asset_sources ${r}/io/file_gate.cc ${src}/common/json_text.cc ${r}/io/resource_manager.cc
+                  ${r}/scene/scene.cc ${r}/camera/camera.cc ${r}/camera/realistic_lens.cc
+                  ${r}/core/content_hash.cc ${r}/core/transform.cc ${r}/core/optics.cc
+                  ${r}/core/sampling.cc ${r}/scene/mip_texture.cc)
 set(asset_libs OpenImageIO::OpenImageIO tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json
                TBB::tbb OpenSSL::Crypto absl::status absl::statusor absl::strings
                absl::str_format)
+# The shade-tree compiler and the CPU backends a scene's materials are compiled to.
+set(shade_sources ${r}/shade/shade_tree.cc ${r}/shade/backends/vm.cc ${r}/shade/backends/emit.cc
+                  ${r}/shade/shade_material.cc ${r}/shade/backends/native.cc
+                  ${r}/io/material_loader.cc)
 rendernode_fuzzer(fuzz_scene_parser
-  SOURCES scene_parser_fuzzer.cc ${src}/renderer/scene_loader.cc
-          ${src}/renderer/file_gate.cc ${src}/renderer/json_text.cc
-          ${src}/renderer/resource_manager.cc ${src}/renderer/scene.cc
-          ${src}/renderer/primitives.cc ${src}/renderer/content_hash.cc ${src}/renderer/math.cc
-          ${src}/renderer/spectrum.cc ${src}/renderer/environment_map.cc
-          ${src}/renderer/mip_texture.cc ${src}/renderer/shade_tree.cc ${src}/renderer/shade_vm.cc
-          ${src}/renderer/shade_emit.cc ${src}/renderer/shade_material.cc
-          ${src}/renderer/shade_native.cc ${src}/renderer/gltf_import.cc
-          ${src}/renderer/realistic_lens.cc ${src}/renderer/bsdf.cc ${src}/renderer/sampling.cc
-  LIBS OpenImageIO::OpenImageIO tinyobjloader::tinyobjloader TinyGLTF::TinyGLTF
-       nlohmann_json::nlohmann_json TBB::tbb
-       OpenSSL::Crypto absl::status absl::statusor absl::strings absl::str_format ${CMAKE_DL_LIBS})
+  SOURCES scene_parser_fuzzer.cc ${asset_sources} ${shade_sources} ${r}/io/scene_loader.cc
+          ${r}/scene/primitives.cc ${r}/core/spectrum.cc ${r}/io/spectrum_file.cc
+          ${r}/lights/environment_map.cc ${r}/io/gltf_import.cc
+  LIBS ${asset_libs} TinyGLTF::TinyGLTF ${CMAKE_DL_LIBS})
 rendernode_fuzzer(fuzz_gltf_import
-  SOURCES gltf_import_fuzzer.cc ${src}/renderer/gltf_import.cc ${src}/renderer/resource_manager.cc
-          ${src}/renderer/file_gate.cc ${src}/renderer/json_text.cc
-          ${src}/renderer/scene.cc ${src}/renderer/content_hash.cc ${src}/renderer/math.cc
-          ${src}/renderer/mip_texture.cc ${src}/renderer/shade_tree.cc ${src}/renderer/shade_vm.cc
-          ${src}/renderer/shade_emit.cc ${src}/renderer/shade_material.cc
-          ${src}/renderer/shade_native.cc
-  LIBS OpenImageIO::OpenImageIO tinyobjloader::tinyobjloader TinyGLTF::TinyGLTF TBB::tbb
-       nlohmann_json::nlohmann_json OpenSSL::Crypto absl::status absl::statusor absl::strings
-       absl::str_format ${CMAKE_DL_LIBS})
+  SOURCES gltf_import_fuzzer.cc ${asset_sources} ${shade_sources} ${r}/io/gltf_import.cc
+  LIBS ${asset_libs} TinyGLTF::TinyGLTF ${CMAKE_DL_LIBS})
 rendernode_fuzzer(fuzz_bundle_reader
   SOURCES bundle_reader_fuzzer.cc ${src}/server/bundle_store.cc
   LIBS PkgConfig::LIBZIP OpenSSL::Crypto absl::status absl::statusor absl::strings)
@@ -81,7 +71,7 @@ rendernode_fuzzer(fuzz_image_header
   SOURCES image_header_fuzzer.cc ${asset_sources}
   LIBS ${asset_libs})
 rendernode_fuzzer(fuzz_shade_graph
-  SOURCES shade_graph_fuzzer.cc ${src}/renderer/shade_tree.cc ${src}/renderer/json_text.cc
-          ${src}/renderer/mip_texture.cc
+  SOURCES shade_graph_fuzzer.cc ${r}/shade/shade_tree.cc ${src}/common/json_text.cc
+          ${r}/scene/mip_texture.cc
   LIBS OpenImageIO::OpenImageIO nlohmann_json::nlohmann_json absl::status absl::statusor
        absl::strings absl::str_format)

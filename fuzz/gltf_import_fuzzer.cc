@@ -11,8 +11,8 @@
 
 #include <absl/strings/str_cat.h>
 
-#include "renderer/gltf_import.h"
-#include "renderer/resource_manager.h"
+#include "renderer/io/gltf_import.h"
+#include "renderer/io/resource_manager.h"
 
 namespace {
 

@@ -8,7 +8,7 @@
 #include <fstream>
 #include <string>
 
-#include "renderer/resource_manager.h"
+#include "renderer/io/resource_manager.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   namespace fs = std::filesystem;

@@ -10,7 +10,7 @@
 #include <fstream>
 #include <string>
 
-#include "renderer/resource_manager.h"
+#include "renderer/io/resource_manager.h"
 
 namespace {
 

@@ -9,8 +9,8 @@
 #include <fstream>
 #include <string>
 
-#include "renderer/resource_manager.h"
-#include "renderer/scene_loader.h"
+#include "renderer/io/resource_manager.h"
+#include "renderer/io/scene_loader.h"
 
 namespace {
 

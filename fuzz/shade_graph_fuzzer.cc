@@ -9,15 +9,15 @@
 
 #include <nlohmann/json.hpp>
 
-#include "renderer/json_text.h"
-#include "renderer/shade_tree.h"
+#include "common/json_text.h"
+#include "renderer/shade/shade_tree.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using nlohmann::json;
   namespace r = rendernode::renderer;
   json graph;
   const std::string_view text(reinterpret_cast<const char*>(data), size);
-  if (!r::ParseJsonText(text, "fuzz.json", &graph).ok()) {
+  if (!rendernode::ParseJsonText(text, "fuzz.json", &graph).ok()) {
     return 0;
   }
   r::ShadeBlockLibrary blocks;

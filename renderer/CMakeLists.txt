@@ -1,45 +1,41 @@
-# The renderer library: scene, integrator, outputs. No gRPC and no SQLite in here.
-add_library(rendernode_renderer
-    bsdf.cc
-    checkpoint.cc
-    content_hash.cc
-    cost_model.cc
-    cost_partition.cc
-    embree_scene.cc
-    environment_map.cc
-    file_gate.cc
-    gl_context.cc
-    gltf_import.cc
-    image_io.cc
-    json_text.cc
-    lights.cc
-    math.cc
-    mip_texture.cc
-    path_tracer.cc
-    performance_blend.cc
-    performance_image.cc
-    performance_warp.cc
-    optical_flow.cc
-    primitives.cc
-    raster_counter.cc
-    realistic_lens.cc
-    renderer.cc
-    resource_manager.cc
-    sampling.cc
-    shade_emit.cc
-    shade_glsl.cc
-    shade_material.cc
-    shade_native.cc
-    shade_tree.cc
-    shade_vm.cc
-    scene.cc
-    scene_loader.cc
-    spectrum.cc)
+# The renderer library: one target per folder, layered so that the linker enforces the
+# architecture (docs/architecture.md). No gRPC, no protobuf, no SQLite anywhere in here.
+#
+#   core <- camera <- scene <- {geometry, lights, shade, film} <- materials <- techniques
+#   <- frame;  io (loading) and cost (prediction) sit beside frame; gl is the OSMesa device.
+#
+# rendernode::renderer is the whole library for hosts (daemon, CLI, tests, benchmarks).
+
+# Adds rendernode_renderer_<name> (alias rendernode::renderer_<name>) from `sources`.
+function(rendernode_renderer_library name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC;PRIVATE" ${ARGN})
+  add_library(rendernode_renderer_${name} ${ARG_SOURCES})
+  add_library(rendernode::renderer_${name} ALIAS rendernode_renderer_${name})
+  target_include_directories(rendernode_renderer_${name} PUBLIC ${PROJECT_SOURCE_DIR})
+  target_link_libraries(rendernode_renderer_${name}
+      PUBLIC rendernode::common ${ARG_PUBLIC}
+      PRIVATE rendernode::warnings absl::strings absl::str_format ${ARG_PRIVATE})
+endfunction()
+
+add_subdirectory(core)
+add_subdirectory(gl)
+add_subdirectory(camera)
+add_subdirectory(scene)
+add_subdirectory(geometry)
+add_subdirectory(lights)
+add_subdirectory(shade)
+add_subdirectory(film)
+add_subdirectory(materials)
+add_subdirectory(io)
+add_subdirectory(techniques)
+add_subdirectory(frame)
+add_subdirectory(cost)
+
+add_library(rendernode_renderer INTERFACE)
 add_library(rendernode::renderer ALIAS rendernode_renderer)
-target_include_directories(rendernode_renderer PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(rendernode_renderer
-    PUBLIC rendernode::common absl::status absl::statusor
-    PRIVATE rendernode::warnings embree TBB::tbb OpenImageIO::OpenImageIO
-            tinyobjloader::tinyobjloader TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json OpenSSL::Crypto
-            absl::strings absl::str_format PkgConfig::OSMESA ZLIB::ZLIB
-            opencv_core opencv_imgproc opencv_video ${CMAKE_DL_LIBS})
+target_link_libraries(rendernode_renderer INTERFACE
+    rendernode::renderer_core rendernode::renderer_camera rendernode::renderer_scene
+    rendernode::renderer_geometry rendernode::renderer_lights rendernode::renderer_shade
+    rendernode::renderer_film rendernode::renderer_materials rendernode::renderer_io
+    rendernode::renderer_techniques rendernode::renderer_frame rendernode::renderer_cost
+    rendernode::renderer_gl)

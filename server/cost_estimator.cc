@@ -10,12 +10,12 @@
 #include <absl/strings/str_format.h>
 
 #include "common/status_macros.h"
-#include "renderer/cost_model.h"
-#include "renderer/image_io.h"
-#include "renderer/performance_blend.h"
-#include "renderer/performance_image.h"
-#include "renderer/performance_warp.h"
-#include "renderer/renderer.h"
+#include "renderer/cost/cost_model.h"
+#include "renderer/cost/performance_blend.h"
+#include "renderer/cost/performance_warp.h"
+#include "renderer/film/performance_image.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/image_io.h"
 #include "server/host_info.h"
 #include "server/output_dir.h"
 

@@ -15,7 +15,7 @@
 #include <absl/status/statusor.h>
 
 #include "db/job_store.h"
-#include "renderer/render_settings.h"
+#include "renderer/scene/render_settings.h"
 
 namespace rendernode::renderer {
 class Renderer;

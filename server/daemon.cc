@@ -17,7 +17,7 @@
 
 #include "common/status_macros.h"
 #include "db/sqlite_job_store.h"
-#include "renderer/resource_manager.h"
+#include "renderer/io/resource_manager.h"
 #include "server/auth.h"
 #include "server/job_manager.h"
 #include "server/logging.h"

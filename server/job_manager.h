@@ -22,8 +22,8 @@
 #include <absl/status/statusor.h>
 
 #include "db/job_store.h"
-#include "renderer/render_settings.h"
-#include "renderer/tile.h"
+#include "renderer/core/tile.h"
+#include "renderer/scene/render_settings.h"
 #include "server/bundle_store.h"
 #include "server/cost_estimator.h"
 #include "server/node_config.h"

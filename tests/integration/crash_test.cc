@@ -20,7 +20,7 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
-#include "renderer/image_io.h"
+#include "renderer/io/image_io.h"
 #include "tests/integration/daemon_process.h"
 #include "tests/test_util.h"
 

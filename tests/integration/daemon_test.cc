@@ -12,7 +12,7 @@
 
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpc/reflection/v1alpha/reflection.grpc.pb.h"
-#include "renderer/image_io.h"
+#include "renderer/io/image_io.h"
 #include "rendernode/v1/render_node.grpc.pb.h"
 #include "tests/integration/daemon_process.h"
 #include "tests/test_util.h"

@@ -15,7 +15,7 @@
 #include <netinet/in.h>
 #include <sys/socket.h>
 
-#include "renderer/image_io.h"
+#include "renderer/io/image_io.h"
 #include "tests/integration/daemon_process.h"
 #include "tests/test_util.h"
 

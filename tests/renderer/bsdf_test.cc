@@ -1,4 +1,4 @@
-#include "renderer/bsdf.h"
+#include "renderer/materials/bsdf.h"
 
 #include <cmath>
 #include <memory>
@@ -6,7 +6,7 @@
 
 #include <gtest/gtest.h>
 
-#include "renderer/sampling.h"
+#include "renderer/core/sampling.h"
 #include "tests/renderer/chi2.h"
 
 namespace rendernode::renderer {

@@ -1,5 +1,5 @@
 // Checkpoint files: round trip, torn and foreign files.
-#include "renderer/checkpoint.h"
+#include "renderer/io/checkpoint.h"
 
 #include <filesystem>
 #include <fstream>

@@ -8,8 +8,8 @@
 #include <optional>
 #include <string>
 
-#include "renderer/math.h"
-#include "renderer/sampling.h"
+#include "renderer/core/math.h"
+#include "renderer/core/sampling.h"
 
 namespace rendernode::testing {
 

@@ -1,12 +1,12 @@
-#include "renderer/cost_partition.h"
+#include "renderer/frame/cost_partition.h"
 
 #include <numeric>
 #include <random>
 
 #include <gtest/gtest.h>
 
-#include "renderer/renderer.h"
-#include "renderer/scene_loader.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/scene_loader.h"
 #include "tests/test_util.h"
 
 namespace rendernode::renderer {

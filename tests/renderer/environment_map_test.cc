@@ -1,15 +1,15 @@
 // Importance-sampled environment maps: the sampling density matches Pdf and integrates to one,
 // the estimators agree, and a constant map is the constant environment.
-#include "renderer/environment_map.h"
+#include "renderer/lights/environment_map.h"
 
 #include <cmath>
 
 #include <gtest/gtest.h>
 
-#include "renderer/image_io.h"
-#include "renderer/renderer.h"
-#include "renderer/sampling.h"
-#include "renderer/scene_loader.h"
+#include "renderer/core/sampling.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/image_io.h"
+#include "renderer/io/scene_loader.h"
 #include "tests/test_util.h"
 
 namespace rendernode::renderer {

@@ -13,10 +13,10 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "renderer/gltf_import.h"
-#include "renderer/renderer.h"
-#include "renderer/scene_loader.h"
-#include "renderer/shade_material.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/gltf_import.h"
+#include "renderer/io/scene_loader.h"
+#include "renderer/shade/shade_material.h"
 #include "tests/test_util.h"
 
 namespace rendernode::renderer {

@@ -14,11 +14,11 @@
 #include <nlohmann/json.hpp>
 #include <sys/stat.h>
 
-#include "renderer/file_gate.h"
-#include "renderer/gltf_import.h"
-#include "renderer/json_text.h"
-#include "renderer/resource_manager.h"
-#include "renderer/scene_loader.h"
+#include "common/json_text.h"
+#include "renderer/io/file_gate.h"
+#include "renderer/io/gltf_import.h"
+#include "renderer/io/resource_manager.h"
+#include "renderer/io/scene_loader.h"
 #include "tests/test_util.h"
 
 namespace rendernode::renderer {

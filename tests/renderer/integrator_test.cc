@@ -5,9 +5,9 @@
 
 #include <gtest/gtest.h>
 
-#include "renderer/embree_scene.h"
-#include "renderer/renderer.h"
-#include "renderer/scene_loader.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/geometry/embree_scene.h"
+#include "renderer/io/scene_loader.h"
 #include "tests/test_util.h"
 
 namespace rendernode::renderer {

@@ -3,8 +3,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "renderer/renderer.h"
-#include "renderer/scene_loader.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/scene_loader.h"
 
 namespace rendernode::renderer {
 namespace {

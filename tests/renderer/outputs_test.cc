@@ -5,9 +5,9 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "renderer/image_io.h"
-#include "renderer/renderer.h"
-#include "renderer/scene_loader.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/image_io.h"
+#include "renderer/io/scene_loader.h"
 #include "tests/test_util.h"
 
 namespace rendernode::renderer {

@@ -1,4 +1,4 @@
-#include "renderer/performance_blend.h"
+#include "renderer/cost/performance_blend.h"
 
 #include <algorithm>
 #include <cmath>
@@ -9,7 +9,7 @@
 
 #include <gtest/gtest.h>
 
-#include "renderer/cost_partition.h"
+#include "renderer/frame/cost_partition.h"
 
 namespace rendernode::renderer {
 namespace {

@@ -1,11 +1,11 @@
 // The performance image: what it records agrees with the frame's own counters.
-#include "renderer/performance_image.h"
+#include "renderer/film/performance_image.h"
 
 #include <gtest/gtest.h>
 
-#include "renderer/image_io.h"
-#include "renderer/renderer.h"
-#include "renderer/scene_loader.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/image_io.h"
+#include "renderer/io/scene_loader.h"
 #include "tests/test_util.h"
 
 namespace rendernode::renderer {

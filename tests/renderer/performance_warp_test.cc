@@ -1,11 +1,12 @@
-#include "renderer/performance_warp.h"
+#include "renderer/cost/performance_warp.h"
 
 #include <cmath>
 
 #include <gtest/gtest.h>
 
-#include "renderer/optical_flow.h"
-#include "renderer/scene_loader.h"
+#include "renderer/cost/optical_flow.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/scene_loader.h"
 #include "tests/test_util.h"
 
 namespace rendernode::renderer {

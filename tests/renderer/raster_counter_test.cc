@@ -1,10 +1,12 @@
-#include "renderer/raster_counter.h"
+#include "renderer/cost/raster_counter.h"
 
 #include <algorithm>
 #include <numeric>
 #include <random>
 
 #include <gtest/gtest.h>
+
+#include "renderer/camera/camera.h"
 
 namespace rendernode::renderer {
 namespace {

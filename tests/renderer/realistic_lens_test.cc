@@ -1,6 +1,6 @@
 // Realistic (traced) lenses: the design's focal length, focusing, the film-centre normalisation
 // and vignetting, image orientation, and scene errors.
-#include "renderer/realistic_lens.h"
+#include "renderer/camera/realistic_lens.h"
 
 #include <cmath>
 #include <fstream>
@@ -10,9 +10,9 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "renderer/renderer.h"
-#include "renderer/sampling.h"
-#include "renderer/scene_loader.h"
+#include "renderer/core/sampling.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/scene_loader.h"
 
 namespace rendernode::renderer {
 namespace {

@@ -1,4 +1,4 @@
-#include "renderer/scene_loader.h"
+#include "renderer/io/scene_loader.h"
 
 #include <cmath>
 #include <set>

@@ -1,7 +1,7 @@
 // Shade-tree materials in the renderer: a graph that drives the built-in inputs renders exactly
 // like the built-in material, blends are unbiased, textures are MIP-filtered through the
 // TextureSystem, and scene errors name the file and field.
-#include "renderer/shade_material.h"
+#include "renderer/shade/shade_material.h"
 
 #include <filesystem>
 
@@ -10,10 +10,10 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "renderer/cost_model.h"
-#include "renderer/mip_texture.h"
-#include "renderer/renderer.h"
-#include "renderer/scene_loader.h"
+#include "renderer/cost/cost_model.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/scene_loader.h"
+#include "renderer/scene/mip_texture.h"
 
 namespace rendernode::renderer {
 namespace {

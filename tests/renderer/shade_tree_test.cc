@@ -1,6 +1,6 @@
 // The shade-tree compiler: located errors, folding, CSE, DCE, idempotence, golden values, and
 // the backends (bytecode, native C++, GLSL through OSMesa) agreeing on random graphs.
-#include "renderer/shade_tree.h"
+#include "renderer/shade/shade_tree.h"
 
 #include <cmath>
 #include <filesystem>
@@ -11,10 +11,10 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "renderer/shade_emit.h"
-#include "renderer/shade_glsl.h"
-#include "renderer/shade_native.h"
-#include "renderer/shade_vm.h"
+#include "renderer/shade/backends/emit.h"
+#include "renderer/shade/backends/glsl.h"
+#include "renderer/shade/backends/native.h"
+#include "renderer/shade/backends/vm.h"
 
 namespace rendernode::renderer {
 namespace {

@@ -1,14 +1,13 @@
 // Spectral emission: the CIE 1931 fit, Planck's law, measured spectra from CSV, and spot and
 // spectral lights through the scene format and the renderer.
-#include "renderer/spectrum.h"
-
 #include <cmath>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "renderer/renderer.h"
-#include "renderer/scene_loader.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/scene_loader.h"
+#include "renderer/io/spectrum_file.h"
 #include "tests/test_util.h"
 
 namespace rendernode::renderer {

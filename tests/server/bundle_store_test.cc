@@ -13,7 +13,7 @@
 
 #include "common/status_macros.h"
 #include "db/sqlite_job_store.h"
-#include "renderer/resource_manager.h"
+#include "renderer/io/resource_manager.h"
 #include "server/job_manager.h"
 #include "tests/server/job_test_util.h"
 #include "tests/test_util.h"

@@ -10,8 +10,8 @@
 #include <gtest/gtest.h>
 
 #include "db/sqlite_job_store.h"
-#include "renderer/image_io.h"
-#include "renderer/resource_manager.h"
+#include "renderer/io/image_io.h"
+#include "renderer/io/resource_manager.h"
 #include "server/host_info.h"
 #include "tests/server/job_test_util.h"
 #include "tests/test_util.h"

@@ -1,0 +1,85 @@
+// Random numbers and sample warps. All functions are pure; a Pcg32 is owned by one thread.
+#ifndef RENDERNODE_RENDERER_CORE_SAMPLING_H_
+#define RENDERNODE_RENDERER_CORE_SAMPLING_H_
+
+#include <array>
+#include <cstdint>
+
+#include "renderer/core/math.h"
+
+namespace rendernode::renderer {
+
+// 64-bit mix (SplitMix64 finaliser); used to derive independent per-pixel streams.
+constexpr uint64_t MixBits(uint64_t v) {
+  v ^= v >> 31;
+  v *= 0x7fb5d329728ea185ULL;
+  v ^= v >> 27;
+  v *= 0x81dadef4bc2dd44dULL;
+  v ^= v >> 33;
+  return v;
+}
+
+// PCG32 (O'Neill 2014): small state, good statistics, cheap to seed per pixel.
+class Pcg32 {
+ public:
+  Pcg32(uint64_t seed, uint64_t stream) {
+    inc_ = (stream << 1u) | 1u;
+    state_ = 0;
+    NextUint();
+    state_ += seed;
+    NextUint();
+  }
+
+  uint32_t NextUint() {
+    const uint64_t old = state_;
+    state_ = old * 6364136223846793005ULL + inc_;
+    const auto xorshifted = static_cast<uint32_t>(((old >> 18u) ^ old) >> 27u);
+    const auto rot = static_cast<uint32_t>(old >> 59u);
+    return (xorshifted >> rot) | (xorshifted << ((~rot + 1u) & 31u));
+  }
+  // Uniform in [0, 1).
+  float NextFloat() { return static_cast<float>(NextUint() >> 8) * 0x1p-24f; }
+  std::array<float, 2> Next2D() { return {NextFloat(), NextFloat()}; }
+  // The position in the stream (the increment is fixed by the constructor's stream): a render
+  // that stops between sample passes saves it and continues the same sequence later.
+  uint64_t state() const { return state_; }
+  void set_state(uint64_t state) { state_ = state; }
+
+ private:
+  uint64_t state_;
+  uint64_t inc_;
+};
+
+// The random stream of one pixel of one frame: a pure function of (seed, frame, x, y), so the
+// image does not depend on the order or thread in which pixels are rendered.
+inline Pcg32 PixelRng(uint64_t seed, int frame, int x, int y) {
+  const uint64_t pixel =
+      (static_cast<uint64_t>(static_cast<uint32_t>(y)) << 32) | static_cast<uint32_t>(x);
+  const uint64_t s = MixBits(
+      seed ^ MixBits(static_cast<uint64_t>(static_cast<int64_t>(frame)) + 0x9e3779b97f4a7c15ULL));
+  return Pcg32(MixBits(s ^ pixel), MixBits(pixel + s));
+}
+
+// Cosine-weighted direction in the local frame (z up); pdf = cos(theta) / pi.
+Vec3 SampleCosineHemisphere(std::array<float, 2> u);
+inline float CosineHemispherePdf(float cos_theta) {
+  return cos_theta > 0 ? cos_theta * kInvPi : 0;
+}
+
+// Uniform direction on the unit sphere; pdf = 1 / (4 pi).
+Vec3 SampleUniformSphere(std::array<float, 2> u);
+inline constexpr float kUniformSpherePdf = 1.0f / (4.0f * kPi);
+
+// Concentric map of the square onto the unit disk (Shirley-Chiu).
+std::array<float, 2> SampleUniformDisk(std::array<float, 2> u);
+
+// Veach's power heuristic (beta = 2) for two strategies with one sample each.
+inline float PowerHeuristic(float pdf_a, float pdf_b) {
+  const float a = pdf_a * pdf_a;
+  const float b = pdf_b * pdf_b;
+  return a + b > 0 ? a / (a + b) : 0;
+}
+
+}  // namespace rendernode::renderer
+
+#endif  // RENDERNODE_RENDERER_CORE_SAMPLING_H_

@@ -1,0 +1,6 @@
+# One frame end to end: tile planning, the session kept across frames, the sample loop, AOVs.
+rendernode_renderer_library(frame
+    SOURCES aov.cc cost_partition.cc frame_loop.cc frame_memory.cc frame_session.cc renderer.cc
+            tile_plan.cc
+    PUBLIC rendernode::renderer_techniques
+    PRIVATE TBB::tbb)

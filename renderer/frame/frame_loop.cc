@@ -1,0 +1,214 @@
+#include "renderer/frame/frame_loop.h"
+
+#include <time.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+
+#include <absl/strings/str_cat.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include "renderer/core/sampling.h"
+#include "renderer/film/pixel_filter.h"
+
+namespace rendernode::renderer {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+int64_t ThreadCpuNanoseconds() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<int64_t>(t.tv_sec) * 1000000000 + t.tv_nsec;
+}
+
+double SecondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+struct TileCounters {
+  int64_t rays = 0;
+  int64_t nonfinite = 0;
+};
+
+// Adds one pixel's work to the performance image. Each pixel is written by exactly one thread:
+// the PI needs no synchronisation.
+void RecordWork(
+    size_t index, const WorkCounters& work, int samples, double seconds, PerformanceImage* pi) {
+  (*pi)[PiChannel::kTime][index] += static_cast<float>(seconds);
+  (*pi)[PiChannel::kRays][index] += static_cast<float>(work.rays);
+  (*pi)[PiChannel::kSamples][index] += static_cast<float>(samples);
+  (*pi)[PiChannel::kMaxDepth][index] =
+      std::max((*pi)[PiChannel::kMaxDepth][index], static_cast<float>(work.max_depth));
+  (*pi)[PiChannel::kTextureSamples][index] += static_cast<float>(work.texture_samples);
+  (*pi)[PiChannel::kTexelBytes][index] += static_cast<float>(work.texel_bytes);
+  (*pi)[PiChannel::kMisses][index] += static_cast<float>(work.misses);
+}
+
+// Renders samples [first, last) of pixel (x, y) into the accumulation. The final pass also
+// traces the pixel-centre ray of the AOVs.
+void RenderPixel(const FrameLoopInputs& in,
+                 int x,
+                 int y,
+                 int first,
+                 int last,
+                 bool final_pass,
+                 Accumulation* acc,
+                 FrameImages* images,
+                 TileCounters* counters) {
+  const auto start = Clock::now();
+  const RenderSettings& s = in.settings;
+  const size_t index =
+      static_cast<size_t>(y) * static_cast<size_t>(images->width) + static_cast<size_t>(x);
+  Pcg32 rng = PixelRng(s.seed, in.frame, x, y);
+  if (first > 0) {
+    rng.set_state(acc->rng_state[index]);
+  }
+  Vec3 sum = acc->radiance_sum[index];
+  WorkCounters work;
+  const float exposure = in.scene.camera.exposure;
+  for (int i = first; i < last; ++i) {
+    if (in.cancel != nullptr && in.cancel->IsCancelled()) {
+      return;  // the frame is discarded: nothing of this pixel is kept
+    }
+    const auto offset = PixelOffset(s.filter, rng);
+    const CameraRay ray = in.camera.Generate(static_cast<float>(x) + offset[0],
+                                             static_cast<float>(y) + offset[1], rng);
+    if (ray.weight == 0) {
+      continue;  // blocked by the lens: a black sample
+    }
+    Vec3 li = in.technique.Li(ray, rng, &work) * ray.weight;
+    if (!IsFinite(li)) {
+      ++counters->nonfinite;
+      li = Vec3(0);
+    }
+    sum += exposure == 1 ? li : li * exposure;
+  }
+  acc->radiance_sum[index] = sum;
+  acc->rng_state[index] = rng.state();
+  if (final_pass) {
+    in.aovs.TracePixel(x, y, images, &work);
+  }
+  counters->rays += work.rays;
+  if (s.capture_performance) {
+    RecordWork(index, work, last - first, SecondsSince(start), &acc->performance);
+  }
+}
+
+// Shared by the render threads of one pass.
+struct PassState {
+  int first = 0, last = 0;
+  bool final_pass = false;
+  int tiles_total = 0;
+  int64_t samples_total = 0;
+  std::atomic<size_t> next_tile{0};
+  std::atomic<int>* tiles_done = nullptr;
+  std::atomic<int64_t>* samples_done = nullptr;
+  std::atomic<int64_t> cpu_nanoseconds{0};
+  std::atomic<int64_t> rays{0};
+  std::atomic<int64_t> nonfinite{0};
+};
+
+void RenderTile(const FrameLoopInputs& in,
+                const TileRect& tile,
+                PassState* pass,
+                Accumulation* acc,
+                FrameImages* images) {
+  if (in.cancel != nullptr && in.cancel->IsCancelled()) {
+    return;  // checked between tiles
+  }
+  TileCounters counters;
+  const int64_t cpu_start = ThreadCpuNanoseconds();
+  // Checked per pixel as well: one tile of an expensive scene can take minutes, and a
+  // cancelled frame (or a node shutting down) must stop within a second.
+  for (int y = tile.y0; y < tile.y1; ++y) {
+    for (int x = tile.x0; x < tile.x1; ++x) {
+      if (in.cancel != nullptr && in.cancel->IsCancelled()) {
+        return;
+      }
+      RenderPixel(in, x, y, pass->first, pass->last, pass->final_pass, acc, images, &counters);
+    }
+  }
+  pass->cpu_nanoseconds += ThreadCpuNanoseconds() - cpu_start;
+  pass->rays += counters.rays;
+  pass->nonfinite += counters.nonfinite;
+  TileProgress p{in.frame,
+                 tile,
+                 ++*pass->tiles_done,
+                 pass->tiles_total,
+                 *pass->samples_done += tile.area() * (pass->last - pass->first),
+                 pass->samples_total};
+  if (in.progress != nullptr) {
+    in.progress->OnTileDone(p);
+  }
+}
+
+// A dynamic queue: each thread takes the next tile in plan order, so the order (scan or
+// most-expensive-first) is exactly the order work starts in.
+void RunPass(const FrameLoopInputs& in, PassState* pass, Accumulation* acc, FrameImages* images) {
+  int threads = in.progress != nullptr ? in.progress->PassThreads() : 0;
+  if (threads <= 0) {
+    threads = in.threads;
+  }
+  tbb::task_arena arena(threads);
+  arena.execute([&] {
+    tbb::parallel_for(0, threads, [&](int) {
+      for (size_t t = pass->next_tile++; t < in.tiles.size(); t = pass->next_tile++) {
+        RenderTile(in, in.tiles[t], pass, acc, images);
+      }
+    });
+  });
+}
+
+}  // namespace
+
+absl::Status RunSamplePasses(const FrameLoopInputs& in,
+                             Accumulation* acc,
+                             FrameImages* images,
+                             FrameLoopTotals* totals) {
+  const RenderSettings& settings = in.settings;
+  int64_t region_pixels = 0;
+  for (const TileRect& t : in.tiles) {
+    region_pixels += t.area();
+  }
+  const int spp = settings.aovs_only ? 0 : settings.samples_per_pixel;
+  const int per_pass = settings.samples_per_pass > 0 ? settings.samples_per_pass : std::max(1, spp);
+  const int first_pass_start = acc->samples_done;
+  const int passes_left = std::max(1, (spp - first_pass_start + per_pass - 1) / per_pass);
+  const int tiles_total = static_cast<int>(in.tiles.size()) * passes_left;
+  totals->samples_total = region_pixels * spp;
+  if (in.progress != nullptr) {
+    in.progress->OnFrameStarted(in.frame, tiles_total, totals->samples_total);
+  }
+  std::atomic<int> tiles_done{0};
+  std::atomic<int64_t> samples_done{region_pixels * first_pass_start};
+  for (int p = 0; p < passes_left; ++p) {
+    PassState pass;
+    pass.first = first_pass_start + p * per_pass;
+    pass.last = std::min(spp, pass.first + per_pass);
+    pass.final_pass = p == passes_left - 1;
+    pass.tiles_total = tiles_total;
+    pass.samples_total = totals->samples_total;
+    pass.tiles_done = &tiles_done;
+    pass.samples_done = &samples_done;
+    const auto pass_start = Clock::now();
+    RunPass(in, &pass, acc, images);
+    totals->cpu_nanoseconds += pass.cpu_nanoseconds;
+    if (in.cancel != nullptr && in.cancel->IsCancelled()) {
+      return absl::CancelledError(absl::StrCat("frame ", in.frame, " cancelled"));
+    }
+    acc->samples_done = pass.last;
+    acc->rays += pass.rays;
+    acc->nonfinite_samples += pass.nonfinite;
+    acc->render_seconds += SecondsSince(pass_start);
+    if (!pass.final_pass && in.progress != nullptr && !in.progress->OnPassDone(*acc)) {
+      return absl::AbortedError(absl::StrCat("frame ", in.frame, " stopped after ", pass.last,
+                                             " of ", spp, " samples per pixel"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace rendernode::renderer

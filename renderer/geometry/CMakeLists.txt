@@ -1,0 +1,5 @@
+# The scene in Embree: instances, refitting and the rebuild policy.
+rendernode_renderer_library(geometry
+    SOURCES embree_scene.cc
+    PUBLIC rendernode::renderer_scene
+    PRIVATE embree TBB::tbb)

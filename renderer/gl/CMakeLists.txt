@@ -1,0 +1,2 @@
+# An offscreen OpenGL 4.5 context through OSMesa (llvmpipe): the rasteriser's device.
+rendernode_renderer_library(gl SOURCES gl_context.cc PRIVATE PkgConfig::OSMESA)

@@ -1,0 +1,52 @@
+// Writes frame images through OpenImageIO. Every file is written to a temporary name in the
+// same directory and renamed into place, so a crash never leaves a truncated output.
+#ifndef RENDERNODE_RENDERER_IO_IMAGE_IO_H_
+#define RENDERNODE_RENDERER_IO_IMAGE_IO_H_
+
+#include <string>
+#include <vector>
+
+#include <absl/status/status.h>
+#include <absl/status/statusor.h>
+
+#include "renderer/film/frame_images.h"
+
+namespace rendernode::renderer {
+
+struct FrameOutputPaths {
+  std::string beauty_exr;  // float RGBA
+  std::string beauty_png;  // 8-bit sRGB, clamped (exposure 1)
+  std::string aov_exr;     // Z, N.x N.y N.z, albedo.R/G/B, id, velocity.x velocity.y
+  std::string pi_exr;      // the performance image: one float channel per PiChannel
+};
+
+// The name outputs of a scene start with: the scene file's stem, or its directory's name for a
+// file called scene.json (scenes/cornell-box/scene.json -> "cornell-box").
+std::string OutputStem(const std::string& scene_path);
+
+// Conventional paths for a frame: <dir>/<stem>.<frame, 4 digits>.{exr,png,aovs.exr,pi.exr}.
+FrameOutputPaths OutputPathsFor(const std::string& dir, const std::string& stem, int frame);
+
+// Creates missing directories. INTERNAL/RESOURCE_EXHAUSTED-free: failures are UNAVAILABLE
+// (disk or permission problems the operator can fix) naming the file.
+absl::Status WriteFrameOutputs(const FrameImages& images, const FrameOutputPaths& paths);
+// Writes the performance image as a float EXR with channels named by PiChannelName.
+absl::Status WritePerformanceImage(const PerformanceImage& pi, const std::string& path);
+// Reads a performance image written by WritePerformanceImage (channels matched by name).
+absl::StatusOr<PerformanceImage> ReadPerformanceImage(const std::string& path);
+
+// sRGB transfer function of a linear value, clamped to [0, 1].
+float LinearToSrgb(float linear);
+
+// A decoded image, for tests and statistics.
+struct DecodedImage {
+  int width = 0;
+  int height = 0;
+  std::vector<std::string> channel_names;
+  std::vector<float> pixels;  // interleaved
+};
+absl::StatusOr<DecodedImage> ReadImage(const std::string& path);
+
+}  // namespace rendernode::renderer
+
+#endif  // RENDERNODE_RENDERER_IO_IMAGE_IO_H_

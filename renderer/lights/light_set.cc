@@ -1,0 +1,98 @@
+#include "renderer/lights/light_set.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+
+namespace rendernode::renderer {
+
+LightSet::LightSet(const Scene& scene, const std::vector<Transform>& object_to_world)
+    : scene_(scene) {
+  light_of_object_.assign(scene.objects.size(), -1);
+  emitter_of_light_.assign(scene.lights.size(), -1);
+  for (size_t i = 0; i < scene.lights.size(); ++i) {
+    const Light& light = scene.lights[i];
+    if (light.type == LightType::kEnvironment) {
+      environment_ = static_cast<int>(i);
+    }
+    if (light.type != LightType::kMesh) {
+      continue;
+    }
+    const auto o = static_cast<size_t>(light.object);
+    const Object& object = scene.objects[o];
+    const Transform& xf = object_to_world[o];
+    MeshEmitter e;
+    e.emission = scene.materials[static_cast<size_t>(object.material)].emission;
+    e.cdf.push_back(0);
+    double total = 0;
+    for (const auto& t : object.mesh->triangles) {
+      const std::array<Vec3, 3> w = {xf.Point(object.mesh->positions[t[0]]),
+                                     xf.Point(object.mesh->positions[t[1]]),
+                                     xf.Point(object.mesh->positions[t[2]])};
+      const Vec3 c = Cross(w[1] - w[0], w[2] - w[0]);
+      const float length = Length(c);
+      e.triangles.push_back(w);
+      e.normals.push_back(length > 0 ? c / length : Vec3(0, 1, 0));
+      total += 0.5 * length;
+      e.cdf.push_back(static_cast<float>(total));
+    }
+    e.area = static_cast<float>(total);
+    for (float& c : e.cdf) {
+      c = total > 0 ? static_cast<float>(c / total) : 0;
+    }
+    light_of_object_[o] = static_cast<int>(i);
+    emitter_of_light_[i] = static_cast<int>(emitters_.size());
+    emitters_.push_back(std::move(e));
+  }
+}
+
+std::optional<LightSample> LightSet::Sample(size_t index,
+                                            const Vec3& p,
+                                            std::array<float, 2> u) const {
+  const Light& light = scene_.lights[index];
+  if (light.type == LightType::kMesh) {
+    return SampleMesh(emitters_[static_cast<size_t>(emitter_of_light_[index])], p, u);
+  }
+  return SampleLight(light, p, u);
+}
+
+std::optional<LightSample> LightSet::SampleMesh(const MeshEmitter& e,
+                                                const Vec3& p,
+                                                std::array<float, 2> u) {
+  if (!(e.area > 0)) {
+    return std::nullopt;
+  }
+  // A triangle by area (reusing u[0] within its interval), then a uniform point on it.
+  const size_t n = e.triangles.size();
+  const auto it = std::upper_bound(e.cdf.begin(), e.cdf.end(), u[0]);
+  const size_t t =
+      std::min(n - 1, static_cast<size_t>(std::max<std::ptrdiff_t>(0, (it - e.cdf.begin()) - 1)));
+  const float width = e.cdf[t + 1] - e.cdf[t];
+  const float u0 = width > 0 ? std::clamp((u[0] - e.cdf[t]) / width, 0.0f, 1.0f) : 0.5f;
+  const float su = std::sqrt(u0);
+  const float b1 = 1 - su;
+  const float b2 = u[1] * su;
+  const auto& tri = e.triangles[t];
+  const Vec3 q = tri[0] * (1 - b1 - b2) + tri[1] * b1 + tri[2] * b2;
+  Vec3 wi;
+  float dist = 0;
+  if (!DirectionTo(p, q, &wi, &dist)) {
+    return std::nullopt;
+  }
+  const float cos_l = -Dot(wi, e.normals[t]);
+  if (cos_l <= 0) {
+    return std::nullopt;  // the back of the emitter
+  }
+  return LightSample{wi, dist, e.emission, dist * dist / (cos_l * e.area), false};
+}
+
+float LightSet::MeshPdf(int light, const Vec3& p, const Vec3& q, const Vec3& ng) const {
+  const MeshEmitter& e =
+      emitters_[static_cast<size_t>(emitter_of_light_[static_cast<size_t>(light)])];
+  const Vec3 d = q - p;
+  const float dist2 = Dot(d, d);
+  const float cos_l = std::abs(Dot(ng, d)) / std::sqrt(dist2);
+  return cos_l > 0 && e.area > 0 ? dist2 / (cos_l * e.area) : 0;
+}
+
+}  // namespace rendernode::renderer

@@ -1,0 +1,67 @@
+// The lights of one frame as the techniques sample them: every scene light selected uniformly
+// (pdf 1 / count), mesh lights as their triangles in world space sampled by area, and the
+// environment light found by index. Built once per frame; immutable and thread-safe after.
+#ifndef RENDERNODE_RENDERER_LIGHTS_LIGHT_SET_H_
+#define RENDERNODE_RENDERER_LIGHTS_LIGHT_SET_H_
+
+#include <array>
+#include <cstddef>
+#include <optional>
+#include <vector>
+
+#include "renderer/core/transform.h"
+#include "renderer/lights/lights.h"
+#include "renderer/scene/scene.h"
+
+namespace rendernode::renderer {
+
+class LightSet {
+ public:
+  // `object_to_world`: every object's transform at the frame (mesh lights are placed by it).
+  LightSet(const Scene& scene, const std::vector<Transform>& object_to_world);
+
+  bool empty() const { return scene_.lights.empty(); }
+  // The light a uniform number u in [0, 1) selects, and the probability of selecting any one.
+  size_t Select(float u) const {
+    const size_t count = scene_.lights.size();
+    return std::min(count - 1, static_cast<size_t>(u * static_cast<float>(count)));
+  }
+  float SelectPdf() const { return 1.0f / static_cast<float>(scene_.lights.size()); }
+  const Light& light(size_t index) const { return scene_.lights[index]; }
+
+  // Samples light `index` as seen from `p` (SampleLight, or a mesh light's triangles by area).
+  std::optional<LightSample> Sample(size_t index, const Vec3& p, std::array<float, 2> u) const;
+
+  // The environment light, or null.
+  const Light* environment() const {
+    return environment_ >= 0 ? &scene_.lights[static_cast<size_t>(environment_)] : nullptr;
+  }
+  // The mesh light an object's emitting material makes, or -1.
+  int MeshLightOf(int object) const { return light_of_object_[static_cast<size_t>(object)]; }
+  // Solid-angle pdf with which Sample(light) from `p` reaches point `q` (geometric normal `ng`)
+  // on mesh light `light`, without the selection probability.
+  float MeshPdf(int light, const Vec3& p, const Vec3& q, const Vec3& ng) const;
+
+ private:
+  // An emitting object's triangles in world space at this frame, for sampling by area.
+  struct MeshEmitter {
+    std::vector<std::array<Vec3, 3>> triangles;
+    std::vector<Vec3> normals;  // unit geometric normals (the emitting side)
+    std::vector<float> cdf;     // by area, triangles.size() + 1 entries
+    float area = 0;
+    Vec3 emission;
+  };
+  static std::optional<LightSample> SampleMesh(const MeshEmitter& emitter,
+                                               const Vec3& p,
+                                               std::array<float, 2> u);
+
+  const Scene& scene_;
+  int environment_ = -1;  // index of the environment light, or -1
+  std::vector<MeshEmitter> emitters_;
+  std::vector<int> emitter_of_light_;  // index into emitters_, or -1
+  std::vector<int> light_of_object_;   // the mesh light of an emitting object, or -1
+};
+
+}  // namespace rendernode::renderer
+
+#endif  // RENDERNODE_RENDERER_LIGHTS_LIGHT_SET_H_

@@ -1,0 +1,52 @@
+// Sampling of the built-in lights for next-event estimation.
+#ifndef RENDERNODE_RENDERER_LIGHTS_LIGHTS_H_
+#define RENDERNODE_RENDERER_LIGHTS_LIGHTS_H_
+
+#include <array>
+#include <cmath>
+#include <optional>
+
+#include "renderer/core/math.h"
+#include "renderer/scene/scene.h"
+
+namespace rendernode::renderer {
+
+struct LightSample {
+  Vec3 wi;         // unit direction from the shading point toward the light
+  float distance;  // to the sampled point; infinity for the environment
+  Vec3 radiance;   // incident radiance (or intensity / r^2 for point lights)
+  float pdf;       // solid-angle pdf; 1 for delta lights
+  bool delta;      // point lights cannot be hit by BSDF sampling
+};
+
+// Unit direction and distance from `p` to `q`; false when the points coincide.
+inline bool DirectionTo(const Vec3& p, const Vec3& q, Vec3* wi, float* dist) {
+  const Vec3 d = q - p;
+  const float dist2 = Dot(d, d);
+  if (dist2 == 0) {
+    return false;
+  }
+  *dist = std::sqrt(dist2);
+  *wi = d / *dist;
+  return true;
+}
+
+// Samples a point on `light` as seen from `p`. Empty when the light is invisible from p
+// (behind a one-sided quad) or has zero pdf.
+std::optional<LightSample> SampleLight(const Light& light, const Vec3& p, std::array<float, 2> u);
+
+// Solid-angle pdf with which SampleLight would have produced a ray from `p` that hit the quad
+// light at `hit_point` (for multiple importance sampling of BSDF-sampled hits).
+float QuadLightPdf(const Light& light, const Vec3& p, const Vec3& hit_point);
+
+// Radiance arriving from the environment along `dir` (a ray leaving the scene), and the
+// solid-angle pdf with which SampleLight would have chosen that direction.
+Vec3 EnvironmentRadiance(const Light& light, const Vec3& dir);
+float EnvironmentPdf(const Light& light, const Vec3& dir);
+
+// Radiance a quad emits toward direction -ray_dir (zero from its back side).
+Vec3 QuadEmission(const Light& light, const Vec3& ray_dir);
+
+}  // namespace rendernode::renderer
+
+#endif  // RENDERNODE_RENDERER_LIGHTS_LIGHTS_H_

@@ -1,0 +1,79 @@
+// Parameters of one render, with defaults (a plain struct, Cycles SessionParams style).
+#ifndef RENDERNODE_RENDERER_SCENE_RENDER_SETTINGS_H_
+#define RENDERNODE_RENDERER_SCENE_RENDER_SETTINGS_H_
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "renderer/core/tile.h"
+
+namespace rendernode::renderer {
+
+enum class PixelFilter {
+  kBox,       // uniform samples over the pixel
+  kGaussian,  // filter-importance-sampled Gaussian, sigma 0.5 px, truncated at 1.5 px
+};
+
+// How direct light is estimated. kMultipleImportance is the product; kBsdfOnly (emission found
+// by BSDF sampling only) and kLightOnly (next-event estimation only, except after specular
+// bounces) are independent, higher-variance estimators kept for verification.
+enum class LightSampling { kMultipleImportance, kBsdfOnly, kLightOnly };
+
+// How a frame is cut into tasks for the render threads (thesis §3.1.4).
+enum class Subdivision {
+  kFixed,         // square buckets of tile_size
+  kQuadTree,      // quad-tree on the cost map: leaves of at most total / (8 * threads) cost
+  kKdTree,        // kd-tree on the cost map into as many equal-cost leaves as fixed buckets
+  kSortedPixels,  // single pixels, most expensive first (no spatial coherence; for comparison)
+};
+
+// In which order the dynamic queue hands tasks out.
+enum class TileOrder {
+  kScan,            // row by row (the classic bucket order)
+  kCostDescending,  // most expensive first (LPT), by the cost map
+};
+
+std::string_view SubdivisionName(Subdivision subdivision);
+// Inverse of SubdivisionName; unknown names are the fixed buckets.
+Subdivision ParseSubdivision(std::string_view name);
+
+struct RenderSettings {
+  // The technique that renders the beauty, by its registry name (techniques/); "path" is the
+  // unbiased reference.
+  std::string technique = "path";
+  int width = 512;
+  int height = 512;
+  int samples_per_pixel = 64;
+  int max_depth = 16;  // bounces; 1 = direct lighting only
+  uint64_t seed = 0;
+  PixelFilter filter = PixelFilter::kBox;
+  LightSampling light_sampling = LightSampling::kMultipleImportance;
+  int tile_size = 32;
+  int frame_start = 1;
+  int frame_end = 1;
+  int rr_start_depth = 3;           // Russian roulette starts after this many bounces
+  bool capture_performance = true;  // record the performance image
+  Subdivision subdivision = Subdivision::kFixed;
+  TileOrder tile_order = TileOrder::kScan;
+  // Predicted (or previously measured) cost of every pixel, row-major, width * height values.
+  // Required by the cost-driven subdivisions and order; ignored otherwise.
+  std::shared_ptr<const std::vector<float>> cost_map;
+  // Render only this rectangle of the frame (for splitting a frame over several nodes).
+  std::optional<TileRect> region;
+  // Trace only the pixel-centre rays of the AOVs (depth, normal, albedo, id, velocity): a cheap
+  // preview of a frame used to predict its cost before rendering it. Beauty stays black.
+  bool aovs_only = false;
+  // Samples of every pixel per pass (0: all in one pass). A frame rendered in passes can stop
+  // between them and continue from its Accumulation; the image does not depend on the pass size.
+  int samples_per_pass = 0;
+};
+
+std::string_view PixelFilterName(PixelFilter filter);
+
+}  // namespace rendernode::renderer
+
+#endif  // RENDERNODE_RENDERER_SCENE_RENDER_SETTINGS_H_

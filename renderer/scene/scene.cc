@@ -1,0 +1,119 @@
+#include "renderer/scene/scene.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include "renderer/core/keyframes.h"
+
+namespace rendernode::renderer {
+std::string_view PixelFilterName(PixelFilter filter) {
+  switch (filter) {
+    case PixelFilter::kBox:
+      return "box";
+    case PixelFilter::kGaussian:
+      return "gaussian";
+  }
+  return "box";
+}
+
+std::string_view SubdivisionName(Subdivision subdivision) {
+  switch (subdivision) {
+    case Subdivision::kFixed:
+      return "fixed";
+    case Subdivision::kQuadTree:
+      return "quadtree";
+    case Subdivision::kKdTree:
+      return "kdtree";
+    case Subdivision::kSortedPixels:
+      return "pixels";
+  }
+  return "fixed";
+}
+
+Subdivision ParseSubdivision(std::string_view name) {
+  for (Subdivision s : {Subdivision::kQuadTree, Subdivision::kKdTree, Subdivision::kSortedPixels}) {
+    if (name == SubdivisionName(s)) {
+      return s;
+    }
+  }
+  return Subdivision::kFixed;
+}
+
+Vec3 Texture::Sample(float u, float v) const {
+  if (width == 0 || height == 0) {
+    return Vec3(0);
+  }
+  // Texel centres at half-integers; v flipped because rows run top to bottom.
+  const float x = (u - std::floor(u)) * static_cast<float>(width) - 0.5f;
+  const float y = (1.0f - (v - std::floor(v))) * static_cast<float>(height) - 0.5f;
+  const float fx = std::floor(x);
+  const float fy = std::floor(y);
+  const float tx = x - fx;
+  const float ty = y - fy;
+  auto texel = [&](int ix, int iy) {
+    ix = ((ix % width) + width) % width;
+    iy = ((iy % height) + height) % height;
+    return texels[static_cast<size_t>(iy) * static_cast<size_t>(width) + static_cast<size_t>(ix)];
+  };
+  const int x0 = static_cast<int>(fx);
+  const int y0 = static_cast<int>(fy);
+  return Lerp(ty, Lerp(tx, texel(x0, y0), texel(x0 + 1, y0)),
+              Lerp(tx, texel(x0, y0 + 1), texel(x0 + 1, y0 + 1)));
+}
+
+Transform InterpolateRigid(const std::vector<RigidKey>& keys, float frame) {
+  if (keys.empty()) {
+    return Transform{};
+  }
+  size_t lo, hi;
+  float t;
+  BracketKeys(keys, frame, &lo, &hi, &t);
+  const RigidKey& a = keys[lo];
+  const RigidKey& b = keys[hi];
+  return Transform::FromTRS(Lerp(t, a.translate, b.translate), Slerp(t, a.rotate, b.rotate),
+                            Lerp(t, a.scale, b.scale));
+}
+
+Transform Object::TransformAt(float frame) const {
+  return InterpolateRigid(keys, frame);
+}
+
+void Object::DeformedMesh(float frame,
+                          std::vector<Vec3>* positions,
+                          std::vector<Vec3>* normals) const {
+  if (!deforms()) {
+    *positions = mesh->positions;
+    *normals = mesh->normals;
+    return;
+  }
+  positions->resize(mesh->positions.size());
+  normals->resize(mesh->normals.size());
+  const Vec3 dir = Normalize(deform.direction);
+  constexpr float kTwoPi = 6.28318530717958647692f;
+  const float k = kTwoPi / deform.wavelength;  // wave number
+  const bool has_normals = !mesh->normals.empty();
+  // Each vertex moves along its normal by the wave height h = A sin(phase); the normal tilts
+  // against the height's gradient in the tangent plane (the height-field normal, exact for a
+  // flat surface and accurate while the amplitude is small against the curvature radius).
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, mesh->positions.size(), 4096),
+                    [&](const tbb::blocked_range<size_t>& range) {
+                      for (size_t i = range.begin(); i != range.end(); ++i) {
+                        const Vec3& p = mesh->positions[i];
+                        const Vec3 n = has_normals ? mesh->normals[i] : Vec3(0, 1, 0);
+                        const float phase = k * Dot(dir, p) - kTwoPi * frame / deform.period;
+                        (*positions)[i] = p + n * (deform.amplitude * std::sin(phase));
+                        if (has_normals) {
+                          const Vec3 tangent = dir - n * Dot(dir, n);
+                          const Vec3 tilted =
+                              n - tangent * (deform.amplitude * k * std::cos(phase));
+                          const float length = Length(tilted);
+                          (*normals)[i] = length > 0 ? tilted / length : n;
+                        }
+                      }
+                    });
+}
+
+}  // namespace rendernode::renderer

@@ -1,0 +1,188 @@
+#include "renderer/techniques/path/path_tracer.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "renderer/core/sampling.h"
+#include "renderer/materials/surface_shading.h"
+
+namespace rendernode::renderer {
+namespace {
+
+constexpr float kInfinity = std::numeric_limits<float>::infinity();
+
+}  // namespace
+
+PathTracer::PathTracer(const FrameInputs& inputs)
+    : scene_(inputs.scene),
+      geometry_(inputs.geometry),
+      lights_(inputs.lights),
+      settings_(inputs.settings),
+      pixel_spread_(PixelSpreadAngle(inputs.scene.camera, inputs.settings.height)) {}
+
+Vec3 PathTracer::Offset(const SurfaceHit& hit, const Vec3& dir) const {
+  // Proportional to the coordinates' magnitude, so float rounding at the hit point never puts
+  // the new origin behind the surface.
+  const float scale = std::max({1.0f, std::abs(hit.p.x), std::abs(hit.p.y), std::abs(hit.p.z)});
+  const float eps = epsilon_ * scale;
+  return hit.p + hit.ng * (Dot(dir, hit.ng) > 0 ? eps : -eps);
+}
+
+Vec3 PathTracer::SampleDirect(const Bsdf& bsdf,
+                              const Frame& frame,
+                              const Vec3& wo,
+                              const SurfaceHit& hit,
+                              bool transmissive,
+                              Pcg32& rng,
+                              WorkCounters* counters) const {
+  const size_t index = lights_.Select(rng.NextFloat());
+  const auto u = rng.Next2D();
+  const auto ls = lights_.Sample(index, hit.p, u);
+  if (!ls || (!transmissive && Dot(ls->wi, hit.ng) <= 0)) {
+    return Vec3(0);
+  }
+  const Vec3 wi = frame.ToLocal(ls->wi);
+  const Vec3 f = bsdf.Eval(wo, wi) * std::abs(wi.z);
+  if (IsBlack(f) || IsBlack(ls->radiance)) {
+    return Vec3(0);
+  }
+  const Vec3 origin = Offset(hit, ls->wi);
+  Vec3 shadow_dir = ls->wi;
+  float t_max = kInfinity;
+  if (std::isfinite(ls->distance)) {
+    // Aim from the offset origin at the sampled point and stop just short of it, so the
+    // light's own geometry never counts as an occluder.
+    const Vec3 to_light = (hit.p + ls->wi * ls->distance) - origin;
+    const float length = Length(to_light);
+    shadow_dir = to_light / length;
+    t_max = length * (1 - 1e-4f);
+  }
+  ++counters->rays;
+  if (geometry_.Occluded(origin, shadow_dir, t_max, hit.time)) {
+    return Vec3(0);
+  }
+  const float select_pdf = lights_.SelectPdf();
+  const float light_pdf = select_pdf * ls->pdf;
+  const float weight = (ls->delta || settings_.light_sampling == LightSampling::kLightOnly)
+                           ? 1.0f
+                           : PowerHeuristic(light_pdf, bsdf.Pdf(wo, wi));
+  return f * ls->radiance * (weight / light_pdf);
+}
+
+Vec3 PathTracer::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* counters) const {
+  const Vec3& origin = ray.origin;
+  const Vec3& dir = ray.dir;
+  const float time = ray.time;
+  const LightSampling mode = settings_.light_sampling;
+  Vec3 radiance(0);
+  Vec3 beta(1);
+  Vec3 o = origin;
+  Vec3 d = dir;
+  bool specular = true;  // the camera ray counts as specular: emission is never MIS-weighted
+  float prev_pdf = 0;
+  Vec3 prev_p = origin;
+  float path_length = 0;  // camera to the current vertex, for the texture footprint
+  // Weight of emission reached by BSDF sampling; `light_pdf` is the density with which
+  // next-event estimation at the previous vertex would have produced the same direction.
+  auto hit_weight = [&](float light_pdf) {
+    if (specular || mode == LightSampling::kBsdfOnly) {
+      return 1.0f;
+    }
+    return mode == LightSampling::kLightOnly ? 0.0f : PowerHeuristic(prev_pdf, light_pdf);
+  };
+  for (int bounces = 0;; ++bounces) {
+    ++counters->rays;
+    counters->max_depth = std::max(counters->max_depth, bounces);
+    SurfaceHit hit;
+    if (!geometry_.Intersect(o, d, kInfinity, &hit, time)) {
+      ++counters->misses;
+      if (const Light* env = lights_.environment()) {
+        const float w = hit_weight(lights_.SelectPdf() * EnvironmentPdf(*env, d));
+        radiance += beta * EnvironmentRadiance(*env, d) * w;
+      }
+      break;
+    }
+    if (hit.light >= 0) {
+      const Light& light = scene_.lights[static_cast<size_t>(hit.light)];
+      const Vec3 le = QuadEmission(light, d);
+      if (!IsBlack(le)) {
+        radiance +=
+            beta * le * hit_weight(lights_.SelectPdf() * QuadLightPdf(light, prev_p, hit.p));
+      }
+      break;  // emitters absorb: they have no BSDF
+    }
+    const Material& material = scene_.materials[static_cast<size_t>(
+        scene_.objects[static_cast<size_t>(hit.object)].material)];
+    path_length += hit.t;
+    const SurfaceShading shading =
+        ShadeSurface(scene_, material, hit, d, path_length * pixel_spread_, counters);
+    if (!IsBlack(shading.emission) && Dot(hit.ng, d) < 0) {
+      // Emission that varies over a shade-tree surface: found by BSDF sampling only.
+      radiance += beta * shading.emission * hit_weight(0);
+    }
+    if (!IsBlack(material.emission) && Dot(hit.ng, d) < 0) {
+      // A mesh light seen from its front: MIS against next-event estimation of its triangles.
+      const int light = lights_.MeshLightOf(hit.object);
+      const float pdf =
+          light >= 0 ? lights_.SelectPdf() * lights_.MeshPdf(light, prev_p, hit.p, hit.ng) : 0;
+      radiance += beta * material.emission * hit_weight(pdf);
+    }
+    if (bounces >= settings_.max_depth) {
+      break;
+    }
+    const bool transmissive = IsTransmissive(material, shading);
+    if (!IsBlack(shading.normal)) {
+      hit.ns = Dot(shading.normal, hit.ng) < 0 ? -shading.normal : shading.normal;
+    }
+    if (!transmissive && Dot(hit.ng, d) > 0) {
+      // Opaque surfaces are two-sided: shade the side the ray arrives from.
+      hit.ng = -hit.ng;
+      hit.ns = -hit.ns;
+    }
+    const Frame frame = Frame::FromNormal(hit.ns);
+    const Vec3 wo = frame.ToLocal(-d);
+    const AnyBsdf any_bsdf = MakeBsdf(material, shading);
+    const Bsdf& bsdf = any_bsdf.get();
+    if (mode != LightSampling::kBsdfOnly && !bsdf.IsDelta() && !lights_.empty()) {
+      radiance += beta * SampleDirect(bsdf, frame, wo, hit, transmissive, rng, counters);
+    }
+    const float u_lobe = rng.NextFloat();
+    const auto sample = bsdf.Sample(wo, u_lobe, rng.Next2D());
+    if (!sample || sample->pdf == 0 || IsBlack(sample->f)) {
+      break;
+    }
+    const Vec3 wi = frame.ToWorld(sample->wi);
+    if (!transmissive && Dot(wi, hit.ng) <= 0) {
+      break;  // the shading normal would let light leak through the geometric surface
+    }
+    beta *= sample->f * (std::abs(sample->wi.z) / sample->pdf);
+    specular = sample->delta;
+    prev_pdf = sample->pdf;
+    prev_p = hit.p;
+    if (bounces + 1 >= settings_.rr_start_depth) {
+      const float q = std::max(0.05f, 1 - MaxComponent(beta));
+      if (rng.NextFloat() < q) {
+        break;
+      }
+      beta *= 1 / (1 - q);
+    }
+    o = Offset(hit, wi);
+    d = wi;
+  }
+  return radiance;
+}
+
+TechniqueInfo PathTracerInfo() {
+  TechniqueInfo info;
+  info.name = "path";
+  info.summary =
+      "unidirectional path tracing with next-event estimation and MIS (unbiased; the reference)";
+  info.unbiased = true;
+  info.create = [](const FrameInputs& inputs) -> absl::StatusOr<std::unique_ptr<Technique>> {
+    return std::make_unique<PathTracer>(inputs);
+  };
+  return info;
+}
+
+}  // namespace rendernode::renderer

@@ -1,0 +1,56 @@
+// Technique "path": unidirectional path tracing, the renderer's reference technique.
+//
+// For users: unbiased. Every camera sample follows one path through the scene; at each
+// surface the direct light is estimated by next-event estimation (one light, chosen
+// uniformly) combined with BSDF sampling by multiple importance sampling (power heuristic),
+// and the path continues by sampling the BSDF. Russian roulette ends paths after
+// `rr_start_depth` bounces (survival max(0.05, 1 - max(beta))), unbiased by reweighting;
+// `max_depth` bounds the path length, which is the estimator's only truncation. Settings used:
+// max_depth, rr_start_depth, light_sampling (kMultipleImportance; kBsdfOnly and kLightOnly are
+// the two single-strategy estimators, kept to verify the combination).
+//
+// Emission is found three ways: quad and environment lights (MIS-weighted against next-event
+// estimation), mesh lights (an emitting material: MIS against sampling its triangles by area),
+// and varying shade-tree emission (BSDF sampling only). Opaque surfaces are two-sided.
+#ifndef RENDERNODE_RENDERER_TECHNIQUES_PATH_PATH_TRACER_H_
+#define RENDERNODE_RENDERER_TECHNIQUES_PATH_PATH_TRACER_H_
+
+#include "renderer/geometry/embree_scene.h"
+#include "renderer/lights/light_set.h"
+#include "renderer/materials/bsdf.h"
+#include "renderer/techniques/technique.h"
+#include "renderer/techniques/technique_registry.h"
+
+namespace rendernode::renderer {
+
+class PathTracer final : public Technique {
+ public:
+  explicit PathTracer(const FrameInputs& inputs);
+
+  Vec3 Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) const override;
+
+ private:
+  // Next-event estimate at a surface point, MIS-weighted against BSDF sampling.
+  Vec3 SampleDirect(const Bsdf& bsdf,
+                    const Frame& frame,
+                    const Vec3& wo,
+                    const SurfaceHit& hit,
+                    bool transmissive,
+                    Pcg32& rng,
+                    WorkCounters* counters) const;
+  Vec3 Offset(const SurfaceHit& hit, const Vec3& dir) const;
+
+  const Scene& scene_;
+  const EmbreeScene& geometry_;
+  const LightSet& lights_;
+  const RenderSettings& settings_;
+  float epsilon_ = 1e-4f;   // ray offset, scaled with the scene
+  float pixel_spread_ = 0;  // angle a pixel subtends at the camera (radians)
+};
+
+// The registry entry of the path tracer.
+TechniqueInfo PathTracerInfo();
+
+}  // namespace rendernode::renderer
+
+#endif  // RENDERNODE_RENDERER_TECHNIQUES_PATH_PATH_TRACER_H_

@@ -1,0 +1,139 @@
+// The technique interface and registry: frames dispatch through the technique their settings
+// name, unknown names are refused before anything renders, and the frame loop hands a
+// technique exactly the camera rays and pixel streams the camera model makes.
+#include "renderer/techniques/technique.h"
+
+#include <atomic>
+#include <string>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "renderer/core/sampling.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/scene_loader.h"
+#include "renderer/techniques/path/path_tracer.h"
+#include "renderer/techniques/technique_registry.h"
+
+namespace rendernode::renderer {
+namespace {
+
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+
+constexpr char kScene[] = R"({
+  "camera": {"position": [0, 0, 4], "look_at": [0, 0, 0], "fov_y": 40},
+  "materials": [{"name": "m", "type": "diffuse", "base_color": [0.5, 0.5, 0.5]}],
+  "objects": [{"name": "ball", "primitive": {"type": "sphere", "radius": 1}, "material": "m"}],
+  "lights": [{"type": "environment", "radiance": [1, 1, 1]}]
+})";
+
+// Returns the camera ray's direction as a colour, so the image shows which rays it was given,
+// and counts its calls.
+class DirectionTechnique final : public Technique {
+ public:
+  explicit DirectionTechnique(std::atomic<int64_t>* calls) : calls_(calls) {}
+  Vec3 Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) const override {
+    ++*calls_;
+    ++work->rays;
+    return Vec3(std::abs(ray.dir.x), std::abs(ray.dir.y), std::abs(ray.dir.z));
+  }
+
+ private:
+  std::atomic<int64_t>* calls_;
+};
+
+TechniqueInfo DirectionInfo(std::atomic<int64_t>* calls) {
+  TechniqueInfo info;
+  info.name = "direction";
+  info.summary = "the camera ray's direction (a test technique)";
+  info.create = [calls](const FrameInputs&) -> absl::StatusOr<std::unique_ptr<Technique>> {
+    return std::make_unique<DirectionTechnique>(calls);
+  };
+  return info;
+}
+
+Scene LoadTestScene(ResourceManager& resources) {
+  absl::StatusOr<Scene> scene = ParseScene(kScene, "technique.json", ".", resources);
+  EXPECT_TRUE(scene.ok()) << scene.status();
+  return scene.ok() ? *std::move(scene) : Scene{};
+}
+
+TEST(TechniqueRegistryTest, TheBuiltInsAreThePathTracer) {
+  const TechniqueRegistry& registry = TechniqueRegistry::BuiltIn();
+  EXPECT_THAT(registry.Names(), ElementsAre("path"));
+  const TechniqueInfo* path = registry.Find("path");
+  ASSERT_NE(path, nullptr);
+  EXPECT_TRUE(path->unbiased);
+  EXPECT_FALSE(path->summary.empty());
+  EXPECT_EQ(registry.Find("Path"), nullptr);  // names are exact
+}
+
+TEST(TechniqueRegistryTest, RefusesDuplicateAndNamelessTechniques) {
+  std::atomic<int64_t> calls{0};
+  TechniqueRegistry registry;
+  ASSERT_TRUE(registry.Register(DirectionInfo(&calls)).ok());
+  EXPECT_TRUE(absl::IsAlreadyExists(registry.Register(DirectionInfo(&calls))));
+  TechniqueInfo nameless = DirectionInfo(&calls);
+  nameless.name.clear();
+  EXPECT_TRUE(absl::IsInvalidArgument(registry.Register(nameless)));
+  TechniqueInfo no_factory = DirectionInfo(&calls);
+  no_factory.name = "other";
+  no_factory.create = nullptr;
+  EXPECT_TRUE(absl::IsInvalidArgument(registry.Register(no_factory)));
+  EXPECT_THAT(registry.Names(), ElementsAre("direction"));
+}
+
+TEST(TechniqueTest, AnUnknownTechniqueFailsTheFrameNamingTheKnownOnes) {
+  ResourceManager resources;
+  const Scene scene = LoadTestScene(resources);
+  RenderSettings settings;
+  settings.width = settings.height = 8;
+  settings.samples_per_pixel = 1;
+  settings.technique = "photon-map";
+  Renderer renderer;
+  const absl::StatusOr<FrameResult> result =
+      renderer.RenderFrame(scene, 1, settings, nullptr, nullptr);
+  ASSERT_TRUE(absl::IsInvalidArgument(result.status())) << result.status();
+  EXPECT_THAT(result.status().message(), HasSubstr("\"photon-map\""));
+  EXPECT_THAT(result.status().message(), HasSubstr("known: path"));
+}
+
+TEST(TechniqueTest, FramesDispatchThroughTheTechniqueTheSettingsName) {
+  ResourceManager resources;
+  const Scene scene = LoadTestScene(resources);
+  std::atomic<int64_t> calls{0};
+  TechniqueRegistry registry;
+  ASSERT_TRUE(registry.Register(PathTracerInfo()).ok());
+  ASSERT_TRUE(registry.Register(DirectionInfo(&calls)).ok());
+  RenderSettings settings;
+  settings.width = 12;
+  settings.height = 8;
+  settings.samples_per_pixel = 3;
+  settings.technique = "direction";
+  Renderer renderer(RendererOptions{.threads = 2, .techniques = &registry});
+  const absl::StatusOr<FrameResult> result =
+      renderer.RenderFrame(scene, 1, settings, nullptr, nullptr);
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_EQ(calls.load(), 12 * 8 * 3);
+  // Every pixel is the mean of its rays' directions: near the image centre the camera looks
+  // along -z, so the blue channel is close to one and red and green small.
+  const Vec3 centre = result->images.beauty[4 * 12 + 6];
+  EXPECT_GT(centre.z, 0.98f);
+  EXPECT_LT(centre.x, 0.15f);
+  EXPECT_LT(centre.y, 0.15f);
+  // The technique's work reaches the performance image (one ray per sample here, plus the
+  // pixel-centre AOV ray the frame loop traces itself).
+  EXPECT_EQ(result->performance[PiChannel::kRays][0], 3 + 1);
+
+  // The same frame by the path tracer through the same registry is a different image.
+  settings.technique = "path";
+  const absl::StatusOr<FrameResult> path =
+      renderer.RenderFrame(scene, 1, settings, nullptr, nullptr);
+  ASSERT_TRUE(path.ok()) << path.status();
+  EXPECT_EQ(calls.load(), 12 * 8 * 3);
+  EXPECT_NE(path->images.beauty[4 * 12 + 6].z, centre.z);
+}
+
+}  // namespace
+}  // namespace rendernode::renderer
