@@ -43,6 +43,19 @@ add_library(rendernode::warnings ALIAS rendernode_warnings)
 target_compile_options(rendernode_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
                                                      -Wnon-virtual-dtor -Wno-unused-parameter)
 
+# One folder's library: rendernode_<layer>_<name>, alias rendernode::<layer>_<name>, with the
+# project root on its include path and the folder's dependencies as usage requirements.
+function(rendernode_folder_library layer name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC;PRIVATE" ${ARGN})
+  set(target rendernode_${layer}_${name})
+  add_library(${target} ${ARG_SOURCES})
+  add_library(rendernode::${layer}_${name} ALIAS ${target})
+  target_include_directories(${target} PUBLIC ${PROJECT_SOURCE_DIR})
+  target_link_libraries(${target}
+      PUBLIC rendernode::common ${ARG_PUBLIC}
+      PRIVATE rendernode::warnings absl::strings absl::str_format ${ARG_PRIVATE})
+endfunction()
+
 add_subdirectory(common)
 add_subdirectory(proto)
 add_subdirectory(renderer)

@@ -27,8 +27,8 @@
 #include <spdlog/spdlog.h>
 
 #include "rendernode/v1/render_node.grpc.pb.h"
-#include "server/daemon.h"
-#include "server/host_info.h"
+#include "server/app/daemon.h"
+#include "server/node/host_info.h"
 
 namespace {
 

@@ -1,10 +1,15 @@
-# The rendernode CLI. Local rendering lives in its own translation unit, away from the
-# protobuf headers (they must not follow OpenImageIO's in one unit).
-add_library(rendernode_client bundle_upload.cc cli.cc local_render.cc)
+# The rendernode CLI: shared pieces (connection, printing, uploads, local rendering) and one
+# file per command under commands/. Local rendering lives in its own translation unit, away
+# from the protobuf headers (they must not follow OpenImageIO's in one unit).
+add_library(rendernode_client
+    bundle_upload.cc cli.cc local_render.cc
+    commands/command.cc commands/constants.cc commands/estimate.cc commands/fetch.cc
+    commands/job.cc commands/jobs.cc commands/node_control.cc commands/performance_image.cc
+    commands/render.cc commands/status.cc commands/upload.cc)
 add_library(rendernode::client ALIAS rendernode_client)
 target_include_directories(rendernode_client PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(rendernode_client
-    PUBLIC rendernode::proto
+    PUBLIC rendernode::proto CLI11::CLI11
     PRIVATE rendernode::renderer rendernode::warnings absl::str_format PkgConfig::LIBZIP)
 
 add_executable(rendernode main.cc)

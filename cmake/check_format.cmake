@@ -1,6 +1,6 @@
 # Fails if any C++ source of the project differs from what clang-format would write.
 file(GLOB_RECURSE sources
-     ${SOURCE_DIR}/common/*.h ${SOURCE_DIR}/renderer/*.h ${SOURCE_DIR}/renderer/*.cc
+     ${SOURCE_DIR}/common/*.h ${SOURCE_DIR}/common/*.cc ${SOURCE_DIR}/renderer/*.h ${SOURCE_DIR}/renderer/*.cc
      ${SOURCE_DIR}/db/*.h ${SOURCE_DIR}/db/*.cc ${SOURCE_DIR}/server/*.h ${SOURCE_DIR}/server/*.cc
      ${SOURCE_DIR}/client/*.h ${SOURCE_DIR}/client/*.cc ${SOURCE_DIR}/tests/*.h ${SOURCE_DIR}/tests/*.cc
      ${SOURCE_DIR}/bench/*.h ${SOURCE_DIR}/bench/*.cc ${SOURCE_DIR}/fuzz/*.cc)

@@ -1,5 +1,5 @@
 # Helpers shared by every module: status macros, file descriptors, strict JSON parsing.
-add_library(rendernode_common json_text.cc)
+add_library(rendernode_common json_text.cc temp_file.cc)
 add_library(rendernode::common ALIAS rendernode_common)
 target_include_directories(rendernode_common PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(rendernode_common

@@ -1,6 +1,7 @@
-// JobStore over one SQLite database file (WAL). Thread-safe: one connection behind a mutex.
-// Opening applies every pending migration in order, each in its own transaction, and records it
-// in `schema_migrations`.
+// JobStore over one SQLite database file (WAL): the job, cost and node-settings repositories
+// on one connection behind a mutex (thread-safe). Opening applies every pending migration
+// (migrations.h). The repositories' methods live in sqlite_job_store.cc (jobs and frames),
+// sqlite_cost_repository.cc and sqlite_node_settings.cc.
 #ifndef RENDERNODE_DB_SQLITE_JOB_STORE_H_
 #define RENDERNODE_DB_SQLITE_JOB_STORE_H_
 
@@ -10,23 +11,16 @@
 #include <vector>
 
 #include "db/job_store.h"
+#include "db/migrations.h"
 #include "db/sqlite.h"
 
 namespace rendernode::db {
-
-struct Migration {
-  int version;
-  const char* name;
-  const char* sql;
-};
-
-// The schema's history; the last entry is the current version.
-const std::vector<Migration>& Migrations();
 
 class SqliteJobStore final : public JobStore {
  public:
   static absl::StatusOr<std::unique_ptr<SqliteJobStore>> Open(const std::string& path);
 
+  // JobRepository.
   absl::Status InsertJob(const JobRecord& job) override;
   absl::StatusOr<JobRecord> GetJob(const std::string& id) override;
   absl::StatusOr<std::vector<JobRecord>> ListJobs(int limit,
@@ -47,8 +41,10 @@ class SqliteJobStore final : public JobStore {
   absl::StatusOr<std::optional<SceneRecord>> GetScene(const std::string& path) override;
   absl::StatusOr<int> SchemaVersion() override;
   absl::StatusOr<std::map<JobState, int>> CountJobs() override;
+  // NodeSettingsRepository.
   absl::StatusOr<std::optional<std::string>> GetNodeSetting(const std::string& key) override;
   absl::Status SetNodeSetting(const std::string& key, const std::string& value) override;
+  // CostRepository.
   absl::StatusOr<std::optional<ReferenceFrame>> FindReferenceFrame(
       const std::string& scene_hash,
       int width,

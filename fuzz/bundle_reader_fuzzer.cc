@@ -14,7 +14,7 @@
 #include <utility>
 #include <vector>
 
-#include "server/bundle_store.h"
+#include "server/bundles/bundle_store.h"
 
 namespace fs = std::filesystem;
 

@@ -5,17 +5,7 @@
 #   <- frame;  io (loading) and cost (prediction) sit beside frame; gl is the OSMesa device.
 #
 # rendernode::renderer is the whole library for hosts (daemon, CLI, tests, benchmarks).
-
-# Adds rendernode_renderer_<name> (alias rendernode::renderer_<name>) from `sources`.
-function(rendernode_renderer_library name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC;PRIVATE" ${ARGN})
-  add_library(rendernode_renderer_${name} ${ARG_SOURCES})
-  add_library(rendernode::renderer_${name} ALIAS rendernode_renderer_${name})
-  target_include_directories(rendernode_renderer_${name} PUBLIC ${PROJECT_SOURCE_DIR})
-  target_link_libraries(rendernode_renderer_${name}
-      PUBLIC rendernode::common ${ARG_PUBLIC}
-      PRIVATE rendernode::warnings absl::strings absl::str_format ${ARG_PRIVATE})
-endfunction()
+# The layering is also checked include by include (deploy/check_layering.py).
 
 add_subdirectory(core)
 add_subdirectory(gl)

@@ -1,25 +1,39 @@
-# rendernoded: the gRPC service (thin adapter), the job manager (domain core) and wiring.
-add_library(rendernode_server
-    auth.cc
-    bundle_store.cc
-    config_file.cc
-    cost_estimator.cc
-    daemon.cc
-    host_info.cc
-    job_manager.cc
-    logging.cc
-    metrics.cc
-    node_config.cc
-    output_dir.cc
-    path_policy.cc
-    render_node_service.cc)
-add_library(rendernode::server ALIAS rendernode_server)
-target_include_directories(rendernode_server PUBLIC ${PROJECT_SOURCE_DIR})
-target_compile_definitions(rendernode_server PRIVATE RENDERNODE_VERSION="${PROJECT_VERSION}")
-target_link_libraries(rendernode_server
-    PUBLIC rendernode::proto rendernode::db rendernode::renderer spdlog::spdlog
-    PRIVATE rendernode::warnings gRPC::grpc++_reflection absl::strings absl::str_format ZLIB::ZLIB
-            tomlplusplus::tomlplusplus PkgConfig::LIBZIP OpenSSL::Crypto prometheus-cpp::pull)
+# rendernoded, one target per folder, layered:
+#   node <- bundles <- prediction <- jobs <- api <- app
+# node: configuration, capacity, host facts, logs; bundles: what jobs may read and write
+# (bundles, path policy, output directories); prediction: the cost estimator; jobs: the
+# scheduler and the frame pipeline; api: the gRPC service, authentication, metrics; app: the
+# composition root (daemon.cc), the config file and main().
 
-add_executable(rendernoded main.cc)
+rendernode_folder_library(server node
+    SOURCES node/host_info.cc node/logging.cc node/node_capacity.cc node/node_config.cc
+    PUBLIC spdlog::spdlog)
+rendernode_folder_library(server bundles
+    SOURCES bundles/bundle_store.cc bundles/output_dir.cc bundles/path_policy.cc
+    PUBLIC rendernode::server_node
+    PRIVATE PkgConfig::LIBZIP OpenSSL::Crypto)
+rendernode_folder_library(server prediction
+    SOURCES prediction/cost_estimator.cc
+    PUBLIC rendernode::server_bundles rendernode::db rendernode::renderer
+    PRIVATE ZLIB::ZLIB)
+rendernode_folder_library(server jobs
+    SOURCES jobs/frame_pipeline.cc jobs/job_manager.cc jobs/job_validator.cc
+    PUBLIC rendernode::server_prediction)
+rendernode_folder_library(server api
+    SOURCES api/auth.cc api/metrics.cc api/render_node_service.cc
+    PUBLIC rendernode::server_jobs rendernode::proto
+    PRIVATE OpenSSL::Crypto prometheus-cpp::pull)
+rendernode_folder_library(server app
+    SOURCES app/config_file.cc app/daemon.cc
+    PUBLIC rendernode::server_api
+    PRIVATE gRPC::grpc++_reflection tomlplusplus::tomlplusplus)
+target_compile_definitions(rendernode_server_api PRIVATE RENDERNODE_VERSION="${PROJECT_VERSION}")
+
+# The whole service, for the daemon, its tests and benchmarks.
+add_library(rendernode_server INTERFACE)
+add_library(rendernode::server ALIAS rendernode_server)
+target_link_libraries(rendernode_server INTERFACE rendernode::server_app)
+
+add_executable(rendernoded app/main.cc)
 target_link_libraries(rendernoded PRIVATE rendernode::server rendernode::warnings CLI11::CLI11)
+target_compile_definitions(rendernoded PRIVATE RENDERNODE_VERSION="${PROJECT_VERSION}")

@@ -34,12 +34,17 @@ rendernode_add_test(shade_tree_tests
   LIBS rendernode::renderer GTest::gmock nlohmann_json::nlohmann_json TinyGLTF::TinyGLTF
        absl::strings OpenImageIO::OpenImageIO)
 
+rendernode_add_test(common_tests
+  SOURCES common/temp_file_test.cc
+  LIBS rendernode::common GTest::gmock)
+
 rendernode_add_test(db_tests
   SOURCES db/sqlite_job_store_test.cc
   LIBS rendernode::db)
 
 rendernode_add_test(server_tests
   SOURCES server/job_manager_test.cc server/config_file_test.cc server/bundle_store_test.cc
+          server/scheduler_test.cc server/node_capacity_test.cc
   LIBS rendernode::server GTest::gmock PkgConfig::LIBZIP)
 
 # Standard gRPC protocols the tests speak to the daemon (health, reflection).
@@ -82,6 +87,16 @@ if(CLANG_FORMAT)
   add_test(NAME format_check
            COMMAND ${CMAKE_COMMAND} -DCLANG_FORMAT=${CLANG_FORMAT} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
                    -P ${PROJECT_SOURCE_DIR}/cmake/check_format.cmake)
+endif()
+
+# No function over 150 lines outside table-like code (deploy/function_lengths.py lists them).
+find_package(Python3 COMPONENTS Interpreter)
+if(Python3_Interpreter_FOUND)
+  add_test(NAME function_length_check
+           COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/deploy/function_lengths.py)
+  # Each folder includes only the layers below it (docs/architecture.md).
+  add_test(NAME layering_check
+           COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/deploy/check_layering.py)
 endif()
 
 # The benchmark must keep working; a quick run checks that (its numbers are not asserted).

@@ -1,5 +1,5 @@
 # Predicting what pixels cost: the cold model, fragment counting, PI warp and blend.
-rendernode_renderer_library(cost
+rendernode_folder_library(renderer cost
     SOURCES cost_model.cc optical_flow.cc performance_blend.cc performance_warp.cc
             raster_counter.cc
     PUBLIC rendernode::renderer_film rendernode::renderer_shade

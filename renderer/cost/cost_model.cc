@@ -10,6 +10,7 @@
 #include <embree3/rtcore.h>
 
 #include "common/status_macros.h"
+#include "renderer/camera/camera.h"
 #include "renderer/cost/raster_counter.h"
 #include "renderer/shade/shade_material.h"
 

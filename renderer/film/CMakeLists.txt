@@ -1,4 +1,4 @@
 # What a frame produces: images, accumulation, the performance image, the pixel filter.
-rendernode_renderer_library(film
+rendernode_folder_library(renderer film
     SOURCES performance_image.cc pixel_filter.cc
     PUBLIC rendernode::renderer_scene)

@@ -1,5 +1,5 @@
 # One frame end to end: tile planning, the session kept across frames, the sample loop, AOVs.
-rendernode_renderer_library(frame
+rendernode_folder_library(renderer frame
     SOURCES aov.cc cost_partition.cc frame_loop.cc frame_memory.cc frame_session.cc renderer.cc
             tile_plan.cc
     PUBLIC rendernode::renderer_techniques

@@ -1,2 +1,2 @@
 # An offscreen OpenGL 4.5 context through OSMesa (llvmpipe): the rasteriser's device.
-rendernode_renderer_library(gl SOURCES gl_context.cc PRIVATE PkgConfig::OSMESA)
+rendernode_folder_library(renderer gl SOURCES gl_context.cc PRIVATE PkgConfig::OSMESA)

@@ -1,6 +1,6 @@
 # Everything read from or written to files: scenes, glTF, meshes, textures, images,
 # checkpoints, spectra; every read through the job's file gate.
-rendernode_renderer_library(io
+rendernode_folder_library(renderer io
     SOURCES checkpoint.cc file_gate.cc gltf_import.cc image_io.cc material_loader.cc
             resource_manager.cc scene_loader.cc spectrum_file.cc
     PUBLIC rendernode::renderer_film rendernode::renderer_lights rendernode::renderer_shade

@@ -12,6 +12,8 @@
 
 #include <absl/strings/str_cat.h>
 
+#include "common/temp_file.h"
+
 namespace rendernode::renderer {
 namespace fs = std::filesystem;
 namespace {
@@ -129,7 +131,7 @@ absl::Status WriteCheckpoint(const std::string& path,
   if (ec) {
     return WriteError(path, ec.value());
   }
-  const std::string tmp = absl::StrCat(path, ".tmp", getpid());
+  const std::string tmp = TemporaryPathFor(path);
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) {
     return WriteError(tmp, errno);

@@ -15,6 +15,7 @@
 
 #include "common/json_text.h"
 #include "common/status_macros.h"
+#include "common/temp_file.h"
 #include "renderer/core/content_hash.h"
 #include "renderer/io/material_loader.h"
 #include "renderer/shade/shade_tree.h"
@@ -743,7 +744,7 @@ class Importer {
     std::error_code ec;
     if (!fs::exists(out, ec)) {
       fs::create_directories(out_dir, ec);
-      const fs::path temp = absl::StrCat(out.string(), ".tmp-", getpid());
+      const fs::path temp = TemporaryPathFor(out.string());
       std::ofstream f(temp, std::ios::binary);
       f.write(content.data(), static_cast<std::streamsize>(content.size()));
       f.close();
@@ -768,6 +769,34 @@ class Importer {
 
   // The glTF material as a shade tree: base colour, metallic-roughness, emission, transmission
   // and IOR, each a factor times its texture.
+  // The nodes of a tangent-space normal map read as "normal_tex" (+x toward increasing u, +y "up"
+  // the image, OpenGL convention), x and y scaled by `scale`: normalize(T x + B y + N z), as
+  // node "mapped_normal".
+  static void AddNormalMapNodes(double scale, json* nodes) {
+    auto node = [&](const char* id, const char* op, json inputs) {
+      nodes->push_back({{"id", id}, {"op", op}, {"inputs", std::move(inputs)}});
+    };
+    node("nm2", "mul", {{"a", "normal_tex"}, {"b", 2}});
+    node("nm", "sub", {{"a", "nm2"}, {"b", 1}});
+    for (int k = 0; k < 3; ++k) {
+      nodes->push_back({{"id", std::string("nm") + "xyz"[k]},
+                        {"op", "component"},
+                        {"index", k},
+                        {"inputs", {{"x", "nm"}}}});
+    }
+    node("sx", "mul", {{"a", "nmx"}, {"b", scale}});
+    node("sy", "mul", {{"a", "nmy"}, {"b", scale}});
+    nodes->push_back({{"id", "frame_t"}, {"op", "tangent"}});
+    nodes->push_back({{"id", "frame_b"}, {"op", "bitangent"}});
+    nodes->push_back({{"id", "frame_n"}, {"op", "normal"}});
+    node("tx", "mul", {{"a", "frame_t"}, {"b", "sx"}});
+    node("by", "mul", {{"a", "frame_b"}, {"b", "sy"}});
+    node("nz", "mul", {{"a", "frame_n"}, {"b", "nmz"}});
+    node("txby", "add", {{"a", "tx"}, {"b", "by"}});
+    node("bent", "add", {{"a", "txby"}, {"b", "nz"}});
+    node("mapped_normal", "normalize", {{"x", "bent"}});
+  }
+
   absl::StatusOr<int> MaterialFor(int index) {
     if (index < 0 || static_cast<size_t>(index) >= model_.materials.size()) {
       index = -1;
@@ -864,29 +893,7 @@ class Importer {
         // in x and y by the texture's scale: n = normalize(T x + B y + N z).
         RN_RETURN_IF_ERROR(
             texture("normal_tex", mat->normalTexture.index, mat->normalTexture.texCoord, "linear"));
-        const double scale = mat->normalTexture.scale;
-        auto node = [&](const char* id, const char* op, json inputs) {
-          nodes.push_back({{"id", id}, {"op", op}, {"inputs", std::move(inputs)}});
-        };
-        node("nm2", "mul", {{"a", "normal_tex"}, {"b", 2}});
-        node("nm", "sub", {{"a", "nm2"}, {"b", 1}});
-        for (int k = 0; k < 3; ++k) {
-          nodes.push_back({{"id", std::string("nm") + "xyz"[k]},
-                           {"op", "component"},
-                           {"index", k},
-                           {"inputs", {{"x", "nm"}}}});
-        }
-        node("sx", "mul", {{"a", "nmx"}, {"b", scale}});
-        node("sy", "mul", {{"a", "nmy"}, {"b", scale}});
-        nodes.push_back({{"id", "frame_t"}, {"op", "tangent"}});
-        nodes.push_back({{"id", "frame_b"}, {"op", "bitangent"}});
-        nodes.push_back({{"id", "frame_n"}, {"op", "normal"}});
-        node("tx", "mul", {{"a", "frame_t"}, {"b", "sx"}});
-        node("by", "mul", {{"a", "frame_b"}, {"b", "sy"}});
-        node("nz", "mul", {{"a", "frame_n"}, {"b", "nmz"}});
-        node("txby", "add", {{"a", "tx"}, {"b", "by"}});
-        node("bent", "add", {{"a", "txby"}, {"b", "nz"}});
-        node("mapped_normal", "normalize", {{"x", "bent"}});
+        AddNormalMapNodes(mat->normalTexture.scale, &nodes);
         outputs["normal"] = "mapped_normal";
       }
       if (mat->occlusionTexture.index >= 0) {

@@ -12,6 +12,7 @@
 #include <absl/strings/str_format.h>
 
 #include "common/status_macros.h"
+#include "common/temp_file.h"
 
 namespace rendernode::renderer {
 namespace fs = std::filesystem;
@@ -28,12 +29,8 @@ absl::Status WriteAtomically(const std::string& path,
     return absl::UnavailableError(
         absl::StrCat("cannot create output directory for ", path, ": ", ec.message()));
   }
-  // Same extension so OIIO picks the right writer.
   const fs::path target(path);
-  const std::string tmp =
-      (target.parent_path() /
-       absl::StrCat(".", target.stem().string(), ".tmp", getpid(), target.extension().string()))
-          .string();
+  const std::string tmp = TemporaryPathFor(path);  // same extension: OIIO picks the writer by it
   auto out = OIIO::ImageOutput::create(tmp);
   if (!out) {
     return absl::UnavailableError(
@@ -52,12 +49,7 @@ absl::Status WriteAtomically(const std::string& path,
     }
     return absl::UnavailableError(absl::StrCat("cannot write ", path, ": ", err));
   }
-  fs::rename(tmp, target, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    return absl::UnavailableError(
-        absl::StrCat("cannot move ", tmp, " to ", path, ": ", ec.message()));
-  }
+  RN_RETURN_IF_ERROR(CommitTemporary(tmp, path));
   return absl::OkStatus();
 }
 

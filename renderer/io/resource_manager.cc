@@ -18,6 +18,7 @@
 
 #include "common/json_text.h"
 #include "common/status_macros.h"
+#include "common/temp_file.h"
 #include "renderer/core/content_hash.h"
 
 namespace rendernode::renderer {
@@ -437,9 +438,7 @@ absl::StatusOr<std::shared_ptr<const MipTexture>> ResourceManager::LoadMipTextur
     config.attribute("maketx:filtername", "box");
     config.attribute("maketx:fixnan", "box3");
     // Written beside its final name and renamed, so a crash leaves no half-written texture.
-    static std::atomic<int> serial{0};
-    const fs::path temp =
-        file.string() + absl::StrCat(".tmp-", getpid(), "-", serial.fetch_add(1), ".exr");
+    const fs::path temp = TemporaryPathFor(file.string());
     std::stringstream log;
     if (!OIIO::ImageBufAlgo::make_texture(OIIO::ImageBufAlgo::MakeTxTexture, source, temp.string(),
                                           config, &log)) {

@@ -1,5 +1,5 @@
 # What is rendered: scene data, render settings, generated primitives, textures.
-rendernode_renderer_library(scene
+rendernode_folder_library(renderer scene
     SOURCES mip_texture.cc primitives.cc scene.cc
     PUBLIC rendernode::renderer_camera rendernode::renderer_core
     PRIVATE OpenImageIO::OpenImageIO TBB::tbb)

@@ -13,6 +13,7 @@
 
 #include "common/json_text.h"
 #include "common/status_macros.h"
+#include "renderer/shade/graph_vocabulary.h"
 #include "renderer/shade/shade_ops.h"
 
 namespace rendernode::renderer {
@@ -20,118 +21,11 @@ using nlohmann::json;
 
 namespace {
 
-constexpr std::array<const char*, static_cast<size_t>(ShadeOutput::kCount)> kOutputNames = {
-    "base_color",   "roughness", "metallic", "ior",
-    "transmission", "emission",  "normal",   "subsurface_depth"};
-constexpr std::array<ShadeType, static_cast<size_t>(ShadeOutput::kCount)> kOutputTypes = {
-    ShadeType::kVec3,  ShadeType::kFloat, ShadeType::kFloat, ShadeType::kFloat,
-    ShadeType::kFloat, ShadeType::kVec3,  ShadeType::kVec3,  ShadeType::kFloat};
-constexpr std::array<const char*, static_cast<size_t>(ShadeInput::kCount)> kInputNames = {
-    "uv", "position", "normal", "view", "object_id", "tangent", "bitangent"};
-constexpr std::array<ShadeType, static_cast<size_t>(ShadeInput::kCount)> kInputTypes = {
-    ShadeType::kVec2,  ShadeType::kVec3, ShadeType::kVec3, ShadeType::kVec3,
-    ShadeType::kFloat, ShadeType::kVec3, ShadeType::kVec3};
-
 // The bytecode addresses registers with 16 bits (with room for loop scratch registers).
 constexpr int kMaxProgramFloats = 32768;
 
 std::string Show(const json& value) {
   return ShowJson(value);
-}
-
-// How the inputs of a user-facing op are typed.
-enum class Rule {
-  kElementWise,  // every input has the result type T; floats broadcast to T
-  kCompare,      // float inputs, float result
-  kDot,          // two vectors of one type, float result
-  kCross,        // vec3, vec3 -> vec3
-  kVector,       // one vector -> the same type (normalize)
-  kLength,       // one vector -> float
-  kLuminance,    // vec3 -> float
-  kComponent,    // one vector + "index" -> float
-  kCombine,      // floats -> vec2 / vec3
-};
-
-struct OpSpec {
-  const char* name;
-  ShadeOp op;
-  std::vector<const char*> inputs;
-  Rule rule;
-  // kElementWise: inputs that must be float (edges of smoothstep) are broadcast too; this lists
-  // the ones whose own type may set T (the others must be float or T).
-  std::vector<bool> sets_type;
-};
-
-const std::vector<OpSpec>& Specs() {
-  static const std::vector<OpSpec> specs = [] {
-    std::vector<OpSpec> s;
-    auto binary = [&](const char* name, ShadeOp op) {
-      s.push_back({name, op, {"a", "b"}, Rule::kElementWise, {true, true}});
-    };
-    auto unary = [&](const char* name, ShadeOp op) {
-      s.push_back({name, op, {"x"}, Rule::kElementWise, {true}});
-    };
-    binary("add", ShadeOp::kAdd);
-    binary("sub", ShadeOp::kSub);
-    binary("mul", ShadeOp::kMul);
-    binary("div", ShadeOp::kDiv);
-    binary("min", ShadeOp::kMin);
-    binary("max", ShadeOp::kMax);
-    binary("pow", ShadeOp::kPow);
-    unary("neg", ShadeOp::kNeg);
-    unary("abs", ShadeOp::kAbs);
-    unary("floor", ShadeOp::kFloor);
-    unary("fract", ShadeOp::kFract);
-    unary("sqrt", ShadeOp::kSqrt);
-    unary("sin", ShadeOp::kSin);
-    unary("cos", ShadeOp::kCos);
-    unary("exp", ShadeOp::kExp);
-    unary("srgb_to_linear", ShadeOp::kSrgbToLinear);
-    s.push_back({"mix", ShadeOp::kMix, {"a", "b", "t"}, Rule::kElementWise, {true, true, false}});
-    s.push_back(
-        {"clamp", ShadeOp::kClamp, {"x", "lo", "hi"}, Rule::kElementWise, {true, false, false}});
-    s.push_back({"smoothstep",
-                 ShadeOp::kSmoothstep,
-                 {"edge0", "edge1", "x"},
-                 Rule::kElementWise,
-                 {false, false, true}});
-    s.push_back({"less", ShadeOp::kLess, {"a", "b"}, Rule::kCompare, {}});
-    s.push_back({"greater", ShadeOp::kGreater, {"a", "b"}, Rule::kCompare, {}});
-    s.push_back({"dot", ShadeOp::kDot, {"a", "b"}, Rule::kDot, {}});
-    s.push_back({"cross", ShadeOp::kCross, {"a", "b"}, Rule::kCross, {}});
-    s.push_back({"normalize", ShadeOp::kNormalize, {"x"}, Rule::kVector, {}});
-    s.push_back({"length", ShadeOp::kLength, {"x"}, Rule::kLength, {}});
-    s.push_back({"luminance", ShadeOp::kLuminance, {"color"}, Rule::kLuminance, {}});
-    s.push_back({"component", ShadeOp::kComponent, {"x"}, Rule::kComponent, {}});
-    s.push_back({"vec2", ShadeOp::kCombine, {"x", "y"}, Rule::kCombine, {}});
-    s.push_back({"vec3", ShadeOp::kCombine, {"x", "y", "z"}, Rule::kCombine, {}});
-    return s;
-  }();
-  return specs;
-}
-
-const OpSpec* FindSpec(const std::string& name) {
-  for (const OpSpec& s : Specs()) {
-    if (name == s.name) {
-      return &s;
-    }
-  }
-  return nullptr;
-}
-
-std::string KnownOps() {
-  std::vector<std::string> names = {"constant",  "uv",      "position",  "normal",  "view",
-                                    "object_id", "tangent", "bitangent", "texture", "if",
-                                    "for",       "block",   "splat"};
-  for (const OpSpec& s : Specs()) {
-    names.push_back(s.name);
-  }
-  return absl::StrJoin(names, ", ");
-}
-
-bool IsCommutative(ShadeOp op) {
-  return op == ShadeOp::kAdd || op == ShadeOp::kMul || op == ShadeOp::kMin || op == ShadeOp::kMax ||
-         op == ShadeOp::kDot;
 }
 
 struct Value {
@@ -165,8 +59,6 @@ struct Scope {
   std::vector<Node*> order;           // as listed
   std::map<std::string, Value> names;
 };
-
-double BlockCost(const ShadeProgram& p, const ShadeBlock& b, bool fetches_only);
 
 // Compound blocks are instantiated recursively; deeper call chains are refused.
 constexpr size_t kMaxBlockNesting = 64;
@@ -223,7 +115,7 @@ class Compiler {
     RN_RETURN_IF_ERROR(CheckUncalledBlocks());
     program_.body = std::move(top);
     const int emitted = static_cast<int>(program_.instrs.size());
-    EliminateDeadCode();
+    EliminateDeadCode(&program_);
     int floats = 0;
     for (const ShadeInstr& in : program_.instrs) {
       floats += Width(in.type);
@@ -235,7 +127,7 @@ class Compiler {
     }
     // Loops multiply: four nested loops of 1024 are 10^12 operations per shading point, a
     // frame that never ends. The cost backend's count bounds one evaluation.
-    if (const double cost = BlockCost(program_, program_.body, false); cost > options_.max_cost) {
+    if (const double cost = StaticCost(program_); cost > options_.max_cost) {
       return Error(
           where,
           absl::StrCat("one evaluation of the graph costs ", absl::StrFormat("%.3g", cost),
@@ -423,19 +315,8 @@ class Compiler {
       return Error(node->where, absl::StrCat("a node needs a string \"op\" (", KnownOps(), ")"));
     }
     const std::string op = n["op"].get<std::string>();
-    Emitter& e = *scope.emitter;
     if (op == "constant") {
-      RN_RETURN_IF_ERROR(CheckKeys(*node, {"value"}));
-      if (!n.contains("value")) {
-        return Error(absl::StrCat(node->where, ".value"), "required");
-      }
-      const json& value = n["value"];
-      if (value.is_string()) {
-        return Error(absl::StrCat(node->where, ".value"), "expected a number or 2-3 numbers");
-      }
-      RN_ASSIGN_OR_RETURN(Value v, Reference(scope, value, absl::StrCat(node->where, ".value")));
-      SetOutput(node, "value", v);
-      return absl::OkStatus();
+      return LowerConstant(scope, node);
     }
     if (const auto it = std::find(kInputNames.begin(), kInputNames.end(), op);
         it != kInputNames.end()) {
@@ -445,7 +326,7 @@ class Compiler {
       instr.op = ShadeOp::kInput;
       instr.type = kInputTypes[i];
       instr.imm[0] = static_cast<float>(i);
-      SetOutput(node, "value", Emit(e, instr));
+      SetOutput(node, "value", Emit(*scope.emitter, instr));
       return absl::OkStatus();
     }
     if (op == "texture") {
@@ -461,24 +342,51 @@ class Compiler {
       return LowerCall(scope, node);
     }
     if (op == "splat") {
-      // An explicit broadcast (what the compiler inserts where a float meets a vector).
-      RN_RETURN_IF_ERROR(CheckKeys(*node, {"type", "inputs"}));
-      RN_RETURN_IF_ERROR(CheckInputNames(*node, {"x"}));
-      const std::string type_field = absl::StrCat(node->where, ".type");
-      if (!n.contains("type")) {
-        return Error(type_field, "required: vec2 or vec3");
-      }
-      RN_ASSIGN_OR_RETURN(const ShadeType type, ParseType(n["type"], type_field));
-      RN_ASSIGN_OR_RETURN(const Value x, Input(scope, *node, "x"));
-      if (x.type != ShadeType::kFloat || type == ShadeType::kFloat) {
-        return Error(absl::StrCat(node->where, ".inputs.x"),
-                     absl::StrCat("type mismatch: a splat makes a vector of a float, got ",
-                                  TypeName(x.type), " to ", TypeName(type)));
-      }
-      RN_ASSIGN_OR_RETURN(const Value v, Convert(e, x, type, type_field));
-      SetOutput(node, "value", v);
-      return absl::OkStatus();
+      return LowerSplat(scope, node);
     }
+    return LowerOp(scope, node, op);
+  }
+
+  absl::Status LowerConstant(const Scope& scope, Node* node) {
+    const json& n = *node->value;
+    RN_RETURN_IF_ERROR(CheckKeys(*node, {"value"}));
+    if (!n.contains("value")) {
+      return Error(absl::StrCat(node->where, ".value"), "required");
+    }
+    const json& value = n["value"];
+    if (value.is_string()) {
+      return Error(absl::StrCat(node->where, ".value"), "expected a number or 2-3 numbers");
+    }
+    RN_ASSIGN_OR_RETURN(Value v, Reference(scope, value, absl::StrCat(node->where, ".value")));
+    SetOutput(node, "value", v);
+    return absl::OkStatus();
+  }
+
+  // An explicit broadcast (what the compiler inserts where a float meets a vector).
+  absl::Status LowerSplat(const Scope& scope, Node* node) {
+    const json& n = *node->value;
+    Emitter& e = *scope.emitter;
+    RN_RETURN_IF_ERROR(CheckKeys(*node, {"type", "inputs"}));
+    RN_RETURN_IF_ERROR(CheckInputNames(*node, {"x"}));
+    const std::string type_field = absl::StrCat(node->where, ".type");
+    if (!n.contains("type")) {
+      return Error(type_field, "required: vec2 or vec3");
+    }
+    RN_ASSIGN_OR_RETURN(const ShadeType type, ParseType(n["type"], type_field));
+    RN_ASSIGN_OR_RETURN(const Value x, Input(scope, *node, "x"));
+    if (x.type != ShadeType::kFloat || type == ShadeType::kFloat) {
+      return Error(absl::StrCat(node->where, ".inputs.x"),
+                   absl::StrCat("type mismatch: a splat makes a vector of a float, got ",
+                                TypeName(x.type), " to ", TypeName(type)));
+    }
+    RN_ASSIGN_OR_RETURN(const Value v, Convert(e, x, type, type_field));
+    SetOutput(node, "value", v);
+    return absl::OkStatus();
+  }
+
+  // A node of the op table: its inputs, type-checked by the op's rule, then one instruction.
+  absl::Status LowerOp(const Scope& scope, Node* node, const std::string& op) {
+    const json& n = *node->value;
     const OpSpec* spec = FindSpec(op);
     if (spec == nullptr) {
       return Error(absl::StrCat(node->where, ".op"),
@@ -494,7 +402,29 @@ class Compiler {
       RN_ASSIGN_OR_RETURN(Value v, Input(scope, *node, name));
       args.push_back(v);
     }
-    auto field = [&](size_t i) { return absl::StrCat(node->where, ".inputs.", spec->inputs[i]); };
+    ShadeInstr instr;
+    instr.op = spec->op;
+    RN_RETURN_IF_ERROR(TypeByRule(scope, *node, *spec, &args, &instr));
+    for (size_t i = 0; i < args.size(); ++i) {
+      instr.args[i] = args[i].id;
+    }
+    SetOutput(node, "value", Emit(*scope.emitter, instr));
+    return absl::OkStatus();
+  }
+
+  // Checks `args` against the op's typing rule (converting broadcasts) and sets the result type
+  // (and a component's index) on `instr`.
+  absl::Status TypeByRule(const Scope& scope,
+                          const Node& node,
+                          const OpSpec& op,
+                          std::vector<Value>* arguments,
+                          ShadeInstr* result) {
+    const json& n = *node.value;
+    Emitter& e = *scope.emitter;
+    std::vector<Value>& args = *arguments;
+    ShadeInstr& instr = *result;
+    const OpSpec* spec = &op;
+    auto field = [&](size_t i) { return absl::StrCat(node.where, ".inputs.", spec->inputs[i]); };
     auto expect = [&](size_t i, std::initializer_list<ShadeType> types,
                       const std::string& what) -> absl::Status {
       if (std::find(types.begin(), types.end(), args[i].type) == types.end()) {
@@ -503,8 +433,6 @@ class Compiler {
       }
       return absl::OkStatus();
     };
-    ShadeInstr instr;
-    instr.op = spec->op;
     switch (spec->rule) {
       case Rule::kElementWise: {
         ShadeType t = ShadeType::kFloat;
@@ -562,7 +490,7 @@ class Compiler {
         if (!n.contains("index") || !n["index"].is_number_integer() || n["index"].get<int>() < 0 ||
             n["index"].get<int>() >= width) {
           return Error(
-              absl::StrCat(node->where, ".index"),
+              absl::StrCat(node.where, ".index"),
               absl::StrCat(
                   "required: an integer in [0, ", width - 1, "] for a ", TypeName(args[0].type),
                   n.contains("index") ? absl::StrCat(", got ", Show(n["index"])) : std::string()));
@@ -578,10 +506,6 @@ class Compiler {
         instr.type = args.size() == 2 ? ShadeType::kVec2 : ShadeType::kVec3;
         break;
     }
-    for (size_t i = 0; i < args.size(); ++i) {
-      instr.args[i] = args[i].id;
-    }
-    SetOutput(node, "value", Emit(e, instr));
     return absl::OkStatus();
   }
 
@@ -1103,145 +1027,6 @@ class Compiler {
     return v;
   }
 
-  // Keeps only what the outputs need and renumbers in schedule order.
-  void EliminateDeadCode() {
-    ShadeProgram& p = program_;
-    std::vector<bool> live(p.instrs.size(), false);
-    // Per region, which results are needed.
-    std::vector<std::vector<bool>> live_results(p.regions.size());
-    for (size_t r = 0; r < p.regions.size(); ++r) {
-      live_results[r].assign(p.regions[r].results.size(), false);
-    }
-    std::vector<int> work;
-    auto mark = [&](int id) {
-      if (id >= 0 && !live[static_cast<size_t>(id)]) {
-        live[static_cast<size_t>(id)] = true;
-        work.push_back(id);
-      }
-    };
-    for (int id : p.outputs) {
-      mark(id);
-    }
-    auto need_result = [&](int region, size_t k) {
-      auto& lr = live_results[static_cast<size_t>(region)];
-      if (lr[k]) {
-        return;
-      }
-      lr[k] = true;
-      const ShadeRegion& r = p.regions[static_cast<size_t>(region)];
-      mark(r.results[k][0]);
-      mark(r.results[k][1]);
-    };
-    // The kIf/kFor instruction of each region, found from the schedule.
-    std::vector<int> region_instr(p.regions.size(), -1);
-    std::function<void(const ShadeBlock&)> find = [&](const ShadeBlock& b) {
-      for (int id : b) {
-        const ShadeInstr& in = p.instrs[static_cast<size_t>(id)];
-        if (in.op == ShadeOp::kIf || in.op == ShadeOp::kFor) {
-          region_instr[static_cast<size_t>(in.region)] = id;
-          for (const ShadeBlock& inner : p.regions[static_cast<size_t>(in.region)].blocks) {
-            find(inner);
-          }
-        }
-      }
-    };
-    find(p.body);
-    while (!work.empty()) {
-      const int id = work.back();
-      work.pop_back();
-      const ShadeInstr& in = p.instrs[static_cast<size_t>(id)];
-      for (int a : in.args) {
-        mark(a);
-      }
-      if (in.op == ShadeOp::kRegionResult || in.op == ShadeOp::kLoopCarried) {
-        need_result(in.region, static_cast<size_t>(in.imm[0]));
-        mark(region_instr[static_cast<size_t>(in.region)]);
-      }
-      if (in.op == ShadeOp::kLoopIndex) {
-        mark(region_instr[static_cast<size_t>(in.region)]);
-      }
-    }
-    // Rebuild in schedule order.
-    ShadeProgram out;
-    out.textures.clear();
-    std::vector<int> new_id(p.instrs.size(), -1);
-    std::vector<int> new_texture(p.textures.size(), -1);
-    std::vector<int> new_region(p.regions.size(), -1);
-    std::vector<std::vector<int>> new_result(p.regions.size());
-    std::function<ShadeBlock(const ShadeBlock&)> rebuild = [&](const ShadeBlock& b) {
-      ShadeBlock nb;
-      for (int id : b) {
-        if (!live[static_cast<size_t>(id)]) {
-          continue;
-        }
-        ShadeInstr in = p.instrs[static_cast<size_t>(id)];
-        for (int& a : in.args) {
-          if (a >= 0) {
-            a = new_id[static_cast<size_t>(a)];
-          }
-        }
-        if (in.texture >= 0) {
-          int& t = new_texture[static_cast<size_t>(in.texture)];
-          if (t < 0) {
-            t = static_cast<int>(out.textures.size());
-            out.textures.push_back(p.textures[static_cast<size_t>(in.texture)]);
-          }
-          in.texture = t;
-        }
-        if (in.op == ShadeOp::kIf || in.op == ShadeOp::kFor) {
-          const auto r = static_cast<size_t>(in.region);
-          new_region[r] = static_cast<int>(out.regions.size());
-          out.regions.emplace_back();
-          auto& map = new_result[r];
-          map.assign(p.regions[r].results.size(), -1);
-          int next = 0;
-          for (size_t k = 0; k < map.size(); ++k) {
-            if (live_results[r][k]) {
-              map[k] = next++;
-            }
-          }
-        }
-        if (in.region >= 0) {
-          const auto r = static_cast<size_t>(in.region);
-          if (in.op == ShadeOp::kRegionResult || in.op == ShadeOp::kLoopCarried) {
-            in.imm[0] = static_cast<float>(new_result[r][static_cast<size_t>(in.imm[0])]);
-          }
-          in.region = new_region[r];
-        }
-        // Loop-carried values are defined before the body runs, so the body's results may refer
-        // to them; everything else is defined where it stands.
-        new_id[static_cast<size_t>(id)] = static_cast<int>(out.instrs.size());
-        out.instrs.push_back(in);
-        nb.push_back(new_id[static_cast<size_t>(id)]);
-        if (in.op == ShadeOp::kIf || in.op == ShadeOp::kFor) {
-          const auto r = static_cast<size_t>(p.instrs[static_cast<size_t>(id)].region);
-          const ShadeRegion& old = p.regions[r];
-          ShadeRegion nr;
-          nr.kind = old.kind;
-          nr.count = old.count;
-          // An if's condition and a for's initial values come before the region; its results
-          // are defined in the blocks.
-          for (const ShadeBlock& inner : old.blocks) {
-            nr.blocks.push_back(rebuild(inner));
-          }
-          for (size_t k = 0; k < old.results.size(); ++k) {
-            if (live_results[r][k]) {
-              nr.results.push_back({new_id[static_cast<size_t>(old.results[k][0])],
-                                    new_id[static_cast<size_t>(old.results[k][1])]});
-            }
-          }
-          out.regions[static_cast<size_t>(new_region[r])] = std::move(nr);
-        }
-      }
-      return nb;
-    };
-    out.body = rebuild(p.body);
-    for (size_t o = 0; o < p.outputs.size(); ++o) {
-      out.outputs[o] = p.outputs[o] >= 0 ? new_id[static_cast<size_t>(p.outputs[o])] : -1;
-    }
-    program_ = std::move(out);
-  }
-
   const ShadeCompileOptions& options_;
   ShadeProgram program_;
   ShadeCompileResult result_;
@@ -1250,247 +1035,6 @@ class Compiler {
   std::set<std::string> called_;
   int discarded_ = 0;  // instructions dropped by folding regions, not by dead-code elimination
 };
-
-// --- Listing and graph form -----------------------------------------------------------------
-
-std::string Imm(const ShadeInstr& in) {
-  std::vector<std::string> parts;
-  for (int i = 0; i < Width(in.type); ++i) {
-    parts.push_back(absl::StrCat(in.imm[static_cast<size_t>(i)]));
-  }
-  return absl::StrJoin(parts, " ");
-}
-
-void DumpBlock(const ShadeProgram& p, const ShadeBlock& b, int depth, std::string* out) {
-  const std::string indent(static_cast<size_t>(2 * depth), ' ');
-  for (int id : b) {
-    const ShadeInstr& in = p.instrs[static_cast<size_t>(id)];
-    absl::StrAppend(out, indent, "%", id, " = ", OpName(in.op), " ", TypeName(in.type));
-    for (int a : in.args) {
-      if (a >= 0) {
-        absl::StrAppend(out, " %", a);
-      }
-    }
-    switch (in.op) {
-      case ShadeOp::kConstant:
-        absl::StrAppend(out, " ", Imm(in));
-        break;
-      case ShadeOp::kInput:
-        absl::StrAppend(out, " ", kInputNames[static_cast<size_t>(in.imm[0])]);
-        break;
-      case ShadeOp::kComponent:
-      case ShadeOp::kRegionResult:
-      case ShadeOp::kLoopCarried:
-        absl::StrAppend(out, " #", in.imm[0]);
-        break;
-      case ShadeOp::kTexture:
-        absl::StrAppend(out, " ", p.textures[static_cast<size_t>(in.texture)].file, " ",
-                        ColorSpaceName(p.textures[static_cast<size_t>(in.texture)].color));
-        break;
-      default:
-        break;
-    }
-    if (in.region >= 0) {
-      absl::StrAppend(out, " region ", in.region);
-    }
-    absl::StrAppend(out, "\n");
-    if (in.op == ShadeOp::kIf || in.op == ShadeOp::kFor) {
-      const ShadeRegion& r = p.regions[static_cast<size_t>(in.region)];
-      if (in.op == ShadeOp::kFor) {
-        absl::StrAppend(out, indent, "  count ", r.count, "\n");
-      }
-      for (size_t k = 0; k < r.blocks.size(); ++k) {
-        absl::StrAppend(out, indent, k == 0 ? "  {\n" : "  } else {\n");
-        DumpBlock(p, r.blocks[k], depth + 2, out);
-      }
-      absl::StrAppend(out, indent, "  }\n");
-      for (size_t k = 0; k < r.results.size(); ++k) {
-        absl::StrAppend(out, indent, "  result #", k, " = %", r.results[k][0], " %",
-                        r.results[k][1], "\n");
-      }
-    }
-  }
-}
-
-std::string Ref(int id) {
-  return absl::StrCat("v", id);
-}
-
-std::string ResultName(size_t k) {
-  return absl::StrFormat("r%03d", k);
-}
-
-// `names`: how values that are not nodes of their own are referred to (region results, loop
-// variables); a body gets a copy, so its names do not leak out.
-json BlockToGraph(const ShadeProgram& p, const ShadeBlock& b, std::map<int, std::string>* names) {
-  json nodes = json::array();
-  auto ref = [&](int id) -> json {
-    if (const auto it = names->find(id); it != names->end()) {
-      return it->second;
-    }
-    return Ref(id);
-  };
-  for (int id : b) {
-    const ShadeInstr& in = p.instrs[static_cast<size_t>(id)];
-    json n = {{"id", Ref(id)}};
-    switch (in.op) {
-      case ShadeOp::kLoopIndex:
-      case ShadeOp::kLoopCarried:
-      case ShadeOp::kRegionResult:
-        continue;  // named through `names`
-      case ShadeOp::kConstant: {
-        n["op"] = "constant";
-        if (in.type == ShadeType::kFloat) {
-          n["value"] = in.imm[0];
-        } else {
-          json v = json::array();
-          for (int i = 0; i < Width(in.type); ++i) {
-            v.push_back(in.imm[static_cast<size_t>(i)]);
-          }
-          n["value"] = v;
-        }
-        break;
-      }
-      case ShadeOp::kInput:
-        n["op"] = kInputNames[static_cast<size_t>(in.imm[0])];
-        break;
-      case ShadeOp::kSplat:
-        n["op"] = "splat";
-        n["type"] = TypeName(in.type);
-        n["inputs"] = {{"x", ref(in.args[0])}};
-        break;
-      case ShadeOp::kTexture: {
-        const ShadeTextureRef& t = p.textures[static_cast<size_t>(in.texture)];
-        n["op"] = "texture";
-        n["file"] = t.file;
-        n["colorspace"] = ColorSpaceName(t.color);
-        n["inputs"] = {{"uv", ref(in.args[0])}};
-        break;
-      }
-      case ShadeOp::kComponent:
-        n["op"] = "component";
-        n["index"] = static_cast<int>(in.imm[0]);
-        n["inputs"] = {{"x", ref(in.args[0])}};
-        break;
-      case ShadeOp::kIf:
-      case ShadeOp::kFor: {
-        const ShadeRegion& r = p.regions[static_cast<size_t>(in.region)];
-        std::map<int, std::string> inner = *names;
-        for (size_t k = 0; k < p.instrs.size(); ++k) {
-          const ShadeInstr& x = p.instrs[k];
-          if (x.region != in.region) {
-            continue;
-          }
-          const auto slot = static_cast<size_t>(x.imm[0]);
-          if (x.op == ShadeOp::kLoopCarried) {
-            inner[static_cast<int>(k)] = ResultName(slot);
-          } else if (x.op == ShadeOp::kLoopIndex) {
-            inner[static_cast<int>(k)] = "index";
-          }
-        }
-        auto body = [&](size_t block, size_t side) {
-          std::map<int, std::string> scope = inner;
-          json g = BlockToGraph(p, r.blocks[block], &scope);
-          json outs = json::object();
-          for (size_t k = 0; k < r.results.size(); ++k) {
-            const int v = r.results[k][side];
-            outs[ResultName(k)] = scope.contains(v) ? json(scope.at(v)) : json(Ref(v));
-          }
-          g["outputs"] = outs;
-          return g;
-        };
-        if (in.op == ShadeOp::kIf) {
-          n["op"] = "if";
-          n["condition"] = ref(in.args[0]);
-          n["then"] = body(0, 0);
-          n["else"] = body(1, 1);
-        } else {
-          n["op"] = "for";
-          n["count"] = r.count;
-          json acc = json::object();
-          for (size_t k = 0; k < r.results.size(); ++k) {
-            acc[ResultName(k)] = ref(r.results[k][0]);
-          }
-          n["accumulators"] = acc;
-          n["body"] = body(0, 1);
-        }
-        // Later references to the results are "vN.rK".
-        for (size_t k = 0; k < p.instrs.size(); ++k) {
-          const ShadeInstr& x = p.instrs[k];
-          if (x.region == in.region && x.op == ShadeOp::kRegionResult) {
-            (*names)[static_cast<int>(k)] =
-                absl::StrCat(Ref(id), ".", ResultName(static_cast<size_t>(x.imm[0])));
-          }
-        }
-        break;
-      }
-      case ShadeOp::kCombine:
-        n["op"] = in.type == ShadeType::kVec2 ? "vec2" : "vec3";
-        [[fallthrough]];
-      default: {
-        const OpSpec* spec = nullptr;
-        for (const OpSpec& s : Specs()) {
-          if (s.op == in.op && (in.op != ShadeOp::kCombine || n["op"] == s.name)) {
-            spec = &s;
-            break;
-          }
-        }
-        n["op"] = spec->name;
-        json inputs = json::object();
-        for (size_t i = 0; i < spec->inputs.size(); ++i) {
-          inputs[spec->inputs[i]] = ref(in.args[i]);
-        }
-        n["inputs"] = inputs;
-        break;
-      }
-    }
-    nodes.push_back(n);
-  }
-  return {{"nodes", nodes}};
-}
-
-double BlockCost(const ShadeProgram& p, const ShadeBlock& b, bool fetches_only) {
-  double cost = 0;
-  for (int id : b) {
-    const ShadeInstr& in = p.instrs[static_cast<size_t>(id)];
-    switch (in.op) {
-      case ShadeOp::kConstant:
-      case ShadeOp::kInput:
-      case ShadeOp::kRegionResult:
-      case ShadeOp::kLoopIndex:
-      case ShadeOp::kLoopCarried:
-        break;
-      case ShadeOp::kTexture:
-        cost += fetches_only ? 1 : kTextureFetchCost;
-        break;
-      case ShadeOp::kIf: {
-        const ShadeRegion& r = p.regions[static_cast<size_t>(in.region)];
-        cost += (fetches_only ? 0 : 1) + std::max(BlockCost(p, r.blocks[0], fetches_only),
-                                                  BlockCost(p, r.blocks[1], fetches_only));
-        break;
-      }
-      case ShadeOp::kFor: {
-        const ShadeRegion& r = p.regions[static_cast<size_t>(in.region)];
-        cost += r.count * ((fetches_only ? 0 : 1) + BlockCost(p, r.blocks[0], fetches_only));
-        break;
-      }
-      case ShadeOp::kPow:
-      case ShadeOp::kSqrt:
-      case ShadeOp::kSin:
-      case ShadeOp::kCos:
-      case ShadeOp::kExp:
-      case ShadeOp::kNormalize:
-      case ShadeOp::kLength:
-      case ShadeOp::kSrgbToLinear:
-        cost += fetches_only ? 0 : 4;
-        break;
-      default:
-        cost += fetches_only ? 0 : 1;
-        break;
-    }
-  }
-  return cost;
-}
 
 }  // namespace
 
@@ -1546,30 +1090,6 @@ const char* OpName(ShadeOp op) {
   }
 }
 
-std::string ShadeProgram::Dump() const {
-  std::string out;
-  DumpBlock(*this, body, 0, &out);
-  for (size_t o = 0; o < outputs.size(); ++o) {
-    if (outputs[o] >= 0) {
-      absl::StrAppend(&out, kOutputNames[o], " = %", outputs[o], "\n");
-    }
-  }
-  return out;
-}
-
-json ShadeProgram::ToGraph() const {
-  std::map<int, std::string> names;
-  json g = BlockToGraph(*this, body, &names);
-  json outs = json::object();
-  for (size_t o = 0; o < outputs.size(); ++o) {
-    if (outputs[o] >= 0) {
-      outs[kOutputNames[o]] = names.contains(outputs[o]) ? names.at(outputs[o]) : Ref(outputs[o]);
-    }
-  }
-  g["outputs"] = outs;
-  return g;
-}
-
 bool ShadeProgram::ConstantOutput(ShadeOutput o, std::array<float, 3>* value) const {
   const int id = output(o);
   if (id < 0) {
@@ -1588,14 +1108,6 @@ bool ShadeProgram::ConstantOutput(ShadeOutput o, std::array<float, 3>* value) co
 absl::StatusOr<ShadeCompileResult> CompileShadeGraph(const json& graph,
                                                      const ShadeCompileOptions& options) {
   return Compiler(options).Run(graph);
-}
-
-double StaticCost(const ShadeProgram& program) {
-  return BlockCost(program, program.body, false);
-}
-
-double TextureFetches(const ShadeProgram& program) {
-  return BlockCost(program, program.body, true);
 }
 
 }  // namespace rendernode::renderer

@@ -1,6 +1,6 @@
 // Scene bundles: the zip reader's refusals (zip-slip, symlinks, limits), content addressing,
 // and bundles through the job manager (confinement of assets, rendering, path roots).
-#include "server/bundle_store.h"
+#include "server/bundles/bundle_store.h"
 
 #include <filesystem>
 #include <fstream>
@@ -14,7 +14,7 @@
 #include "common/status_macros.h"
 #include "db/sqlite_job_store.h"
 #include "renderer/io/resource_manager.h"
-#include "server/job_manager.h"
+#include "server/jobs/job_manager.h"
 #include "tests/server/job_test_util.h"
 #include "tests/test_util.h"
 #include "tests/zip_writer.h"

@@ -1,4 +1,4 @@
-#include "server/config_file.h"
+#include "server/app/config_file.h"
 
 #include <map>
 #include <string>
@@ -6,7 +6,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "server/auth.h"
+#include "server/api/auth.h"
 #include "tests/test_util.h"
 
 namespace rendernode::server {

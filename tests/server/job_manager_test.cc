@@ -1,5 +1,5 @@
 // The job manager against a real store and renderer (in-process, no RPC).
-#include "server/job_manager.h"
+#include "server/jobs/job_manager.h"
 
 #include <chrono>
 #include <filesystem>
@@ -9,10 +9,11 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "common/temp_file.h"
 #include "db/sqlite_job_store.h"
 #include "renderer/io/image_io.h"
 #include "renderer/io/resource_manager.h"
-#include "server/host_info.h"
+#include "server/node/host_info.h"
 #include "tests/server/job_test_util.h"
 #include "tests/test_util.h"
 
@@ -125,9 +126,14 @@ TEST_F(JobManagerTest, HalfWrittenCacheFilesAreSweptAtStart) {
   for (const char* sub : {"textures", "shaders", "gltf-images"}) {
     fs::create_directories(cache / sub);
   }
-  const std::vector<fs::path> stale = {cache / "textures" / "ab12-auto.exr.tmp-77-0.exr",
-                                       cache / "shaders" / "m.tmp-77-0.so",
-                                       cache / "gltf-images" / "cd34.png.tmp-77"};
+  // The current scheme (common/temp_file.h) and the one caches used before it.
+  const std::vector<fs::path> stale = {
+      TemporaryPathFor((cache / "textures" / "ef56-auto.exr").string()),
+      TemporaryPathFor((cache / "shaders" / "n.so").string()),
+      TemporaryPathFor((cache / "gltf-images" / "ab78.png").string()),
+      cache / "textures" / "ab12-auto.exr.tmp-77-0.exr",
+      cache / "shaders" / "m.tmp-77-0.so",
+      cache / "gltf-images" / "cd34.png.tmp-77"};
   const fs::path kept = cache / "textures" / "ab12-auto.exr";
   for (const fs::path& p : stale) {
     std::ofstream(p) << "half";

@@ -6,7 +6,7 @@
 
 #include <gtest/gtest.h>
 
-#include "server/job_manager.h"
+#include "server/jobs/job_manager.h"
 
 namespace rendernode::testing {
 

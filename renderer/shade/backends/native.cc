@@ -15,6 +15,7 @@
 #include <absl/strings/str_cat.h>
 #include <sys/wait.h>
 
+#include "common/temp_file.h"
 #include "renderer/core/content_hash.h"
 #include "renderer/shade/backends/emit.h"
 
@@ -106,9 +107,7 @@ absl::StatusOr<std::unique_ptr<NativeShader>> NativeShader::Load(const ShadeProg
       return absl::UnavailableError(
           absl::StrCat("cannot create the shader cache ", dir.string(), ": ", ec.message()));
     }
-    static std::atomic<int> serial{0};
-    const std::string stem =
-        (dir / absl::StrCat(safe_guid, ".tmp-", getpid(), "-", serial.fetch_add(1))).string();
+    const std::string stem = TemporaryPathFor(library.string());
     const std::string cc = stem + ".cc", so = stem + ".so", log = stem + ".log";
     {
       std::ofstream out(cc);

@@ -1,0 +1,50 @@
+#include "client/commands/command.h"
+
+#include <cstdio>
+
+namespace rendernode::client {
+
+std::vector<std::unique_ptr<Command>> AllCommands() {
+  std::vector<std::unique_ptr<Command>> commands;
+  commands.push_back(MakeRenderCommand());
+  commands.push_back(MakeEstimateCommand());
+  commands.push_back(MakeJobsCommand());
+  commands.push_back(MakeJobCommands());
+  commands.push_back(MakeStatusCommand());
+  commands.push_back(MakeUploadCommand());
+  commands.push_back(MakeNodeControlCommands());
+  commands.push_back(MakeFetchCommand());
+  commands.push_back(MakeConstantsCommand());
+  commands.push_back(MakePerformanceImageCommand());
+  return commands;
+}
+
+std::optional<std::pair<int, int>> ParsePair(const std::string& text, const std::regex& re) {
+  std::smatch m;
+  if (!std::regex_match(text, m, re)) {
+    return std::nullopt;
+  }
+  const int a = std::stoi(m[1].str());
+  const int b = m[2].matched ? std::stoi(m[2].str()) : a;
+  return std::make_pair(a, b);
+}
+
+int FirstFrameOf(const GlobalOptions& g, const std::string& job_id, int* frame) {
+  v1::GetJobRequest get;
+  get.set_job_id(job_id);
+  v1::Job job;
+  if (int rc = Unary(g, "get job " + job_id, get, &job, &v1::RenderNode::Stub::GetJob)) {
+    return rc;
+  }
+  *frame = job.settings().frame_start();
+  return kExitOk;
+}
+
+bool PrintedJson(const GlobalOptions& g, const google::protobuf::Message& message) {
+  if (g.json) {
+    std::printf("%s\n", ToJson(message).c_str());
+  }
+  return g.json;
+}
+
+}  // namespace rendernode::client

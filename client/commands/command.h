@@ -1,0 +1,81 @@
+// One subcommand of the rendernode CLI: it adds itself (with its options) to the app, and runs
+// when the command line chose it. One file per command (or per family of commands) in this
+// folder; main.cc only parses the global options and dispatches.
+#ifndef RENDERNODE_CLIENT_COMMANDS_COMMAND_H_
+#define RENDERNODE_CLIENT_COMMANDS_COMMAND_H_
+
+#include <chrono>
+#include <memory>
+#include <optional>
+#include <regex>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "client/cli.h"
+
+namespace rendernode::client {
+
+inline constexpr const char* kExitCodes =
+    "Exit codes: 0 success, 1 job failed or cancelled, 2 bad usage or request rejected by the "
+    "node, 3 node unreachable or not taking work (drained, shutting down).";
+
+class Command {
+ public:
+  virtual ~Command() = default;
+  // Adds the subcommand(s) to `app`; the command keeps the pointers to know which was chosen.
+  virtual void Register(CLI::App& app) = 0;
+  // Whether the command line chose this command.
+  virtual bool Chosen() const = 0;
+  // Runs it; returns the process's exit code (ExitCode).
+  virtual int Run(const GlobalOptions& global) = 0;
+};
+
+// Every command of the CLI, in the order `rendernode --help` lists them.
+std::vector<std::unique_ptr<Command>> AllCommands();
+
+// "A-B" / "N" and "WxH" style pairs: (a, b), b = a when the pattern's second group is absent.
+std::optional<std::pair<int, int>> ParsePair(const std::string& text, const std::regex& re);
+
+// A unary RPC with the global options' credentials and a 60 s deadline. Prints the error and
+// returns its exit code on failure, kExitOk on success.
+template <typename Request, typename Response, typename Call>
+int Unary(const GlobalOptions& g,
+          const std::string& what,
+          const Request& request,
+          Response* response,
+          Call call) {
+  auto stub = Connect(g);
+  grpc::ClientContext context;
+  Authorize(&context, g);
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+  const grpc::Status status = ((*stub).*call)(&context, request, response);
+  if (!status.ok()) {
+    return ReportRpcError(what, status, g);
+  }
+  return kExitOk;
+}
+
+// The first frame of job `job_id` (for commands whose --frame defaults to it).
+int FirstFrameOf(const GlobalOptions& g, const std::string& job_id, int* frame);
+
+// Prints `message` as JSON when --json was given; returns whether it did.
+bool PrintedJson(const GlobalOptions& g, const google::protobuf::Message& message);
+
+// The factories, one per file.
+std::unique_ptr<Command> MakeRenderCommand();
+std::unique_ptr<Command> MakeEstimateCommand();
+std::unique_ptr<Command> MakeJobsCommand();
+std::unique_ptr<Command> MakeJobCommands();  // job, watch, cancel, logs
+std::unique_ptr<Command> MakeStatusCommand();
+std::unique_ptr<Command> MakeUploadCommand();
+std::unique_ptr<Command> MakeNodeControlCommands();  // report, drain, resume, lock, unlock
+std::unique_ptr<Command> MakeFetchCommand();
+std::unique_ptr<Command> MakeConstantsCommand();
+std::unique_ptr<Command> MakePerformanceImageCommand();
+
+}  // namespace rendernode::client
+
+#endif  // RENDERNODE_CLIENT_COMMANDS_COMMAND_H_

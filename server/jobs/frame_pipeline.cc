@@ -1,0 +1,430 @@
+#include "server/jobs/frame_pipeline.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <filesystem>
+#include <optional>
+
+#include <absl/strings/str_cat.h>
+#include <spdlog/spdlog.h>
+
+#include "common/status_macros.h"
+#include "common/temp_file.h"
+#include "renderer/film/performance_image.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/checkpoint.h"
+#include "renderer/io/image_io.h"
+#include "server/bundles/output_dir.h"
+#include "server/bundles/path_policy.h"
+#include "server/node/host_info.h"
+#include "server/node/logging.h"
+#include "server/node/node_config.h"
+#include "server/prediction/cost_estimator.h"
+
+namespace rendernode::server {
+namespace fs = std::filesystem;
+namespace {
+
+double Now() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+// Everything a frame's pixels depend on: a checkpoint written under another key is not used.
+std::string CheckpointKey(const db::JobRecord& job, int frame) {
+  return absl::StrCat("job ", job.id, " frame ", frame, " scene ", job.scene_hash, " ", job.width,
+                      "x", job.height, " spp ", job.samples_per_pixel, " depth ", job.max_depth,
+                      " seed ", job.seed, " filter ", job.filter, " region ", job.region_x0, ",",
+                      job.region_y0, ",", job.region_x1, ",", job.region_y1);
+}
+
+// Forwards renderer progress to the host (called from render threads). Also checkpoints the
+// frame between sample passes, stops it there when the host says so, and cancels it when the
+// process grows beyond the frame's memory limit.
+class FrameProgress final : public renderer::ProgressSink {
+ public:
+  FrameProgress(FrameHost& host,
+                std::string job_id,
+                std::string checkpoint_path,
+                std::string checkpoint_key,
+                int checkpoint_interval_seconds,
+                int64_t memory_limit,
+                renderer::CancellationToken* cancel)
+      : host_(host),
+        job_id_(std::move(job_id)),
+        checkpoint_path_(std::move(checkpoint_path)),
+        checkpoint_key_(std::move(checkpoint_key)),
+        interval_seconds_(checkpoint_interval_seconds),
+        memory_(memory_limit),
+        cancel_(cancel),
+        last_checkpoint_(std::chrono::steady_clock::now()) {}
+
+  void OnFrameStarted(int frame, int tiles_total, int64_t samples_total) override {
+    host_.ReportLive(LiveFrame{frame, 0, tiles_total, 0, samples_total});
+  }
+  void OnTileDone(const renderer::TileProgress& p) override {
+    if (memory_.Check()) {
+      cancel_->Cancel();
+    }
+    // Publish at most ~200 steps a frame: with single-pixel tasks there are millions of tiles.
+    const int step =
+        static_cast<int>(static_cast<int64_t>(p.tiles_done) * 200 / std::max(1, p.tiles_total));
+    int published = published_step_.load();
+    if (p.tiles_done != p.tiles_total &&
+        (step <= published || !published_step_.compare_exchange_strong(published, step))) {
+      return;
+    }
+    host_.ReportLive(
+        LiveFrame{p.frame, p.tiles_done, p.tiles_total, p.samples_done, p.samples_total});
+  }
+  bool OnPassDone(const renderer::Accumulation& state) override {
+    const bool stop = host_.StopAtPass();
+    const auto now = std::chrono::steady_clock::now();
+    const bool due =
+        interval_seconds_ > 0 && now - last_checkpoint_ >= std::chrono::seconds(interval_seconds_);
+    if (stop || due) {
+      last_checkpoint_ = now;
+      Checkpoint(state);
+    }
+    return !stop;
+  }
+  int PassThreads() override { return std::max(1, host_.PassThreads()); }
+
+  bool memory_exceeded() const { return memory_.exceeded(); }
+  int64_t peak_growth() const { return memory_.peak_growth(); }
+  int checkpointed_samples() const { return checkpointed_samples_; }
+
+ private:
+  void Checkpoint(const renderer::Accumulation& state) {
+    if (absl::Status s = renderer::WriteCheckpoint(checkpoint_path_, checkpoint_key_, state);
+        !s.ok()) {
+      // The frame goes on (or stops and starts over later): a failed checkpoint loses time,
+      // never the frame's correctness.
+      JobsLog()->error("[job {}] frame {}: checkpoint failed: {}", job_id_, state.frame,
+                       std::string(s.message()));
+      return;
+    }
+    checkpointed_samples_ = state.samples_done;
+    JobsLog()->info("[job {}] frame {}: checkpoint at {} samples per pixel", job_id_, state.frame,
+                    state.samples_done);
+  }
+
+  FrameHost& host_;
+  const std::string job_id_;
+  const std::string checkpoint_path_;
+  const std::string checkpoint_key_;
+  const int interval_seconds_;
+  MemoryWatchdog memory_;
+  renderer::CancellationToken* cancel_;
+  std::chrono::steady_clock::time_point last_checkpoint_;
+  int checkpointed_samples_ = 0;
+  std::atomic<int> published_step_{-1};
+};
+
+// Where a frame's files go: the open directory (the write paths go through its descriptor, so
+// it stays open until they are written), the paths written and the real paths recorded.
+struct FrameOutputs {
+  OutputDirectory dir;
+  renderer::FrameOutputPaths write;
+  renderer::FrameOutputPaths recorded;
+};
+
+class RenderPipeline final : public FramePipeline {
+ public:
+  RenderPipeline(db::JobStore& store,
+                 renderer::Renderer& renderer,
+                 CostEstimator& estimator,
+                 const PathPolicy& policy,
+                 const NodeConfig& config,
+                 int64_t frame_memory_limit)
+      : store_(store),
+        renderer_(renderer),
+        estimator_(estimator),
+        policy_(policy),
+        config_(config),
+        frame_memory_limit_(frame_memory_limit) {}
+
+  db::FrameRecord Run(const FrameTask& task, FrameHost& host) override;
+
+ private:
+  // The checkpoint to continue from, if a usable one exists (an unusable one is removed).
+  std::optional<renderer::Accumulation> Resume(const db::JobRecord& job,
+                                               int frame,
+                                               const std::string& path);
+  // Opens the job's output directory (checked now, when it is written) and sweeps what a crash
+  // left of this frame's files there.
+  absl::StatusOr<FrameOutputs> OpenOutputs(const db::JobRecord& job, int frame);
+  // Orders the tiles by predicted cost, or falls back to fixed buckets.
+  void Predict(const FrameTask& task, renderer::RenderSettings* settings);
+  // Writes the images of a rendered frame and fills in its record.
+  void Write(const db::JobRecord& job,
+             const renderer::FrameResult& result,
+             const FrameOutputs& outputs,
+             db::FrameRecord* frame);
+  // What a finished frame teaches: its PI summary, the reuse agreement and cost constants.
+  void Learn(const FrameTask& task,
+             const renderer::RenderSettings& settings,
+             const renderer::FrameResult& result);
+  void RecordPerformance(const std::string& job_id,
+                         int frame,
+                         const renderer::PerformanceImage& pi);
+  // Stores `frame`, logging (not failing) when the store refuses.
+  void Store(const db::JobRecord& job, const db::FrameRecord& frame);
+
+  db::JobStore& store_;
+  renderer::Renderer& renderer_;
+  CostEstimator& estimator_;
+  const PathPolicy& policy_;
+  const NodeConfig& config_;
+  const int64_t frame_memory_limit_;
+};
+
+void RenderPipeline::Store(const db::JobRecord& job, const db::FrameRecord& frame) {
+  if (absl::Status s = store_.UpdateFrame(frame); !s.ok()) {
+    JobsLog()->error("[job {}] cannot record frame {}: {}", job.id, frame.frame, s.ToString());
+  }
+}
+
+std::optional<renderer::Accumulation> RenderPipeline::Resume(const db::JobRecord& job,
+                                                             int frame,
+                                                             const std::string& path) {
+  absl::StatusOr<renderer::Accumulation> saved =
+      renderer::ReadCheckpoint(path, CheckpointKey(job, frame));
+  if (saved.ok()) {
+    JobsLog()->info("[job {}] frame {} resumes from its checkpoint at {} of {} samples per pixel",
+                    job.id, frame, saved->samples_done, job.samples_per_pixel);
+    return *std::move(saved);
+  }
+  if (!absl::IsNotFound(saved.status())) {
+    JobsLog()->warn("[job {}] frame {}: checkpoint not used, starting over: {}", job.id, frame,
+                    std::string(saved.status().message()));
+    std::error_code ec;
+    fs::remove(path, ec);
+  } else {
+    JobsLog()->info("[job {}] frame {} started", job.id, frame);
+  }
+  return std::nullopt;
+}
+
+absl::StatusOr<FrameOutputs> RenderPipeline::OpenOutputs(const db::JobRecord& job, int frame) {
+  // Checked now, when it is written, and written through its descriptor: what the directory
+  // was at submission proves nothing about what it is today.
+  RN_ASSIGN_OR_RETURN(OutputDirectory dir,
+                      OutputDirectory::Open(job.output_dir, [&](const std::string& p) {
+                        return policy_.CheckOutputDir(p, job.id);
+                      }));
+  const std::string stem = renderer::OutputStem(job.scene_path);
+  FrameOutputs outputs{std::move(dir), {}, {}};
+  outputs.write = renderer::OutputPathsFor(outputs.dir.WritePath(""), stem, frame);
+  outputs.recorded = renderer::OutputPathsFor(outputs.dir.real_path(), stem, frame);
+  // A crash while this frame's files were written (possibly outside the state directory).
+  SweepTemporaries(outputs.dir.WritePath(""),
+                   fs::path(outputs.write.beauty_exr).stem().string() + ".");
+  return outputs;
+}
+
+void RenderPipeline::Predict(const FrameTask& task, renderer::RenderSettings* settings) {
+  if (settings->subdivision == renderer::Subdivision::kFixed) {
+    return;
+  }
+  const int frame = task.frame.frame;
+  const absl::StatusOr<CostPrediction> prediction =
+      estimator_.PredictFrame(task.scene, frame, *settings, PredictionUse::kTileOrder);
+  if (prediction.ok()) {
+    settings->cost_map = prediction->cost_map;
+    settings->tile_order = renderer::TileOrder::kCostDescending;
+    JobsLog()->info("[job {}] frame {}: {} tiles by cost from the {}", task.job.id, frame,
+                    task.job.subdivision, prediction->source);
+  } else {
+    settings->subdivision = renderer::Subdivision::kFixed;
+    JobsLog()->info("[job {}] frame {}: fixed buckets ({})", task.job.id, frame,
+                    std::string(prediction.status().message()));
+  }
+}
+
+void RenderPipeline::Write(const db::JobRecord& job,
+                           const renderer::FrameResult& result,
+                           const FrameOutputs& outputs,
+                           db::FrameRecord* frame) {
+  absl::Status written = renderer::WriteFrameOutputs(result.images, outputs.write);
+  if (written.ok()) {
+    written = renderer::WritePerformanceImage(result.performance, outputs.write.pi_exr);
+  }
+  if (!written.ok()) {
+    frame->state = db::FrameState::kFailed;
+    frame->error = std::string(written.message());
+    return;
+  }
+  const renderer::FrameStats& stats = result.stats;
+  frame->state = db::FrameState::kDone;
+  frame->pi_exr = outputs.recorded.pi_exr;
+  frame->beauty_exr = outputs.recorded.beauty_exr;
+  frame->beauty_png = outputs.recorded.beauty_png;
+  frame->aov_exr = outputs.recorded.aov_exr;
+  frame->render_seconds = stats.render_seconds;
+  frame->samples = stats.samples;
+  frame->rays = stats.rays;
+  frame->mean_r = stats.mean_rgb.x;
+  frame->mean_g = stats.mean_rgb.y;
+  frame->mean_b = stats.mean_rgb.z;
+  JobsLog()->info("[job {}] frame {}: BVH {} in {:.2f} ms", job.id, frame->frame,
+                  stats.bvh_swapped    ? "swapped in (rebuilt in the background)"
+                  : stats.bvh_rebuilt  ? "built"
+                  : stats.bvh_refitted ? "refitted"
+                                       : "reused",
+                  1000 * stats.bvh_seconds);
+}
+
+void RenderPipeline::RecordPerformance(const std::string& job_id,
+                                       int frame,
+                                       const renderer::PerformanceImage& pi) {
+  std::vector<db::PerformanceSummary> channels;
+  for (int c = 0; c < renderer::kPiChannelCount; ++c) {
+    const renderer::PiChannelStats st = renderer::Summarize(pi.channels[static_cast<size_t>(c)]);
+    channels.push_back({std::string(renderer::PiChannelName(static_cast<renderer::PiChannel>(c))),
+                        st.sum, st.mean, st.min, st.max, st.p50, st.p99});
+  }
+  if (absl::Status s = store_.SavePerformanceSummary(job_id, frame, channels); !s.ok()) {
+    // The PI file is written; only its summary is missing. The frame stays done.
+    JobsLog()->warn("[job {}] frame {}: cannot record the performance summary: {}", job_id, frame,
+                    s.ToString());
+  }
+}
+
+void RenderPipeline::Learn(const FrameTask& task,
+                           const renderer::RenderSettings& settings,
+                           const renderer::FrameResult& result) {
+  const std::string& job_id = task.job.id;
+  const int frame = task.frame.frame;
+  RecordPerformance(job_id, frame, result.performance);
+  if (settings.region) {
+    return;  // part of a frame says little about the whole
+  }
+  const std::vector<float>& time = result.performance[renderer::PiChannel::kTime];
+  if (absl::Status s =
+          estimator_.MeasureReuse(task.scene, frame, settings, result.images, time, job_id);
+      !s.ok()) {
+    JobsLog()->warn("[job {}] frame {}: reuse agreement not measured: {}", job_id, frame,
+                    s.ToString());
+  }
+  // Thesis §3.1.1: the constants are updated after every frame from its measured cost.
+  if (absl::Status s = estimator_.Learn(task.scene, frame, settings, time, job_id); !s.ok()) {
+    JobsLog()->warn("[job {}] frame {}: cost constants not updated: {}", job_id, frame,
+                    s.ToString());
+  }
+}
+
+db::FrameRecord RenderPipeline::Run(const FrameTask& task, FrameHost& host) {
+  const db::JobRecord& job = task.job;
+  db::FrameRecord frame = task.frame;
+  frame.state = db::FrameState::kRunning;
+  frame.started_at = Now();
+  frame.error.clear();
+  host.ReportLive(LiveFrame{frame.frame, 0, 0, 0, 0});
+  if (absl::Status s = store_.UpdateFrame(frame); !s.ok()) {
+    frame.state = db::FrameState::kFailed;
+    frame.error = s.ToString();
+    return frame;
+  }
+  host.Changed();
+  renderer::RenderSettings settings = SettingsFor(job);
+  settings.samples_per_pass = config_.checkpoint.samples_per_pass;
+  const std::string checkpoint = CheckpointPath(config_.state_dir, job.id, frame.frame);
+  std::optional<renderer::Accumulation> resume = Resume(job, frame.frame, checkpoint);
+  absl::StatusOr<FrameOutputs> outputs = OpenOutputs(job, frame.frame);
+  if (!outputs.ok()) {
+    frame.state = db::FrameState::kFailed;
+    frame.finished_at = Now();
+    frame.error = std::string(outputs.status().message());
+    JobsLog()->error("[job {}] frame {} failed: {}", job.id, frame.frame, frame.error);
+    Store(job, frame);
+    return frame;
+  }
+  const int64_t memory_limit =
+      job.memory_limit_bytes > 0 ? job.memory_limit_bytes : frame_memory_limit_;
+  host.ReportEstimate(renderer::EstimateFrameMemory(task.scene, settings));
+  FrameProgress progress(host, job.id, checkpoint, CheckpointKey(job, frame.frame),
+                         config_.checkpoint.interval_seconds, memory_limit, task.cancel);
+  Predict(task, &settings);
+  absl::StatusOr<renderer::FrameResult> result = renderer_.RenderFrame(
+      task.scene, frame.frame, settings, &progress, task.cancel, resume ? &*resume : nullptr);
+  resume.reset();
+  frame.finished_at = Now();
+  if (absl::IsAborted(result.status()) ||
+      (absl::IsCancelled(result.status()) && host.ShutdownCancelled())) {
+    // Stopped between passes for a drain, a shutdown or locked cores (checkpointed if it
+    // could), or cancelled mid-pass by a shutdown that could not wait: it runs again.
+    frame.state = db::FrameState::kPending;
+    frame.finished_at = 0;
+    JobsLog()->info(
+        "[job {}] frame {} stopped at a sample pass ({})", job.id, frame.frame,
+        progress.checkpointed_samples() > 0
+            ? absl::StrCat("continues from ", progress.checkpointed_samples(), " samples per pixel")
+            : std::string("no checkpoint: starts over"));
+    Store(job, frame);
+    host.Changed();
+    return frame;
+  }
+  if (!result.ok() && progress.memory_exceeded()) {
+    frame.state = db::FrameState::kFailed;
+    frame.error = absl::StrCat("RESOURCE_EXHAUSTED: the frame grew beyond its memory limit of ",
+                               memory_limit >> 20, " MiB (", progress.peak_growth() >> 20,
+                               " MiB more than at its start)");
+  } else if (!result.ok()) {
+    frame.state =
+        absl::IsCancelled(result.status()) ? db::FrameState::kCancelled : db::FrameState::kFailed;
+    frame.error = std::string(result.status().message());
+  } else {
+    Write(job, *result, *outputs, &frame);
+  }
+  if (absl::Status s = store_.UpdateFrame(frame); !s.ok()) {
+    frame.state = db::FrameState::kFailed;
+    frame.error = absl::StrCat("cannot record the frame: ", s.ToString());
+  }
+  if (frame.state == db::FrameState::kDone) {
+    std::error_code ec;
+    fs::remove(checkpoint, ec);
+    Learn(task, settings, *result);
+  }
+  JobsLog()->info("[job {}] frame {} {} in {:.2f} s{}{}", job.id, frame.frame,
+                  db::ToString(frame.state), frame.finished_at - frame.started_at,
+                  frame.error.empty() ? "" : ": ", frame.error);
+  host.Changed();
+  return frame;
+}
+
+}  // namespace
+
+renderer::RenderSettings SettingsFor(const db::JobRecord& job) {
+  renderer::RenderSettings s;
+  s.width = job.width;
+  s.height = job.height;
+  s.samples_per_pixel = job.samples_per_pixel;
+  s.max_depth = job.max_depth;
+  s.seed = job.seed;
+  s.filter =
+      job.filter == "gaussian" ? renderer::PixelFilter::kGaussian : renderer::PixelFilter::kBox;
+  s.frame_start = job.frame_start;
+  s.frame_end = job.frame_end;
+  if (job.region_x1 > job.region_x0) {
+    s.region = renderer::TileRect{job.region_x0, job.region_y0, job.region_x1, job.region_y1};
+  }
+  s.subdivision = renderer::ParseSubdivision(job.subdivision);
+  return s;
+}
+
+std::string CheckpointPath(const std::string& state_dir, const std::string& job_id, int frame) {
+  return (fs::path(state_dir) / "checkpoints" / absl::StrCat(job_id, ".", frame, ".ckpt")).string();
+}
+
+std::unique_ptr<FramePipeline> MakeRenderPipeline(db::JobStore& store,
+                                                  renderer::Renderer& renderer,
+                                                  CostEstimator& estimator,
+                                                  const PathPolicy& policy,
+                                                  const NodeConfig& config,
+                                                  int64_t frame_memory_limit) {
+  return std::make_unique<RenderPipeline>(store, renderer, estimator, policy, config,
+                                          frame_memory_limit);
+}
+
+}  // namespace rendernode::server

@@ -1,0 +1,354 @@
+#include "server/prediction/cost_estimator.h"
+
+#include <unistd.h>
+#include <zlib.h>
+
+#include <algorithm>
+#include <chrono>
+
+#include <absl/strings/str_cat.h>
+#include <absl/strings/str_format.h>
+
+#include "common/status_macros.h"
+#include "renderer/cost/cost_model.h"
+#include "renderer/cost/performance_blend.h"
+#include "renderer/cost/performance_warp.h"
+#include "renderer/film/performance_image.h"
+#include "renderer/frame/renderer.h"
+#include "renderer/io/image_io.h"
+#include "server/bundles/output_dir.h"
+#include "server/node/host_info.h"
+
+namespace rendernode::server {
+namespace {
+
+// A reference frame's files live in job output directories, inside the roots where anyone can
+// replace them: read only what the node wrote (no symlink in its place, same real path).
+absl::StatusOr<renderer::PerformanceImage> ReadReferencePi(const std::string& pi_exr) {
+  if (absl::StatusOr<UniqueFd> fd = OpenWrittenOutput(pi_exr); !fd.ok()) {
+    return fd.status();
+  }
+  return renderer::ReadPerformanceImage(pi_exr);
+}
+
+absl::StatusOr<std::vector<uint32_t>> ReadObjectIds(const std::string& aov_exr) {
+  if (absl::StatusOr<UniqueFd> fd = OpenWrittenOutput(aov_exr); !fd.ok()) {
+    return absl::DataLossError(absl::StrCat("reference AOVs unusable: ", fd.status().message()));
+  }
+  absl::StatusOr<renderer::DecodedImage> aov = renderer::ReadImage(aov_exr);
+  if (!aov.ok()) {
+    return absl::DataLossError(absl::StrCat("reference AOVs unreadable: ", aov.status().message()));
+  }
+  const auto it = std::find(aov->channel_names.begin(), aov->channel_names.end(), "id");
+  if (it == aov->channel_names.end()) {
+    return absl::DataLossError(absl::StrCat(aov_exr, " has no id channel"));
+  }
+  const size_t k = static_cast<size_t>(it - aov->channel_names.begin());
+  const size_t stride = aov->channel_names.size();
+  std::vector<uint32_t> ids(static_cast<size_t>(aov->width) * aov->height);
+  for (size_t i = 0; i < ids.size(); ++i) {
+    ids[i] = static_cast<uint32_t>(aov->pixels[i * stride + k]);
+  }
+  return ids;
+}
+
+renderer::CostConstants ToModel(const db::CostConstantsRecord& c) {
+  renderer::CostConstants k;
+  k.t_t = c.t_t;
+  k.t_a = c.t_a;
+  k.k_geo = c.k_geo;
+  k.k_mat = c.k_mat;
+  k.t_sample = c.t_sample;
+  return k;
+}
+
+// The model's constants as a record of `machine` from `source` (scene, job and time unset).
+db::CostConstantsRecord ToRecord(const renderer::CostConstants& k,
+                                 const std::string& machine,
+                                 const std::string& source) {
+  db::CostConstantsRecord c;
+  c.machine = machine;
+  c.t_t = k.t_t;
+  c.t_a = k.t_a;
+  c.k_geo = k.k_geo;
+  c.k_mat = k.k_mat;
+  c.t_sample = k.t_sample;
+  c.source = source;
+  return c;
+}
+
+}  // namespace
+
+absl::StatusOr<ReferenceMap> CostEstimator::LoadReference(const db::ReferenceFrame& ref,
+                                                          int frame,
+                                                          const renderer::RenderSettings& settings,
+                                                          const renderer::FrameImages* aovs) {
+  absl::StatusOr<renderer::PerformanceImage> pi = ReadReferencePi(ref.pi_exr);
+  if (!pi.ok()) {
+    return absl::DataLossError(
+        absl::StrCat("reference performance image unreadable: ", pi.status().message()));
+  }
+  std::vector<float> costs = std::move((*pi)[renderer::PiChannel::kTime]);
+  ReferenceMap out;
+  out.frame_distance = frame - ref.frame;
+  if (aovs != nullptr && out.frame_distance != 0) {
+    RN_ASSIGN_OR_RETURN(const std::vector<uint32_t> ids, ReadObjectIds(ref.aov_exr));
+    renderer::FrameImages moved = *aovs;
+    const float d = static_cast<float>(out.frame_distance);
+    for (auto& v : moved.velocity) {
+      v = {v[0] * d, v[1] * d};
+    }
+    renderer::WarpedChannel warped = renderer::WarpBackward(costs, ids, moved);
+    costs = std::move(warped.values);
+    out.valid = std::move(warped.valid);
+  }
+  // Time per pixel grows linearly with its samples.
+  const float scale = static_cast<float>(settings.samples_per_pixel) /
+                      static_cast<float>(std::max(1, ref.samples_per_pixel));
+  for (float& c : costs) {
+    c *= scale;
+  }
+  out.cost = std::make_shared<const std::vector<float>>(std::move(costs));
+  out.source = absl::StrFormat(
+      "job %s frame %d%s", ref.job_id, ref.frame,
+      out.valid.empty() ? "" : absl::StrFormat(" warped over %d frame(s)", out.frame_distance));
+  if (scale != 1) {
+    absl::StrAppend(&out.source, absl::StrFormat(" (samples x%.3g)", scale));
+  }
+  return out;
+}
+
+absl::StatusOr<CostPrediction> CostEstimator::Predict(const renderer::Scene& scene,
+                                                      int frame,
+                                                      const renderer::RenderSettings& settings,
+                                                      bool warp) {
+  std::vector<db::ReferenceFrame> refs;
+  RN_ASSIGN_OR_RETURN(
+      const std::optional<db::ReferenceFrame> nearest,
+      store_.FindReferenceFrame(scene.content_hash, settings.width, settings.height, frame));
+  if (!nearest) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "no frame of ", scene.path, " has been rendered at ", settings.width, "x", settings.height,
+        " yet, and cold prediction from geometry and materials is not available"));
+  }
+  refs.push_back(*nearest);
+  if (warp) {
+    // A second reference (the next nearest, often on the other side of the frame).
+    RN_ASSIGN_OR_RETURN(
+        const std::optional<db::ReferenceFrame> second,
+        store_.FindReferenceFrame(scene.content_hash, settings.width, settings.height, frame,
+                                  nearest->job_id, nearest->frame));
+    if (second && second->frame != nearest->frame) {
+      refs.push_back(*second);
+    }
+  }
+  std::optional<renderer::FrameResult> aovs;
+  if (warp && std::any_of(refs.begin(), refs.end(),
+                          [&](const db::ReferenceFrame& r) { return r.frame != frame; })) {
+    renderer::RenderSettings preview = settings;
+    preview.aovs_only = true;
+    preview.capture_performance = false;
+    preview.region.reset();
+    preview.subdivision = renderer::Subdivision::kFixed;
+    preview.tile_order = renderer::TileOrder::kScan;
+    preview.cost_map.reset();
+    RN_ASSIGN_OR_RETURN(aovs, renderer_.RenderFrame(scene, frame, preview, nullptr, nullptr));
+  }
+  CostPrediction prediction;
+  for (const db::ReferenceFrame& ref : refs) {
+    RN_ASSIGN_OR_RETURN(ReferenceMap map,
+                        LoadReference(ref, frame, settings, aovs ? &aovs->images : nullptr));
+    prediction.references.push_back(std::move(map));
+  }
+  const ReferenceMap& first = prediction.references.front();
+  prediction.cost_map = first.cost;
+  prediction.valid = first.valid;
+  prediction.frame_distance = first.frame_distance;
+  if (!first.valid.empty()) {
+    prediction.valid_fraction =
+        static_cast<double>(std::count(first.valid.begin(), first.valid.end(), 1)) /
+        static_cast<double>(first.valid.size());
+  }
+  prediction.source = "performance image of " + first.source;
+  for (size_t k = 1; k < prediction.references.size(); ++k) {
+    absl::StrAppend(&prediction.source, " and of ", prediction.references[k].source);
+  }
+  return prediction;
+}
+
+absl::Status CostEstimator::MeasureReuse(const renderer::Scene& scene,
+                                         int frame,
+                                         const renderer::RenderSettings& settings,
+                                         const renderer::FrameImages& images,
+                                         const std::vector<float>& measured_time,
+                                         const std::string& job_id) {
+  RN_ASSIGN_OR_RETURN(const std::optional<db::ReferenceFrame> ref,
+                      store_.FindReferenceFrame(scene.content_hash, settings.width, settings.height,
+                                                frame, job_id, frame));
+  if (!ref || ref->frame == frame) {
+    return absl::OkStatus();  // nothing to compare with, or no motion to learn from
+  }
+  absl::StatusOr<renderer::PerformanceImage> pi = ReadReferencePi(ref->pi_exr);
+  if (!pi.ok()) {
+    return absl::DataLossError(
+        absl::StrCat("reference performance image unreadable: ", pi.status().message()));
+  }
+  RN_ASSIGN_OR_RETURN(const std::vector<uint32_t> ids, ReadObjectIds(ref->aov_exr));
+  const int distance = frame - ref->frame;
+  renderer::FrameImages moved = images;
+  for (auto& v : moved.velocity) {
+    v = {v[0] * static_cast<float>(distance), v[1] * static_cast<float>(distance)};
+  }
+  const renderer::WarpedChannel warped =
+      renderer::WarpBackward((*pi)[renderer::PiChannel::kTime], ids, moved);
+  const double agreement = renderer::Agreement(warped.values, measured_time, &warped.valid);
+  return store_.SaveReuseAgreement(scene.content_hash, Machine(), std::abs(distance), agreement);
+}
+
+absl::StatusOr<CostPrediction> CostEstimator::PredictFrame(const renderer::Scene& scene,
+                                                           int frame,
+                                                           const renderer::RenderSettings& settings,
+                                                           PredictionUse use) {
+  const bool warp = use == PredictionUse::kEstimate;
+  absl::StatusOr<CostPrediction> warm = Predict(scene, frame, settings, warp);
+  if (!warm.ok() && !absl::IsFailedPrecondition(warm.status())) {
+    return warm.status();
+  }
+  if (warm.ok() && !warp) {
+    return warm;
+  }
+  absl::StatusOr<CostPrediction> cold = PredictCold(scene, frame, settings);
+  if (!warm.ok()) {
+    return cold;  // nothing rendered yet
+  }
+  if (!cold.ok()) {
+    return warm;
+  }
+  // Eq. 8: the cold c0 where the warp has no trusted reference, the reference elsewhere.
+  std::vector<renderer::PerformanceReference> refs;
+  for (const ReferenceMap& r : warm->references) {
+    refs.push_back({r.cost.get(), r.valid.empty() ? nullptr : &r.valid,
+                    static_cast<double>(r.frame_distance)});
+  }
+  const double k_img = KImg(scene.content_hash);
+  CostPrediction prediction = *warm;
+  prediction.cost_map = std::make_shared<const std::vector<float>>(
+      renderer::BlendPredictions(*cold->cost_map, refs, renderer::BlendConstants{1.0, k_img}));
+  prediction.source = absl::StrCat(warm->source, ", blended with the cold model (Eq. 8, k_img ",
+                                   absl::StrFormat("%.3g", k_img), ")");
+  return prediction;
+}
+
+double CostEstimator::KImg(const std::string& scene_hash) {
+  absl::StatusOr<std::vector<std::pair<double, double>>> pairs =
+      store_.ReuseAgreements(scene_hash, Machine(), 200);
+  const double fitted = pairs.ok() ? renderer::FitKImg(*pairs) : 0;
+  return fitted > 0 ? fitted : renderer::BlendConstants{}.k_img;
+}
+
+std::string CostEstimator::CompressMap(const std::vector<float>& values) {
+  const auto* src = reinterpret_cast<const Bytef*>(values.data());
+  const uLong size = static_cast<uLong>(values.size() * sizeof(float));
+  uLongf bound = compressBound(size);
+  std::string out(bound, '\0');
+  if (compress2(reinterpret_cast<Bytef*>(out.data()), &bound, src, size, Z_BEST_SPEED) != Z_OK) {
+    return std::string();
+  }
+  out.resize(bound);
+  return out;
+}
+
+absl::StatusOr<std::vector<float>> CostEstimator::DecompressMap(const std::string& bytes,
+                                                                size_t count) {
+  std::vector<float> values(count);
+  uLongf size = static_cast<uLongf>(count * sizeof(float));
+  if (uncompress(reinterpret_cast<Bytef*>(values.data()), &size,
+                 reinterpret_cast<const Bytef*>(bytes.data()),
+                 static_cast<uLong>(bytes.size())) != Z_OK ||
+      size != count * sizeof(float)) {
+    return absl::DataLossError("stored cost map is corrupt");
+  }
+  return values;
+}
+
+std::string CostEstimator::Machine() {
+  return HostName();
+}
+
+absl::StatusOr<db::CostConstantsRecord> CostEstimator::Constants(const std::string& scene_hash) {
+  const std::string machine = Machine();
+  for (const std::string& key : {scene_hash, std::string()}) {
+    RN_ASSIGN_OR_RETURN(std::optional<db::CostConstantsRecord> found,
+                        store_.GetCostConstants(key, machine));
+    if (found) {
+      return *found;
+    }
+  }
+  return ToRecord(renderer::CostConstants{}, machine, "default");
+}
+
+absl::StatusOr<CostPrediction> CostEstimator::PredictCold(
+    const renderer::Scene& scene, int frame, const renderer::RenderSettings& settings) {
+  RN_ASSIGN_OR_RETURN(const db::CostConstantsRecord c, Constants(scene.content_hash));
+  const renderer::BuiltinMaterialCost materials;
+  RN_ASSIGN_OR_RETURN(const renderer::ComplexityFeatures features,
+                      renderer::ComputeComplexity(scene, frame, settings, materials));
+  const renderer::CostConstants k = ToModel(c);
+  CostPrediction prediction;
+  prediction.cost_map =
+      std::make_shared<const std::vector<float>>(renderer::PredictCost(features, k));
+  prediction.source = absl::StrFormat(
+      "cold model (geometry and materials: %d triangles, %d BVH leaves) with %s constants%s",
+      features.triangles, features.leaves, c.source,
+      c.scene_hash.empty() && c.source != "default" ? " of this machine" : "");
+  return prediction;
+}
+
+absl::Status CostEstimator::Learn(const renderer::Scene& scene,
+                                  int frame,
+                                  const renderer::RenderSettings& settings,
+                                  const std::vector<float>& measured_time,
+                                  const std::string& job_id) {
+  const renderer::BuiltinMaterialCost materials;
+  renderer::RenderSettings full = settings;
+  full.region.reset();
+  RN_ASSIGN_OR_RETURN(const renderer::ComplexityFeatures features,
+                      renderer::ComputeComplexity(scene, frame, full, materials));
+  // What the model predicted before learning from this frame.
+  RN_ASSIGN_OR_RETURN(const db::CostConstantsRecord before, Constants(scene.content_hash));
+  const std::vector<float> predicted = renderer::PredictCost(features, ToModel(before));
+  db::FrameComplexityRecord record;
+  record.job_id = job_id;
+  record.frame = frame;
+  record.triangles = features.triangles;
+  record.leaves = features.leaves;
+  record.width = features.width;
+  record.height = features.height;
+  record.feature_seconds = features.seconds;
+  const double n = static_cast<double>(std::max<size_t>(1, features.n_t.size()));
+  for (size_t i = 0; i < features.n_t.size(); ++i) {
+    record.mean_n_t += features.n_t[i] / n;
+    record.max_n_t = std::max<double>(record.max_n_t, features.n_t[i]);
+    record.mean_n_a += features.n_a[i] / n;
+    record.mean_m += features.m[i] / n;
+    record.predicted_seconds += predicted[i];
+    record.measured_seconds += measured_time[i];
+  }
+  record.cost_map = CompressMap(predicted);
+  RN_RETURN_IF_ERROR(store_.SaveFrameComplexity(record));
+
+  RN_ASSIGN_OR_RETURN(const renderer::CostConstants k,
+                      renderer::FitCostConstants(features, measured_time));
+  db::CostConstantsRecord c = ToRecord(k, Machine(), "fit");
+  c.job_id = job_id;
+  c.frame = frame;
+  c.updated_at =
+      std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+  for (const std::string& key : {scene.content_hash, std::string()}) {
+    c.scene_hash = key;
+    RN_RETURN_IF_ERROR(store_.SaveCostConstants(c));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace rendernode::server
