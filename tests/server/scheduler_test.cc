@@ -2,9 +2,11 @@
 // in which order, and what a frame's outcome does to its job, without the cost of rendering.
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <map>
 #include <mutex>
+#include <thread>
 #include <vector>
 
 #include <gmock/gmock.h>
@@ -126,6 +128,16 @@ class SchedulerTest : public ::testing::Test {
     return s.ok() ? s->job.id : "";
   }
   JobSnapshot WaitForEnd(const std::string& id) { return testing::WaitForEnd(*jobs_, id); }
+  // The worker lets go of a job just after storing its end: poll (bounded) for the node's state.
+  NodeState WaitForNodeState(NodeState wanted) {
+    const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+    NodeState state = jobs_->Status().state;
+    while (state != wanted && std::chrono::steady_clock::now() < give_up) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      state = jobs_->Status().state;
+    }
+    return state;
+  }
 
   testing::TempDir dir_;
   NodeConfig config_;
@@ -184,7 +196,7 @@ TEST_F(SchedulerTest, JobsRunByPriorityAndADrainHoldsTheQueue) {
   pipeline_->Release();
   EXPECT_EQ(WaitForEnd(first).job.state, db::JobState::kSucceeded);
   // Drained: the queue waits, in the store, for Resume.
-  EXPECT_EQ(jobs_->Status().state, NodeState::kDrained);
+  EXPECT_EQ(WaitForNodeState(NodeState::kDrained), NodeState::kDrained);
   EXPECT_EQ(jobs_->Get(high_id)->job.state, db::JobState::kQueued);
   jobs_->Resume();
   EXPECT_EQ(WaitForEnd(high_id).job.state, db::JobState::kSucceeded);
