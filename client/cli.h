@@ -8,31 +8,10 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include "client/options.h"
 #include "rendernode/v1/render_node.grpc.pb.h"
 
 namespace rendernode::client {
-
-// Exit codes of every command.
-enum ExitCode : int {
-  kExitOk = 0,
-  kExitJobFailed = 1,    // the job failed or was cancelled
-  kExitUsage = 2,        // bad command line, or the node rejected the request
-  kExitUnavailable = 3,  // the node could not be reached, or is drained / shutting down
-};
-
-struct GlobalOptions {
-  std::string node = "127.0.0.1:50651";
-  bool json = false;
-  std::string token;  // bearer token for nodes that require one
-  // TLS: on with `tls` or any of the files. PEM contents (read by LoadTlsFiles), not paths.
-  bool tls = false;
-  std::string ca_file, cert_file, key_file;
-  std::string ca_pem, cert_pem, key_pem;
-};
-
-// Reads the TLS files named in `options`; false (with a message on stderr) if one is missing
-// or not PEM, or only one of cert/key is given.
-bool LoadTlsFiles(GlobalOptions* options);
 
 // A message as indented JSON with every field, for --json output.
 std::string ToJson(const google::protobuf::Message& message);

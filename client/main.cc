@@ -5,8 +5,8 @@
 
 #include <CLI/CLI.hpp>
 
-#include "client/cli.h"
 #include "client/commands/command.h"
+#include "client/options.h"
 
 namespace rc = rendernode::client;
 

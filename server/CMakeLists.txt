@@ -19,6 +19,8 @@ rendernode_folder_library(server prediction
 rendernode_folder_library(server jobs
     SOURCES jobs/frame_pipeline.cc jobs/job_manager.cc jobs/job_validator.cc
     PUBLIC rendernode::server_prediction)
+# The scheduler's units share their heavy headers (the renderer's, the store's): one unit.
+set_target_properties(rendernode_server_jobs PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
 rendernode_folder_library(server api
     SOURCES api/auth.cc api/metrics.cc api/render_node_service.cc
     PUBLIC rendernode::server_jobs rendernode::proto

@@ -1,6 +1,6 @@
-#include "client/commands/command.h"
-
 #include <cstdio>
+
+#include "client/commands/rpc.h"
 
 namespace rendernode::client {
 

@@ -3,7 +3,7 @@
 #include <filesystem>
 #include <iostream>
 
-#include "client/commands/command.h"
+#include "client/commands/rpc.h"
 
 namespace rendernode::client {
 namespace {

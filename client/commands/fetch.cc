@@ -4,7 +4,7 @@
 #include <iostream>
 #include <map>
 
-#include "client/commands/command.h"
+#include "client/commands/rpc.h"
 
 namespace rendernode::client {
 namespace {

@@ -1,7 +1,7 @@
 // rendernode job / watch / cancel / logs: one job, by id.
 #include <cstdio>
 
-#include "client/commands/command.h"
+#include "client/commands/rpc.h"
 
 namespace rendernode::client {
 namespace {

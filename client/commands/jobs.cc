@@ -2,7 +2,7 @@
 #include <cstdio>
 #include <map>
 
-#include "client/commands/command.h"
+#include "client/commands/rpc.h"
 
 namespace rendernode::client {
 namespace {

@@ -2,7 +2,7 @@
 // Each answers with the node's report.
 #include <cstdio>
 
-#include "client/commands/command.h"
+#include "client/commands/rpc.h"
 
 namespace rendernode::client {
 namespace {

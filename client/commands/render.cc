@@ -3,7 +3,7 @@
 #include <filesystem>
 #include <iostream>
 
-#include "client/commands/command.h"
+#include "client/commands/rpc.h"
 #include "client/local_render.h"
 
 namespace rendernode::client {

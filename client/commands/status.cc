@@ -1,7 +1,7 @@
 // rendernode status: the node's capacity and activity in three lines.
 #include <cstdio>
 
-#include "client/commands/command.h"
+#include "client/commands/rpc.h"
 
 namespace rendernode::client {
 namespace {

@@ -1,6 +1,6 @@
 // rendernode upload: send a scene bundle to the node.
 #include "client/bundle_upload.h"
-#include "client/commands/command.h"
+#include "client/commands/rpc.h"
 
 namespace rendernode::client {
 namespace {
