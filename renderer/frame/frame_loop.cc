@@ -24,10 +24,6 @@ int64_t ThreadCpuNanoseconds() {
   return static_cast<int64_t>(t.tv_sec) * 1000000000 + t.tv_nsec;
 }
 
-double SecondsSince(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
-}
-
 struct TileCounters {
   int64_t rays = 0;
   int64_t nonfinite = 0;

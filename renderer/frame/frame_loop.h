@@ -5,6 +5,7 @@
 #ifndef RENDERNODE_RENDERER_FRAME_FRAME_LOOP_H_
 #define RENDERNODE_RENDERER_FRAME_FRAME_LOOP_H_
 
+#include <chrono>
 #include <cstdint>
 #include <vector>
 
@@ -34,6 +35,11 @@ struct FrameLoopInputs {
   ProgressSink* progress = nullptr;           // may be null
   const CancellationToken* cancel = nullptr;  // may be null; checked between samples
 };
+
+// Wall seconds since `start` (steady clock).
+inline double SecondsSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
 
 struct FrameLoopTotals {
   int64_t samples_total = 0;    // camera samples of the whole frame (all passes)

@@ -19,10 +19,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double SecondsSince(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
-}
-
 absl::Status ValidateSettings(const Scene& scene,
                               const RenderSettings& s,
                               const TechniqueRegistry& techniques) {
