@@ -54,8 +54,6 @@ function(rendernode_folder_library layer name)
   target_link_libraries(${target}
       PUBLIC rendernode::common ${ARG_PUBLIC}
       PRIVATE rendernode::warnings absl::strings absl::str_format ${ARG_PRIVATE})
-  # A folder's small units share most of their headers: compiled in batches they build faster.
-  set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 6)
 endfunction()
 
 add_subdirectory(common)

@@ -6,3 +6,5 @@ rendernode_folder_library(renderer io
     PUBLIC rendernode::renderer_film rendernode::renderer_lights rendernode::renderer_shade
     PRIVATE OpenImageIO::OpenImageIO tinyobjloader::tinyobjloader TinyGLTF::TinyGLTF ZLIB::ZLIB
             OpenSSL::Crypto)
+# The loaders share heavy headers (nlohmann::json, OpenImageIO, tinygltf): built in batches.
+set_target_properties(rendernode_renderer_io PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 4)
