@@ -46,16 +46,6 @@ LightSet::LightSet(const Scene& scene, const std::vector<Transform>& object_to_w
   }
 }
 
-std::optional<LightSample> LightSet::Sample(size_t index,
-                                            const Vec3& p,
-                                            std::array<float, 2> u) const {
-  const Light& light = scene_.lights[index];
-  if (light.type == LightType::kMesh) {
-    return SampleMesh(emitters_[static_cast<size_t>(emitter_of_light_[index])], p, u);
-  }
-  return SampleLight(light, p, u);
-}
-
 std::optional<LightSample> LightSet::SampleMesh(const MeshEmitter& e,
                                                 const Vec3& p,
                                                 std::array<float, 2> u) {

@@ -30,7 +30,13 @@ class LightSet {
   const Light& light(size_t index) const { return scene_.lights[index]; }
 
   // Samples light `index` as seen from `p` (SampleLight, or a mesh light's triangles by area).
-  std::optional<LightSample> Sample(size_t index, const Vec3& p, std::array<float, 2> u) const;
+  std::optional<LightSample> Sample(size_t index, const Vec3& p, std::array<float, 2> u) const {
+    const Light& light = scene_.lights[index];
+    if (light.type == LightType::kMesh) {
+      return SampleMesh(emitters_[static_cast<size_t>(emitter_of_light_[index])], p, u);
+    }
+    return SampleLight(light, p, u);
+  }
 
   // The environment light, or null.
   const Light* environment() const {

@@ -29,12 +29,39 @@ SurfaceShading ShadeSurface(const Scene& scene,
                             float footprint,
                             WorkCounters* work);
 
+// Whether light passes through the surface (transmission), so both sides are shaded apart.
+// Inline with MakeBsdf: both run once per path vertex.
+inline bool IsTransmissive(const Material& material, const SurfaceShading& s) {
+  return material.shader != nullptr ? s.transmission > 0 && s.metallic < 1
+                                    : material.type == MaterialType::kDielectric;
+}
+
 // The BSDF the shading makes: a material's built-in lobe, or for a shade tree one built-in
 // lobe when the blend is at an end, else the mixture.
-AnyBsdf MakeBsdf(const Material& material, const SurfaceShading& shading);
-
-// Whether light passes through the surface (transmission), so both sides are shaded apart.
-bool IsTransmissive(const Material& material, const SurfaceShading& shading);
+inline AnyBsdf MakeBsdf(const Material& material, const SurfaceShading& s) {
+  const float alpha = s.roughness * s.roughness;
+  if (material.shader == nullptr) {
+    switch (material.type) {
+      case MaterialType::kDiffuse:
+        return AnyBsdf(DiffuseBsdf(s.color));
+      case MaterialType::kConductor:
+        return AnyBsdf(ConductorBsdf(s.color, alpha));
+      case MaterialType::kDielectric:
+        return AnyBsdf(DielectricBsdf(s.ior, alpha, s.color));
+    }
+  }
+  // A shade tree: one built-in lobe when the blend is at an end, else the mixture.
+  if (s.metallic >= 1) {
+    return AnyBsdf(ConductorBsdf(s.color, alpha));
+  }
+  if (s.metallic <= 0 && s.transmission <= 0) {
+    return AnyBsdf(DiffuseBsdf(s.color));
+  }
+  if (s.metallic <= 0 && s.transmission >= 1) {
+    return AnyBsdf(DielectricBsdf(s.ior, alpha, s.color));
+  }
+  return AnyBsdf(MixBsdf(s.color, alpha, s.metallic, s.transmission, s.ior));
+}
 
 }  // namespace rendernode::renderer
 
