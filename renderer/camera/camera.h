@@ -90,7 +90,6 @@ class CameraModel {
   Mat4 ViewProjection(float near_plane, float far_plane) const;
 
   const CameraPose& pose() const { return pose_; }
-  const Camera& camera() const { return camera_; }
 
  private:
   const Camera& camera_;

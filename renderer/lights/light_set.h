@@ -27,7 +27,6 @@ class LightSet {
     return std::min(count - 1, static_cast<size_t>(u * static_cast<float>(count)));
   }
   float SelectPdf() const { return 1.0f / static_cast<float>(scene_.lights.size()); }
-  const Light& light(size_t index) const { return scene_.lights[index]; }
 
   // Samples light `index` as seen from `p` (SampleLight, or a mesh light's triangles by area).
   std::optional<LightSample> Sample(size_t index, const Vec3& p, std::array<float, 2> u) const {

@@ -48,10 +48,11 @@ absl::Status TechniqueRegistry::CheckKnown(std::string_view name) const {
 
 absl::StatusOr<std::unique_ptr<Technique>> TechniqueRegistry::Create(
     std::string_view name, const FrameInputs& inputs) const {
-  if (absl::Status known = CheckKnown(name); !known.ok()) {
-    return known;
+  const TechniqueInfo* info = Find(name);
+  if (info == nullptr) {
+    return CheckKnown(name);  // the error naming the known techniques
   }
-  return Find(name)->create(inputs);
+  return info->create(inputs);
 }
 
 std::vector<std::string> TechniqueRegistry::Names() const {
