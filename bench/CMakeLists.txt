@@ -22,3 +22,7 @@ target_link_libraries(bvh_reuse PRIVATE rendernode::renderer rendernode::warning
 add_executable(shade_tree shade_tree.cc)
 target_compile_definitions(shade_tree PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(shade_tree PRIVATE rendernode::renderer rendernode::warnings absl::strings)
+
+add_executable(techniques techniques.cc)
+target_compile_definitions(techniques PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(techniques PRIVATE rendernode::renderer rendernode::warnings)

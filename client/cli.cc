@@ -239,6 +239,11 @@ void PrintJob(const v1::Job& job, bool verbose) {
   std::printf("  scene %s\n  frames %d-%d  %dx%d  %d spp  max depth %d  seed %llu\n",
               s.scene_path().c_str(), s.frame_start(), s.frame_end(), s.width(), s.height(),
               s.samples_per_pixel(), s.max_depth(), static_cast<unsigned long long>(s.seed()));
+  std::printf("  technique %s", s.technique().empty() ? "path" : s.technique().c_str());
+  for (const v1::TechniqueOverride& o : s.technique_overrides()) {
+    std::printf("  %s=%s", o.object().c_str(), o.technique().c_str());
+  }
+  std::printf("\n");
   std::printf("  output %s\n  progress %d/%d frames (%.1f%%)", s.output_dir().c_str(),
               job.frames_done(), job.frames_total(), job.progress() * 100);
   if (job.state() == v1::JOB_STATE_RUNNING && job.eta_seconds() >= 0) {

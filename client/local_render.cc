@@ -92,6 +92,10 @@ int RenderLocally(const RenderOptions& o) {
   if (o.region) {
     s.region = renderer::TileRect{(*o.region)[0], (*o.region)[1], (*o.region)[2], (*o.region)[3]};
   }
+  if (!o.technique.empty()) {
+    s.technique = o.technique;
+  }
+  s.technique_overrides = o.technique_overrides;
   const std::string out = o.out.empty() ? "renders" : o.out;
   renderer::Renderer renderer(renderer::RendererOptions{o.threads});
   const int count = s.frame_end - s.frame_start + 1;

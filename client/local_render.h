@@ -6,6 +6,8 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <utility>
+#include <vector>
 
 namespace rendernode::client {
 
@@ -25,7 +27,9 @@ struct RenderOptions {
   int priority = 0;
   double deadline = 0;
   int64_t memory_limit_mb = 0;
-  std::optional<std::array<int, 4>> region;  // x0, y0, x1, y1
+  std::optional<std::array<int, 4>> region;                              // x0, y0, x1, y1
+  std::string technique;                                                 // empty: the scene's
+  std::vector<std::pair<std::string, std::string>> technique_overrides;  // (object, technique)
 };
 
 // Returns a process exit code (see cli.h).

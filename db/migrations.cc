@@ -159,6 +159,11 @@ BEGIN
 END;
 CREATE INDEX jobs_by_time ON jobs (created_at DESC);
 )sql"},
+      {11, "techniques of a job (the frame's and per-object overrides)",
+       R"sql(
+ALTER TABLE jobs ADD COLUMN technique TEXT NOT NULL DEFAULT 'path';
+ALTER TABLE jobs ADD COLUMN technique_overrides TEXT NOT NULL DEFAULT '';
+)sql"},
   };
   return kMigrations;
 }

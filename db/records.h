@@ -41,6 +41,9 @@ struct JobRecord {
   int priority = 0;                   // higher runs first; equal priorities run in submission order
   double deadline = 0;                // Unix seconds the job should be done by; 0 = none
   int64_t memory_limit_bytes = 0;     // the job fails beyond this much memory per frame
+  std::string technique = "path";     // the frames' technique where no object chooses its own
+  // Per-object technique overrides as the job gave them: "OBJECT=NAME" lines, in order.
+  std::string technique_overrides;
   // Region of each frame to render, half-open; all zero means the whole frame.
   int region_x0 = 0, region_y0 = 0, region_x1 = 0, region_y1 = 0;
   double created_at = 0;

@@ -64,6 +64,12 @@ v1::SubmitJobRequest SubmitRequest(const RenderOptions& o) {
     region->set_y1((*o.region)[3]);
   }
   SetSubdivisionAndFilter(o, &request);
+  request.set_technique(o.technique);
+  for (const auto& [object, technique] : o.technique_overrides) {
+    v1::TechniqueOverride* t = request.add_technique_overrides();
+    t->set_object(object);
+    t->set_technique(technique);
+  }
   return request;
 }
 
@@ -129,6 +135,9 @@ class RenderCommand final : public Command {
             "--subdivision", o_.subdivision,
             "Tasks: quadtree (default) / kdtree by predicted cost, or fixed buckets in scan order")
         ->check(CLI::IsMember({"fixed", "quadtree", "kdtree", "pixels"}));
+    cmd_->add_option("--technique", techniques_,
+                     "Technique for the frame (NAME: path, vpl) or for one object "
+                     "(OBJECT=NAME), repeatable; later ones win (default: the scene's)");
   }
   bool Chosen() const override { return cmd_->parsed(); }
 
@@ -171,6 +180,18 @@ class RenderCommand final : public Command {
       }
       o_.region = {std::stoi(m[1]), std::stoi(m[2]), std::stoi(m[3]), std::stoi(m[4])};
     }
+    for (const std::string& t : techniques_) {
+      const size_t eq = t.rfind('=');
+      const std::string name = eq == std::string::npos ? t : t.substr(eq + 1);
+      if (name.empty() || (eq != std::string::npos && eq == 0)) {
+        return usage("--technique: expected NAME or OBJECT=NAME, got \"" + t + "\"");
+      }
+      if (eq == std::string::npos) {
+        o_.technique = name;
+      } else {
+        o_.technique_overrides.emplace_back(t.substr(0, eq), name);
+      }
+    }
     if (local_ && !o_.subdivision.empty() && o_.subdivision != "fixed") {
       return usage("--subdivision " + o_.subdivision +
                    " needs the node's performance images; it is not available with --local");
@@ -181,6 +202,7 @@ class RenderCommand final : public Command {
   CLI::App* cmd_ = nullptr;
   RenderOptions o_;
   std::string frames_, resolution_, region_;
+  std::vector<std::string> techniques_;
   bool local_ = false;
 };
 

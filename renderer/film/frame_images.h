@@ -6,6 +6,7 @@
 
 #include <array>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "renderer/core/math.h"
@@ -39,6 +40,17 @@ struct FrameImages {
   std::vector<uint32_t> object_id;  // Object::id at the pixel centre; 0 = background or light
   // Screen-space motion in pixels: position in this frame minus position in the previous frame.
   std::vector<std::array<float, 2>> velocity;
+  // Which technique renders the pixel-centre hit: an index into technique_names (the frame's
+  // own technique, index 0, for the background and lights).
+  std::vector<uint8_t> technique;
+  std::vector<std::string> technique_names;
+};
+
+// What one technique cost in a frame.
+struct TechniqueShare {
+  std::string name;
+  int64_t pixels = 0;  // pixels whose centre it renders
+  double seconds = 0;  // render-thread seconds spent in those pixels (performance image)
 };
 
 struct FrameStats {
@@ -52,6 +64,7 @@ struct FrameStats {
   bool bvh_swapped = false;   // a tree rebuilt in the background was swapped in at this frame
   int tiles = 0;
   Vec3 mean_rgb;
+  std::vector<TechniqueShare> techniques;  // per technique of the frame, in plan order
 };
 
 struct FrameResult {

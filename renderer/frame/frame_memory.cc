@@ -5,6 +5,7 @@
 #include "renderer/film/performance_image.h"
 #include "renderer/scene/mip_texture.h"
 #include "renderer/shade/shade_material.h"
+#include "renderer/techniques/technique_registry.h"
 
 namespace rendernode::renderer {
 
@@ -36,8 +37,9 @@ int64_t SceneMemory(const Scene& scene) {
 
 int64_t EstimateFrameMemory(const Scene& scene, const RenderSettings& settings) {
   const int64_t pixels = static_cast<int64_t>(settings.width) * settings.height;
-  // beauty 12, depth 4, normal 12, albedo 12, id 4, velocity 8, radiance sums 12, rng 8.
-  int64_t per_pixel = 72;
+  // beauty 12, depth 4, normal 12, albedo 12, id 4, velocity 8, radiance sums 12, rng 8,
+  // technique 1.
+  int64_t per_pixel = 73;
   if (settings.capture_performance) {
     per_pixel += kPiChannelCount * static_cast<int64_t>(sizeof(float));
   }
@@ -49,8 +51,23 @@ int64_t EstimateFrameMemory(const Scene& scene, const RenderSettings& settings) 
                   static_cast<int64_t>(o.mesh->triangles.size()) * (12 + 128);
     }
   }
+  // What the frame's techniques keep (VPLs, caches): each technique used once.
+  int64_t techniques = 0;
+  std::set<std::string> used = {settings.technique};
+  for (const Object& o : scene.objects) {
+    used.insert(o.technique);
+  }
+  for (const auto& [object, technique] : settings.technique_overrides) {
+    used.insert(technique);
+  }
+  for (const std::string& name : used) {
+    const TechniqueInfo* info = TechniqueRegistry::BuiltIn().Find(name);
+    if (info != nullptr && info->memory) {
+      techniques += info->memory(scene, settings);
+    }
+  }
   constexpr int64_t kFixedOverhead = 16 << 20;  // thread stacks, tile plans, Embree device
-  return pixels * per_pixel + geometry + kFixedOverhead;
+  return pixels * per_pixel + geometry + techniques + kFixedOverhead;
 }
 
 }  // namespace rendernode::renderer

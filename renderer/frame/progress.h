@@ -3,23 +3,13 @@
 #ifndef RENDERNODE_RENDERER_FRAME_PROGRESS_H_
 #define RENDERNODE_RENDERER_FRAME_PROGRESS_H_
 
-#include <atomic>
 #include <cstdint>
 
+#include "renderer/core/cancellation.h"
 #include "renderer/core/tile.h"
 #include "renderer/film/frame_images.h"
 
 namespace rendernode::renderer {
-
-// Cancellation flag shared between the host and a render. Thread-safe.
-class CancellationToken {
- public:
-  void Cancel() { cancelled_.store(true, std::memory_order_relaxed); }
-  bool IsCancelled() const { return cancelled_.load(std::memory_order_relaxed); }
-
- private:
-  std::atomic<bool> cancelled_{false};
-};
 
 struct TileProgress {
   int frame = 0;

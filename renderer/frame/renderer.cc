@@ -11,6 +11,7 @@
 #include "renderer/frame/aov.h"
 #include "renderer/frame/frame_loop.h"
 #include "renderer/frame/frame_session.h"
+#include "renderer/frame/technique_mix.h"
 #include "renderer/lights/light_set.h"
 #include "renderer/techniques/technique_registry.h"
 
@@ -19,9 +20,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-absl::Status ValidateSettings(const Scene& scene,
-                              const RenderSettings& s,
-                              const TechniqueRegistry& techniques) {
+absl::Status ValidateSettings(const Scene& scene, const RenderSettings& s) {
   if (s.width < 1 || s.height < 1) {
     return absl::InvalidArgumentError(
         absl::StrCat("resolution ", s.width, "x", s.height, " must be at least 1x1"));
@@ -41,7 +40,44 @@ absl::Status ValidateSettings(const Scene& scene,
   if (scene.camera.keys.empty()) {
     return absl::InvalidArgumentError(absl::StrCat(scene.path, ": the scene has no camera"));
   }
-  return techniques.CheckKnown(s.technique);
+  return absl::OkStatus();
+}
+
+// The frame's technique: the one named, or with several per-object choices the dispatcher.
+absl::StatusOr<std::unique_ptr<Technique>> CreateTechniques(const TechniqueRegistry& registry,
+                                                            const TechniquePlan& plan,
+                                                            const FrameInputs& inputs) {
+  std::vector<std::unique_ptr<Technique>> techniques;
+  for (const std::string& name : plan.names) {
+    RN_ASSIGN_OR_RETURN(std::unique_ptr<Technique> t, registry.Create(name, inputs));
+    techniques.push_back(std::move(t));
+  }
+  if (!plan.mixed()) {
+    return std::move(techniques[0]);
+  }
+  return std::make_unique<MixedTechnique>(inputs, plan, std::move(techniques));
+}
+
+// The technique AOV from the id AOV, and what each technique cost.
+void RecordTechniques(const TechniquePlan& plan, FrameResult* result) {
+  FrameImages& images = result->images;
+  images.technique_names = plan.names;
+  images.technique.assign(images.object_id.size(), 0);
+  result->stats.techniques.clear();
+  for (const std::string& name : plan.names) {
+    result->stats.techniques.push_back({name, 0, 0});
+  }
+  const std::vector<float>* time =
+      result->performance.width > 0 ? &result->performance[PiChannel::kTime] : nullptr;
+  for (size_t i = 0; i < images.object_id.size(); ++i) {
+    const uint32_t id = images.object_id[i];
+    const uint8_t t = id > 0 && id <= plan.of_object.size() ? plan.of_object[id - 1] : 0;
+    images.technique[i] = t;
+    ++result->stats.techniques[t].pixels;
+    if (time != nullptr) {
+      result->stats.techniques[t].seconds += (*time)[i];
+    }
+  }
 }
 
 // The accumulation to start from: `resume` after checking it fits, else an empty one.
@@ -122,7 +158,8 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
                                                   const Accumulation* resume) try {
   const TechniqueRegistry& techniques =
       options_.techniques != nullptr ? *options_.techniques : TechniqueRegistry::BuiltIn();
-  RN_RETURN_IF_ERROR(ValidateSettings(scene, settings, techniques));
+  RN_RETURN_IF_ERROR(ValidateSettings(scene, settings));
+  RN_ASSIGN_OR_RETURN(const TechniquePlan plan, PlanTechniques(scene, settings, techniques));
   const int threads =
       options_.threads > 0 ? options_.threads : tbb::this_task_arena::max_concurrency();
   RN_ASSIGN_OR_RETURN(const std::vector<TileRect> tiles, PlanTiles(settings, threads));
@@ -137,9 +174,12 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
   const CameraModel camera(scene.camera, settings.width, settings.height,
                            static_cast<float>(frame));
   const LightSet lights(scene, geometry.scene->object_transforms());
-  const FrameInputs inputs{scene, *geometry.scene, lights, settings, camera, frame};
+  const FrameInputs inputs{scene, *geometry.scene, lights, settings, camera, frame, cancel};
   RN_ASSIGN_OR_RETURN(const std::unique_ptr<Technique> technique,
-                      techniques.Create(settings.technique, inputs));
+                      CreateTechniques(techniques, plan, inputs));
+  if (cancel != nullptr && cancel->IsCancelled()) {
+    return absl::CancelledError(absl::StrCat("frame ", frame, " cancelled"));
+  }
   const AovTracer aovs(scene, *geometry.scene, camera, settings.width, settings.height, frame);
 
   RN_ASSIGN_OR_RETURN(Accumulation acc, StartingAccumulation(settings, frame, resume));
@@ -150,6 +190,7 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
   RN_RETURN_IF_ERROR(RunSamplePasses(loop, &acc, &result.images, &totals));
 
   ResolveBeauty(settings, &acc, &result);
+  RecordTechniques(plan, &result);
   result.stats.samples = totals.samples_total;
   result.stats.rays = acc.rays;
   result.stats.nonfinite_samples = acc.nonfinite_samples;

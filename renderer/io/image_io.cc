@@ -10,6 +10,7 @@
 #include <OpenImageIO/imageio.h>
 #include <absl/strings/str_cat.h>
 #include <absl/strings/str_format.h>
+#include <absl/strings/str_join.h>
 
 #include "common/status_macros.h"
 #include "common/temp_file.h"
@@ -99,7 +100,7 @@ absl::Status WriteFrameOutputs(const FrameImages& images, const FrameOutputPaths
   png.attribute("oiio:ColorSpace", "sRGB");
   RN_RETURN_IF_ERROR(WriteAtomically(paths.beauty_png, png, srgb.data(), OIIO::TypeDesc::UINT8));
 
-  constexpr int kAovChannels = 10;
+  constexpr int kAovChannels = 11;
   std::vector<float> aov(n * kAovChannels);
   for (size_t i = 0; i < n; ++i) {
     float* p = &aov[i * kAovChannels];
@@ -113,11 +114,14 @@ absl::Status WriteFrameOutputs(const FrameImages& images, const FrameOutputPaths
     p[7] = static_cast<float>(images.object_id[i]);
     p[8] = images.velocity[i][0];
     p[9] = images.velocity[i][1];
+    p[10] = images.technique.empty() ? 0.0f : static_cast<float>(images.technique[i]);
   }
   OIIO::ImageSpec aov_spec(images.width, images.height, kAovChannels, OIIO::TypeDesc::FLOAT);
-  aov_spec.channelnames = {"Z",        "N.x",      "N.y", "N.z",        "albedo.R",
-                           "albedo.G", "albedo.B", "id",  "velocity.x", "velocity.y"};
+  aov_spec.channelnames = {"Z",        "N.x", "N.y",        "N.z",        "albedo.R", "albedo.G",
+                           "albedo.B", "id",  "velocity.x", "velocity.y", "technique"};
   aov_spec.z_channel = 0;
+  // The technique channel holds indices into this list.
+  aov_spec.attribute("rendernode:techniques", absl::StrJoin(images.technique_names, ","));
   aov_spec.attribute("compression", "zip");
   return WriteAtomically(paths.aov_exr, aov_spec, aov.data(), OIIO::TypeDesc::FLOAT);
 }

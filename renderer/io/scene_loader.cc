@@ -1,5 +1,6 @@
 #include "renderer/io/scene_loader.h"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -72,6 +73,22 @@ class ObjectReader {
       return Error(Field(key), absl::StrCat("expected a string, got ", Show(v)));
     }
     return v.get<std::string>();
+  }
+
+  // A technique name ("path", "vpl", ...): lower-case letters, digits and underscores. Whether
+  // the renderer knows it is checked when a frame is planned (the loader does not know them).
+  absl::StatusOr<std::string> Technique(const std::string& key, std::string def) {
+    RN_ASSIGN_OR_RETURN(std::string name, String(key, def));
+    const bool well_formed =
+        !name.empty() && name.size() <= 32 && std::all_of(name.begin(), name.end(), [](char c) {
+          return (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_';
+        });
+    if (!well_formed) {
+      return Error(Field(key), absl::StrCat("\"", name.substr(0, 64),
+                                            "\" is not a technique name (lower-case letters, "
+                                            "digits and underscores, at most 32)"));
+    }
+    return name;
   }
 
   absl::StatusOr<double> Number(const std::string& key,
@@ -245,6 +262,17 @@ class SceneParser {
     RN_ASSIGN_OR_RETURN(const int64_t seed, r.Integer("seed", 0, 0, INT64_MAX));
     s.seed = static_cast<uint64_t>(seed);
     RN_ASSIGN_OR_RETURN(s.tile_size, r.Integer("tile_size", s.tile_size, 4, 1024));
+    RN_ASSIGN_OR_RETURN(s.technique, r.Technique("technique", s.technique));
+    RN_ASSIGN_OR_RETURN(const double blend_pixels,
+                        r.Number("blend_zone_pixels", s.blend_zone_pixels, 0.0, 256.0));
+    s.blend_zone_pixels = static_cast<float>(blend_pixels);
+    RN_ASSIGN_OR_RETURN(const double blend_alpha,
+                        r.Number("blend_alpha", s.blend_alpha, 0.01, 0.99));
+    s.blend_alpha = static_cast<float>(blend_alpha);
+    RN_ASSIGN_OR_RETURN(s.vpl_paths, r.Integer("vpl_paths", s.vpl_paths, 1, 1 << 16));
+    RN_ASSIGN_OR_RETURN(s.vpl_sets, r.Integer("vpl_sets", s.vpl_sets, 1, 64));
+    RN_ASSIGN_OR_RETURN(const double vpl_clamp, r.Number("vpl_clamp", s.vpl_clamp, 1e-4, 1.0));
+    s.vpl_clamp = static_cast<float>(vpl_clamp);
     RN_ASSIGN_OR_RETURN(const std::string filter, r.String("filter", "box"));
     if (filter == "box") {
       s.filter = PixelFilter::kBox;
@@ -782,6 +810,10 @@ class SceneParser {
       }
       options.lights = l.get<bool>();
     }
+    std::string technique;
+    if (r.Has("technique")) {
+      RN_ASSIGN_OR_RETURN(technique, r.Technique("technique", ""));
+    }
     RN_RETURN_IF_ERROR(r.CheckNoUnknownKeys());
     options.resolve = [this](const std::string& p) { return ResolveFile(p); };
     options.gate = gate_;
@@ -807,6 +839,7 @@ class SceneParser {
       o.mesh = part.mesh;
       o.material = first_material + part.material;
       o.keys = std::move(part.keys);
+      o.technique = technique;
       scene_.objects.push_back(std::move(o));
     }
     for (Light& l : g->lights) {
@@ -890,6 +923,9 @@ class SceneParser {
       o.deform.wavelength = static_cast<float>(wavelength);
       o.deform.period = static_cast<float>(period);
       RN_RETURN_IF_ERROR(d.CheckNoUnknownKeys());
+    }
+    if (r.Has("technique")) {
+      RN_ASSIGN_OR_RETURN(o.technique, r.Technique("technique", ""));
     }
     RN_RETURN_IF_ERROR(r.CheckNoUnknownKeys());
     for (const auto& [suffix, mesh, material] : parts) {

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstddef>
 
+#include "renderer/core/sampling.h"
+
 namespace rendernode::renderer {
 
 LightSet::LightSet(const Scene& scene, const std::vector<Transform>& object_to_world)
@@ -46,12 +48,7 @@ LightSet::LightSet(const Scene& scene, const std::vector<Transform>& object_to_w
   }
 }
 
-std::optional<LightSample> LightSet::SampleMesh(const MeshEmitter& e,
-                                                const Vec3& p,
-                                                std::array<float, 2> u) {
-  if (!(e.area > 0)) {
-    return std::nullopt;
-  }
+std::pair<Vec3, Vec3> LightSet::SampleMeshPoint(const MeshEmitter& e, std::array<float, 2> u) {
   // A triangle by area (reusing u[0] within its interval), then a uniform point on it.
   const size_t n = e.triangles.size();
   const auto it = std::upper_bound(e.cdf.begin(), e.cdf.end(), u[0]);
@@ -63,17 +60,91 @@ std::optional<LightSample> LightSet::SampleMesh(const MeshEmitter& e,
   const float b1 = 1 - su;
   const float b2 = u[1] * su;
   const auto& tri = e.triangles[t];
-  const Vec3 q = tri[0] * (1 - b1 - b2) + tri[1] * b1 + tri[2] * b2;
+  return {tri[0] * (1 - b1 - b2) + tri[1] * b1 + tri[2] * b2, e.normals[t]};
+}
+
+std::optional<LightSample> LightSet::SampleMesh(const MeshEmitter& e,
+                                                const Vec3& p,
+                                                std::array<float, 2> u) {
+  if (!(e.area > 0)) {
+    return std::nullopt;
+  }
+  const auto [q, normal] = SampleMeshPoint(e, u);
   Vec3 wi;
   float dist = 0;
   if (!DirectionTo(p, q, &wi, &dist)) {
     return std::nullopt;
   }
-  const float cos_l = -Dot(wi, e.normals[t]);
+  const float cos_l = -Dot(wi, normal);
   if (cos_l <= 0) {
     return std::nullopt;  // the back of the emitter
   }
   return LightSample{wi, dist, e.emission, dist * dist / (cos_l * e.area), false};
+}
+
+std::optional<EmissionSample> LightSet::SampleEmission(size_t index,
+                                                       std::array<float, 2> u_position,
+                                                       std::array<float, 2> u_direction,
+                                                       const Vec3& centre,
+                                                       float radius) const {
+  const Light& light = scene_.lights[index];
+  // A cosine-weighted direction about `n`: flux L A pi for a uniform point on area A.
+  auto lambertian = [&](const Vec3& p, const Vec3& n, const Vec3& radiance, float area) {
+    const Vec3 dir = Frame::FromNormal(n).ToWorld(SampleCosineHemisphere(u_direction));
+    return EmissionSample{p, dir, radiance * (area * kPi)};
+  };
+  // Light from infinity along `travel`: a parallel beam through the scene's bounding disk.
+  auto beam = [&](const Vec3& travel, const Vec3& radiance_over_pdf) {
+    const Frame f = Frame::FromNormal(travel);
+    const auto d = SampleUniformDisk(u_position);
+    const Vec3 p = centre - travel * radius + (f.ToWorld(Vec3(d[0], d[1], 0))) * radius;
+    return EmissionSample{p, travel, radiance_over_pdf * (kPi * radius * radius)};
+  };
+  switch (light.type) {
+    case LightType::kPoint: {
+      if (light.cos_cone_outer > -1) {
+        // Uniform in the outer cone, weighted by the soft edge.
+        const float cos_t = 1 - u_direction[0] * (1 - light.cos_cone_outer);
+        const float sin_t = std::sqrt(std::max(0.0f, 1 - cos_t * cos_t));
+        const float phi = 2 * kPi * u_direction[1];
+        const Vec3 local(sin_t * std::cos(phi), sin_t * std::sin(phi), cos_t);
+        const Vec3 dir = Frame::FromNormal(light.spot_direction).ToWorld(local);
+        float edge = 1;
+        if (cos_t < light.cos_cone_inner) {
+          const float t =
+              (cos_t - light.cos_cone_outer) / (light.cos_cone_inner - light.cos_cone_outer);
+          edge = t * t * (3 - 2 * t);
+        }
+        const float solid_angle = 2 * kPi * (1 - light.cos_cone_outer);
+        return EmissionSample{light.position, dir, light.intensity * (edge * solid_angle)};
+      }
+      return EmissionSample{light.position, SampleUniformSphere(u_direction),
+                            light.intensity * (4 * kPi)};
+    }
+    case LightType::kQuad: {
+      const Vec3 p = light.corner + light.edge_u * u_position[0] + light.edge_v * u_position[1];
+      const Vec3 c = Cross(light.edge_u, light.edge_v);
+      return lambertian(p, Normalize(c), light.radiance, Length(c));
+    }
+    case LightType::kMesh: {
+      const MeshEmitter& e = emitters_[static_cast<size_t>(emitter_of_light_[index])];
+      if (!(e.area > 0)) {
+        return std::nullopt;
+      }
+      const auto [p, n] = SampleMeshPoint(e, u_position);
+      return lambertian(p, n, e.emission, e.area);
+    }
+    case LightType::kDirectional:
+      return beam(light.direction, light.radiance);
+    case LightType::kEnvironment: {
+      const auto sample = SampleLight(light, centre, u_direction);
+      if (!sample || !(sample->pdf > 0)) {
+        return std::nullopt;
+      }
+      return beam(-sample->wi, sample->radiance / sample->pdf);
+    }
+  }
+  return std::nullopt;
 }
 
 float LightSet::MeshPdf(int light, const Vec3& p, const Vec3& q, const Vec3& ng) const {

@@ -7,6 +7,7 @@
 #include <array>
 #include <cstddef>
 #include <optional>
+#include <utility>
 #include <vector>
 
 #include "renderer/core/transform.h"
@@ -14,6 +15,15 @@
 #include "renderer/scene/scene.h"
 
 namespace rendernode::renderer {
+
+// A ray of light leaving a light, for techniques that trace light paths (VPLs). `power` is the
+// flux the ray carries: emitted radiance times |cos| over the position and direction pdfs
+// (the light's selection probability not included).
+struct EmissionSample {
+  Vec3 p;
+  Vec3 dir;
+  Vec3 power;
+};
 
 class LightSet {
  public:
@@ -37,6 +47,15 @@ class LightSet {
     return SampleLight(light, p, u);
   }
 
+  // Samples a ray leaving light `index`. Lights at infinity (directional, environment) start
+  // their rays on a disk of `radius` around `centre` facing the light (the scene's bounding
+  // sphere). Empty when the sample carries nothing.
+  std::optional<EmissionSample> SampleEmission(size_t index,
+                                               std::array<float, 2> u_position,
+                                               std::array<float, 2> u_direction,
+                                               const Vec3& centre,
+                                               float radius) const;
+
   // The environment light, or null.
   const Light* environment() const {
     return environment_ >= 0 ? &scene_.lights[static_cast<size_t>(environment_)] : nullptr;
@@ -56,6 +75,8 @@ class LightSet {
     float area = 0;
     Vec3 emission;
   };
+  // A triangle by area and a uniform point on it: (point, normal).
+  static std::pair<Vec3, Vec3> SampleMeshPoint(const MeshEmitter& emitter, std::array<float, 2> u);
   static std::optional<LightSample> SampleMesh(const MeshEmitter& emitter,
                                                const Vec3& p,
                                                std::array<float, 2> u);

@@ -7,6 +7,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "renderer/core/tile.h"
@@ -45,6 +46,21 @@ struct RenderSettings {
   // The technique that renders the beauty, by its registry name (techniques/); "path" is the
   // unbiased reference.
   std::string technique = "path";
+  // Per-object technique overrides (object name, technique), applied over the scene's choices;
+  // a job's `--technique OBJECT=NAME`. Later entries win.
+  std::vector<std::pair<std::string, std::string>> technique_overrides;
+  // Width of the blend zone where objects of different techniques meet, in pixels on screen
+  // (so in world units it grows with the distance to the camera); 0 turns blending off.
+  float blend_zone_pixels = 6;
+  // Control factor of the blend: the share the more expensive technique keeps at the middle of
+  // a zone (0.5 = plain linear cross-fade).
+  float blend_alpha = 0.5f;
+  // Technique "vpl": light paths per light set, light sets (each camera sample gathers one),
+  // and the clamping distance as a fraction of the scene's diagonal (the geometry term is
+  // clamped at 1/d^2; the clamped energy is restored by bias compensation).
+  int vpl_paths = 64;
+  int vpl_sets = 4;
+  float vpl_clamp = 0.05f;
   int width = 512;
   int height = 512;
   int samples_per_pixel = 64;

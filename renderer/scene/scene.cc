@@ -116,4 +116,24 @@ void Object::DeformedMesh(float frame,
                     });
 }
 
+Bounds3 WorldBounds(const Object& object, const Transform& object_to_world) {
+  Bounds3 local;
+  for (const Vec3& p : object.mesh->positions) {
+    local.Extend(p);
+  }
+  Bounds3 world;
+  if (local.empty()) {
+    return world;
+  }
+  const float pad = std::abs(object.deform.amplitude);
+  local.lo = local.lo - Vec3(pad);
+  local.hi = local.hi + Vec3(pad);
+  for (int c = 0; c < 8; ++c) {
+    world.Extend(object_to_world.Point(Vec3((c & 1) ? local.hi.x : local.lo.x,
+                                            (c & 2) ? local.hi.y : local.lo.y,
+                                            (c & 4) ? local.hi.z : local.lo.z)));
+  }
+  return world;
+}
+
 }  // namespace rendernode::renderer

@@ -5,6 +5,7 @@
 #define RENDERNODE_RENDERER_SCENE_SCENE_H_
 
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -83,6 +84,9 @@ struct Object {
   int material = 0;            // index into Scene::materials
   std::vector<RigidKey> keys;  // sorted by frame, at least one
   WaveDeform deform;
+  // Technique that renders what the camera sees of this object (techniques/); empty: the
+  // frame's (RenderSettings::technique).
+  std::string technique;
 
   Transform TransformAt(float frame) const;
   bool deforms() const { return deform.amplitude != 0; }
@@ -132,6 +136,20 @@ struct Scene {
   std::vector<Light> lights;
   std::vector<std::string> warnings;  // e.g. what a shade-tree backend cannot honour
 };
+
+// An axis-aligned box; empty (lo > hi) until extended.
+struct Bounds3 {
+  Vec3 lo{std::numeric_limits<float>::max()};
+  Vec3 hi{-std::numeric_limits<float>::max()};
+  void Extend(const Vec3& p) {
+    lo = Min(lo, p);
+    hi = Max(hi, p);
+  }
+  bool empty() const { return lo.x > hi.x; }
+};
+
+// World bounds of `object` placed by `object_to_world` (a deforming mesh's by its amplitude).
+Bounds3 WorldBounds(const Object& object, const Transform& object_to_world);
 
 // Interpolates rigid keys (translation and scale linearly, rotation by slerp).
 Transform InterpolateRigid(const std::vector<RigidKey>& keys, float frame);

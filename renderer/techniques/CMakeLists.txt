@@ -1,4 +1,4 @@
 # Rendering techniques behind one interface, created by name from the registry.
 rendernode_folder_library(renderer techniques
-    SOURCES technique_registry.cc path/path_tracer.cc
+    SOURCES technique_registry.cc path/path_tracer.cc vpl/vpl.cc
     PUBLIC rendernode::renderer_lights rendernode::renderer_materials)

@@ -12,6 +12,7 @@
 #define RENDERNODE_RENDERER_TECHNIQUES_TECHNIQUE_H_
 
 #include "renderer/camera/camera.h"
+#include "renderer/core/cancellation.h"
 #include "renderer/core/math.h"
 #include "renderer/film/performance_image.h"
 #include "renderer/scene/render_settings.h"
@@ -31,6 +32,9 @@ struct FrameInputs {
   const RenderSettings& settings;
   const CameraModel& camera;
   int frame = 0;
+  // Fired when the frame is cancelled: a technique's preparation (light paths, cache priming)
+  // checks it and stops early; the frame is then discarded. May be null.
+  const CancellationToken* cancel = nullptr;
 };
 
 class Technique {

@@ -4,6 +4,7 @@
 #include <absl/strings/str_join.h>
 
 #include "renderer/techniques/path/path_tracer.h"
+#include "renderer/techniques/vpl/vpl.h"
 
 namespace rendernode::renderer {
 
@@ -12,6 +13,7 @@ const TechniqueRegistry& TechniqueRegistry::BuiltIn() {
     auto* r = new TechniqueRegistry;
     // A failure here is a programming error (two built-ins with one name), not input.
     (void)r->Register(PathTracerInfo());
+    (void)r->Register(VplInfo());
     return r;
   }();
   return *registry;

@@ -3,6 +3,7 @@
 #ifndef RENDERNODE_RENDERER_TECHNIQUES_TECHNIQUE_REGISTRY_H_
 #define RENDERNODE_RENDERER_TECHNIQUES_TECHNIQUE_REGISTRY_H_
 
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
@@ -20,7 +21,16 @@ struct TechniqueInfo {
   std::string name;     // lower-case identifier, unique in a registry
   std::string summary;  // one line for users: what it computes and, if biased, how
   bool unbiased = false;
+  // Expected cost per camera sample relative to the others (path tracing 100): which side of a
+  // blend zone is "the more expensive technique" until the cost model has measured them.
+  int relative_cost = 100;
   std::function<absl::StatusOr<std::unique_ptr<Technique>>(const FrameInputs&)> create;
+  // Why the technique cannot render what the camera sees of a surface of this material, or
+  // empty when it can. Unset: it renders every material.
+  std::function<std::string(const Material&)> cannot_render;
+  // Memory (bytes) the technique needs for a frame beyond the frame's images and geometry.
+  // Unset: none worth counting.
+  std::function<int64_t(const Scene&, const RenderSettings&)> memory;
 };
 
 // Not thread-safe while registering; Find/Create are safe to call concurrently afterwards.

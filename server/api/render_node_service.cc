@@ -201,6 +201,12 @@ void ToProto(const JobSnapshot& snap, v1::Job* job) {
   s->set_priority(r.priority);
   s->set_deadline(r.deadline);
   s->set_memory_limit_mb(r.memory_limit_bytes >> 20);
+  s->set_technique(r.technique);
+  for (const auto& [object, technique] : DecodeTechniqueOverrides(r.technique_overrides)) {
+    v1::TechniqueOverride* o = s->add_technique_overrides();
+    o->set_object(object);
+    o->set_technique(technique);
+  }
   switch (renderer::ParseSubdivision(r.subdivision)) {
     case renderer::Subdivision::kFixed:
       s->set_subdivision(v1::SUBDIVISION_FIXED);
@@ -326,6 +332,10 @@ grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
     }
     r.memory_limit_bytes = request->memory_limit_mb() << 20;
     r.bundle_id = request->bundle_id();
+    r.technique = request->technique();
+    for (const v1::TechniqueOverride& o : request->technique_overrides()) {
+      r.technique_overrides.emplace_back(o.object(), o.technique());
+    }
     absl::StatusOr<JobSnapshot> snap =
         jobs_.Submit(r, [context] { return context->IsCancelled(); });
     if (!snap.ok()) {

@@ -7,6 +7,7 @@
 #include <optional>
 
 #include <absl/strings/str_cat.h>
+#include <absl/strings/str_split.h>
 #include <spdlog/spdlog.h>
 
 #include "common/status_macros.h"
@@ -327,7 +328,7 @@ db::FrameRecord RenderPipeline::Run(const FrameTask& task, FrameHost& host) {
     return frame;
   }
   host.Changed();
-  renderer::RenderSettings settings = SettingsFor(job);
+  renderer::RenderSettings settings = SettingsFor(job, task.scene.settings);
   settings.samples_per_pass = config_.checkpoint.samples_per_pass;
   const std::string checkpoint = CheckpointPath(config_.state_dir, job.id, frame.frame);
   std::optional<renderer::Accumulation> resume = Resume(job, frame.frame, checkpoint);
@@ -395,8 +396,34 @@ db::FrameRecord RenderPipeline::Run(const FrameTask& task, FrameHost& host) {
 
 }  // namespace
 
-renderer::RenderSettings SettingsFor(const db::JobRecord& job) {
-  renderer::RenderSettings s;
+std::string EncodeTechniqueOverrides(
+    const std::vector<std::pair<std::string, std::string>>& overrides) {
+  std::string text;
+  for (const auto& [object, technique] : overrides) {
+    absl::StrAppend(&text, text.empty() ? "" : "\n", object, "=", technique);
+  }
+  return text;
+}
+
+std::vector<std::pair<std::string, std::string>> DecodeTechniqueOverrides(const std::string& text) {
+  std::vector<std::pair<std::string, std::string>> overrides;
+  for (const absl::string_view line : absl::StrSplit(text, '\n', absl::SkipEmpty())) {
+    const size_t eq = line.rfind('=');
+    if (eq != absl::string_view::npos) {
+      overrides.emplace_back(std::string(line.substr(0, eq)), std::string(line.substr(eq + 1)));
+    }
+  }
+  return overrides;
+}
+
+renderer::RenderSettings SettingsFor(const db::JobRecord& job,
+                                     const renderer::RenderSettings& scene_settings) {
+  // The scene's settings the job does not carry (technique parameters, blend zones) stay.
+  renderer::RenderSettings s = scene_settings;
+  s.cost_map.reset();
+  s.region.reset();
+  s.technique = job.technique;
+  s.technique_overrides = DecodeTechniqueOverrides(job.technique_overrides);
   s.width = job.width;
   s.height = job.height;
   s.samples_per_pixel = job.samples_per_pixel;

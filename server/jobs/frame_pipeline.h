@@ -72,7 +72,8 @@ std::unique_ptr<FramePipeline> MakeRenderPipeline(db::JobStore& store,
                                                   int64_t frame_memory_limit);
 
 // The render settings a stored job asks for (the technique's own defaults elsewhere).
-renderer::RenderSettings SettingsFor(const db::JobRecord& job);
+renderer::RenderSettings SettingsFor(const db::JobRecord& job,
+                                     const renderer::RenderSettings& scene_settings);
 // Where frame `frame` of job `job_id` checkpoints under the state directory.
 std::string CheckpointPath(const std::string& state_dir, const std::string& job_id, int frame);
 

@@ -742,7 +742,7 @@ absl::StatusOr<FrameEstimate> JobManager::Estimate(const JobRequest& request,
   db::JobRecord job;
   RN_RETURN_IF_ERROR(validator_.ForClient(validator_.Validate(request, &job)));
   RN_ASSIGN_OR_RETURN(const renderer::Scene scene, validator_.LoadAllowedScene(job.scene_path));
-  const renderer::RenderSettings settings = SettingsFor(job);
+  const renderer::RenderSettings settings = SettingsFor(job, scene.settings);
   const int wanted = frame != 0 ? frame : job.frame_start;
   RN_ASSIGN_OR_RETURN(const CostPrediction prediction,
                       estimator_->PredictFrame(scene, wanted, settings, PredictionUse::kEstimate));

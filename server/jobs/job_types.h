@@ -35,7 +35,15 @@ struct JobRequest {
   double deadline = 0;
   int64_t memory_limit_bytes = 0;  // 0: the node's limit
   std::string bundle_id;           // an uploaded bundle instead of scene_path
+  std::string technique;           // empty: the scene's
+  std::vector<std::pair<std::string, std::string>> technique_overrides;  // (object, technique)
 };
+
+// A job's technique overrides as stored ("OBJECT=NAME" lines) and back. Technique names hold
+// no '=', so a line splits at its last one; object names are checked free of line breaks.
+std::string EncodeTechniqueOverrides(
+    const std::vector<std::pair<std::string, std::string>>& overrides);
+std::vector<std::pair<std::string, std::string>> DecodeTechniqueOverrides(const std::string& text);
 
 // A frame's predicted cost, and its split into equal-cost regions when asked.
 struct FrameEstimate {

@@ -12,6 +12,7 @@
 
 #include "common/status_macros.h"
 #include "renderer/frame/frame_memory.h"
+#include "renderer/frame/technique_mix.h"
 #include "renderer/io/file_gate.h"
 #include "renderer/io/resource_manager.h"
 #include "renderer/io/scene_loader.h"
@@ -154,7 +155,7 @@ absl::Status JobValidator::CheckMemory(const JobRequest& r,
                                                      frame_memory_limit_ >> 20, " MiB"));
   }
   job->memory_limit_bytes = r.memory_limit_bytes;
-  const renderer::RenderSettings settings = SettingsFor(*job);
+  const renderer::RenderSettings settings = SettingsFor(*job, scene.settings);
   const int64_t needed =
       renderer::EstimateFrameMemory(scene, settings) + renderer::SceneMemory(scene);
   const int64_t limit = r.memory_limit_bytes > 0 ? r.memory_limit_bytes : frame_memory_limit_;
@@ -165,6 +166,29 @@ absl::Status JobValidator::CheckMemory(const JobRequest& r,
         " MiB"));
   }
   return absl::OkStatus();
+}
+
+absl::Status JobValidator::CheckTechniques(const JobRequest& r,
+                                           const renderer::Scene& scene,
+                                           db::JobRecord* job) const {
+  constexpr size_t kMaxOverrides = 4096;
+  if (r.technique_overrides.size() > kMaxOverrides) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        r.technique_overrides.size(), " technique overrides; at most ", kMaxOverrides));
+  }
+  for (const auto& [object, technique] : r.technique_overrides) {
+    RN_RETURN_IF_ERROR(CheckName(object, "technique override object"));  // no line breaks
+    if (object.empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("technique override \"=", technique, "\" names no object"));
+    }
+  }
+  job->technique = r.technique.empty() ? scene.settings.technique : r.technique;
+  job->technique_overrides = EncodeTechniqueOverrides(r.technique_overrides);
+  // The plan the frames will make: unknown techniques and objects, and materials a technique
+  // cannot render, are refused now, naming the object.
+  const renderer::RenderSettings settings = SettingsFor(*job, scene.settings);
+  return renderer::PlanTechniques(scene, settings, renderer::TechniqueRegistry::BuiltIn()).status();
 }
 
 absl::Status JobValidator::CheckRegion(const JobRequest& r, db::JobRecord* job) const {
@@ -240,6 +264,7 @@ absl::Status JobValidator::Validate(const JobRequest& r, db::JobRecord* job) con
   }
   job->priority = r.priority;
   job->deadline = r.deadline;
+  RN_RETURN_IF_ERROR(CheckTechniques(r, scene, job));
   RN_RETURN_IF_ERROR(CheckMemory(r, scene, job));
   RN_RETURN_IF_ERROR(CheckRegion(r, job));
   return CheckOutputDir(r, job);

@@ -65,6 +65,10 @@ class JobValidator {
   absl::Status CheckMemory(const JobRequest& r,
                            const renderer::Scene& scene,
                            db::JobRecord* job) const;
+  // The frame's technique and the overrides, checked against the scene's objects.
+  absl::Status CheckTechniques(const JobRequest& r,
+                               const renderer::Scene& scene,
+                               db::JobRecord* job) const;
   absl::Status CheckRegion(const JobRequest& r, db::JobRecord* job) const;
   absl::Status CheckOutputDir(const JobRequest& r, db::JobRecord* job) const;
 

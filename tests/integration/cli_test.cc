@@ -9,6 +9,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "renderer/io/image_io.h"
 #include "tests/integration/daemon_process.h"
 #include "tests/test_util.h"
 #include "tests/zip_writer.h"
@@ -118,6 +119,44 @@ TEST_F(CliTest, ExitCodesDistinguishUsageRejectionAndConnectionErrors) {
   EXPECT_EQ(Cli("render --help", &out), 0);
   EXPECT_THAT(out, HasSubstr("--max-depth"));
   EXPECT_THAT(out, HasSubstr("Exit codes"));
+}
+
+TEST_F(CliTest, RendersObjectsWithTheirOwnTechniques) {
+  std::string out;
+  const std::string scene = SourcePath("scenes/cornell-box/scene.json");
+  ASSERT_EQ(Cli("render " + scene +
+                    " --spp 2 --resolution 24x24 --technique tall_block=vpl --technique "
+                    "floor=vpl --out " +
+                    dir_.File("mixed"),
+                &out),
+            0)
+      << out;
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(out, m, std::regex("submitted job ([0-9a-f]+)")));
+  ASSERT_EQ(Cli("job " + m[1].str(), &out), 0);
+  EXPECT_THAT(out, HasSubstr("technique path  tall_block=vpl  floor=vpl"));
+  // The technique AOV says which pixels the VPLs rendered.
+  absl::StatusOr<renderer::DecodedImage> aovs =
+      renderer::ReadImage(dir_.File("mixed/cornell-box.0001.aovs.exr"));
+  ASSERT_TRUE(aovs.ok()) << aovs.status();
+  const auto& names = aovs->channel_names;
+  const size_t t =
+      static_cast<size_t>(std::find(names.begin(), names.end(), "technique") - names.begin());
+  ASSERT_LT(t, names.size());
+  int vpl_pixels = 0;
+  for (size_t i = 0; i < 24 * 24; ++i) {
+    vpl_pixels += aovs->pixels[i * names.size() + t] == 1;
+  }
+  EXPECT_GT(vpl_pixels, 24 * 24 / 8);
+  EXPECT_LT(vpl_pixels, 24 * 24);
+
+  // Refused at submission, naming what is wrong; nothing is queued.
+  EXPECT_EQ(Cli("render " + scene + " --technique ghost=vpl", &out), 2);
+  EXPECT_THAT(out, HasSubstr("no object named \"ghost\""));
+  EXPECT_EQ(Cli("render " + scene + " --technique floor=photons", &out), 2);
+  EXPECT_THAT(out, HasSubstr("object \"floor\": unknown technique \"photons\""));
+  EXPECT_EQ(Cli("render " + scene + " --technique =vpl", &out), 2);
+  EXPECT_THAT(out, HasSubstr("--technique"));
 }
 
 TEST_F(CliTest, ACancelledJobExitsWithJobFailure) {

@@ -86,9 +86,9 @@ TEST(OutputsTest, WritesDecodableExrPngAndAovChannels) {
 
   absl::StatusOr<DecodedImage> aov = ReadImage(paths.aov_exr);
   ASSERT_TRUE(aov.ok());
-  const std::vector<std::string> expected = {"Z",          "N.x",       "N.y",      "N.z",
-                                             "albedo.R",   "albedo.G",  "albedo.B", "id",
-                                             "velocity.x", "velocity.y"};
+  const std::vector<std::string> expected = {"Z",          "N.x",        "N.y",      "N.z",
+                                             "albedo.R",   "albedo.G",   "albedo.B", "id",
+                                             "velocity.x", "velocity.y", "technique"};
   // OpenEXR keeps channels sorted by name, so look them up by name.
   EXPECT_THAT(aov->channel_names, ::testing::UnorderedElementsAreArray(expected));
   const auto channel = [&](const std::string& name) {
@@ -101,6 +101,8 @@ TEST(OutputsTest, WritesDecodableExrPngAndAovChannels) {
   EXPECT_FLOAT_EQ(aov->pixels[pixel * n + channel("id")],
                   static_cast<float>(frame->images.object_id[pixel]));
   EXPECT_FLOAT_EQ(aov->pixels[pixel * n + channel("N.z")], frame->images.normal[pixel].z);
+  EXPECT_FLOAT_EQ(aov->pixels[pixel * n + channel("technique")], 0);  // "path", the only one
+  EXPECT_EQ(frame->images.technique_names, std::vector<std::string>{"path"});
   // No temporary files are left behind.
   int files = 0;
   for (const auto& entry : std::filesystem::directory_iterator(dir.File("out/nested"))) {

@@ -59,9 +59,9 @@ Scene LoadTestScene(ResourceManager& resources) {
   return scene.ok() ? *std::move(scene) : Scene{};
 }
 
-TEST(TechniqueRegistryTest, TheBuiltInsAreThePathTracer) {
+TEST(TechniqueRegistryTest, TheBuiltInsAreThePathTracerAndVpl) {
   const TechniqueRegistry& registry = TechniqueRegistry::BuiltIn();
-  EXPECT_THAT(registry.Names(), ElementsAre("path"));
+  EXPECT_THAT(registry.Names(), ElementsAre("path", "vpl"));
   const TechniqueInfo* path = registry.Find("path");
   ASSERT_NE(path, nullptr);
   EXPECT_TRUE(path->unbiased);

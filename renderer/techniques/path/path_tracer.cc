@@ -6,6 +6,7 @@
 
 #include "renderer/core/sampling.h"
 #include "renderer/materials/surface_shading.h"
+#include "renderer/techniques/direct_light.h"
 
 namespace rendernode::renderer {
 namespace {
@@ -20,55 +21,6 @@ PathTracer::PathTracer(const FrameInputs& inputs)
       lights_(inputs.lights),
       settings_(inputs.settings),
       pixel_spread_(PixelSpreadAngle(inputs.scene.camera, inputs.settings.height)) {}
-
-Vec3 PathTracer::Offset(const SurfaceHit& hit, const Vec3& dir) const {
-  // Proportional to the coordinates' magnitude, so float rounding at the hit point never puts
-  // the new origin behind the surface.
-  const float scale = std::max({1.0f, std::abs(hit.p.x), std::abs(hit.p.y), std::abs(hit.p.z)});
-  const float eps = epsilon_ * scale;
-  return hit.p + hit.ng * (Dot(dir, hit.ng) > 0 ? eps : -eps);
-}
-
-Vec3 PathTracer::SampleDirect(const Bsdf& bsdf,
-                              const Frame& frame,
-                              const Vec3& wo,
-                              const SurfaceHit& hit,
-                              bool transmissive,
-                              Pcg32& rng,
-                              WorkCounters* counters) const {
-  const size_t index = lights_.Select(rng.NextFloat());
-  const auto u = rng.Next2D();
-  const auto ls = lights_.Sample(index, hit.p, u);
-  if (!ls || (!transmissive && Dot(ls->wi, hit.ng) <= 0)) {
-    return Vec3(0);
-  }
-  const Vec3 wi = frame.ToLocal(ls->wi);
-  const Vec3 f = bsdf.Eval(wo, wi) * std::abs(wi.z);
-  if (IsBlack(f) || IsBlack(ls->radiance)) {
-    return Vec3(0);
-  }
-  const Vec3 origin = Offset(hit, ls->wi);
-  Vec3 shadow_dir = ls->wi;
-  float t_max = kInfinity;
-  if (std::isfinite(ls->distance)) {
-    // Aim from the offset origin at the sampled point and stop just short of it, so the
-    // light's own geometry never counts as an occluder.
-    const Vec3 to_light = (hit.p + ls->wi * ls->distance) - origin;
-    const float length = Length(to_light);
-    shadow_dir = to_light / length;
-    t_max = length * (1 - 1e-4f);
-  }
-  ++counters->rays;
-  if (geometry_.Occluded(origin, shadow_dir, t_max, hit.time)) {
-    return Vec3(0);
-  }
-  const float select_pdf = lights_.SelectPdf();
-  const float light_pdf = select_pdf * ls->pdf;
-  const float weight = (ls->delta || settings_.light_sampling == LightSampling::kLightOnly)
-                           ? 1.0f
-                           : PowerHeuristic(light_pdf, bsdf.Pdf(wo, wi));
-  return f * ls->radiance * (weight / light_pdf);
-}
 
 Vec3 PathTracer::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* counters) const {
   const Vec3& origin = ray.origin;
@@ -145,7 +97,8 @@ Vec3 PathTracer::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* counters) co
     const AnyBsdf any_bsdf = MakeBsdf(material, shading);
     const Bsdf& bsdf = any_bsdf.get();
     if (mode != LightSampling::kBsdfOnly && !bsdf.IsDelta() && !lights_.empty()) {
-      radiance += beta * SampleDirect(bsdf, frame, wo, hit, transmissive, rng, counters);
+      radiance += beta * SampleDirectLight(lights_, geometry_, mode, bsdf, frame, wo, hit,
+                                           transmissive, rng, counters);
     }
     const float u_lobe = rng.NextFloat();
     const auto sample = bsdf.Sample(wo, u_lobe, rng.Next2D());
@@ -167,7 +120,7 @@ Vec3 PathTracer::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* counters) co
       }
       beta *= 1 / (1 - q);
     }
-    o = Offset(hit, wi);
+    o = OffsetRayOrigin(hit, wi);
     d = wi;
   }
   return radiance;

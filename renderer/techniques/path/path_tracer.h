@@ -30,21 +30,10 @@ class PathTracer final : public Technique {
   Vec3 Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) const override;
 
  private:
-  // Next-event estimate at a surface point, MIS-weighted against BSDF sampling.
-  Vec3 SampleDirect(const Bsdf& bsdf,
-                    const Frame& frame,
-                    const Vec3& wo,
-                    const SurfaceHit& hit,
-                    bool transmissive,
-                    Pcg32& rng,
-                    WorkCounters* counters) const;
-  Vec3 Offset(const SurfaceHit& hit, const Vec3& dir) const;
-
   const Scene& scene_;
   const EmbreeScene& geometry_;
   const LightSet& lights_;
   const RenderSettings& settings_;
-  float epsilon_ = 1e-4f;   // ray offset, scaled with the scene
   float pixel_spread_ = 0;  // angle a pixel subtends at the camera (radians)
 };
 

@@ -1,0 +1,240 @@
+#include "renderer/frame/technique_mix.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include <absl/strings/str_cat.h>
+
+#include "renderer/core/sampling.h"
+#include "renderer/geometry/embree_scene.h"
+
+namespace rendernode::renderer {
+namespace {
+
+// Pairs of objects examined for blend zones at most; a scene with more object pairs of
+// different techniques renders without zones beyond them (each pair is a bounds test per
+// frame, and per camera ray for the objects near it).
+constexpr size_t kMaxZonePairs = size_t{1} << 22;
+
+// Whether `object_name` is `entry` or one of the parts an entry of that name made
+// ("entry/shape", "entry/node/primitive").
+bool NamesObject(const std::string& entry, const std::string& object_name) {
+  return object_name == entry ||
+         (object_name.size() > entry.size() && object_name.compare(0, entry.size(), entry) == 0 &&
+          object_name[entry.size()] == '/');
+}
+
+float DistanceToBox(const Vec3& p, const Vec3& lo, const Vec3& hi) {
+  const float dx = std::max({lo.x - p.x, 0.0f, p.x - hi.x});
+  const float dy = std::max({lo.y - p.y, 0.0f, p.y - hi.y});
+  const float dz = std::max({lo.z - p.z, 0.0f, p.z - hi.z});
+  return std::sqrt(dx * dx + dy * dy + dz * dz);
+}
+
+float BoxGap(const Vec3& alo, const Vec3& ahi, const Vec3& blo, const Vec3& bhi) {
+  const float dx = std::max({blo.x - ahi.x, 0.0f, alo.x - bhi.x});
+  const float dy = std::max({blo.y - ahi.y, 0.0f, alo.y - bhi.y});
+  const float dz = std::max({blo.z - ahi.z, 0.0f, alo.z - bhi.z});
+  return std::sqrt(dx * dx + dy * dy + dz * dz);
+}
+
+uint64_t NameStream(const std::string& name) {
+  uint64_t h = 1469598103934665603ULL;  // FNV-1a
+  for (const char c : name) {
+    h = (h ^ static_cast<unsigned char>(c)) * 1099511628211ULL;
+  }
+  return h;
+}
+
+}  // namespace
+
+absl::StatusOr<TechniquePlan> PlanTechniques(const Scene& scene,
+                                             const RenderSettings& settings,
+                                             const TechniqueRegistry& registry) {
+  TechniquePlan plan;
+  auto index_of = [&](const std::string& name) {
+    const auto it = std::find(plan.names.begin(), plan.names.end(), name);
+    if (it != plan.names.end()) {
+      return static_cast<uint8_t>(it - plan.names.begin());
+    }
+    plan.names.push_back(name);
+    plan.relative_cost.push_back(registry.Find(name)->relative_cost);
+    return static_cast<uint8_t>(plan.names.size() - 1);
+  };
+  if (const absl::Status known = registry.CheckKnown(settings.technique); !known.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(scene.path, ": the frame's technique: ", known.message()));
+  }
+  index_of(settings.technique);
+  std::vector<std::string> chosen(scene.objects.size());
+  for (size_t i = 0; i < scene.objects.size(); ++i) {
+    chosen[i] =
+        scene.objects[i].technique.empty() ? settings.technique : scene.objects[i].technique;
+  }
+  for (const auto& [object, technique] : settings.technique_overrides) {
+    bool matched = false;
+    for (size_t i = 0; i < scene.objects.size(); ++i) {
+      if (NamesObject(object, scene.objects[i].name)) {
+        chosen[i] = technique;
+        matched = true;
+      }
+    }
+    if (!matched) {
+      return absl::InvalidArgumentError(absl::StrCat("technique override \"", object, "=",
+                                                     technique, "\": ", scene.path,
+                                                     " has no object named \"", object, "\""));
+    }
+  }
+  plan.of_object.resize(scene.objects.size());
+  for (size_t i = 0; i < scene.objects.size(); ++i) {
+    const Object& o = scene.objects[i];
+    const TechniqueInfo* info = registry.Find(chosen[i]);
+    if (info == nullptr) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          scene.path, ": object \"", o.name, "\": ", registry.CheckKnown(chosen[i]).message()));
+    }
+    const Material& material = scene.materials[static_cast<size_t>(o.material)];
+    if (info->cannot_render) {
+      if (const std::string why = info->cannot_render(material); !why.empty()) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(scene.path, ": object \"", o.name, "\": technique \"", chosen[i],
+                         "\" cannot render its material \"", material.name, "\": ", why));
+      }
+    }
+    if (plan.names.size() == 255 &&
+        std::find(plan.names.begin(), plan.names.end(), chosen[i]) == plan.names.end()) {
+      return absl::InvalidArgumentError("more than 255 techniques in one frame");
+    }
+    plan.of_object[i] = index_of(chosen[i]);
+  }
+  return plan;
+}
+
+Vec3 BlendZoneColor(const Vec3& c_o, const Vec3& c_n, float t_n, float alpha) {
+  const float w_o = alpha * (1 - t_n);
+  const float w_n = (1 - alpha) * t_n;
+  return (c_o * w_o + c_n * w_n) / (w_o + w_n);
+}
+
+float BlendZoneShare(float distance, float width) {
+  if (!(width > 0) || distance >= width / 2) {
+    return 0;
+  }
+  return 0.5f * (1 - distance / (width / 2));
+}
+
+MixedTechnique::MixedTechnique(const FrameInputs& inputs,
+                               const TechniquePlan& plan,
+                               std::vector<std::unique_ptr<Technique>> techniques)
+    : geometry_(inputs.geometry),
+      plan_(plan),
+      techniques_(std::move(techniques)),
+      zone_pixels_(inputs.settings.blend_zone_pixels),
+      alpha_(inputs.settings.blend_alpha),
+      pixel_spread_(PixelSpreadAngle(inputs.scene.camera, inputs.settings.height)) {
+  for (const std::string& name : plan.names) {
+    stream_of_technique_.push_back(NameStream(name));
+  }
+  if (zone_pixels_ <= 0) {
+    return;
+  }
+  const Scene& scene = inputs.scene;
+  const std::vector<Transform>& transforms = geometry_.object_transforms();
+  bounds_.resize(scene.objects.size());
+  float farthest = 0;  // from the camera, over every object's bounds
+  const Vec3 eye = inputs.camera.pose().position;
+  for (size_t i = 0; i < scene.objects.size(); ++i) {
+    const Bounds3 b =
+        WorldBounds(scene.objects[i], i < transforms.size() ? transforms[i] : Transform{});
+    const Bounds world{b.lo, b.hi};
+    for (int c = 0; c < 8; ++c) {
+      farthest =
+          std::max(farthest, Length(Vec3((c & 1) ? b.hi.x : b.lo.x, (c & 2) ? b.hi.y : b.lo.y,
+                                         (c & 4) ? b.hi.z : b.lo.z) -
+                                    eye));
+    }
+    bounds_[i] = world;
+  }
+  // The widest a zone can be anywhere in the frame bounds the pairs worth keeping.
+  const float max_half_width = 0.5f * zone_pixels_ * pixel_spread_ * farthest;
+  neighbours_.resize(scene.objects.size());
+  size_t pairs = 0;
+  for (size_t a = 0; a < scene.objects.size() && pairs < kMaxZonePairs; ++a) {
+    for (size_t b = a + 1; b < scene.objects.size() && pairs < kMaxZonePairs; ++b) {
+      if (plan.of_object[a] == plan.of_object[b]) {
+        continue;
+      }
+      ++pairs;
+      if (BoxGap(bounds_[a].lo, bounds_[a].hi, bounds_[b].lo, bounds_[b].hi) <= max_half_width) {
+        neighbours_[a].push_back(static_cast<int>(b));
+        neighbours_[b].push_back(static_cast<int>(a));
+      }
+    }
+  }
+}
+
+std::pair<int, float> MixedTechnique::NearestOther(int object,
+                                                   const Vec3& p,
+                                                   float max_distance) const {
+  std::pair<int, float> best{-1, max_distance};
+  for (const int other : neighbours_[static_cast<size_t>(object)]) {
+    const Bounds& b = bounds_[static_cast<size_t>(other)];
+    const float d = DistanceToBox(p, b.lo, b.hi);
+    if (d < best.second) {
+      best = {other, d};
+    }
+  }
+  return best;
+}
+
+Vec3 MixedTechnique::Blend(const CameraRay& ray,
+                           int own,
+                           int other,
+                           float distance,
+                           float width,
+                           Pcg32& rng,
+                           WorkCounters* work) const {
+  // Each technique draws from its own stream, seeded from the pixel's: the result does not
+  // depend on which of the two is evaluated first.
+  const uint32_t seed = rng.NextUint();
+  auto estimate = [&](int t) {
+    Pcg32 stream(seed, stream_of_technique_[static_cast<size_t>(t)]);
+    return techniques_[static_cast<size_t>(t)]->Li(ray, stream, work);
+  };
+  const Vec3 c_own = estimate(own);
+  const Vec3 c_other = estimate(other);
+  const float other_share = BlendZoneShare(distance, width);
+  const bool own_is_expensive = plan_.relative_cost[static_cast<size_t>(own)] >=
+                                plan_.relative_cost[static_cast<size_t>(other)];
+  // Equal costs: the tie is broken by name, so both sides of a seam agree on which is which.
+  const bool own_first =
+      plan_.relative_cost[static_cast<size_t>(own)] !=
+              plan_.relative_cost[static_cast<size_t>(other)]
+          ? own_is_expensive
+          : plan_.names[static_cast<size_t>(own)] < plan_.names[static_cast<size_t>(other)];
+  return own_first ? BlendZoneColor(c_own, c_other, other_share, alpha_)
+                   : BlendZoneColor(c_other, c_own, 1 - other_share, alpha_);
+}
+
+Vec3 MixedTechnique::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) const {
+  SurfaceHit hit;
+  ++work->rays;
+  if (!geometry_.Intersect(ray.origin, ray.dir, std::numeric_limits<float>::infinity(), &hit,
+                           ray.time) ||
+      hit.object < 0) {
+    return techniques_[0]->Li(ray, rng, work);  // the background and lights: the frame's own
+  }
+  const int own = plan_.of_object[static_cast<size_t>(hit.object)];
+  if (!bounds_.empty()) {
+    const float width = zone_pixels_ * pixel_spread_ * hit.t;
+    const auto [near, distance] = NearestOther(hit.object, hit.p, width / 2);
+    if (near >= 0) {
+      const int other = plan_.of_object[static_cast<size_t>(near)];
+      return Blend(ray, own, other, distance, width, rng, work);
+    }
+  }
+  return techniques_[static_cast<size_t>(own)]->Li(ray, rng, work);
+}
+
+}  // namespace rendernode::renderer

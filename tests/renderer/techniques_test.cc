@@ -1,0 +1,405 @@
+// The cheaper techniques against the path tracer where they should agree, per-object technique
+// plans (scene choices, overrides, refusals), and blend zones between techniques.
+#include <cmath>
+#include <cstdlib>
+#include <string>
+#include <vector>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "renderer/frame/renderer.h"
+#include "renderer/frame/technique_mix.h"
+#include "renderer/io/resource_manager.h"
+#include "renderer/io/scene_loader.h"
+#include "renderer/techniques/path/path_tracer.h"
+#include "renderer/techniques/technique_registry.h"
+
+namespace rendernode::renderer {
+namespace {
+
+using ::testing::HasSubstr;
+
+Scene LoadCornellBox(ResourceManager& resources) {
+  absl::StatusOr<Scene> scene =
+      LoadScene(std::string(RENDERNODE_SOURCE_DIR) + "/scenes/cornell-box/scene.json", resources);
+  EXPECT_TRUE(scene.ok()) << scene.status();
+  return scene.ok() ? *std::move(scene) : Scene{};
+}
+
+FrameResult Render(const Scene& scene, RenderSettings settings) {
+  Renderer renderer(RendererOptions{});
+  absl::StatusOr<FrameResult> result = renderer.RenderFrame(scene, 1, settings, nullptr, nullptr);
+  EXPECT_TRUE(result.ok()) << result.status();
+  return result.ok() ? *std::move(result) : FrameResult{};
+}
+
+// Mean luminance of each of blocks x blocks regions.
+std::vector<double> RegionMeans(const FrameImages& images, int blocks) {
+  std::vector<double> sums(static_cast<size_t>(blocks * blocks), 0);
+  std::vector<int> counts(sums.size(), 0);
+  for (int y = 0; y < images.height; ++y) {
+    for (int x = 0; x < images.width; ++x) {
+      const Vec3& c = images.beauty[static_cast<size_t>(y * images.width + x)];
+      const size_t b =
+          static_cast<size_t>((y * blocks / images.height) * blocks + x * blocks / images.width);
+      sums[b] += 0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z;
+      ++counts[b];
+    }
+  }
+  for (size_t i = 0; i < sums.size(); ++i) {
+    sums[i] /= counts[i];
+  }
+  return sums;
+}
+
+RenderSettings Small(const Scene& scene, int size, int spp, const std::string& technique) {
+  RenderSettings s = scene.settings;
+  s.width = size;
+  s.height = size;
+  s.samples_per_pixel = spp;
+  s.technique = technique;
+  s.capture_performance = false;
+  return s;
+}
+
+double Mean(const std::vector<double>& v) {
+  double sum = 0;
+  for (const double x : v) {
+    sum += x;
+  }
+  return sum / static_cast<double>(v.size());
+}
+
+// Every region of the diffuse Cornell box within `tolerance` of the path tracer's (the
+// reference at 512 spp has about 1% noise per region).
+void ExpectRegionsMatch(const FrameResult& reference,
+                        const FrameResult& candidate,
+                        double tolerance,
+                        const std::string& what,
+                        int blocks = 4) {
+  const std::vector<double> p = RegionMeans(reference.images, blocks);
+  const std::vector<double> c = RegionMeans(candidate.images, blocks);
+  for (size_t i = 0; i < p.size(); ++i) {
+    EXPECT_NEAR(c[i] / p[i], 1.0, tolerance)
+        << what << ": region " << i << " reference " << p[i] << ", got " << c[i];
+  }
+  EXPECT_NEAR(Mean(c) / Mean(p), 1.0, tolerance / 3) << what << ": frame mean";
+}
+
+class CornellBoxTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    resources_ = new ResourceManager;
+    scene_ = new Scene(LoadCornellBox(*resources_));
+    reference_ = new FrameResult(Render(*scene_, Small(*scene_, 48, 512, "path")));
+  }
+  static void TearDownTestSuite() {
+    delete reference_;
+    delete scene_;
+    delete resources_;
+  }
+  static ResourceManager* resources_;
+  static Scene* scene_;
+  static FrameResult* reference_;
+};
+ResourceManager* CornellBoxTest::resources_ = nullptr;
+Scene* CornellBoxTest::scene_ = nullptr;
+FrameResult* CornellBoxTest::reference_ = nullptr;
+
+TEST_F(CornellBoxTest, VplWithCompensationMatchesThePathTracer) {
+  RenderSettings s = Small(*scene_, 48, 32, "vpl");
+  s.vpl_paths = 256;  // the frame shares one set of light paths: fewer leave a visible bias
+  const FrameResult vpl = Render(*scene_, s);
+  ExpectRegionsMatch(*reference_, vpl, 0.08, "vpl");
+}
+
+TEST_F(CornellBoxTest, VplClampIsCompensated) {
+  // The clamp distance changes how much energy the gather drops and the compensation restores,
+  // not the sum: a tight and a loose clamp agree.
+  RenderSettings tight = Small(*scene_, 32, 32, "vpl");
+  tight.vpl_clamp = 0.002f;
+  RenderSettings loose = tight;
+  loose.vpl_clamp = 0.25f;
+  const std::vector<double> a = RegionMeans(Render(*scene_, tight).images, 2);
+  const std::vector<double> b = RegionMeans(Render(*scene_, loose).images, 2);
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_NEAR(b[i] / a[i], 1.0, 0.04) << "region " << i;
+  }
+}
+
+TEST_F(CornellBoxTest, VplDirectOnlyIsThePathTracersDirectLight) {
+  RenderSettings p = Small(*scene_, 32, 256, "path");
+  p.max_depth = 1;
+  RenderSettings v = p;
+  v.technique = "vpl";
+  ExpectRegionsMatch(Render(*scene_, p), Render(*scene_, v), 0.04, "direct light", 2);
+}
+
+TEST_F(CornellBoxTest, PlanTakesOverridesOverObjectsOverTheFrame) {
+  Scene scene = *scene_;
+  scene.objects[1].technique = "vpl";  // the ceiling
+  RenderSettings s = Small(scene, 8, 1, "path");
+  s.technique_overrides = {{"floor", "vpl"}, {"ceiling", "path"}};
+  absl::StatusOr<TechniquePlan> plan = PlanTechniques(scene, s, TechniqueRegistry::BuiltIn());
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  EXPECT_EQ(plan->names[0], "path");
+  for (size_t i = 0; i < scene.objects.size(); ++i) {
+    EXPECT_EQ(plan->of(i), scene.objects[i].name == "floor" ? "vpl" : "path")
+        << scene.objects[i].name;
+  }
+}
+
+TEST_F(CornellBoxTest, PlanRefusesUnknownTechniquesAndObjectsByName) {
+  Scene scene = *scene_;
+  RenderSettings s = Small(scene, 8, 1, "path");
+  s.technique_overrides = {{"floor", "photon_map"}};
+  absl::Status st = PlanTechniques(scene, s, TechniqueRegistry::BuiltIn()).status();
+  EXPECT_TRUE(absl::IsInvalidArgument(st));
+  EXPECT_THAT(st.message(), HasSubstr("object \"floor\""));
+  EXPECT_THAT(st.message(), HasSubstr("unknown technique \"photon_map\""));
+  EXPECT_THAT(st.message(), HasSubstr("vpl"));  // the known ones are listed
+
+  s.technique_overrides = {{"chandelier", "vpl"}};
+  st = PlanTechniques(scene, s, TechniqueRegistry::BuiltIn()).status();
+  EXPECT_TRUE(absl::IsInvalidArgument(st));
+  EXPECT_THAT(st.message(), HasSubstr("no object named \"chandelier\""));
+
+  scene.materials[0].type = MaterialType::kDielectric;  // white becomes rough glass
+  scene.materials[0].roughness = 0.3f;
+  s.technique_overrides = {{"floor", "vpl"}};
+  st = PlanTechniques(scene, s, TechniqueRegistry::BuiltIn()).status();
+  EXPECT_TRUE(absl::IsInvalidArgument(st));
+  EXPECT_THAT(st.message(), HasSubstr("cannot render its material \"white\""));
+  EXPECT_THAT(st.message(), HasSubstr("rough glass"));
+
+  Renderer renderer(RendererOptions{});
+  EXPECT_TRUE(
+      absl::IsInvalidArgument(renderer.RenderFrame(scene, 1, s, nullptr, nullptr).status()));
+}
+
+TEST_F(CornellBoxTest, MixedFrameRecordsWhichTechniqueShadedEachPixel) {
+  RenderSettings s = Small(*scene_, 32, 4, "path");
+  s.technique_overrides = {{"tall_block", "vpl"}};
+  s.capture_performance = true;
+  const FrameResult r = Render(*scene_, s);
+  ASSERT_EQ(r.images.technique_names, (std::vector<std::string>{"path", "vpl"}));
+  ASSERT_EQ(r.stats.techniques.size(), 2u);
+  int64_t vpl_pixels = 0;
+  for (size_t i = 0; i < r.images.technique.size(); ++i) {
+    const uint32_t id = r.images.object_id[i];
+    const bool tall = id > 0 && scene_->objects[id - 1].name == "tall_block";
+    EXPECT_EQ(r.images.technique[i], tall ? 1 : 0) << "pixel " << i;
+    vpl_pixels += tall;
+  }
+  EXPECT_GT(vpl_pixels, 0);
+  EXPECT_EQ(r.stats.techniques[1].pixels, vpl_pixels);
+  EXPECT_EQ(r.stats.techniques[0].pixels + vpl_pixels, 32 * 32);
+  EXPECT_GT(r.stats.techniques[1].seconds, 0);
+}
+
+TEST_F(CornellBoxTest, MixedFrameAgreesWithThePathTracer) {
+  RenderSettings s = Small(*scene_, 48, 32, "path");
+  s.vpl_paths = 256;
+  s.technique_overrides = {{"tall_block", "vpl"}, {"back_wall", "vpl"}, {"floor", "vpl"}};
+  ExpectRegionsMatch(*reference_, Render(*scene_, s), 0.08, "path + vpl");
+}
+
+TEST(TechniqueSceneTest, SceneFilesChooseTechniquesPerObjectAndForTheFrame) {
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene = ParseScene(R"({
+    "render": {"technique": "vpl", "blend_zone_pixels": 3, "vpl_paths": 16, "vpl_clamp": 0.1},
+    "camera": {"position": [0, 0, 4], "look_at": [0, 0, 0], "fov_y": 40},
+    "materials": [{"name": "m", "type": "diffuse"}],
+    "objects": [{"name": "a", "primitive": {"type": "sphere"}, "material": "m",
+                 "technique": "path"},
+                {"name": "b", "primitive": {"type": "box"}, "material": "m"}],
+    "lights": [{"type": "environment", "radiance": [1, 1, 1]}]
+  })",
+                                           "t.json", ".", resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  EXPECT_EQ(scene->settings.technique, "vpl");
+  EXPECT_EQ(scene->settings.blend_zone_pixels, 3);
+  EXPECT_EQ(scene->settings.vpl_paths, 16);
+  EXPECT_FLOAT_EQ(scene->settings.vpl_clamp, 0.1f);
+  EXPECT_EQ(scene->objects[0].technique, "path");
+  EXPECT_EQ(scene->objects[1].technique, "");
+  absl::StatusOr<TechniquePlan> plan =
+      PlanTechniques(*scene, scene->settings, TechniqueRegistry::BuiltIn());
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  EXPECT_EQ(plan->of(0), "path");
+  EXPECT_EQ(plan->of(1), "vpl");
+
+  // A malformed name is the loader's error, with file and field.
+  absl::Status bad = ParseScene(R"({
+    "camera": {"position": [0, 0, 4], "look_at": [0, 0, 0], "fov_y": 40},
+    "materials": [{"name": "m", "type": "diffuse"}],
+    "objects": [{"name": "a", "primitive": {"type": "sphere"}, "material": "m",
+                 "technique": "Path Tracing!"}]
+  })",
+                                "t.json", ".", resources)
+                         .status();
+  EXPECT_TRUE(absl::IsInvalidArgument(bad));
+  EXPECT_THAT(bad.message(), HasSubstr("t.json"));
+  EXPECT_THAT(bad.message(), HasSubstr("technique"));
+  EXPECT_THAT(bad.message(), HasSubstr("is not a technique name"));
+}
+
+TEST(BlendZoneTest, WeightsAreNormalisedAndSymmetric) {
+  const Vec3 a(1, 2, 3), b(5, 0, 1);
+  // alpha 1/2: a linear cross-fade.
+  const Vec3 half = BlendZoneColor(a, b, 0.25f, 0.5f);
+  EXPECT_NEAR(half.x, 0.75f * 1 + 0.25f * 5, 1e-6);
+  // Any alpha: a convex combination (a grey stays that grey).
+  for (const float alpha : {0.1f, 0.5f, 0.9f}) {
+    for (const float t : {0.0f, 0.3f, 0.5f, 1.0f}) {
+      const Vec3 grey = BlendZoneColor(Vec3(0.4f), Vec3(0.4f), t, alpha);
+      EXPECT_NEAR(grey.y, 0.4f, 1e-6) << alpha << " " << t;
+    }
+  }
+  // The thesis' unnormalised weights alpha (1 - t), (1 - alpha) t sum to 1 only at alpha 1/2.
+  const float alpha = 0.8f, t = 0.5f;
+  EXPECT_GT(std::abs(alpha * (1 - t) + (1 - alpha) * t - 1), 0.1f);
+  // Both sides of a seam reach the same mix at contact, whichever side is evaluated.
+  EXPECT_FLOAT_EQ(BlendZoneShare(0, 1), 0.5f);
+  EXPECT_FLOAT_EQ(BlendZoneShare(0.5f, 1), 0);
+  EXPECT_FLOAT_EQ(BlendZoneShare(0.25f, 1), 0.25f);
+  EXPECT_FLOAT_EQ(BlendZoneShare(1, 0), 0);
+}
+
+// A floor of two abutting halves: the left half path traced, the right one by a technique
+// that is off by a constant factor (so the seam would be a step), under an even sky.
+constexpr char kSeamScene[] = R"({
+  "render": {"resolution": [64, 16], "spp": 64, "max_depth": 2},
+  "camera": {"position": [0, 1.7, 0.001], "look_at": [0, 0, 0], "up": [0, 0, -1], "fov_y": 30},
+  "materials": [{"name": "m", "type": "diffuse", "base_color": [0.5, 0.5, 0.5]}],
+  "objects": [
+    {"name": "left", "primitive": {"type": "plane", "size": 2}, "material": "m",
+     "transform": {"translate": [-1, 0, 0]}},
+    {"name": "right", "primitive": {"type": "plane", "size": 2}, "material": "m",
+     "transform": {"translate": [1, 0, 0]}}
+  ],
+  "lights": [{"type": "environment", "radiance": [1, 1, 1]}]
+})";
+
+// Path tracing times a constant: a stand-in for a cheaper technique with a visible bias.
+class ScaledPath final : public Technique {
+ public:
+  ScaledPath(const FrameInputs& inputs, float scale) : path_(inputs), scale_(scale) {}
+  Vec3 Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) const override {
+    return path_.Li(ray, rng, work) * scale_;
+  }
+
+ private:
+  PathTracer path_;
+  float scale_;
+};
+
+TechniqueRegistry SeamRegistry() {
+  TechniqueRegistry registry;
+  EXPECT_TRUE(registry.Register(PathTracerInfo()).ok());
+  TechniqueInfo dim;
+  dim.name = "dim";
+  dim.summary = "path tracing at 60% (a test technique)";
+  dim.relative_cost = 10;
+  dim.create = [](const FrameInputs& inputs) -> absl::StatusOr<std::unique_ptr<Technique>> {
+    return std::make_unique<ScaledPath>(inputs, 0.6f);
+  };
+  EXPECT_TRUE(registry.Register(dim).ok());
+  return registry;
+}
+
+// Mean luminance of each image column.
+std::vector<double> ColumnMeans(const FrameImages& images) {
+  std::vector<double> columns(static_cast<size_t>(images.width), 0);
+  for (int y = 0; y < images.height; ++y) {
+    for (int x = 0; x < images.width; ++x) {
+      const Vec3& c = images.beauty[static_cast<size_t>(y * images.width + x)];
+      columns[static_cast<size_t>(x)] += (c.x + c.y + c.z) / 3 / images.height;
+    }
+  }
+  return columns;
+}
+
+double LargestStep(const std::vector<double>& columns) {
+  double step = 0;
+  for (size_t x = 1; x < columns.size(); ++x) {
+    step = std::max(step, std::abs(columns[x] - columns[x - 1]));
+  }
+  return step;
+}
+
+TEST(BlendZoneTest, ZoneSpreadsTheSeamBetweenTechniques) {
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene = ParseScene(kSeamScene, "seam.json", ".", resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  const TechniqueRegistry registry = SeamRegistry();
+  RendererOptions options;
+  options.techniques = &registry;
+  Renderer renderer(options);
+  RenderSettings s = scene->settings;
+  s.technique_overrides = {{"right", "dim"}};
+  s.blend_zone_pixels = 0;
+  absl::StatusOr<FrameResult> hard = renderer.RenderFrame(*scene, 1, s, nullptr, nullptr);
+  s.blend_zone_pixels = 16;
+  absl::StatusOr<FrameResult> soft = renderer.RenderFrame(*scene, 1, s, nullptr, nullptr);
+  ASSERT_TRUE(hard.ok() && soft.ok());
+  const std::vector<double> h = ColumnMeans(hard->images);
+  const std::vector<double> z = ColumnMeans(soft->images);
+  const double step = std::abs(h[8] - h[56]);  // path-traced left vs dim right, far from the seam
+  EXPECT_GT(step, 0.1);
+  // Without a zone the seam is one step; with a 16-pixel zone no column-to-column step exceeds
+  // a fraction of it (the linear ramp takes about step / 16 per column, plus noise).
+  EXPECT_GT(LargestStep(h), 0.8 * step);
+  EXPECT_LT(LargestStep(z), 0.25 * step);
+  // Far from the seam the zone changes nothing.
+  EXPECT_NEAR(z[2], h[2], 0.02 * h[2]);
+  EXPECT_NEAR(z[61], h[61], 0.02 * h[61]);
+}
+
+TEST(BlendZoneTest, ZoneBetweenObjectsOfOneTechniqueIsANoOp) {
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene = ParseScene(kSeamScene, "seam.json", ".", resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  Renderer renderer(RendererOptions{});
+  RenderSettings s = scene->settings;
+  s.samples_per_pixel = 4;
+  s.blend_zone_pixels = 0;
+  absl::StatusOr<FrameResult> plain = renderer.RenderFrame(*scene, 1, s, nullptr, nullptr);
+  s.blend_zone_pixels = 16;
+  s.technique_overrides = {{"left", "path"}, {"right", "path"}};
+  absl::StatusOr<FrameResult> zoned = renderer.RenderFrame(*scene, 1, s, nullptr, nullptr);
+  ASSERT_TRUE(plain.ok() && zoned.ok());
+  EXPECT_EQ(plain->images.beauty.size(), zoned->images.beauty.size());
+  for (size_t i = 0; i < plain->images.beauty.size(); ++i) {
+    ASSERT_EQ(plain->images.beauty[i].x, zoned->images.beauty[i].x) << "pixel " << i;
+  }
+}
+
+TEST(BlendZoneTest, ZoneIsIndependentOfWhichSideIsListedFirst) {
+  // The same seam with the techniques' roles swapped between the halves mirrors the ramp.
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene = ParseScene(kSeamScene, "seam.json", ".", resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  const TechniqueRegistry registry = SeamRegistry();
+  RendererOptions options;
+  options.techniques = &registry;
+  Renderer renderer(options);
+  RenderSettings s = scene->settings;
+  s.blend_zone_pixels = 16;
+  s.technique_overrides = {{"right", "dim"}};
+  absl::StatusOr<FrameResult> a = renderer.RenderFrame(*scene, 1, s, nullptr, nullptr);
+  s.technique = "dim";
+  s.technique_overrides = {{"right", "path"}};
+  absl::StatusOr<FrameResult> b = renderer.RenderFrame(*scene, 1, s, nullptr, nullptr);
+  ASSERT_TRUE(a.ok() && b.ok());
+  const std::vector<double> ca = ColumnMeans(a->images);
+  const std::vector<double> cb = ColumnMeans(b->images);
+  // At the seam both meet at the same mix; each side's ramp is the other's mirror image.
+  for (size_t x = 24; x < 40; ++x) {
+    EXPECT_NEAR(ca[x] + cb[x], ca[63 - x] + cb[63 - x], 0.06 * (ca[x] + cb[x])) << "column " << x;
+  }
+}
+
+}  // namespace
+}  // namespace rendernode::renderer
