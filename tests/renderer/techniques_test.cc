@@ -71,8 +71,9 @@ double Mean(const std::vector<double>& v) {
   return sum / static_cast<double>(v.size());
 }
 
-// Every region of the diffuse Cornell box within `tolerance` of the path tracer's (the
-// reference at 512 spp has about 1% noise per region).
+// Every region of the diffuse Cornell box within `tolerance` of the path tracer's, the frame's
+// mean within a third of it. The reference at 512 spp has 1-3% noise per region (the darkest
+// the most), and a VPL frame's error is one realisation of its light paths shared by all pixels.
 void ExpectRegionsMatch(const FrameResult& reference,
                         const FrameResult& candidate,
                         double tolerance,
@@ -111,7 +112,7 @@ TEST_F(CornellBoxTest, VplWithCompensationMatchesThePathTracer) {
   RenderSettings s = Small(*scene_, 48, 32, "vpl");
   s.vpl_paths = 256;  // the frame shares one set of light paths: fewer leave a visible bias
   const FrameResult vpl = Render(*scene_, s);
-  ExpectRegionsMatch(*reference_, vpl, 0.08, "vpl");
+  ExpectRegionsMatch(*reference_, vpl, 0.1, "vpl");
 }
 
 TEST_F(CornellBoxTest, VplClampIsCompensated) {
@@ -202,7 +203,7 @@ TEST_F(CornellBoxTest, MixedFrameAgreesWithThePathTracer) {
   RenderSettings s = Small(*scene_, 48, 32, "path");
   s.vpl_paths = 256;
   s.technique_overrides = {{"tall_block", "vpl"}, {"back_wall", "vpl"}, {"floor", "vpl"}};
-  ExpectRegionsMatch(*reference_, Render(*scene_, s), 0.08, "path + vpl");
+  ExpectRegionsMatch(*reference_, Render(*scene_, s), 0.1, "path + vpl");
 }
 
 TEST(TechniqueSceneTest, SceneFilesChooseTechniquesPerObjectAndForTheFrame) {
@@ -329,20 +330,33 @@ double LargestStep(const std::vector<double>& columns) {
   return step;
 }
 
-TEST(BlendZoneTest, ZoneSpreadsTheSeamBetweenTechniques) {
-  ResourceManager resources;
-  absl::StatusOr<Scene> scene = ParseScene(kSeamScene, "seam.json", ".", resources);
-  ASSERT_TRUE(scene.ok()) << scene.status();
-  const TechniqueRegistry registry = SeamRegistry();
-  RendererOptions options;
-  options.techniques = &registry;
-  Renderer renderer(options);
-  RenderSettings s = scene->settings;
+// The seam scene with a renderer that knows the "dim" technique.
+class SeamTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    absl::StatusOr<Scene> loaded = ParseScene(kSeamScene, "seam.json", ".", resources_);
+    ASSERT_TRUE(loaded.ok()) << loaded.status();
+    scene_ = *std::move(loaded);
+    options_.techniques = &registry_;
+  }
+  absl::StatusOr<FrameResult> Render(const RenderSettings& s) {
+    Renderer renderer(options_);
+    return renderer.RenderFrame(scene_, 1, s, nullptr, nullptr);
+  }
+
+  ResourceManager resources_;
+  Scene scene_;
+  TechniqueRegistry registry_ = SeamRegistry();
+  RendererOptions options_;
+};
+
+TEST_F(SeamTest, ZoneSpreadsTheSeamBetweenTechniques) {
+  RenderSettings s = scene_.settings;
   s.technique_overrides = {{"right", "dim"}};
   s.blend_zone_pixels = 0;
-  absl::StatusOr<FrameResult> hard = renderer.RenderFrame(*scene, 1, s, nullptr, nullptr);
+  absl::StatusOr<FrameResult> hard = Render(s);
   s.blend_zone_pixels = 16;
-  absl::StatusOr<FrameResult> soft = renderer.RenderFrame(*scene, 1, s, nullptr, nullptr);
+  absl::StatusOr<FrameResult> soft = Render(s);
   ASSERT_TRUE(hard.ok() && soft.ok());
   const std::vector<double> h = ColumnMeans(hard->images);
   const std::vector<double> z = ColumnMeans(soft->images);
@@ -376,22 +390,15 @@ TEST(BlendZoneTest, ZoneBetweenObjectsOfOneTechniqueIsANoOp) {
   }
 }
 
-TEST(BlendZoneTest, ZoneIsIndependentOfWhichSideIsListedFirst) {
+TEST_F(SeamTest, ZoneIsIndependentOfWhichSideIsListedFirst) {
   // The same seam with the techniques' roles swapped between the halves mirrors the ramp.
-  ResourceManager resources;
-  absl::StatusOr<Scene> scene = ParseScene(kSeamScene, "seam.json", ".", resources);
-  ASSERT_TRUE(scene.ok()) << scene.status();
-  const TechniqueRegistry registry = SeamRegistry();
-  RendererOptions options;
-  options.techniques = &registry;
-  Renderer renderer(options);
-  RenderSettings s = scene->settings;
+  RenderSettings s = scene_.settings;
   s.blend_zone_pixels = 16;
   s.technique_overrides = {{"right", "dim"}};
-  absl::StatusOr<FrameResult> a = renderer.RenderFrame(*scene, 1, s, nullptr, nullptr);
+  absl::StatusOr<FrameResult> a = Render(s);
   s.technique = "dim";
   s.technique_overrides = {{"right", "path"}};
-  absl::StatusOr<FrameResult> b = renderer.RenderFrame(*scene, 1, s, nullptr, nullptr);
+  absl::StatusOr<FrameResult> b = Render(s);
   ASSERT_TRUE(a.ok() && b.ok());
   const std::vector<double> ca = ColumnMeans(a->images);
   const std::vector<double> cb = ColumnMeans(b->images);

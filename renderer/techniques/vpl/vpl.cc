@@ -63,6 +63,22 @@ bool VplTechnique::Shade(SurfaceHit* hit,
   return true;
 }
 
+bool VplTechnique::Continue(const ShadingPoint& x, Pcg32& rng, Vec3* beta, Vec3* o, Vec3* d) {
+  const float u_lobe = rng.NextFloat();
+  const auto sample = x.bsdf.get().Sample(x.wo, u_lobe, rng.Next2D());
+  if (!sample || sample->pdf == 0 || IsBlack(sample->f)) {
+    return false;
+  }
+  const Vec3 wi = x.frame.ToWorld(sample->wi);
+  if (!x.transmissive && Dot(wi, x.hit.ng) <= 0) {
+    return false;  // the shading normal would let light leak through the geometric surface
+  }
+  *beta *= sample->f * (std::abs(sample->wi.z) / sample->pdf);
+  *o = OffsetRayOrigin(x.hit, wi);
+  *d = wi;
+  return true;
+}
+
 void VplTechnique::TraceLightPaths() {
   const int sets = settings_.vpl_sets;
   const int paths = settings_.vpl_paths;
@@ -91,8 +107,14 @@ void VplTechnique::TraceLightPaths() {
         set_begin_.resize(static_cast<size_t>(sets) + 1, vpls_.size());
         return;  // the frame is discarded
       }
-      Pcg32 rng(settings_.seed ^ (static_cast<uint64_t>(static_cast<uint32_t>(frame_)) << 32),
-                static_cast<uint64_t>(s) * static_cast<uint64_t>(paths) + static_cast<uint64_t>(k));
+      // Hashed seeds: PCG streams that differ only in their increment are correlated, and
+      // every pixel shares these paths.
+      const uint64_t path =
+          static_cast<uint64_t>(s) * static_cast<uint64_t>(paths) + static_cast<uint64_t>(k);
+      const uint64_t base =
+          MixBits(settings_.seed ^ MixBits(static_cast<uint64_t>(static_cast<int64_t>(frame_)) +
+                                           0x5851f42d4c957f2dULL));
+      Pcg32 rng(MixBits(base ^ path), MixBits(path + base + 0x9e3779b97f4a7c15ULL));
       const size_t light = lights_.Select(rng.NextFloat());
       const auto u_position = rng.Next2D();
       const auto u_direction = rng.Next2D();
@@ -121,15 +143,9 @@ void VplTechnique::TraceLightPaths() {
           vpls_.push_back(
               Vpl{x.hit.p, x.hit.ns, x.hit.ng, x.frame, x.wo, x.bsdf, beta, depth, time});
         }
-        const auto sample = bsdf.Sample(x.wo, rng.NextFloat(), rng.Next2D());
-        if (!sample || sample->pdf == 0 || IsBlack(sample->f)) {
+        if (!Continue(x, rng, &beta, &o, &d)) {
           break;
         }
-        const Vec3 wi = x.frame.ToWorld(sample->wi);
-        if (!x.transmissive && Dot(wi, x.hit.ng) <= 0) {
-          break;
-        }
-        beta *= sample->f * (std::abs(sample->wi.z) / sample->pdf);
         if (depth >= settings_.rr_start_depth) {
           const float q = std::max(0.05f, 1 - MaxComponent(beta) / MaxComponent(start));
           if (rng.NextFloat() < q) {
@@ -137,8 +153,6 @@ void VplTechnique::TraceLightPaths() {
           }
           beta *= 1 / (1 - q);
         }
-        o = OffsetRayOrigin(x.hit, wi);
-        d = wi;
       }
     }
     set_begin_.push_back(vpls_.size());
@@ -274,18 +288,9 @@ Vec3 VplTechnique::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) cons
       radiance += beta * Reflected(x, vertex, set, rng, work);
       break;
     }
-    const float u_lobe = rng.NextFloat();
-    const auto sample = bsdf.Sample(x.wo, u_lobe, rng.Next2D());
-    if (!sample || sample->pdf == 0 || IsBlack(sample->f)) {
+    if (!Continue(x, rng, &beta, &o, &d)) {
       break;
     }
-    const Vec3 wi = x.frame.ToWorld(sample->wi);
-    if (!x.transmissive && Dot(wi, x.hit.ng) <= 0) {
-      break;
-    }
-    beta *= sample->f * (std::abs(sample->wi.z) / sample->pdf);
-    o = OffsetRayOrigin(x.hit, wi);
-    d = wi;
   }
   return radiance;
 }

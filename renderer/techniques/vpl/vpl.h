@@ -61,6 +61,8 @@ class VplTechnique final : public Technique {
   };
 
   void TraceLightPaths();
+  // Samples the BSDF at `x` to continue a path: false when it ends there.
+  static bool Continue(const ShadingPoint& x, Pcg32& rng, Vec3* beta, Vec3* o, Vec3* d);
   // The BSDF at `hit` seen along `dir`; false for an emitter quad (no BSDF).
   bool Shade(SurfaceHit* hit,
              const Vec3& dir,
