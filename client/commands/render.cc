@@ -183,7 +183,7 @@ class RenderCommand final : public Command {
     for (const std::string& t : techniques_) {
       const size_t eq = t.rfind('=');
       const std::string name = eq == std::string::npos ? t : t.substr(eq + 1);
-      if (name.empty() || (eq != std::string::npos && eq == 0)) {
+      if (name.empty() || eq == 0) {
         return usage("--technique: expected NAME or OBJECT=NAME, got \"" + t + "\"");
       }
       if (eq == std::string::npos) {

@@ -60,6 +60,15 @@ inline Pcg32 PixelRng(uint64_t seed, int frame, int x, int y) {
   return Pcg32(MixBits(s ^ pixel), MixBits(pixel + s));
 }
 
+// The random stream of the `index`-th of a frame's sequences that every pixel shares (a light
+// path, a cache record): hashed into seed and increment, since PCG streams that differ only in
+// their increment are correlated.
+inline Pcg32 SequenceRng(uint64_t seed, int frame, uint64_t index) {
+  const uint64_t s = MixBits(
+      seed ^ MixBits(static_cast<uint64_t>(static_cast<int64_t>(frame)) + 0x5851f42d4c957f2dULL));
+  return Pcg32(MixBits(s ^ index), MixBits(index + s + 0x9e3779b97f4a7c15ULL));
+}
+
 // Cosine-weighted direction in the local frame (z up); pdf = cos(theta) / pi.
 Vec3 SampleCosineHemisphere(std::array<float, 2> u);
 inline float CosineHemispherePdf(float cos_theta) {

@@ -3,6 +3,7 @@
 #include <set>
 
 #include "renderer/film/performance_image.h"
+#include "renderer/frame/technique_mix.h"
 #include "renderer/scene/mip_texture.h"
 #include "renderer/shade/shade_material.h"
 #include "renderer/techniques/technique_registry.h"
@@ -51,19 +52,16 @@ int64_t EstimateFrameMemory(const Scene& scene, const RenderSettings& settings) 
                   static_cast<int64_t>(o.mesh->triangles.size()) * (12 + 128);
     }
   }
-  // What the frame's techniques keep (VPLs, caches): each technique used once.
+  // What the frame's techniques keep (VPLs, caches). A frame whose plan fails renders nothing.
   int64_t techniques = 0;
-  std::set<std::string> used = {settings.technique};
-  for (const Object& o : scene.objects) {
-    used.insert(o.technique);
-  }
-  for (const auto& [object, technique] : settings.technique_overrides) {
-    used.insert(technique);
-  }
-  for (const std::string& name : used) {
-    const TechniqueInfo* info = TechniqueRegistry::BuiltIn().Find(name);
-    if (info != nullptr && info->memory) {
-      techniques += info->memory(scene, settings);
+  const TechniqueRegistry& registry = TechniqueRegistry::BuiltIn();
+  if (const absl::StatusOr<TechniquePlan> plan = PlanTechniques(scene, settings, registry);
+      plan.ok()) {
+    for (const std::string& name : plan->names) {
+      const TechniqueInfo* info = registry.Find(name);
+      if (info->memory) {
+        techniques += info->memory(scene, settings);
+      }
     }
   }
   constexpr int64_t kFixedOverhead = 16 << 20;  // thread stacks, tile plans, Embree device

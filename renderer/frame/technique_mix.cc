@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <unordered_map>
 
 #include <absl/strings/str_cat.h>
 
@@ -17,26 +18,36 @@ namespace {
 // frame, and per camera ray for the objects near it).
 constexpr size_t kMaxZonePairs = size_t{1} << 22;
 
-// Whether `object_name` is `entry` or one of the parts an entry of that name made
-// ("entry/shape", "entry/node/primitive").
-bool NamesObject(const std::string& entry, const std::string& object_name) {
-  return object_name == entry ||
-         (object_name.size() > entry.size() && object_name.compare(0, entry.size(), entry) == 0 &&
-          object_name[entry.size()] == '/');
+// The objects each name designates: an object's own name, and the name of the entry that made
+// it ("entry" of "entry/shape" and "entry/node/primitive") for all its parts. Linear in the
+// length of the names, so many overrides on a large scene stay cheap.
+std::unordered_map<std::string, std::vector<size_t>> ObjectsByName(const Scene& scene) {
+  std::unordered_map<std::string, std::vector<size_t>> by_name;
+  for (size_t i = 0; i < scene.objects.size(); ++i) {
+    const std::string& name = scene.objects[i].name;
+    by_name[name].push_back(i);
+    for (size_t slash = name.find('/'); slash != std::string::npos;
+         slash = name.find('/', slash + 1)) {
+      by_name[name.substr(0, slash)].push_back(i);
+    }
+  }
+  return by_name;
 }
 
-float DistanceToBox(const Vec3& p, const Vec3& lo, const Vec3& hi) {
-  const float dx = std::max({lo.x - p.x, 0.0f, p.x - hi.x});
-  const float dy = std::max({lo.y - p.y, 0.0f, p.y - hi.y});
-  const float dz = std::max({lo.z - p.z, 0.0f, p.z - hi.z});
+// Distance between two boxes (0 when they overlap); a point is a box with lo = hi.
+float BoxGap(const Bounds3& a, const Bounds3& b) {
+  const float dx = std::max({b.lo.x - a.hi.x, 0.0f, a.lo.x - b.hi.x});
+  const float dy = std::max({b.lo.y - a.hi.y, 0.0f, a.lo.y - b.hi.y});
+  const float dz = std::max({b.lo.z - a.hi.z, 0.0f, a.lo.z - b.hi.z});
   return std::sqrt(dx * dx + dy * dy + dz * dz);
 }
 
-float BoxGap(const Vec3& alo, const Vec3& ahi, const Vec3& blo, const Vec3& bhi) {
-  const float dx = std::max({blo.x - ahi.x, 0.0f, alo.x - bhi.x});
-  const float dy = std::max({blo.y - ahi.y, 0.0f, alo.y - bhi.y});
-  const float dz = std::max({blo.z - ahi.z, 0.0f, alo.z - bhi.z});
-  return std::sqrt(dx * dx + dy * dy + dz * dz);
+// Distance from `p` to the farthest corner of `b`.
+float FarthestCorner(const Vec3& p, const Bounds3& b) {
+  const Vec3 d(std::max(std::abs(b.lo.x - p.x), std::abs(b.hi.x - p.x)),
+               std::max(std::abs(b.lo.y - p.y), std::abs(b.hi.y - p.y)),
+               std::max(std::abs(b.lo.z - p.z), std::abs(b.hi.z - p.z)));
+  return Length(d);
 }
 
 uint64_t NameStream(const std::string& name) {
@@ -72,18 +83,18 @@ absl::StatusOr<TechniquePlan> PlanTechniques(const Scene& scene,
     chosen[i] =
         scene.objects[i].technique.empty() ? settings.technique : scene.objects[i].technique;
   }
+  const auto by_name = settings.technique_overrides.empty()
+                           ? std::unordered_map<std::string, std::vector<size_t>>{}
+                           : ObjectsByName(scene);
   for (const auto& [object, technique] : settings.technique_overrides) {
-    bool matched = false;
-    for (size_t i = 0; i < scene.objects.size(); ++i) {
-      if (NamesObject(object, scene.objects[i].name)) {
-        chosen[i] = technique;
-        matched = true;
-      }
-    }
-    if (!matched) {
+    const auto it = by_name.find(object);
+    if (it == by_name.end()) {
       return absl::InvalidArgumentError(absl::StrCat("technique override \"", object, "=",
                                                      technique, "\": ", scene.path,
                                                      " has no object named \"", object, "\""));
+    }
+    for (const size_t i : it->second) {
+      chosen[i] = technique;
     }
   }
   plan.of_object.resize(scene.objects.size());
@@ -133,8 +144,15 @@ MixedTechnique::MixedTechnique(const FrameInputs& inputs,
       zone_pixels_(inputs.settings.blend_zone_pixels),
       alpha_(inputs.settings.blend_alpha),
       pixel_spread_(PixelSpreadAngle(inputs.scene.camera, inputs.settings.height)) {
-  for (const std::string& name : plan.names) {
-    stream_of_technique_.push_back(NameStream(name));
+  for (size_t t = 0; t < plan.names.size(); ++t) {
+    stream_of_technique_.push_back(NameStream(plan.names[t]));
+    // More expensive first; equal costs by name, so both sides of a seam agree.
+    int rank = 0;
+    for (size_t u = 0; u < plan.names.size(); ++u) {
+      rank += std::pair(plan.relative_cost[t], plan.names[t]) >
+              std::pair(plan.relative_cost[u], plan.names[u]);
+    }
+    expense_rank_.push_back(rank);
   }
   if (zone_pixels_ <= 0) {
     return;
@@ -145,16 +163,8 @@ MixedTechnique::MixedTechnique(const FrameInputs& inputs,
   float farthest = 0;  // from the camera, over every object's bounds
   const Vec3 eye = inputs.camera.pose().position;
   for (size_t i = 0; i < scene.objects.size(); ++i) {
-    const Bounds3 b =
-        WorldBounds(scene.objects[i], i < transforms.size() ? transforms[i] : Transform{});
-    const Bounds world{b.lo, b.hi};
-    for (int c = 0; c < 8; ++c) {
-      farthest =
-          std::max(farthest, Length(Vec3((c & 1) ? b.hi.x : b.lo.x, (c & 2) ? b.hi.y : b.lo.y,
-                                         (c & 4) ? b.hi.z : b.lo.z) -
-                                    eye));
-    }
-    bounds_[i] = world;
+    bounds_[i] = WorldBounds(scene.objects[i], i < transforms.size() ? transforms[i] : Transform{});
+    farthest = std::max(farthest, FarthestCorner(eye, bounds_[i]));
   }
   // The widest a zone can be anywhere in the frame bounds the pairs worth keeping.
   const float max_half_width = 0.5f * zone_pixels_ * pixel_spread_ * farthest;
@@ -166,7 +176,7 @@ MixedTechnique::MixedTechnique(const FrameInputs& inputs,
         continue;
       }
       ++pairs;
-      if (BoxGap(bounds_[a].lo, bounds_[a].hi, bounds_[b].lo, bounds_[b].hi) <= max_half_width) {
+      if (BoxGap(bounds_[a], bounds_[b]) <= max_half_width) {
         neighbours_[a].push_back(static_cast<int>(b));
         neighbours_[b].push_back(static_cast<int>(a));
       }
@@ -179,8 +189,7 @@ std::pair<int, float> MixedTechnique::NearestOther(int object,
                                                    float max_distance) const {
   std::pair<int, float> best{-1, max_distance};
   for (const int other : neighbours_[static_cast<size_t>(object)]) {
-    const Bounds& b = bounds_[static_cast<size_t>(other)];
-    const float d = DistanceToBox(p, b.lo, b.hi);
+    const float d = BoxGap(Bounds3{p, p}, bounds_[static_cast<size_t>(other)]);
     if (d < best.second) {
       best = {other, d};
     }
@@ -205,14 +214,8 @@ Vec3 MixedTechnique::Blend(const CameraRay& ray,
   const Vec3 c_own = estimate(own);
   const Vec3 c_other = estimate(other);
   const float other_share = BlendZoneShare(distance, width);
-  const bool own_is_expensive = plan_.relative_cost[static_cast<size_t>(own)] >=
-                                plan_.relative_cost[static_cast<size_t>(other)];
-  // Equal costs: the tie is broken by name, so both sides of a seam agree on which is which.
   const bool own_first =
-      plan_.relative_cost[static_cast<size_t>(own)] !=
-              plan_.relative_cost[static_cast<size_t>(other)]
-          ? own_is_expensive
-          : plan_.names[static_cast<size_t>(own)] < plan_.names[static_cast<size_t>(other)];
+      expense_rank_[static_cast<size_t>(own)] > expense_rank_[static_cast<size_t>(other)];
   return own_first ? BlendZoneColor(c_own, c_other, other_share, alpha_)
                    : BlendZoneColor(c_other, c_own, 1 - other_share, alpha_);
 }

@@ -71,9 +71,6 @@ class MixedTechnique final : public Technique {
   Vec3 Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) const override;
 
  private:
-  struct Bounds {
-    Vec3 lo, hi;
-  };
   // The nearest object of a technique other than `technique` to `p` within `max_distance`:
   // (object, distance), object -1 when none.
   std::pair<int, float> NearestOther(int object, const Vec3& p, float max_distance) const;
@@ -89,10 +86,11 @@ class MixedTechnique final : public Technique {
   const TechniquePlan& plan_;
   std::vector<std::unique_ptr<Technique>> techniques_;
   std::vector<uint64_t> stream_of_technique_;  // random stream per technique, from its name
+  std::vector<int> expense_rank_;  // per technique: 0 the cheapest (by relative cost, then name)
   float zone_pixels_;
   float alpha_;
   float pixel_spread_;
-  std::vector<Bounds> bounds_;  // world bounds per object at this frame
+  std::vector<Bounds3> bounds_;  // world bounds per object at this frame
   // Per object: the objects of other techniques that can come within a zone of it.
   std::vector<std::vector<int>> neighbours_;
 };

@@ -36,6 +36,25 @@ inline bool IsTransmissive(const Material& material, const SurfaceShading& s) {
                                     : material.type == MaterialType::kDielectric;
 }
 
+// Orients `hit` for shading a ray travelling along `dir`: the shade tree's normal (turned to the
+// geometric normal's side) as the shading normal, and for an opaque surface both normals turned
+// to the side the ray arrives from (opaque surfaces are two-sided). Returns whether the surface
+// is transmissive. Inline: it runs once per path vertex.
+inline bool OrientForShading(const Material& material,
+                             const SurfaceShading& s,
+                             const Vec3& dir,
+                             SurfaceHit* hit) {
+  const bool transmissive = IsTransmissive(material, s);
+  if (!IsBlack(s.normal)) {
+    hit->ns = Dot(s.normal, hit->ng) < 0 ? -s.normal : s.normal;
+  }
+  if (!transmissive && Dot(hit->ng, dir) > 0) {
+    hit->ng = -hit->ng;
+    hit->ns = -hit->ns;
+  }
+  return transmissive;
+}
+
 // The BSDF the shading makes: a material's built-in lobe, or for a shade tree one built-in
 // lobe when the blend is at an end, else the mixture.
 inline AnyBsdf MakeBsdf(const Material& material, const SurfaceShading& s) {

@@ -420,8 +420,6 @@ renderer::RenderSettings SettingsFor(const db::JobRecord& job,
                                      const renderer::RenderSettings& scene_settings) {
   // The scene's settings the job does not carry (technique parameters, blend zones) stay.
   renderer::RenderSettings s = scene_settings;
-  s.cost_map.reset();
-  s.region.reset();
   s.technique = job.technique;
   s.technique_overrides = DecodeTechniqueOverrides(job.technique_overrides);
   s.width = job.width;

@@ -83,15 +83,7 @@ Vec3 PathTracer::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* counters) co
     if (bounces >= settings_.max_depth) {
       break;
     }
-    const bool transmissive = IsTransmissive(material, shading);
-    if (!IsBlack(shading.normal)) {
-      hit.ns = Dot(shading.normal, hit.ng) < 0 ? -shading.normal : shading.normal;
-    }
-    if (!transmissive && Dot(hit.ng, d) > 0) {
-      // Opaque surfaces are two-sided: shade the side the ray arrives from.
-      hit.ng = -hit.ng;
-      hit.ns = -hit.ns;
-    }
+    const bool transmissive = OrientForShading(material, shading, d, &hit);
     const Frame frame = Frame::FromNormal(hit.ns);
     const Vec3 wo = frame.ToLocal(-d);
     const AnyBsdf any_bsdf = MakeBsdf(material, shading);

@@ -48,14 +48,7 @@ bool VplTechnique::Shade(SurfaceHit* hit,
   if (Dot(hit->ng, dir) < 0) {
     *emission = shading.emission + material.emission;
   }
-  out->transmissive = IsTransmissive(material, shading);
-  if (!IsBlack(shading.normal)) {
-    hit->ns = Dot(shading.normal, hit->ng) < 0 ? -shading.normal : shading.normal;
-  }
-  if (!out->transmissive && Dot(hit->ng, dir) > 0) {
-    hit->ng = -hit->ng;  // opaque surfaces are two-sided
-    hit->ns = -hit->ns;
-  }
+  out->transmissive = OrientForShading(material, shading, dir, hit);
   out->hit = *hit;
   out->frame = Frame::FromNormal(hit->ns);
   out->wo = out->frame.ToLocal(-dir);
@@ -107,14 +100,9 @@ void VplTechnique::TraceLightPaths() {
         set_begin_.resize(static_cast<size_t>(sets) + 1, vpls_.size());
         return;  // the frame is discarded
       }
-      // Hashed seeds: PCG streams that differ only in their increment are correlated, and
-      // every pixel shares these paths.
-      const uint64_t path =
-          static_cast<uint64_t>(s) * static_cast<uint64_t>(paths) + static_cast<uint64_t>(k);
-      const uint64_t base =
-          MixBits(settings_.seed ^ MixBits(static_cast<uint64_t>(static_cast<int64_t>(frame_)) +
-                                           0x5851f42d4c957f2dULL));
-      Pcg32 rng(MixBits(base ^ path), MixBits(path + base + 0x9e3779b97f4a7c15ULL));
+      Pcg32 rng = SequenceRng(
+          settings_.seed, frame_,
+          static_cast<uint64_t>(s) * static_cast<uint64_t>(paths) + static_cast<uint64_t>(k));
       const size_t light = lights_.Select(rng.NextFloat());
       const auto u_position = rng.Next2D();
       const auto u_direction = rng.Next2D();
