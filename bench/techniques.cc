@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -78,6 +79,70 @@ struct Variant {
   int vpl_paths = 64;
 };
 
+double Counter(const rn::FrameStats& stats, const std::string& name) {
+  for (const auto& [key, value] : stats.technique_counters) {
+    if (key == name) {
+      return value;
+    }
+  }
+  return 0;
+}
+
+// The irradiance cache over four frames, kept by one renderer or made fresh every frame, with
+// a still and a moving camera: time, records computed and reused, and for the still camera the
+// flicker (mean |luminance difference| to the frame before).
+void CacheAcrossFrames(const rn::Scene& still, int size) {
+  rn::Scene moving = still;
+  rn::CameraKey later = moving.camera.keys[0];
+  later.frame = 4;
+  later.position = later.position + rn::Vec3(60, 0, 0);
+  later.look_at = later.look_at + rn::Vec3(60, 0, 0);
+  moving.camera.keys.push_back(later);
+  std::printf("\nirradiance_cache over frames 1-4, %dx%d, 16 spp\n\n", size, size);
+  std::printf(
+      "| camera | cache | frame | seconds | records computed | reused | flicker |\n"
+      "|---|---|---|---|---|---|---|\n");
+  for (const bool move : {false, true}) {
+    for (const bool keep : {true, false}) {
+      const rn::Scene& scene = move ? moving : still;
+      rn::RenderSettings s = scene.settings;
+      s.width = s.height = size;
+      s.samples_per_pixel = 16;
+      s.technique = "irradiance_cache";
+      s.capture_performance = false;
+      auto kept = std::make_unique<rn::Renderer>(rn::RendererOptions{});
+      std::vector<double> previous;
+      for (int frame = 1; frame <= 4; ++frame) {
+        std::unique_ptr<rn::Renderer> fresh;
+        rn::Renderer& renderer =
+            keep ? *kept : *(fresh = std::make_unique<rn::Renderer>(rn::RendererOptions{}));
+        const auto start = std::chrono::steady_clock::now();
+        auto r = renderer.RenderFrame(scene, frame, s, nullptr, nullptr);
+        const double seconds =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        if (!r.ok()) {
+          std::fprintf(stderr, "%s\n", r.status().ToString().c_str());
+          std::exit(1);
+        }
+        const std::vector<double> y = Luminance(r->images);
+        std::string flicker = "";
+        if (!move && !previous.empty()) {
+          double sum = 0;
+          for (size_t i = 0; i < y.size(); ++i) {
+            sum += std::abs(y[i] - previous[i]);
+          }
+          flicker = std::to_string(sum / static_cast<double>(y.size())).substr(0, 7);
+        }
+        previous = y;
+        std::printf("| %s | %s | %d | %.2f | %.0f | %.0f | %s |\n", move ? "moving" : "still",
+                    keep ? "kept" : "fresh", frame, seconds,
+                    Counter(r->stats, "irradiance_cache.records_computed"),
+                    Counter(r->stats, "irradiance_cache.records_reused"), flicker.c_str());
+      }
+    }
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -96,8 +161,8 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "%s\n", scene.status().ToString().c_str());
     return 1;
   }
-  rn::Renderer renderer(rn::RendererOptions{});
   auto render = [&](const Variant& v, double* seconds) {
+    rn::Renderer renderer(rn::RendererOptions{});  // fresh: no cache carried between rows
     rn::RenderSettings s = scene->settings;
     s.width = s.height = size;
     s.samples_per_pixel = v.spp;
@@ -128,6 +193,14 @@ int main(int argc, char** argv) {
        "path",
        16,
        {{"back_wall", "vpl"}, {"floor", "vpl"}, {"ceiling", "vpl"}}},
+      {"irradiance_cache 16 spp", "irradiance_cache", 16, {}},
+      {"irradiance_cache 64 spp", "irradiance_cache", 64, {}},
+      {"path + irradiance_cache walls 16 spp",
+       "path",
+       16,
+       {{"back_wall", "irradiance_cache"},
+        {"floor", "irradiance_cache"},
+        {"ceiling", "irradiance_cache"}}},
   };
   std::printf(
       "| variant | seconds | speed-up vs path 16 spp | relMSE | SSIM |\n|---|---|---|---|---|\n");
@@ -140,5 +213,6 @@ int main(int argc, char** argv) {
     std::printf("| %s | %.2f | %.2f | %.5f | %.4f |\n", v.label.c_str(), seconds, base / seconds,
                 RelMse(image, reference), Ssim(image, reference, size, size));
   }
+  CacheAcrossFrames(*scene, size);
   return 0;
 }

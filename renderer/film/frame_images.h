@@ -7,6 +7,7 @@
 #include <array>
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "renderer/core/math.h"
@@ -65,6 +66,8 @@ struct FrameStats {
   int tiles = 0;
   Vec3 mean_rgb;
   std::vector<TechniqueShare> techniques;  // per technique of the frame, in plan order
+  // What the techniques report beyond rays, e.g. "irradiance_cache.records_computed".
+  std::vector<std::pair<std::string, double>> technique_counters;
 };
 
 struct FrameResult {

@@ -4,10 +4,11 @@
 
 namespace rendernode::renderer {
 
-FrameSession::FrameSession(bool reuse_geometry, bool async_rebuild)
+FrameSession::FrameSession(bool reuse_geometry, bool async_rebuild, std::string cache_dir)
     : reuse_geometry_(reuse_geometry),
       async_rebuild_(async_rebuild),
-      device_(std::make_unique<EmbreeDevice>()) {}
+      device_(std::make_unique<EmbreeDevice>()),
+      technique_states_(std::move(cache_dir)) {}
 
 FrameSession::~FrameSession() = default;
 

@@ -1,7 +1,7 @@
 // What a renderer keeps across the frames it renders: the Embree device and the acceleration
 // structure of the last scene (static geometry built once, rigid objects as instances,
-// deforming meshes refitted or rebuilt by the rebuild policy). The place for later state
-// shared by adjacent frames (caches). Thread-safe.
+// deforming meshes refitted or rebuilt by the rebuild policy), and the state techniques share
+// between adjacent frames (caches). Thread-safe.
 #ifndef RENDERNODE_RENDERER_FRAME_FRAME_SESSION_H_
 #define RENDERNODE_RENDERER_FRAME_FRAME_SESSION_H_
 
@@ -12,6 +12,7 @@
 
 #include "renderer/geometry/embree_scene.h"
 #include "renderer/scene/scene.h"
+#include "renderer/techniques/technique.h"
 
 namespace rendernode::renderer {
 
@@ -30,13 +31,15 @@ class FrameSession {
  public:
   // `reuse_geometry` false rebuilds everything every frame; `async_rebuild` rebuilds degraded
   // deforming BVHs on a background thread (SceneGeometry::set_async_rebuild).
-  FrameSession(bool reuse_geometry, bool async_rebuild);
+  FrameSession(bool reuse_geometry, bool async_rebuild, std::string cache_dir = "");
   ~FrameSession();
   FrameSession(const FrameSession&) = delete;
   FrameSession& operator=(const FrameSession&) = delete;
 
   // The geometry of `scene` at `frame`. INTERNAL for Embree failures.
   absl::StatusOr<FrameGeometry> GeometryAt(const Scene& scene, int frame);
+  // What techniques keep across frames.
+  TechniqueStates& technique_states() { return technique_states_; }
 
  private:
   // The geometry of the last scene rendered, or a fresh one when the scene changed.
@@ -50,6 +53,7 @@ class FrameSession {
   std::mutex geometry_mu_;
   std::shared_ptr<SceneGeometry> geometry_;
   std::mutex deform_mu_;  // frames of a deforming scene run one at a time
+  TechniqueStates technique_states_;
 };
 
 }  // namespace rendernode::renderer

@@ -146,7 +146,8 @@ void ResolveBeauty(const RenderSettings& settings, Accumulation* acc, FrameResul
 
 Renderer::Renderer(RendererOptions options)
     : options_(options),
-      session_(std::make_unique<FrameSession>(options.reuse_geometry, options.async_rebuild)) {}
+      session_(std::make_unique<FrameSession>(
+          options.reuse_geometry, options.async_rebuild, options.cache_dir)) {}
 
 Renderer::~Renderer() = default;
 
@@ -174,7 +175,8 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
   const CameraModel camera(scene.camera, settings.width, settings.height,
                            static_cast<float>(frame));
   const LightSet lights(scene, geometry.scene->object_transforms());
-  const FrameInputs inputs{scene, *geometry.scene, lights, settings, camera, frame, cancel};
+  const FrameInputs inputs{scene,  *geometry.scene, lights, settings,
+                           camera, frame,           cancel, &session_->technique_states()};
   RN_ASSIGN_OR_RETURN(const std::unique_ptr<Technique> technique,
                       CreateTechniques(techniques, plan, inputs));
   if (cancel != nullptr && cancel->IsCancelled()) {
@@ -191,6 +193,7 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
 
   ResolveBeauty(settings, &acc, &result);
   RecordTechniques(plan, &result);
+  technique->ReportCounters(&result.stats.technique_counters);
   result.stats.samples = totals.samples_total;
   result.stats.rays = acc.rays;
   result.stats.nonfinite_samples = acc.nonfinite_samples;

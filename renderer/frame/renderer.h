@@ -5,6 +5,7 @@
 #define RENDERNODE_RENDERER_FRAME_RENDERER_H_
 
 #include <memory>
+#include <string>
 
 #include <absl/status/statusor.h>
 
@@ -34,6 +35,9 @@ struct RendererOptions {
   // Where settings' technique names are looked up (null: TechniqueRegistry::BuiltIn()). Must
   // outlive the renderer.
   const TechniqueRegistry* techniques = nullptr;
+  // A directory where techniques keep state across runs (irradiance caches, by scene content
+  // hash); empty: only in memory, for this renderer's lifetime.
+  std::string cache_dir;
 };
 
 // Renders frames: plans the tiles, prepares the frame's geometry in the session it keeps

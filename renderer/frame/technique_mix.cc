@@ -220,6 +220,12 @@ Vec3 MixedTechnique::Blend(const CameraRay& ray,
                    : BlendZoneColor(c_other, c_own, 1 - other_share, alpha_);
 }
 
+void MixedTechnique::ReportCounters(std::vector<std::pair<std::string, double>>* counters) const {
+  for (const auto& t : techniques_) {
+    t->ReportCounters(counters);
+  }
+}
+
 Vec3 MixedTechnique::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) const {
   SurfaceHit hit;
   ++work->rays;

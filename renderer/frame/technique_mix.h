@@ -69,6 +69,7 @@ class MixedTechnique final : public Technique {
                  std::vector<std::unique_ptr<Technique>> techniques);
 
   Vec3 Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) const override;
+  void ReportCounters(std::vector<std::pair<std::string, double>>* counters) const override;
 
  private:
   // The nearest object of a technique other than `technique` to `p` within `max_distance`:

@@ -273,6 +273,20 @@ class SceneParser {
     RN_ASSIGN_OR_RETURN(s.vpl_sets, r.Integer("vpl_sets", s.vpl_sets, 1, 64));
     RN_ASSIGN_OR_RETURN(const double vpl_clamp, r.Number("vpl_clamp", s.vpl_clamp, 1e-4, 1.0));
     s.vpl_clamp = static_cast<float>(vpl_clamp);
+    RN_ASSIGN_OR_RETURN(s.ic_samples, r.Integer("ic_samples", s.ic_samples, 16, 16384));
+    RN_ASSIGN_OR_RETURN(const double ic_accuracy,
+                        r.Number("ic_accuracy", s.ic_accuracy, 0.01, 4.0));
+    RN_ASSIGN_OR_RETURN(const double ic_min, r.Number("ic_min_pixels", s.ic_min_pixels, 0.5, 64));
+    RN_ASSIGN_OR_RETURN(const double ic_max, r.Number("ic_max_pixels", s.ic_max_pixels, 1, 256));
+    if (ic_max < ic_min) {
+      return r.Error("render.ic_max_pixels", "must not be below ic_min_pixels");
+    }
+    s.ic_accuracy = static_cast<float>(ic_accuracy);
+    s.ic_min_pixels = static_cast<float>(ic_min);
+    s.ic_max_pixels = static_cast<float>(ic_max);
+    RN_ASSIGN_OR_RETURN(const double ic_motion,
+                        r.Number("ic_motion_tolerance", s.ic_motion_tolerance, 0.0, 1.0));
+    s.ic_motion_tolerance = static_cast<float>(ic_motion);
     RN_ASSIGN_OR_RETURN(const std::string filter, r.String("filter", "box"));
     if (filter == "box") {
       s.filter = PixelFilter::kBox;

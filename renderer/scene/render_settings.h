@@ -61,6 +61,16 @@ struct RenderSettings {
   int vpl_paths = 64;
   int vpl_sets = 4;
   float vpl_clamp = 0.05f;
+  // Technique "irradiance_cache": hemisphere samples per record, the validity radius as a
+  // fraction of the record's harmonic-mean distance, its clamps in pixels on screen, and when
+  // motion invalidates a record.
+  int ic_samples = 256;
+  float ic_accuracy = 0.5f;
+  float ic_min_pixels = 1.5f;
+  float ic_max_pixels = 12.0f;
+  // A record is recomputed when an object moving within its view covers more than about this
+  // fraction of its hemisphere.
+  float ic_motion_tolerance = 0.01f;
   int width = 512;
   int height = 512;
   int samples_per_pixel = 64;

@@ -3,6 +3,7 @@
 #include <absl/strings/str_cat.h>
 #include <absl/strings/str_join.h>
 
+#include "renderer/techniques/irradiance_cache/irradiance_cache.h"
 #include "renderer/techniques/path/path_tracer.h"
 #include "renderer/techniques/vpl/vpl.h"
 
@@ -14,6 +15,7 @@ const TechniqueRegistry& TechniqueRegistry::BuiltIn() {
     // A failure here is a programming error (two built-ins with one name), not input.
     (void)r->Register(PathTracerInfo());
     (void)r->Register(VplInfo());
+    (void)r->Register(IrradianceCacheInfo());
     return r;
   }();
   return *registry;

@@ -98,7 +98,9 @@ JobManager::JobManager(db::JobStore& store,
                BundleLimits{config_.limits.max_bundle_mb << 20, config_.limits.max_bundle_mb << 22,
                             100000, 100, config_.limits.max_bundles_total_mb << 20}),
       renderer_(std::make_unique<renderer::Renderer>(renderer::RendererOptions{
-          config_.render_threads, /*reuse_geometry=*/true, config_.async_bvh_rebuild})),
+          config_.render_threads, /*reuse_geometry=*/true, config_.async_bvh_rebuild,
+          /*techniques=*/nullptr,
+          (fs::path(config_.state_dir) / "cache" / "techniques").string()})),
       estimator_(std::make_unique<CostEstimator>(store_, *renderer_)),
       pipeline_(std::move(pipeline)),
       started_(std::chrono::steady_clock::now()),
@@ -228,6 +230,11 @@ void JobManager::SweepStateDirectory() {
   for (auto it = fs::directory_iterator(state / "outputs", ec);
        !ec && it != fs::directory_iterator(); it.increment(ec)) {
     removed += SweepTemporaries(it->path().string());
+  }
+  // Irradiance caches: one directory per scene content hash.
+  for (auto it = fs::directory_iterator(state / "cache" / "techniques" / "irradiance", ec);
+       !ec && it != fs::directory_iterator(); it.increment(ec)) {
+    removed += SweepTemporaries(it->path().string(), "", SweepScope::kNodeOnly);
   }
   if (removed > 0) {
     ServerLog()->info("removed {} temporary file(s) left by an interrupted run", removed);

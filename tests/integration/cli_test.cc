@@ -150,6 +150,22 @@ TEST_F(CliTest, RendersObjectsWithTheirOwnTechniques) {
   EXPECT_GT(vpl_pixels, 24 * 24 / 8);
   EXPECT_LT(vpl_pixels, 24 * 24);
 
+  // The irradiance cache keeps its records in the state directory, one file per frame.
+  ASSERT_EQ(Cli("render " + scene +
+                    " --spp 2 --resolution 24x24 --frames 1-2 --technique "
+                    "irradiance_cache --out " +
+                    dir_.File("cached"),
+                &out),
+            0)
+      << out;
+  int stored = 0;
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::recursive_directory_iterator(
+           dir_.File("state/cache/techniques/irradiance"), ec)) {
+    stored += entry.path().extension() == ".ric";
+  }
+  EXPECT_EQ(stored, 2);
+
   // Refused at submission, naming what is wrong; nothing is queued.
   EXPECT_EQ(Cli("render " + scene + " --technique ghost=vpl", &out), 2);
   EXPECT_THAT(out, HasSubstr("no object named \"ghost\""));

@@ -61,7 +61,7 @@ Scene LoadTestScene(ResourceManager& resources) {
 
 TEST(TechniqueRegistryTest, TheBuiltInsAreThePathTracerAndVpl) {
   const TechniqueRegistry& registry = TechniqueRegistry::BuiltIn();
-  EXPECT_THAT(registry.Names(), ElementsAre("path", "vpl"));
+  EXPECT_THAT(registry.Names(), ElementsAre("path", "vpl", "irradiance_cache"));
   const TechniqueInfo* path = registry.Find("path");
   ASSERT_NE(path, nullptr);
   EXPECT_TRUE(path->unbiased);

@@ -2,18 +2,25 @@
 // plans (scene choices, overrides, refusals), and blend zones between techniques.
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <functional>
 #include <string>
 #include <vector>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
+#include "renderer/core/sampling.h"
 #include "renderer/frame/renderer.h"
 #include "renderer/frame/technique_mix.h"
 #include "renderer/io/resource_manager.h"
 #include "renderer/io/scene_loader.h"
+#include "renderer/techniques/irradiance_cache/irradiance_cache.h"
 #include "renderer/techniques/path/path_tracer.h"
 #include "renderer/techniques/technique_registry.h"
+#include "tests/test_util.h"
 
 namespace rendernode::renderer {
 namespace {
@@ -137,6 +144,274 @@ TEST_F(CornellBoxTest, VplDirectOnlyIsThePathTracersDirectLight) {
   ExpectRegionsMatch(Render(*scene_, p), Render(*scene_, v), 0.04, "direct light", 2);
 }
 
+TEST_F(CornellBoxTest, IrradianceCacheMatchesThePathTracer) {
+  const FrameResult ic = Render(*scene_, Small(*scene_, 48, 32, "irradiance_cache"));
+  ExpectRegionsMatch(*reference_, ic, 0.1, "irradiance_cache");
+  double computed = -1;
+  for (const auto& [name, value] : ic.stats.technique_counters) {
+    if (name == "irradiance_cache.records_computed") {
+      computed = value;
+    }
+  }
+  EXPECT_GT(computed, 10);
+  EXPECT_LT(computed, 48 * 48 / 2);  // records are shared by pixels
+}
+
+// Renders with a registry whose "irradiance_cache" also hands each frame's technique to `probe`.
+FrameResult RenderProbingCache(const Scene& scene,
+                               const RenderSettings& settings,
+                               const std::function<void(const IrradianceCacheTechnique&)>& probe) {
+  TechniqueRegistry registry;
+  TechniqueInfo info = IrradianceCacheInfo();
+  info.create = [probe](const FrameInputs& inputs) -> absl::StatusOr<std::unique_ptr<Technique>> {
+    auto technique = std::make_unique<IrradianceCacheTechnique>(inputs);
+    probe(*technique);
+    return technique;
+  };
+  EXPECT_TRUE(registry.Register(info).ok());
+  RendererOptions options;
+  options.techniques = &registry;
+  Renderer renderer(options);
+  absl::StatusOr<FrameResult> result = renderer.RenderFrame(scene, 1, settings, nullptr, nullptr);
+  EXPECT_TRUE(result.ok()) << result.status();
+  return result.ok() ? *std::move(result) : FrameResult{};
+}
+
+TEST_F(CornellBoxTest, IrradianceGradientsPredictNearbyRecords) {
+  // On the open floor towards the red wall indirect light falls off: a record's translational
+  // gradient predicts the irradiance 30 units on. Each value is the mean of 8 records (the
+  // gradient of one record is noisy), so the prediction with the gradient is much closer than
+  // the record's own value.
+  RenderSettings s = Small(*scene_, 8, 1, "irradiance_cache");
+  s.ic_samples = 4096;
+  double with_gradient = 0, without = 0;
+  RenderProbingCache(*scene_, s, [&](const IrradianceCacheTechnique& ic) {
+    for (const float x : {430.0f, 460.0f, 490.0f}) {
+      constexpr int kRecords = 8;
+      constexpr float kStep = 30;
+      Vec3 e0(0), e1(0), predicted(0);
+      for (int k = 0; k < kRecords; ++k) {
+        Pcg32 a(11, static_cast<uint64_t>(k)), b(12, static_cast<uint64_t>(k));
+        const auto r0 = ic.RecordAt(Vec3(x, 100, 150), Vec3(0, -1, 0), a);
+        const auto r1 = ic.RecordAt(Vec3(x + kStep, 100, 150), Vec3(0, -1, 0), b);
+        ASSERT_TRUE(r0 && r1);
+        const Vec3 d = r1->p - r0->p;
+        e0 += r0->e / kRecords;
+        e1 += r1->e / kRecords;
+        predicted += Vec3(r0->e.x + Dot(d, r0->grad_t[0]), r0->e.y + Dot(d, r0->grad_t[1]),
+                          r0->e.z + Dot(d, r0->grad_t[2])) /
+                     kRecords;
+      }
+      with_gradient += Length(predicted - e1);
+      without += Length(e0 - e1);
+    }
+  });
+  EXPECT_LT(with_gradient, 0.5 * without) << "with " << with_gradient << ", without " << without;
+}
+
+double Counter(const FrameResult& r, const std::string& name) {
+  for (const auto& [key, value] : r.stats.technique_counters) {
+    if (key == name) {
+      return value;
+    }
+  }
+  ADD_FAILURE() << "no counter " << name;
+  return -1;
+}
+
+// Mean absolute difference of two frames' luminance: the flicker of a static view.
+double MeanDifference(const FrameImages& a, const FrameImages& b) {
+  double sum = 0;
+  for (size_t i = 0; i < a.beauty.size(); ++i) {
+    const Vec3 d = a.beauty[i] - b.beauty[i];
+    sum += std::abs(0.2126 * d.x + 0.7152 * d.y + 0.0722 * d.z);
+  }
+  return sum / static_cast<double>(a.beauty.size());
+}
+
+FrameResult RenderFrameWith(Renderer& renderer,
+                            const Scene& scene,
+                            int frame,
+                            const RenderSettings& s) {
+  absl::StatusOr<FrameResult> r = renderer.RenderFrame(scene, frame, s, nullptr, nullptr);
+  EXPECT_TRUE(r.ok()) << r.status();
+  return r.ok() ? *std::move(r) : FrameResult{};
+}
+
+TEST_F(CornellBoxTest, IrradianceCacheIsReusedByTheNextFrame) {
+  // Few hemisphere samples make each fresh cache's error visible from frame to frame.
+  RenderSettings s = Small(*scene_, 24, 256, "irradiance_cache");
+  s.ic_samples = 64;
+  Renderer reusing(RendererOptions{});
+  const FrameResult first = RenderFrameWith(reusing, *scene_, 1, s);
+  const FrameResult second = RenderFrameWith(reusing, *scene_, 2, s);
+  Renderer fresh_renderer(RendererOptions{});
+  const FrameResult fresh = RenderFrameWith(fresh_renderer, *scene_, 2, s);
+  // Nothing moved: every record is reused and none is computed; the view does not flicker.
+  EXPECT_GT(Counter(first, "irradiance_cache.records_computed"), 10);
+  EXPECT_EQ(Counter(second, "irradiance_cache.records_computed"), 0);
+  EXPECT_EQ(Counter(second, "irradiance_cache.records_reused"),
+            Counter(first, "irradiance_cache.records"));
+  EXPECT_EQ(Counter(fresh, "irradiance_cache.records_reused"), 0);
+  const double flicker_reused = MeanDifference(first.images, second.images);
+  const double flicker_fresh = MeanDifference(first.images, fresh.images);
+  EXPECT_LT(flicker_reused, 0.8 * flicker_fresh)
+      << "reused " << flicker_reused << ", fresh " << flicker_fresh;
+  // And the reused frame is the same image as a fresh one, within noise.
+  const std::vector<double> a = RegionMeans(second.images, 2), b = RegionMeans(fresh.images, 2);
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_NEAR(a[i] / b[i], 1.0, 0.05) << "region " << i;
+  }
+}
+
+TEST_F(CornellBoxTest, IrradianceCacheFollowsAMovingCameraWithFewerRecords) {
+  Scene moving = *scene_;
+  CameraKey later = moving.camera.keys[0];
+  later.frame = 3;
+  later.position = later.position + Vec3(30, 0, 0);
+  later.look_at = later.look_at + Vec3(30, 0, 0);
+  moving.camera.keys.push_back(later);
+  RenderSettings s = Small(moving, 32, 8, "irradiance_cache");
+  Renderer reusing(RendererOptions{});
+  RenderFrameWith(reusing, moving, 1, s);
+  const FrameResult second = RenderFrameWith(reusing, moving, 2, s);
+  Renderer fresh_renderer(RendererOptions{});
+  const FrameResult fresh = RenderFrameWith(fresh_renderer, moving, 2, s);
+  EXPECT_GT(Counter(second, "irradiance_cache.records_reused"), 0);
+  EXPECT_LT(Counter(second, "irradiance_cache.records_computed"),
+            0.5 * Counter(fresh, "irradiance_cache.records_computed"));
+  const std::vector<double> a = RegionMeans(second.images, 2), b = RegionMeans(fresh.images, 2);
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_NEAR(a[i] / b[i], 1.0, 0.06) << "region " << i;
+  }
+}
+
+TEST(IrradianceCacheTest, AMovingObjectInvalidatesTheRecordsItComesNear) {
+  // The Cornell box with a small box sliding along the floor between frames 1 and 2.
+  std::ifstream in(std::string(RENDERNODE_SOURCE_DIR) + "/scenes/cornell-box/scene.json");
+  nlohmann::json j = nlohmann::json::parse(in);
+  j["objects"].push_back(nlohmann::json::parse(R"({
+    "name": "slider", "primitive": {"type": "box", "size": 20}, "material": "white",
+    "keyframes": [{"frame": 1, "translate": [440, 10, 120]}, {"frame": 2, "translate": [460, 10, 120]}]
+  })"));
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene =
+      ParseScene(j.dump(), "slider.json",
+                 std::string(RENDERNODE_SOURCE_DIR) + "/scenes/cornell-box", resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  RenderSettings s = Small(*scene, 32, 8, "irradiance_cache");
+  Renderer renderer(RendererOptions{});
+  const FrameResult first = RenderFrameWith(renderer, *scene, 1, s);
+  const FrameResult second = RenderFrameWith(renderer, *scene, 2, s);
+  const double before = Counter(first, "irradiance_cache.records");
+  const double dropped = Counter(second, "irradiance_cache.records_invalidated");
+  EXPECT_GT(dropped, 0);             // records that saw the slider are recomputed
+  EXPECT_LT(dropped, 0.9 * before);  // the others are kept
+  EXPECT_EQ(Counter(second, "irradiance_cache.records_reused"), before - dropped);
+  EXPECT_GT(Counter(second, "irradiance_cache.records_computed"), 0);
+}
+
+TEST(IrradianceCacheTest, RecordsPersistInTheCacheDirectory) {
+  testing::TempDir dir;
+  ResourceManager resources;
+  const Scene scene = LoadCornellBox(resources);
+  RenderSettings s = Small(scene, 24, 4, "irradiance_cache");
+  RendererOptions options;
+  options.cache_dir = dir.File("cache");
+  FrameResult first;
+  {
+    Renderer renderer(options);
+    first = RenderFrameWith(renderer, scene, 1, s);
+  }
+  const std::string file = dir.File("cache/irradiance/" + scene.content_hash + "/1.ric");
+  ASSERT_TRUE(std::filesystem::exists(file));
+  {
+    // A restarted node renders the frame again from its stored records: the same image.
+    Renderer renderer(options);
+    const FrameResult again = RenderFrameWith(renderer, scene, 1, s);
+    EXPECT_EQ(Counter(again, "irradiance_cache.records_computed"), 0);
+    ASSERT_EQ(again.images.beauty.size(), first.images.beauty.size());
+    for (size_t i = 0; i < first.images.beauty.size(); ++i) {
+      ASSERT_EQ(again.images.beauty[i].y, first.images.beauty[i].y) << "pixel " << i;
+    }
+    // The next frame starts from them.
+    const FrameResult next = RenderFrameWith(renderer, scene, 2, s);
+    EXPECT_EQ(Counter(next, "irradiance_cache.records_reused"),
+              Counter(first, "irradiance_cache.records"));
+  }
+  {
+    // Damaged files are refused (and replaced), not trusted.
+    for (const char* name : {"1.ric", "2.ric"}) {
+      std::ofstream(dir.File("cache/irradiance/" + scene.content_hash + "/" + name),
+                    std::ios::binary | std::ios::trunc)
+          << "RNIRCv1\ngarbage";
+    }
+    Renderer renderer(options);
+    const FrameResult rebuilt = RenderFrameWith(renderer, scene, 1, s);
+    EXPECT_EQ(Counter(rebuilt, "irradiance_cache.records_reused"), 0);
+    EXPECT_GT(Counter(rebuilt, "irradiance_cache.records_computed"), 0);
+  }
+  absl::StatusOr<IrradianceRecords> read = IrradianceRecords::Read(file, scene.content_hash, 1, 10);
+  EXPECT_TRUE(read.ok()) << read.status();
+  EXPECT_TRUE(absl::IsInvalidArgument(IrradianceRecords::Read(file, "other", 1, 10).status()));
+  EXPECT_TRUE(
+      absl::IsInvalidArgument(IrradianceRecords::Read(file, scene.content_hash, 7, 10).status()));
+}
+
+TEST(IrradianceRecordsTest, InterpolationWeightsGradientsAndRejection) {
+  IrradianceLookup lookup;
+  lookup.accuracy = 1;
+  lookup.min_pixels = 0;
+  lookup.max_pixels = 1e9f;
+  lookup.eye = Vec3(0, 10, 0);
+  lookup.pixel_spread = 0.01f;
+  lookup.min_weight = 0.1f;
+  IrradianceRecords records(1.0f);
+  IrradianceRecord r;
+  r.p = Vec3(0);
+  r.n = Vec3(0, 1, 0);
+  r.e = Vec3(1, 2, 3);
+  r.grad_t = {Vec3(0.1f, 0, 0), Vec3(0.2f, 0, 0), Vec3(0.3f, 0, 0)};
+  r.grad_r = {Vec3(0), Vec3(0), Vec3(0)};
+  r.radius = 1;
+  r.visibility = 2;
+  records.Add(r, lookup);
+  Vec3 e;
+  ASSERT_TRUE(records.Interpolate(Vec3(0.5f, 0, 0), Vec3(0, 1, 0), lookup, &e));
+  EXPECT_NEAR(e.x, 1.05f, 1e-5);  // extrapolated by the gradient
+  EXPECT_NEAR(e.z, 3.15f, 1e-5);
+  EXPECT_FALSE(records.Interpolate(Vec3(1.5f, 0, 0), Vec3(0, 1, 0), lookup, &e));  // too far
+  // Normals more than 10 degrees apart, and facing away, share nothing.
+  const float c = std::cos(0.25f), sn = std::sin(0.25f);
+  EXPECT_FALSE(records.Interpolate(Vec3(0), Vec3(sn, c, 0), lookup, &e));
+  EXPECT_FALSE(records.Interpolate(Vec3(0), Vec3(0, -1, 0), lookup, &e));
+  // A record in front of the point (above it, along the normal) is not used.
+  EXPECT_FALSE(records.Interpolate(Vec3(0, -0.3f, 0), Vec3(0, 1, 0), lookup, &e));
+  // Neighbour clamping: a close record with a small radius limits the first one's.
+  IrradianceRecord small = r;
+  small.p = Vec3(0.2f, 0, 0);
+  small.radius = 0.1f;
+  records.Add(small, lookup);
+  EXPECT_NEAR(records.records()[0].radius, 0.3f, 1e-5);
+  // A moving box near the first record's visibility ball drops both; one far away drops none.
+  EXPECT_EQ(records.Invalidate({Bounds3{Vec3(10), Vec3(11)}}, 0.01f), 0u);  // outside the ball
+  // Inside it but tiny as seen from the records: kept.
+  EXPECT_EQ(records.Invalidate({Bounds3{Vec3(1.5f, 0, 0), Vec3(1.51f, 0.01f, 0.01f)}}, 0.01f), 0u);
+  EXPECT_EQ(records.Invalidate({Bounds3{Vec3(1.5f, 0, 0), Vec3(2, 1, 1)}}, 0.01f), 2u);
+  EXPECT_EQ(records.size(), 0u);
+}
+
+TEST_F(CornellBoxTest, IrradianceCacheRefusesMaterialsItCannotShade) {
+  Scene scene = *scene_;
+  scene.materials[0].type = MaterialType::kConductor;  // white becomes metal
+  RenderSettings s = Small(scene, 8, 1, "path");
+  s.technique_overrides = {{"floor", "irradiance_cache"}};
+  const absl::Status st = PlanTechniques(scene, s, TechniqueRegistry::BuiltIn()).status();
+  EXPECT_TRUE(absl::IsInvalidArgument(st));
+  EXPECT_THAT(st.message(), HasSubstr("object \"floor\": technique \"irradiance_cache\""));
+  EXPECT_THAT(st.message(), HasSubstr("conductor"));
+}
+
 TEST_F(CornellBoxTest, PlanTakesOverridesOverObjectsOverTheFrame) {
   Scene scene = *scene_;
   scene.objects[1].technique = "vpl";  // the ceiling
@@ -209,7 +484,8 @@ TEST_F(CornellBoxTest, MixedFrameAgreesWithThePathTracer) {
 TEST(TechniqueSceneTest, SceneFilesChooseTechniquesPerObjectAndForTheFrame) {
   ResourceManager resources;
   absl::StatusOr<Scene> scene = ParseScene(R"({
-    "render": {"technique": "vpl", "blend_zone_pixels": 3, "vpl_paths": 16, "vpl_clamp": 0.1},
+    "render": {"technique": "vpl", "blend_zone_pixels": 3, "vpl_paths": 16, "vpl_clamp": 0.1,
+               "ic_samples": 64, "ic_max_pixels": 20, "ic_motion_tolerance": 0.05},
     "camera": {"position": [0, 0, 4], "look_at": [0, 0, 0], "fov_y": 40},
     "materials": [{"name": "m", "type": "diffuse"}],
     "objects": [{"name": "a", "primitive": {"type": "sphere"}, "material": "m",
@@ -223,6 +499,9 @@ TEST(TechniqueSceneTest, SceneFilesChooseTechniquesPerObjectAndForTheFrame) {
   EXPECT_EQ(scene->settings.blend_zone_pixels, 3);
   EXPECT_EQ(scene->settings.vpl_paths, 16);
   EXPECT_FLOAT_EQ(scene->settings.vpl_clamp, 0.1f);
+  EXPECT_EQ(scene->settings.ic_samples, 64);
+  EXPECT_FLOAT_EQ(scene->settings.ic_max_pixels, 20);
+  EXPECT_FLOAT_EQ(scene->settings.ic_motion_tolerance, 0.05f);
   EXPECT_EQ(scene->objects[0].technique, "path");
   EXPECT_EQ(scene->objects[1].technique, "");
   absl::StatusOr<TechniquePlan> plan =

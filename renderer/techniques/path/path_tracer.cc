@@ -23,9 +23,27 @@ PathTracer::PathTracer(const FrameInputs& inputs)
       pixel_spread_(PixelSpreadAngle(inputs.scene.camera, inputs.settings.height)) {}
 
 Vec3 PathTracer::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* counters) const {
-  const Vec3& origin = ray.origin;
-  const Vec3& dir = ray.dir;
-  const float time = ray.time;
+  return Trace(ray.origin, ray.dir, ray.time, settings_.max_depth, true, nullptr, rng, counters);
+}
+
+Vec3 PathTracer::Reflected(const Vec3& origin,
+                           const Vec3& dir,
+                           float time,
+                           int max_depth,
+                           float* first_hit_distance,
+                           Pcg32& rng,
+                           WorkCounters* counters) const {
+  return Trace(origin, dir, time, max_depth, false, first_hit_distance, rng, counters);
+}
+
+Vec3 PathTracer::Trace(const Vec3& origin,
+                       const Vec3& dir,
+                       float time,
+                       int max_depth,
+                       bool first_emission,
+                       float* first_hit_distance,
+                       Pcg32& rng,
+                       WorkCounters* counters) const {
   const LightSampling mode = settings_.light_sampling;
   Vec3 radiance(0);
   Vec3 beta(1);
@@ -37,17 +55,24 @@ Vec3 PathTracer::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* counters) co
   float path_length = 0;  // camera to the current vertex, for the texture footprint
   // Weight of emission reached by BSDF sampling; `light_pdf` is the density with which
   // next-event estimation at the previous vertex would have produced the same direction.
+  // 0 while at the first vertex when its emission (and the sky behind it) is not wanted.
+  float emission_scale = first_emission ? 1.0f : 0.0f;
   auto hit_weight = [&](float light_pdf) {
     if (specular || mode == LightSampling::kBsdfOnly) {
-      return 1.0f;
+      return emission_scale;
     }
-    return mode == LightSampling::kLightOnly ? 0.0f : PowerHeuristic(prev_pdf, light_pdf);
+    return emission_scale *
+           (mode == LightSampling::kLightOnly ? 0.0f : PowerHeuristic(prev_pdf, light_pdf));
   };
   for (int bounces = 0;; ++bounces) {
     ++counters->rays;
     counters->max_depth = std::max(counters->max_depth, bounces);
     SurfaceHit hit;
-    if (!geometry_.Intersect(o, d, kInfinity, &hit, time)) {
+    const bool found = geometry_.Intersect(o, d, kInfinity, &hit, time);
+    if (bounces == 0 && first_hit_distance != nullptr) {
+      *first_hit_distance = found ? hit.t : kInfinity;
+    }
+    if (!found) {
       ++counters->misses;
       if (const Light* env = lights_.environment()) {
         const float w = hit_weight(lights_.SelectPdf() * EnvironmentPdf(*env, d));
@@ -80,7 +105,7 @@ Vec3 PathTracer::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* counters) co
           light >= 0 ? lights_.SelectPdf() * lights_.MeshPdf(light, prev_p, hit.p, hit.ng) : 0;
       radiance += beta * material.emission * hit_weight(pdf);
     }
-    if (bounces >= settings_.max_depth) {
+    if (bounces >= max_depth) {
       break;
     }
     const bool transmissive = OrientForShading(material, shading, d, &hit);
@@ -114,6 +139,7 @@ Vec3 PathTracer::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* counters) co
     }
     o = OffsetRayOrigin(hit, wi);
     d = wi;
+    emission_scale = 1;
   }
   return radiance;
 }

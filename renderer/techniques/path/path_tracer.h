@@ -29,7 +29,27 @@ class PathTracer final : public Technique {
 
   Vec3 Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) const override;
 
+  // Radiance arriving at `origin` along `dir` that the first surface hit reflects: its own
+  // emission and the sky seen directly are left out (for techniques that add direct light
+  // themselves), paths at most `max_depth` bounces long. `first_hit_distance` (may be null)
+  // receives the distance to that surface, +inf on a miss.
+  Vec3 Reflected(const Vec3& origin,
+                 const Vec3& dir,
+                 float time,
+                 int max_depth,
+                 float* first_hit_distance,
+                 Pcg32& rng,
+                 WorkCounters* work) const;
+
  private:
+  Vec3 Trace(const Vec3& origin,
+             const Vec3& dir,
+             float time,
+             int max_depth,
+             bool first_emission,
+             float* first_hit_distance,
+             Pcg32& rng,
+             WorkCounters* work) const;
   const Scene& scene_;
   const EmbreeScene& geometry_;
   const LightSet& lights_;
