@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "renderer/frame/renderer.h"
+#include "renderer/glraster/gl_raster_device.h"
 #include "renderer/io/resource_manager.h"
 #include "renderer/io/scene_loader.h"
 
@@ -162,7 +163,9 @@ int main(int argc, char** argv) {
     return 1;
   }
   auto render = [&](const Variant& v, double* seconds) {
-    rn::Renderer renderer(rn::RendererOptions{});  // fresh: no cache carried between rows
+    rn::RendererOptions options;
+    options.raster_device = rn::MakeGlRasterDevice;
+    rn::Renderer renderer(options);  // fresh: no cache carried between rows
     rn::RenderSettings s = scene->settings;
     s.width = s.height = size;
     s.samples_per_pixel = v.spp;
@@ -195,6 +198,9 @@ int main(int argc, char** argv) {
        {{"back_wall", "vpl"}, {"floor", "vpl"}, {"ceiling", "vpl"}}},
       {"irradiance_cache 16 spp", "irradiance_cache", 16, {}},
       {"irradiance_cache 64 spp", "irradiance_cache", 64, {}},
+      {"raster 16 spp (no indirect light)", "raster", 16, {}},
+      {"raster+irradiance_cache 16 spp", "raster+irradiance_cache", 16, {}},
+      {"raster+vpl 16 spp", "raster+vpl", 16, {}},
       {"path + irradiance_cache walls 16 spp",
        "path",
        16,

@@ -29,6 +29,7 @@ DEPENDS = {
     "renderer/techniques": ["renderer/lights", "renderer/materials"],
     "renderer/frame": ["renderer/techniques"],
     "renderer/cost": ["renderer/film", "renderer/shade", "renderer/gl"],
+    "renderer/glraster": ["renderer/techniques", "renderer/gl"],
     "db": ["common"],
     "server/node": ["common"],
     "server/bundles": ["server/node"],

@@ -135,10 +135,10 @@ class RenderCommand final : public Command {
             "--subdivision", o_.subdivision,
             "Tasks: quadtree (default) / kdtree by predicted cost, or fixed buckets in scan order")
         ->check(CLI::IsMember({"fixed", "quadtree", "kdtree", "pixels"}));
-    cmd_->add_option(
-        "--technique", techniques_,
-        "Technique for the frame (NAME: path, vpl, irradiance_cache) or for one object "
-        "(OBJECT=NAME), repeatable; later ones win (default: the scene's)");
+    cmd_->add_option("--technique", techniques_,
+                     "Technique for the frame (NAME: path, vpl, irradiance_cache, raster, "
+                     "raster+irradiance_cache, raster+vpl) or for one object "
+                     "(OBJECT=NAME), repeatable; later ones win (default: the scene's)");
   }
   bool Chosen() const override { return cmd_->parsed(); }
 

@@ -4,11 +4,14 @@
 
 namespace rendernode::renderer {
 
-FrameSession::FrameSession(bool reuse_geometry, bool async_rebuild, std::string cache_dir)
+FrameSession::FrameSession(bool reuse_geometry,
+                           bool async_rebuild,
+                           std::string cache_dir,
+                           RasterDeviceFactory raster_device)
     : reuse_geometry_(reuse_geometry),
       async_rebuild_(async_rebuild),
       device_(std::make_unique<EmbreeDevice>()),
-      technique_states_(std::move(cache_dir)) {}
+      technique_states_(std::move(cache_dir), std::move(raster_device)) {}
 
 FrameSession::~FrameSession() = default;
 

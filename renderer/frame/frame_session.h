@@ -31,7 +31,10 @@ class FrameSession {
  public:
   // `reuse_geometry` false rebuilds everything every frame; `async_rebuild` rebuilds degraded
   // deforming BVHs on a background thread (SceneGeometry::set_async_rebuild).
-  FrameSession(bool reuse_geometry, bool async_rebuild, std::string cache_dir = "");
+  FrameSession(bool reuse_geometry,
+               bool async_rebuild,
+               std::string cache_dir = "",
+               RasterDeviceFactory raster_device = nullptr);
   ~FrameSession();
   FrameSession(const FrameSession&) = delete;
   FrameSession& operator=(const FrameSession&) = delete;

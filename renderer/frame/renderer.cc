@@ -146,8 +146,10 @@ void ResolveBeauty(const RenderSettings& settings, Accumulation* acc, FrameResul
 
 Renderer::Renderer(RendererOptions options)
     : options_(options),
-      session_(std::make_unique<FrameSession>(
-          options.reuse_geometry, options.async_rebuild, options.cache_dir)) {}
+      session_(std::make_unique<FrameSession>(options.reuse_geometry,
+                                              options.async_rebuild,
+                                              options.cache_dir,
+                                              options.raster_device)) {}
 
 Renderer::~Renderer() = default;
 

@@ -15,6 +15,7 @@
 #include "renderer/frame/tile_plan.h"
 #include "renderer/scene/render_settings.h"
 #include "renderer/scene/scene.h"
+#include "renderer/techniques/raster/raster_device.h"
 
 namespace rendernode::renderer {
 
@@ -38,6 +39,9 @@ struct RendererOptions {
   // A directory where techniques keep state across runs (irradiance caches, by scene content
   // hash); empty: only in memory, for this renderer's lifetime.
   std::string cache_dir;
+  // Makes the rasteriser of the raster techniques (MakeGlRasterDevice of renderer/glraster);
+  // null: those techniques are UNAVAILABLE.
+  RasterDeviceFactory raster_device;
 };
 
 // Renders frames: plans the tiles, prepares the frame's geometry in the session it keeps

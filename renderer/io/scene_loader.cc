@@ -75,18 +75,18 @@ class ObjectReader {
     return v.get<std::string>();
   }
 
-  // A technique name ("path", "vpl", ...): lower-case letters, digits and underscores. Whether
+  // A technique name ("path", "raster+vpl", ...): lower-case letters, digits, '_' and '+'. Whether
   // the renderer knows it is checked when a frame is planned (the loader does not know them).
   absl::StatusOr<std::string> Technique(const std::string& key, std::string def) {
     RN_ASSIGN_OR_RETURN(std::string name, String(key, def));
     const bool well_formed =
         !name.empty() && name.size() <= 32 && std::all_of(name.begin(), name.end(), [](char c) {
-          return (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_';
+          return (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_' || c == '+';
         });
     if (!well_formed) {
       return Error(Field(key), absl::StrCat("\"", name.substr(0, 64),
                                             "\" is not a technique name (lower-case letters, "
-                                            "digits and underscores, at most 32)"));
+                                            "digits, '_' and '+', at most 32)"));
     }
     return name;
   }
@@ -287,6 +287,13 @@ class SceneParser {
     RN_ASSIGN_OR_RETURN(const double ic_motion,
                         r.Number("ic_motion_tolerance", s.ic_motion_tolerance, 0.0, 1.0));
     s.ic_motion_tolerance = static_cast<float>(ic_motion);
+    RN_ASSIGN_OR_RETURN(s.raster_shadow_size,
+                        r.Integer("raster_shadow_size", s.raster_shadow_size, 16, 4096));
+    RN_ASSIGN_OR_RETURN(s.raster_area_samples,
+                        r.Integer("raster_area_samples", s.raster_area_samples, 1, 4));
+    RN_ASSIGN_OR_RETURN(const double ambient,
+                        r.Number("raster_ambient", s.raster_ambient, 0.0, 1e6));
+    s.raster_ambient = static_cast<float>(ambient);
     RN_ASSIGN_OR_RETURN(const std::string filter, r.String("filter", "box"));
     if (filter == "box") {
       s.filter = PixelFilter::kBox;

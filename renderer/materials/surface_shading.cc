@@ -8,6 +8,24 @@
 
 namespace rendernode::renderer {
 
+SurfaceShading FromShadeOutputs(const Material& material, const ShadeOutputs& out) {
+  SurfaceShading s;
+  auto unit = [](float x) { return std::isfinite(x) ? std::clamp(x, 0.0f, 1.0f) : 0.0f; };
+  s.color = Vec3(unit(out.base_color.x), unit(out.base_color.y), unit(out.base_color.z));
+  s.roughness = unit(out.roughness);
+  s.metallic = unit(out.metallic);
+  s.transmission = unit(out.transmission);
+  s.ior = std::isfinite(out.ior) ? std::clamp(out.ior, 1.0001f, 4.0f) : 1.5f;
+  // A constant emission is the material's (a mesh light, sampled); only varying emission here.
+  if (IsBlack(material.emission) && IsFinite(out.emission)) {
+    s.emission = Max(out.emission, Vec3(0));
+  }
+  if (IsFinite(out.normal) && Dot(out.normal, out.normal) > 1e-12f) {
+    s.normal = Normalize(out.normal);
+  }
+  return s;
+}
+
 SurfaceShading ShadeSurface(const Scene& scene,
                             const Material& material,
                             const SurfaceHit& hit,
@@ -49,20 +67,7 @@ SurfaceShading ShadeSurface(const Scene& scene,
       counters->texture_samples += fetches;
       counters->texel_bytes += fetches * 8 * 6;  // trilinear: 8 half-float RGB texels
     }
-    auto unit = [](float x) { return std::isfinite(x) ? std::clamp(x, 0.0f, 1.0f) : 0.0f; };
-    s.color = Vec3(unit(out.base_color.x), unit(out.base_color.y), unit(out.base_color.z));
-    s.roughness = unit(out.roughness);
-    s.metallic = unit(out.metallic);
-    s.transmission = unit(out.transmission);
-    s.ior = std::isfinite(out.ior) ? std::clamp(out.ior, 1.0001f, 4.0f) : 1.5f;
-    // A constant emission is the material's (a mesh light, sampled); only varying emission here.
-    if (IsBlack(material.emission) && IsFinite(out.emission)) {
-      s.emission = Max(out.emission, Vec3(0));
-    }
-    if (IsFinite(out.normal) && Dot(out.normal, out.normal) > 1e-12f) {
-      s.normal = Normalize(out.normal);
-    }
-    return s;
+    return FromShadeOutputs(material, out);
   }
   s.color = material.base_color;
   if (material.base_color_texture != nullptr) {

@@ -9,6 +9,7 @@
 #include "renderer/geometry/embree_scene.h"
 #include "renderer/materials/bsdf.h"
 #include "renderer/scene/scene.h"
+#include "renderer/shade/shade_tree.h"
 
 namespace rendernode::renderer {
 
@@ -28,6 +29,10 @@ SurfaceShading ShadeSurface(const Scene& scene,
                             const Vec3& dir,
                             float footprint,
                             WorkCounters* work);
+
+// The BSDF inputs a shade tree's outputs make (clamped to their ranges; a non-finite value
+// takes its default), whichever backend evaluated it.
+SurfaceShading FromShadeOutputs(const Material& material, const ShadeOutputs& out);
 
 // Whether light passes through the surface (transmission), so both sides are shaded apart.
 // Inline with MakeBsdf: both run once per path vertex.

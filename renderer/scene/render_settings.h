@@ -71,6 +71,11 @@ struct RenderSettings {
   // A record is recomputed when an object moving within its view covers more than about this
   // fraction of its hemisphere.
   float ic_motion_tolerance = 0.01f;
+  // Technique "raster": shadow map size (texels a side), quad lights as n x n point emitters,
+  // and a constant ambient radiance lighting rasterised surfaces (beyond the environment's).
+  int raster_shadow_size = 512;
+  int raster_area_samples = 2;
+  float raster_ambient = 0;
   int width = 512;
   int height = 512;
   int samples_per_pixel = 64;

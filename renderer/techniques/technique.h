@@ -24,6 +24,7 @@
 #include "renderer/film/performance_image.h"
 #include "renderer/scene/render_settings.h"
 #include "renderer/scene/scene.h"
+#include "renderer/techniques/raster/raster_device.h"
 
 namespace rendernode::renderer {
 
@@ -35,7 +36,8 @@ class Pcg32;
 // frame session. Thread-safe.
 class TechniqueStates {
  public:
-  explicit TechniqueStates(std::string cache_dir) : cache_dir_(std::move(cache_dir)) {}
+  explicit TechniqueStates(std::string cache_dir, RasterDeviceFactory raster_device = nullptr)
+      : cache_dir_(std::move(cache_dir)), raster_device_(std::move(raster_device)) {}
 
   // The state kept under `name`, made by `make` the first time it is asked for.
   template <typename T, typename Make>
@@ -49,9 +51,12 @@ class TechniqueStates {
   }
   // A directory techniques may keep files in across runs of the node; empty: nowhere.
   const std::string& cache_dir() const { return cache_dir_; }
+  // Makes the host's rasteriser; null when the host has none.
+  const RasterDeviceFactory& raster_device() const { return raster_device_; }
 
  private:
   const std::string cache_dir_;
+  const RasterDeviceFactory raster_device_;
   std::mutex mu_;
   std::map<std::string, std::shared_ptr<void>> states_;
 };

@@ -5,6 +5,7 @@
 
 #include "renderer/techniques/irradiance_cache/irradiance_cache.h"
 #include "renderer/techniques/path/path_tracer.h"
+#include "renderer/techniques/raster/raster.h"
 #include "renderer/techniques/vpl/vpl.h"
 
 namespace rendernode::renderer {
@@ -16,6 +17,9 @@ const TechniqueRegistry& TechniqueRegistry::BuiltIn() {
     (void)r->Register(PathTracerInfo());
     (void)r->Register(VplInfo());
     (void)r->Register(IrradianceCacheInfo());
+    for (TechniqueInfo& info : RasterInfos()) {
+      (void)r->Register(std::move(info));
+    }
     return r;
   }();
   return *registry;

@@ -19,6 +19,7 @@
 #include "renderer/film/performance_image.h"
 #include "renderer/frame/cost_partition.h"
 #include "renderer/frame/renderer.h"
+#include "renderer/glraster/gl_raster_device.h"
 #include "renderer/io/checkpoint.h"
 #include "renderer/io/image_io.h"
 #include "renderer/io/resource_manager.h"
@@ -99,8 +100,8 @@ JobManager::JobManager(db::JobStore& store,
                             100000, 100, config_.limits.max_bundles_total_mb << 20}),
       renderer_(std::make_unique<renderer::Renderer>(renderer::RendererOptions{
           config_.render_threads, /*reuse_geometry=*/true, config_.async_bvh_rebuild,
-          /*techniques=*/nullptr,
-          (fs::path(config_.state_dir) / "cache" / "techniques").string()})),
+          /*techniques=*/nullptr, (fs::path(config_.state_dir) / "cache" / "techniques").string(),
+          renderer::MakeGlRasterDevice})),
       estimator_(std::make_unique<CostEstimator>(store_, *renderer_)),
       pipeline_(std::move(pipeline)),
       started_(std::chrono::steady_clock::now()),

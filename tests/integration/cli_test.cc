@@ -5,6 +5,7 @@
 #include <fstream>
 #include <iterator>
 #include <regex>
+#include <set>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -150,6 +151,25 @@ TEST_F(CliTest, RendersObjectsWithTheirOwnTechniques) {
   EXPECT_GT(vpl_pixels, 24 * 24 / 8);
   EXPECT_LT(vpl_pixels, 24 * 24);
 
+  // The bundled mixed scene: raster+irradiance_cache, path and vpl objects in one frame.
+  ASSERT_EQ(Cli("render " + SourcePath("scenes/mixed/scene.json") +
+                    " --spp 2 --resolution 64x36 --out " + dir_.File("mixed-scene"),
+                &out),
+            0)
+      << out;
+  absl::StatusOr<renderer::DecodedImage> mixed =
+      renderer::ReadImage(dir_.File("mixed-scene/mixed.0001.aovs.exr"));
+  ASSERT_TRUE(mixed.ok()) << mixed.status();
+  const size_t mt = static_cast<size_t>(
+      std::find(mixed->channel_names.begin(), mixed->channel_names.end(), "technique") -
+      mixed->channel_names.begin());
+  ASSERT_LT(mt, mixed->channel_names.size());
+  std::set<float> techniques;
+  for (size_t i = 0; i < 64 * 36; ++i) {
+    techniques.insert(mixed->pixels[i * mixed->channel_names.size() + mt]);
+  }
+  EXPECT_EQ(techniques.size(), 3u);  // raster+irradiance_cache, vpl, path
+
   // The irradiance cache keeps its records in the state directory, one file per frame.
   ASSERT_EQ(Cli("render " + scene +
                     " --spp 2 --resolution 24x24 --frames 1-2 --technique "
@@ -164,7 +184,7 @@ TEST_F(CliTest, RendersObjectsWithTheirOwnTechniques) {
            dir_.File("state/cache/techniques/irradiance"), ec)) {
     stored += entry.path().extension() == ".ric";
   }
-  EXPECT_EQ(stored, 2);
+  EXPECT_EQ(stored, 3);  // the Cornell box's frames 1 and 2, and the mixed scene's frame 1
 
   // Refused at submission, naming what is wrong; nothing is queued.
   EXPECT_EQ(Cli("render " + scene + " --technique ghost=vpl", &out), 2);

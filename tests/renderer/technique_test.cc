@@ -59,9 +59,10 @@ Scene LoadTestScene(ResourceManager& resources) {
   return scene.ok() ? *std::move(scene) : Scene{};
 }
 
-TEST(TechniqueRegistryTest, TheBuiltInsAreThePathTracerAndVpl) {
+TEST(TechniqueRegistryTest, TheBuiltInsAreListedInRegistrationOrder) {
   const TechniqueRegistry& registry = TechniqueRegistry::BuiltIn();
-  EXPECT_THAT(registry.Names(), ElementsAre("path", "vpl", "irradiance_cache"));
+  EXPECT_THAT(registry.Names(), ElementsAre("path", "vpl", "irradiance_cache", "raster",
+                                            "raster+irradiance_cache", "raster+vpl"));
   const TechniqueInfo* path = registry.Find("path");
   ASSERT_NE(path, nullptr);
   EXPECT_TRUE(path->unbiased);

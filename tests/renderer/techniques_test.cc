@@ -12,13 +12,16 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "common/status_macros.h"
 #include "renderer/core/sampling.h"
 #include "renderer/frame/renderer.h"
 #include "renderer/frame/technique_mix.h"
+#include "renderer/glraster/gl_raster_device.h"
 #include "renderer/io/resource_manager.h"
 #include "renderer/io/scene_loader.h"
 #include "renderer/techniques/irradiance_cache/irradiance_cache.h"
 #include "renderer/techniques/path/path_tracer.h"
+#include "renderer/techniques/raster/raster.h"
 #include "renderer/techniques/technique_registry.h"
 #include "tests/test_util.h"
 
@@ -410,6 +413,129 @@ TEST_F(CornellBoxTest, IrradianceCacheRefusesMaterialsItCannotShade) {
   EXPECT_TRUE(absl::IsInvalidArgument(st));
   EXPECT_THAT(st.message(), HasSubstr("object \"floor\": technique \"irradiance_cache\""));
   EXPECT_THAT(st.message(), HasSubstr("conductor"));
+}
+
+// A floor, a box and a sphere under a point light and a spot light: what the raster technique
+// lights exactly but for its shadow maps.
+constexpr char kPointLitScene[] = R"({
+  "render": {"resolution": [48, 36], "spp": 1, "max_depth": 1},
+  "camera": {"position": [0, 2.5, 5], "look_at": [0, 0.5, 0], "fov_y": 45},
+  "materials": [{"name": "grey", "type": "diffuse", "base_color": [0.6, 0.6, 0.6]},
+                {"name": "metal", "type": "conductor", "base_color": [0.9, 0.7, 0.4], "roughness": 0.5},
+                {"name": "red", "type": "diffuse", "base_color": [0.7, 0.2, 0.1]}],
+  "objects": [
+    {"name": "floor", "primitive": {"type": "plane", "size": 8}, "material": "grey"},
+    {"name": "box", "primitive": {"type": "box", "size": 1}, "material": "red",
+     "transform": {"translate": [-0.9, 0.5, 0]}},
+    {"name": "ball", "primitive": {"type": "sphere", "radius": 0.6, "segments": 48},
+     "material": "metal", "transform": {"translate": [0.9, 0.6, 0.3]}}
+  ],
+  "lights": [
+    {"type": "point", "position": [1.5, 3, 2], "intensity": [6, 6, 6]},
+    {"type": "spot", "position": [-2, 3, 1], "intensity": [10, 9, 8], "direction": [0.5, -1, -0.3],
+     "cone_degrees": 35, "edge_degrees": 8}
+  ]
+})";
+
+RendererOptions WithRasteriser() {
+  RendererOptions options;
+  options.raster_device = MakeGlRasterDevice;
+  return options;
+}
+
+TEST(RasterTest, RasterisedViewAgreesWithTheRayTracedAovs) {
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene = ParseScene(kPointLitScene, "lit.json", ".", resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  RenderSettings s = scene->settings;
+  s.technique = "raster";
+  TechniqueRegistry registry;
+  const RasterSurfaces* view = nullptr;
+  std::unique_ptr<RasterSurfaces> kept;
+  for (TechniqueInfo info : RasterInfos()) {
+    if (info.name == "raster") {
+      info.create = [&](const FrameInputs& in) -> absl::StatusOr<std::unique_ptr<Technique>> {
+        RN_ASSIGN_OR_RETURN(std::unique_ptr<RasterTechnique> t,
+                            RasterTechnique::Create(in, RasterTechnique::Indirect::kAmbient));
+        kept = std::make_unique<RasterSurfaces>(t->view());
+        view = kept.get();
+        return std::unique_ptr<Technique>(std::move(t));
+      };
+      ASSERT_TRUE(registry.Register(info).ok());
+    }
+  }
+  RendererOptions options = WithRasteriser();
+  options.techniques = &registry;
+  Renderer renderer(options);
+  absl::StatusOr<FrameResult> r = renderer.RenderFrame(*scene, 1, s, nullptr, nullptr);
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_NE(view, nullptr);
+  const FrameImages& aov = r->images;  // the ray-traced pixel-centre AOVs of the same frame
+  int same = 0, depth_checked = 0;
+  double worst_depth = 0;
+  for (size_t i = 0; i < aov.object_id.size(); ++i) {
+    const uint32_t traced = aov.object_id[i];
+    const uint32_t rasterised = view->object[i] == 0 ? 0 : scene->objects[view->object[i] - 1].id;
+    same += traced == rasterised;
+    if (traced != 0 && traced == rasterised) {
+      worst_depth = std::max(
+          worst_depth, std::abs(view->depth[i] - aov.depth[i]) / static_cast<double>(aov.depth[i]));
+      ++depth_checked;
+    }
+  }
+  const int n = static_cast<int>(aov.object_id.size());
+  EXPECT_GE(same, n - n / 100) << "object masks differ in " << n - same << " of " << n << " pixels";
+  EXPECT_GT(depth_checked, n / 2);
+  EXPECT_LT(worst_depth, 1e-3);
+}
+
+TEST(RasterTest, DirectLightMatchesThePathTracerAtDepthOne) {
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene = ParseScene(kPointLitScene, "lit.json", ".", resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  Renderer renderer(WithRasteriser());
+  RenderSettings p = scene->settings;
+  p.samples_per_pixel = 256;
+  p.capture_performance = false;
+  RenderSettings r = p;
+  r.samples_per_pixel = 16;
+  r.technique = "raster";
+  const FrameResult path = RenderFrameWith(renderer, *scene, 1, p);
+  const FrameResult raster = RenderFrameWith(renderer, *scene, 1, r);
+  const std::vector<double> a = RegionMeans(path.images, 4), b = RegionMeans(raster.images, 4);
+  for (size_t i = 0; i < a.size(); ++i) {
+    // Pixel-centre shading against area-sampled pixels: silhouettes differ a little.
+    EXPECT_NEAR(b[i], a[i], 0.1 * a[i] + 0.002) << "region " << i;
+  }
+  EXPECT_NEAR(Mean(b), Mean(a), 0.02 * Mean(a));
+  EXPECT_LT(Counter(raster, "raster.path_traced_samples"), 48 * 36 * 16 / 10);
+}
+
+TEST(RasterTest, RasterNeedsARasteriserAndRefusesGlass) {
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene = ParseScene(kPointLitScene, "lit.json", ".", resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  RenderSettings s = scene->settings;
+  s.technique = "raster";
+  Renderer without(RendererOptions{});
+  const absl::Status st = without.RenderFrame(*scene, 1, s, nullptr, nullptr).status();
+  EXPECT_TRUE(absl::IsUnavailable(st)) << st;
+  EXPECT_THAT(st.message(), HasSubstr("rasteriser"));
+  scene->materials[2].type = MaterialType::kDielectric;
+  s.technique = "path";
+  s.technique_overrides = {{"box", "raster"}};
+  const absl::Status glass = PlanTechniques(*scene, s, TechniqueRegistry::BuiltIn()).status();
+  EXPECT_TRUE(absl::IsInvalidArgument(glass));
+  EXPECT_THAT(glass.message(), HasSubstr("object \"box\": technique \"raster\""));
+}
+
+TEST_F(CornellBoxTest, RasterWithTheIrradianceCacheApproachesThePathTracer) {
+  // The quad light as 2x2 shadowed point emitters and the cache's indirect light: the regions
+  // stay near the path tracer's (the soft shadows are approximated).
+  Renderer renderer(WithRasteriser());
+  RenderSettings s = Small(*scene_, 48, 8, "raster+irradiance_cache");
+  const FrameResult r = RenderFrameWith(renderer, *scene_, 1, s);
+  ExpectRegionsMatch(*reference_, r, 0.2, "raster+irradiance_cache");
 }
 
 TEST_F(CornellBoxTest, PlanTakesOverridesOverObjectsOverTheFrame) {

@@ -54,6 +54,11 @@ class IrradianceCacheTechnique final : public Technique {
   // The record the cache would make for the surface seen along a ray (for tests: gradients
   // against finite differences); empty when that surface is not diffuse.
   std::optional<IrradianceRecord> RecordAt(const Vec3& origin, const Vec3& dir, Pcg32& rng) const;
+  // Indirect irradiance at a diffuse point from the records; empty where they do not cover it.
+  std::optional<Vec3> IrradianceAt(const Vec3& p, const Vec3& n) const {
+    Vec3 e;
+    return records_->Interpolate(p, n, lookup_, &e) ? std::optional<Vec3>(e) : std::nullopt;
+  }
   // The records this frame renders with.
   const IrradianceRecords& records() const { return *records_; }
   size_t records_computed() const { return computed_; }

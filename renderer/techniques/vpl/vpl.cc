@@ -242,6 +242,24 @@ Vec3 VplTechnique::Reflected(
   return l;
 }
 
+Vec3 VplTechnique::IndirectAt(const SurfaceHit& hit,
+                              const Vec3& dir,
+                              const AnyBsdf& bsdf,
+                              bool transmissive,
+                              Pcg32& rng,
+                              WorkCounters* work) const {
+  const int set =
+      std::min(settings_.vpl_sets - 1,
+               static_cast<int>(rng.NextFloat() * static_cast<float>(settings_.vpl_sets)));
+  ShadingPoint x;
+  x.hit = hit;
+  x.frame = Frame::FromNormal(hit.ns);
+  x.wo = x.frame.ToLocal(-dir);
+  x.bsdf = bsdf;
+  x.transmissive = transmissive;
+  return Gather(x, 0, set, work) + Compensate(x, 0, set, rng, work);
+}
+
 Vec3 VplTechnique::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) const {
   const int set =
       std::min(settings_.vpl_sets - 1,

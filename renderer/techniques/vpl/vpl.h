@@ -36,6 +36,16 @@ class VplTechnique final : public Technique {
 
   Vec3 Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) const override;
 
+  // Indirect light leaving `hit` (oriented for shading, seen along `dir`) by `bsdf`: the VPLs
+  // of the set `rng` picks, and the compensation (for techniques that light surfaces
+  // themselves and want only the indirect part).
+  Vec3 IndirectAt(const SurfaceHit& hit,
+                  const Vec3& dir,
+                  const AnyBsdf& bsdf,
+                  bool transmissive,
+                  Pcg32& rng,
+                  WorkCounters* work) const;
+
   // VPLs made for this frame (all sets).
   size_t vpl_count() const { return vpls_.size(); }
 
