@@ -136,4 +136,20 @@ Bounds3 WorldBounds(const Object& object, const Transform& object_to_world) {
   return world;
 }
 
+BoundingSphere SceneBoundingSphere(const Scene& scene,
+                                   const std::vector<Transform>& object_to_world) {
+  Bounds3 world;
+  for (size_t i = 0; i < scene.objects.size() && i < object_to_world.size(); ++i) {
+    const Bounds3 b = WorldBounds(scene.objects[i], object_to_world[i]);
+    if (!b.empty()) {
+      world.Extend(b.lo);
+      world.Extend(b.hi);
+    }
+  }
+  if (world.empty()) {
+    return {};
+  }
+  return {(world.lo + world.hi) * 0.5f, std::max(1e-3f, 0.5f * Length(world.hi - world.lo))};
+}
+
 }  // namespace rendernode::renderer

@@ -151,6 +151,15 @@ struct Bounds3 {
 // World bounds of `object` placed by `object_to_world` (a deforming mesh's by its amplitude).
 Bounds3 WorldBounds(const Object& object, const Transform& object_to_world);
 
+// A sphere around every object placed by `object_to_world` (the world's bounding box's); a unit
+// sphere at the origin for a scene without objects. Where light from infinity enters the scene.
+struct BoundingSphere {
+  Vec3 centre;
+  float radius = 1;
+};
+BoundingSphere SceneBoundingSphere(const Scene& scene,
+                                   const std::vector<Transform>& object_to_world);
+
 // Interpolates rigid keys (translation and scale linearly, rotation by slerp).
 Transform InterpolateRigid(const std::vector<RigidKey>& keys, float frame);
 

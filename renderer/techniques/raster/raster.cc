@@ -197,17 +197,9 @@ absl::Status RasterTechnique::DrawShadows(RasterDevice& device) {
         cubes, ": render it with \"path\" or lower raster_area_samples"));
   }
   // The scene's bounding sphere, for the suns' maps.
-  Bounds3 world;
-  const std::vector<Transform>& xf = inputs_.geometry.object_transforms();
-  for (size_t i = 0; i < scene.objects.size() && i < xf.size(); ++i) {
-    const Bounds3 b = WorldBounds(scene.objects[i], xf[i]);
-    if (!b.empty()) {
-      world.Extend(b.lo);
-      world.Extend(b.hi);
-    }
-  }
-  const Vec3 centre = world.empty() ? Vec3(0) : (world.lo + world.hi) * 0.5f;
-  const float radius = world.empty() ? 1.0f : std::max(1e-3f, 0.5f * Length(world.hi - world.lo));
+  const BoundingSphere sphere = SceneBoundingSphere(scene, inputs_.geometry.object_transforms());
+  const Vec3 centre = sphere.centre;
+  const float radius = sphere.radius;
   const int size = s.raster_shadow_size;
   static const Vec3 kFaces[6] = {{1, 0, 0},  {-1, 0, 0}, {0, 1, 0},
                                  {0, -1, 0}, {0, 0, 1},  {0, 0, -1}};

@@ -81,17 +81,9 @@ void VplTechnique::TraceLightPaths() {
     return;
   }
   // The scene's bounding sphere, where light from infinity enters.
-  Bounds3 world;
-  const std::vector<Transform>& xf = geometry_.object_transforms();
-  for (size_t i = 0; i < scene_.objects.size() && i < xf.size(); ++i) {
-    const Bounds3 b = WorldBounds(scene_.objects[i], xf[i]);
-    if (!b.empty()) {
-      world.Extend(b.lo);
-      world.Extend(b.hi);
-    }
-  }
-  const Vec3 centre = world.empty() ? Vec3(0) : (world.lo + world.hi) * 0.5f;
-  const float radius = world.empty() ? 1.0f : std::max(1e-3f, 0.5f * Length(world.hi - world.lo));
+  const BoundingSphere sphere = SceneBoundingSphere(scene_, geometry_.object_transforms());
+  const Vec3 centre = sphere.centre;
+  const float radius = sphere.radius;
   const float time = frame_time_;  // the frame itself, as the AOVs see it
   WorkCounters unused;
   for (int s = 0; s < sets; ++s) {
