@@ -19,6 +19,25 @@ std::vector<std::unique_ptr<Command>> AllCommands() {
   return commands;
 }
 
+bool ParseTechniques(const std::vector<std::string>& values,
+                     std::string* technique,
+                     std::vector<std::pair<std::string, std::string>>* overrides) {
+  for (const std::string& t : values) {
+    const size_t eq = t.rfind('=');
+    if (t.empty() || eq == 0 || eq + 1 == t.size()) {
+      std::fprintf(stderr, "error: --technique: expected NAME or OBJECT=NAME, got \"%s\"\n",
+                   t.c_str());
+      return false;
+    }
+    if (eq == std::string::npos) {
+      *technique = t;
+    } else {
+      overrides->emplace_back(t.substr(0, eq), t.substr(eq + 1));
+    }
+  }
+  return true;
+}
+
 std::optional<std::pair<int, int>> ParsePair(const std::string& text, const std::regex& re) {
   std::smatch m;
   if (!std::regex_match(text, m, re)) {

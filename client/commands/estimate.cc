@@ -21,6 +21,14 @@ void PrintEstimate(const v1::FrameEstimate& e) {
     std::printf("  region %d: --region %d,%d,%d,%d  predicted %.3f s\n", i, r.region().x0(),
                 r.region().y0(), r.region().x1(), r.region().y1(), r.predicted_seconds());
   }
+  for (const v1::TechniqueEstimate& t : e.techniques()) {
+    std::printf("  technique %-24s %8lld pixels  predicted %.3f s\n", t.technique().c_str(),
+                static_cast<long long>(t.pixels()), t.predicted_seconds());
+  }
+  for (const v1::ObjectTechnique& c : e.auto_choices()) {
+    std::printf("  auto: %s -> %s (%s)\n", c.object().c_str(), c.technique().c_str(),
+                c.reason().c_str());
+  }
 }
 
 class EstimateCommand final : public Command {
@@ -34,6 +42,8 @@ class EstimateCommand final : public Command {
         ->check(CLI::Range(1, 1 << 24));
     cmd_->add_option("--split", split_, "Also split into K equal-cost regions")
         ->check(CLI::Range(0, 4096));
+    cmd_->add_option("--technique", techniques_,
+                     "As for render: NAME (auto, path, ...) or OBJECT=NAME, repeatable");
   }
   bool Chosen() const override { return cmd_->parsed(); }
 
@@ -53,6 +63,17 @@ class EstimateCommand final : public Command {
       request.set_width(wh->first);
       request.set_height(wh->second);
     }
+    std::string technique;
+    std::vector<std::pair<std::string, std::string>> overrides;
+    if (!ParseTechniques(techniques_, &technique, &overrides)) {
+      return kExitUsage;
+    }
+    request.set_technique(technique);
+    for (const auto& [object, name] : overrides) {
+      v1::TechniqueOverride* o = request.add_technique_overrides();
+      o->set_object(object);
+      o->set_technique(name);
+    }
     v1::FrameEstimate response;
     if (int rc = Unary(global, "estimate " + scene_, request, &response,
                        &v1::RenderNode::Stub::EstimateFrame)) {
@@ -67,6 +88,7 @@ class EstimateCommand final : public Command {
  private:
   CLI::App* cmd_ = nullptr;
   std::string scene_, resolution_;
+  std::vector<std::string> techniques_;
   int frame_ = 0, spp_ = 0, split_ = 0;
 };
 

@@ -181,17 +181,8 @@ class RenderCommand final : public Command {
       }
       o_.region = {std::stoi(m[1]), std::stoi(m[2]), std::stoi(m[3]), std::stoi(m[4])};
     }
-    for (const std::string& t : techniques_) {
-      const size_t eq = t.rfind('=');
-      const std::string name = eq == std::string::npos ? t : t.substr(eq + 1);
-      if (name.empty() || eq == 0) {
-        return usage("--technique: expected NAME or OBJECT=NAME, got \"" + t + "\"");
-      }
-      if (eq == std::string::npos) {
-        o_.technique = name;
-      } else {
-        o_.technique_overrides.emplace_back(t.substr(0, eq), name);
-      }
+    if (!ParseTechniques(techniques_, &o_.technique, &o_.technique_overrides)) {
+      return kExitUsage;
     }
     if (local_ && !o_.subdivision.empty() && o_.subdivision != "fixed") {
       return usage("--subdivision " + o_.subdivision +

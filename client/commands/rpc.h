@@ -7,6 +7,7 @@
 #include <regex>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include "client/cli.h"
 #include "client/commands/command.h"
@@ -15,6 +16,12 @@ namespace rendernode::client {
 
 // "A-B" / "N" and "WxH" style pairs: (a, b), b = a when the pattern's second group is absent.
 std::optional<std::pair<int, int>> ParsePair(const std::string& text, const std::regex& re);
+
+// `--technique` values, NAME (the frame's) or OBJECT=NAME (later ones win), into `technique`
+// and `overrides`. False (after printing the usage error) for an empty name or object.
+bool ParseTechniques(const std::vector<std::string>& values,
+                     std::string* technique,
+                     std::vector<std::pair<std::string, std::string>>* overrides);
 
 // A unary RPC with the global options' credentials and a 60 s deadline. Prints the error and
 // returns its exit code on failure, kExitOk on success.

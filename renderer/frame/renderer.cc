@@ -1,6 +1,8 @@
 #include "renderer/frame/renderer.h"
 
 #include <chrono>
+#include <map>
+#include <mutex>
 #include <new>
 
 #include <absl/strings/str_cat.h>
@@ -43,10 +45,26 @@ absl::Status ValidateSettings(const Scene& scene, const RenderSettings& s) {
   return absl::OkStatus();
 }
 
+// What "auto" chose for the objects of a scene at its last frame, for hysteresis.
+struct AutoChoices {
+  std::mutex mu;
+  std::map<std::string, std::vector<std::string>> by_scene;  // content hash -> per object
+};
+
+// Renders nothing: an AOV-only preview takes no camera samples, so its frame needs no
+// technique prepared (no cache primed, nothing rasterised).
+class NoTechnique final : public Technique {
+ public:
+  Vec3 Li(const CameraRay&, Pcg32&, WorkCounters*) const override { return Vec3(0); }
+};
+
 // The frame's technique: the one named, or with several per-object choices the dispatcher.
 absl::StatusOr<std::unique_ptr<Technique>> CreateTechniques(const TechniqueRegistry& registry,
                                                             const TechniquePlan& plan,
                                                             const FrameInputs& inputs) {
+  if (inputs.settings.aovs_only) {
+    return std::make_unique<NoTechnique>();
+  }
   std::vector<std::unique_ptr<Technique>> techniques;
   for (const std::string& name : plan.names) {
     RN_ASSIGN_OR_RETURN(std::unique_ptr<Technique> t, registry.Create(name, inputs));
@@ -144,6 +162,36 @@ void ResolveBeauty(const RenderSettings& settings, Accumulation* acc, FrameResul
 
 }  // namespace
 
+absl::StatusOr<TechniquePlan> Renderer::PlanFrame(const Scene& scene,
+                                                  int frame,
+                                                  const RenderSettings& settings,
+                                                  const TechniqueRegistry& techniques) {
+  TechniqueStates& states = session_->technique_states();
+  const auto choices =
+      states.Get<AutoChoices>("auto", [] { return std::make_shared<AutoChoices>(); });
+  std::vector<std::string> previous;
+  {
+    std::lock_guard lock(choices->mu);
+    if (const auto it = choices->by_scene.find(scene.content_hash); it != choices->by_scene.end()) {
+      previous = it->second;
+    }
+  }
+  AutoContext context;
+  context.frame = frame;
+  context.raster_available = static_cast<bool>(states.raster_device());
+  context.previous = &previous;
+  RN_ASSIGN_OR_RETURN(TechniquePlan plan, PlanTechniques(scene, settings, techniques, context));
+  if (!settings.aovs_only && !scene.content_hash.empty()) {
+    std::vector<std::string> chosen(plan.of_object.size());
+    for (size_t i = 0; i < chosen.size(); ++i) {
+      chosen[i] = plan.of(i);
+    }
+    std::lock_guard lock(choices->mu);
+    choices->by_scene[scene.content_hash] = std::move(chosen);
+  }
+  return plan;
+}
+
 Renderer::Renderer(RendererOptions options)
     : options_(options),
       session_(std::make_unique<FrameSession>(options.reuse_geometry,
@@ -162,7 +210,7 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
   const TechniqueRegistry& techniques =
       options_.techniques != nullptr ? *options_.techniques : TechniqueRegistry::BuiltIn();
   RN_RETURN_IF_ERROR(ValidateSettings(scene, settings));
-  RN_ASSIGN_OR_RETURN(const TechniquePlan plan, PlanTechniques(scene, settings, techniques));
+  RN_ASSIGN_OR_RETURN(const TechniquePlan plan, PlanFrame(scene, frame, settings, techniques));
   const int threads =
       options_.threads > 0 ? options_.threads : tbb::this_task_arena::max_concurrency();
   RN_ASSIGN_OR_RETURN(const std::vector<TileRect> tiles, PlanTiles(settings, threads));

@@ -12,6 +12,7 @@
 #include "renderer/film/frame_images.h"
 #include "renderer/frame/frame_memory.h"
 #include "renderer/frame/progress.h"
+#include "renderer/frame/technique_mix.h"
 #include "renderer/frame/tile_plan.h"
 #include "renderer/scene/render_settings.h"
 #include "renderer/scene/scene.h"
@@ -70,6 +71,11 @@ class Renderer {
                                           const Accumulation* resume = nullptr);
 
  private:
+  // The frame's technique plan, "auto" resolved with this renderer's previous choices.
+  absl::StatusOr<TechniquePlan> PlanFrame(const Scene& scene,
+                                          int frame,
+                                          const RenderSettings& settings,
+                                          const TechniqueRegistry& techniques);
   RendererOptions options_;
   std::unique_ptr<FrameSession> session_;
 };

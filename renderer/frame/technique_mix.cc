@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <tuple>
 #include <unordered_map>
 
 #include <absl/strings/str_cat.h>
@@ -60,9 +61,57 @@ uint64_t NameStream(const std::string& name) {
 
 }  // namespace
 
+std::pair<std::string, std::string> SuggestTechnique(const Scene& scene,
+                                                     const RenderSettings& settings,
+                                                     size_t object,
+                                                     const AutoContext& context) {
+  const Object& o = scene.objects[object];
+  const Material& m = scene.materials[static_cast<size_t>(o.material)];
+  if (m.shader != nullptr) {
+    return {"path", "a shade tree (what it computes is known only at the surface)"};
+  }
+  if (m.type == MaterialType::kDielectric) {
+    return {"path", "glass: specular transmission needs rays"};
+  }
+  if (m.type == MaterialType::kConductor && m.roughness < 0.3f) {
+    return {"path", "sharp metal: its reflections need rays"};
+  }
+  if (!context.raster_available) {
+    return m.type == MaterialType::kDiffuse
+               ? std::pair<std::string, std::string>{"irradiance_cache",
+                                                     "diffuse, and no rasteriser here"}
+               : std::pair<std::string, std::string>{"path",
+                                                     "glossy metal, and no rasteriser here"};
+  }
+  // The share of the image the object's bounding sphere covers at the frame.
+  const CameraModel camera(scene.camera, settings.width, settings.height,
+                           static_cast<float>(context.frame));
+  const Bounds3 b = WorldBounds(o, o.TransformAt(static_cast<float>(context.frame)));
+  const Vec3 centre = (b.lo + b.hi) * 0.5f;
+  const float radius = 0.5f * Length(b.hi - b.lo);
+  const float distance = Length(centre - camera.pose().position);
+  const float t = camera.pose().tan_half_fov_y;
+  const float aspect = static_cast<float>(settings.width) / static_cast<float>(settings.height);
+  const float share =
+      distance <= radius
+          ? 1.0f
+          : std::min(1.0f, kPi * radius * radius / (distance * distance * 4 * t * t * aspect));
+  constexpr float kSmall = 0.001f;
+  const bool was_plain = context.previous != nullptr && object < context.previous->size() &&
+                         (*context.previous)[object] == "raster";
+  const float threshold = was_plain ? 1.5f * kSmall : 0.5f * kSmall;
+  const std::string percent = absl::StrCat(std::round(share * 1000) / 10, "% of the image");
+  if (share < threshold) {
+    return {"raster", absl::StrCat("small on screen (", percent, "): rasterised, ambient light")};
+  }
+  return {"raster+irradiance_cache",
+          absl::StrCat("opaque and ", percent, ": rasterised, indirect light from the cache")};
+}
+
 absl::StatusOr<TechniquePlan> PlanTechniques(const Scene& scene,
                                              const RenderSettings& settings,
-                                             const TechniqueRegistry& registry) {
+                                             const TechniqueRegistry& registry,
+                                             const AutoContext& context) {
   TechniquePlan plan;
   auto index_of = [&](const std::string& name) {
     const auto it = std::find(plan.names.begin(), plan.names.end(), name);
@@ -73,11 +122,14 @@ absl::StatusOr<TechniquePlan> PlanTechniques(const Scene& scene,
     plan.relative_cost.push_back(registry.Find(name)->relative_cost);
     return static_cast<uint8_t>(plan.names.size() - 1);
   };
-  if (const absl::Status known = registry.CheckKnown(settings.technique); !known.ok()) {
+  if (const absl::Status known =
+          settings.technique == "auto" ? absl::OkStatus() : registry.CheckKnown(settings.technique);
+      !known.ok()) {
     return absl::InvalidArgumentError(
         absl::StrCat(scene.path, ": the frame's technique: ", known.message()));
   }
-  index_of(settings.technique);
+  // Index 0, for the background and lights: the frame's technique ("auto" frames: path).
+  index_of(settings.technique == "auto" ? "path" : settings.technique);
   std::vector<std::string> chosen(scene.objects.size());
   for (size_t i = 0; i < scene.objects.size(); ++i) {
     chosen[i] =
@@ -98,8 +150,12 @@ absl::StatusOr<TechniquePlan> PlanTechniques(const Scene& scene,
     }
   }
   plan.of_object.resize(scene.objects.size());
+  plan.auto_reason.resize(scene.objects.size());
   for (size_t i = 0; i < scene.objects.size(); ++i) {
     const Object& o = scene.objects[i];
+    if (chosen[i] == "auto") {
+      std::tie(chosen[i], plan.auto_reason[i]) = SuggestTechnique(scene, settings, i, context);
+    }
     const TechniqueInfo* info = registry.Find(chosen[i]);
     if (info == nullptr) {
       return absl::InvalidArgumentError(absl::StrCat(

@@ -34,22 +34,44 @@
 
 namespace rendernode::renderer {
 
+// What the node knows when it resolves "auto": the frame (where objects and the camera are),
+// whether a rasteriser is at hand, and the previous frame's choices (for hysteresis).
+struct AutoContext {
+  int frame = 1;
+  bool raster_available = true;
+  const std::vector<std::string>* previous = nullptr;  // per object; null or empty: none
+};
+
 // Which technique renders each object's primary visibility.
 struct TechniquePlan {
   std::vector<std::string> names;  // distinct techniques; [0] the frame's own (misses, lights)
   std::vector<int> relative_cost;  // per name, TechniqueInfo::relative_cost
   std::vector<uint8_t> of_object;  // per scene object: index into names
+  // Per scene object: why "auto" chose its technique; empty for objects that chose one.
+  std::vector<std::string> auto_reason;
   bool mixed() const { return names.size() > 1; }
   const std::string& of(size_t object) const { return names[of_object[object]]; }
 };
 
 // The plan of `scene` under `settings`: override (by object name, or the name of a glTF/OBJ
-// entry for all its parts) > the object's own > the frame's technique. INVALID_ARGUMENT naming
-// the scene file, the object and the technique for an unknown technique, an override naming
-// no object, or a technique that cannot render the object's material (and why).
+// entry for all its parts) > the object's own > the frame's technique. "auto" (per object, or
+// as the frame's technique) is resolved by SuggestTechnique. INVALID_ARGUMENT naming the scene
+// file, the object and the technique for an unknown technique, an override naming no object,
+// or a technique that cannot render the object's material (and why).
 absl::StatusOr<TechniquePlan> PlanTechniques(const Scene& scene,
                                              const RenderSettings& settings,
-                                             const TechniqueRegistry& registry);
+                                             const TechniqueRegistry& registry,
+                                             const AutoContext& context = {});
+
+// The technique "auto" chooses for object `object` at the frame, and why (docs/techniques.md):
+// glass, shade trees and sharp metal are path traced; other surfaces are rasterised, with the
+// irradiance cache for indirect light unless they cover under 0.1% of the image (then plain
+// raster), with hysteresis (a choice changes only once the object's image share passes the
+// threshold by half of it); without a rasteriser, irradiance_cache or path.
+std::pair<std::string, std::string> SuggestTechnique(const Scene& scene,
+                                                     const RenderSettings& settings,
+                                                     size_t object,
+                                                     const AutoContext& context);
 
 // The merged colour of a blend zone: `c_o` the more expensive technique's estimate, `c_n` the
 // cheaper one's, `t_n` the cheaper one's share in [0, 1] before the control factor `alpha`.

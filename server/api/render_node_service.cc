@@ -461,6 +461,10 @@ grpc::Status RenderNodeService::EstimateFrame(grpc::ServerContext* context,
     if (request->frame() != 0) {
       r.frame_start = r.frame_end = request->frame();
     }
+    r.technique = request->technique();
+    for (const v1::TechniqueOverride& o : request->technique_overrides()) {
+      r.technique_overrides.emplace_back(o.object(), o.technique());
+    }
     absl::StatusOr<FrameEstimate> e = jobs_.Estimate(r, request->frame(), request->split());
     if (!e.ok()) {
       return e.status();
@@ -478,6 +482,18 @@ grpc::Status RenderNodeService::EstimateFrame(grpc::ServerContext* context,
       out->mutable_region()->set_x1(rect.x1);
       out->mutable_region()->set_y1(rect.y1);
       out->set_predicted_seconds(seconds);
+    }
+    for (const FrameEstimate::Technique& t : e->techniques) {
+      v1::TechniqueEstimate* out = response->add_techniques();
+      out->set_technique(t.name);
+      out->set_pixels(t.pixels);
+      out->set_predicted_seconds(t.predicted_seconds);
+    }
+    for (const FrameEstimate::AutoChoice& c : e->auto_choices) {
+      v1::ObjectTechnique* out = response->add_auto_choices();
+      out->set_object(c.object);
+      out->set_technique(c.technique);
+      out->set_reason(c.reason);
     }
     return absl::OkStatus();
   });

@@ -19,6 +19,7 @@
 #include "renderer/film/performance_image.h"
 #include "renderer/frame/cost_partition.h"
 #include "renderer/frame/renderer.h"
+#include "renderer/frame/technique_mix.h"
 #include "renderer/glraster/gl_raster_device.h"
 #include "renderer/io/checkpoint.h"
 #include "renderer/io/image_io.h"
@@ -762,6 +763,7 @@ absl::StatusOr<FrameEstimate> JobManager::Estimate(const JobRequest& request,
   estimate.p99_pixel_seconds = stats.p99;
   estimate.source = prediction.source;
   estimate.valid_fraction = prediction.valid_fraction;
+  RN_RETURN_IF_ERROR(EstimateTechniques(scene, wanted, settings, *prediction.cost_map, &estimate));
   if (split > 1) {
     const renderer::SummedAreaTable sat(job.width, job.height, *prediction.cost_map);
     for (const renderer::TileRect& r :
@@ -770,6 +772,38 @@ absl::StatusOr<FrameEstimate> JobManager::Estimate(const JobRequest& request,
     }
   }
   return estimate;
+}
+
+absl::Status JobManager::EstimateTechniques(const renderer::Scene& scene,
+                                            int frame,
+                                            const renderer::RenderSettings& settings,
+                                            const std::vector<float>& cost_map,
+                                            FrameEstimate* estimate) {
+  renderer::AutoContext context;
+  context.frame = frame;
+  RN_ASSIGN_OR_RETURN(
+      const renderer::TechniquePlan plan,
+      renderer::PlanTechniques(scene, settings, renderer::TechniqueRegistry::BuiltIn(), context));
+  for (size_t i = 0; i < plan.auto_reason.size(); ++i) {
+    if (!plan.auto_reason[i].empty()) {
+      estimate->auto_choices.push_back({scene.objects[i].name, plan.of(i), plan.auto_reason[i]});
+    }
+  }
+  // Which technique renders each pixel: an AOV-only preview (one ray per pixel).
+  renderer::RenderSettings preview = settings;
+  preview.aovs_only = true;
+  preview.capture_performance = false;
+  RN_ASSIGN_OR_RETURN(const renderer::FrameResult aovs,
+                      renderer_->RenderFrame(scene, frame, preview, nullptr, nullptr));
+  for (const std::string& name : aovs.images.technique_names) {
+    estimate->techniques.push_back({name, 0, 0});
+  }
+  for (size_t i = 0; i < aovs.images.technique.size() && i < cost_map.size(); ++i) {
+    FrameEstimate::Technique& t = estimate->techniques[aovs.images.technique[i]];
+    ++t.pixels;
+    t.predicted_seconds += cost_map[i];
+  }
+  return absl::OkStatus();
 }
 
 absl::StatusOr<db::CostConstantsRecord> JobManager::GetCostConstants(

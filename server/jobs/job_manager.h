@@ -124,6 +124,12 @@ class JobManager {
                      const std::function<bool()>& stop);
 
  private:
+  // The techniques of a frame estimate: what "auto" chose, and the prediction per technique.
+  absl::Status EstimateTechniques(const renderer::Scene& scene,
+                                  int frame,
+                                  const renderer::RenderSettings& settings,
+                                  const std::vector<float>& cost_map,
+                                  FrameEstimate* estimate);
   class Host;
   struct Running {
     std::string job_id;

@@ -54,6 +54,16 @@ struct FrameEstimate {
   std::string source;
   double valid_fraction = 1;
   std::vector<std::pair<renderer::TileRect, double>> regions;  // region, predicted seconds
+  struct Technique {
+    std::string name;
+    int64_t pixels = 0;
+    double predicted_seconds = 0;
+  };
+  std::vector<Technique> techniques;
+  struct AutoChoice {
+    std::string object, technique, reason;
+  };
+  std::vector<AutoChoice> auto_choices;
 };
 
 // Progress of the frame being rendered right now.

@@ -188,7 +188,10 @@ absl::Status JobValidator::CheckTechniques(const JobRequest& r,
   // The plan the frames will make: unknown techniques and objects, and materials a technique
   // cannot render, are refused now, naming the object.
   const renderer::RenderSettings settings = SettingsFor(*job, scene.settings);
-  return renderer::PlanTechniques(scene, settings, renderer::TechniqueRegistry::BuiltIn()).status();
+  renderer::AutoContext context;
+  context.frame = job->frame_start;
+  return renderer::PlanTechniques(scene, settings, renderer::TechniqueRegistry::BuiltIn(), context)
+      .status();
 }
 
 absl::Status JobValidator::CheckRegion(const JobRequest& r, db::JobRecord* job) const {

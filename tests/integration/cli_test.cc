@@ -170,6 +170,17 @@ TEST_F(CliTest, RendersObjectsWithTheirOwnTechniques) {
   }
   EXPECT_EQ(techniques.size(), 3u);  // raster+irradiance_cache, vpl, path
 
+  // The estimate splits the prediction by technique and says what "auto" chose.
+  ASSERT_EQ(Cli("estimate " + SourcePath("scenes/mixed/scene.json") +
+                    " --resolution 64x36 --technique floor=auto --technique glass_ball=auto",
+                &out),
+            0)
+      << out;
+  EXPECT_THAT(out, HasSubstr("technique raster+irradiance_cache"));
+  EXPECT_THAT(out, HasSubstr("technique vpl"));
+  EXPECT_THAT(out, HasSubstr("auto: floor -> raster+irradiance_cache"));
+  EXPECT_THAT(out, HasSubstr("auto: glass_ball -> path (glass"));
+
   // The irradiance cache keeps its records in the state directory, one file per frame.
   ASSERT_EQ(Cli("render " + scene +
                     " --spp 2 --resolution 24x24 --frames 1-2 --technique "

@@ -538,6 +538,61 @@ TEST_F(CornellBoxTest, RasterWithTheIrradianceCacheApproachesThePathTracer) {
   ExpectRegionsMatch(*reference_, r, 0.2, "raster+irradiance_cache");
 }
 
+TEST_F(CornellBoxTest, AutoRastersDiffuseWallsAndPathTracesGlass) {
+  Scene scene = *scene_;
+  scene.materials.push_back(Material{});
+  scene.materials.back().name = "glass";
+  scene.materials.back().type = MaterialType::kDielectric;
+  scene.objects[5].material = static_cast<int>(scene.materials.size() - 1);  // short_block
+  RenderSettings s = Small(scene, 32, 4, "auto");
+  absl::StatusOr<TechniquePlan> plan = PlanTechniques(scene, s, TechniqueRegistry::BuiltIn());
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  for (size_t i = 0; i < scene.objects.size(); ++i) {
+    EXPECT_EQ(plan->of(i), i == 5 ? "path" : "raster+irradiance_cache") << scene.objects[i].name;
+    EXPECT_FALSE(plan->auto_reason[i].empty());
+  }
+  EXPECT_THAT(plan->auto_reason[5], HasSubstr("glass"));
+  AutoContext no_gl;
+  no_gl.raster_available = false;
+  plan = PlanTechniques(scene, s, TechniqueRegistry::BuiltIn(), no_gl);
+  ASSERT_TRUE(plan.ok());
+  EXPECT_EQ(plan->of(0), "irradiance_cache");
+  // Rendered on a renderer with a rasteriser, the frame is close to the path tracer's.
+  Renderer renderer(WithRasteriser());
+  const FrameResult r = RenderFrameWith(renderer, scene, 1, s);
+  EXPECT_EQ(r.images.technique_names.size(), 2u);  // path (glass, the light) and raster+cache
+}
+
+TEST(AutoTest, SmallObjectsAreRasterisedPlainlyWithHysteresis) {
+  ResourceManager resources;
+  auto scene_at = [&](float distance) {
+    absl::StatusOr<Scene> scene = ParseScene(absl::StrCat(R"({
+      "render": {"resolution": [100, 100]},
+      "camera": {"position": [0, 0, 0], "look_at": [0, 0, -1], "fov_y": 40},
+      "materials": [{"name": "m", "type": "diffuse"}],
+      "objects": [{"name": "pebble", "primitive": {"type": "sphere", "radius": 0.1},
+                   "material": "m", "technique": "auto",
+                   "transform": {"translate": [0, 0, )",
+                                                          -distance, R"(]}}]
+    })"),
+                                             "pebble.json", ".", resources);
+    EXPECT_TRUE(scene.ok()) << scene.status();
+    return *std::move(scene);
+  };
+  auto choose = [&](float distance, const std::string& previous) {
+    const Scene scene = scene_at(distance);
+    const std::vector<std::string> before = {previous};
+    AutoContext context;
+    context.previous = previous.empty() ? nullptr : &before;
+    return SuggestTechnique(scene, scene.settings, 0, context).first;
+  };
+  EXPECT_EQ(choose(3, ""), "raster+irradiance_cache");
+  EXPECT_EQ(choose(100, ""), "raster");
+  // About 0.1% of the image: between the two thresholds, the previous choice stays.
+  EXPECT_EQ(choose(13.3f, "raster"), "raster");
+  EXPECT_EQ(choose(13.3f, "raster+irradiance_cache"), "raster+irradiance_cache");
+}
+
 TEST_F(CornellBoxTest, PlanTakesOverridesOverObjectsOverTheFrame) {
   Scene scene = *scene_;
   scene.objects[1].technique = "vpl";  // the ceiling
