@@ -8,6 +8,7 @@
 
 #include <absl/strings/str_cat.h>
 
+#include "common/status_macros.h"
 #include "renderer/core/sampling.h"
 #include "renderer/geometry/embree_scene.h"
 
@@ -67,6 +68,9 @@ std::pair<std::string, std::string> SuggestTechnique(const Scene& scene,
                                                      const AutoContext& context) {
   const Object& o = scene.objects[object];
   const Material& m = scene.materials[static_cast<size_t>(o.material)];
+  if (scene.fog) {
+    return {"path", "in fog: the path tracer renders media"};
+  }
   if (m.shader != nullptr) {
     return {"path", "a shade tree (what it computes is known only at the surface)"};
   }
@@ -129,7 +133,15 @@ absl::StatusOr<TechniquePlan> PlanTechniques(const Scene& scene,
         absl::StrCat(scene.path, ": the frame's technique: ", known.message()));
   }
   // Index 0, for the background and lights: the frame's technique ("auto" frames: path).
-  index_of(settings.technique == "auto" ? "path" : settings.technique);
+  const std::string frame_technique = settings.technique == "auto" ? "path" : settings.technique;
+  RN_RETURN_IF_ERROR(registry.CheckKnown(frame_technique));
+  if (scene.fog && !registry.Find(frame_technique)->media) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(scene.path, ": the frame's technique \"", frame_technique,
+                     "\" does not render participating media, and the scene has fog (the "
+                     "background is seen through it); render the frame with \"path\""));
+  }
+  index_of(frame_technique);
   std::vector<std::string> chosen(scene.objects.size());
   for (size_t i = 0; i < scene.objects.size(); ++i) {
     chosen[i] =
@@ -160,6 +172,12 @@ absl::StatusOr<TechniquePlan> PlanTechniques(const Scene& scene,
     if (info == nullptr) {
       return absl::InvalidArgumentError(absl::StrCat(
           scene.path, ": object \"", o.name, "\": ", registry.CheckKnown(chosen[i]).message()));
+    }
+    if (scene.fog && !info->media) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          scene.path, ": object \"", o.name, "\": technique \"", chosen[i],
+          "\" does not render participating media, and the scene has fog; render it with "
+          "\"path\""));
     }
     const Material& material = scene.materials[static_cast<size_t>(o.material)];
     if (info->cannot_render) {

@@ -214,6 +214,9 @@ class SceneParser {
     RN_RETURN_IF_ERROR(ParseArray(top, "objects", false, &SceneParser::ParseObject));
     RN_RETURN_IF_ERROR(ParseArray(top, "lights", false, &SceneParser::ParseLight));
     RN_RETURN_IF_ERROR(AddMeshLights(top));
+    if (top.Has("fog")) {
+      RN_RETURN_IF_ERROR(ParseFog(top.Get("fog")));
+    }
     RN_RETURN_IF_ERROR(top.CheckNoUnknownKeys());
     if (scene_.objects.empty() && scene_.lights.empty()) {
       return top.Error("objects", "the scene has neither objects nor lights");
@@ -240,6 +243,22 @@ class SceneParser {
       RN_RETURN_IF_ERROR((this->*parse)(array[i], absl::StrCat(key, "[", i, "]")));
     }
     return absl::OkStatus();
+  }
+
+  // {"sigma_a": [r, g, b], "sigma_s": [r, g, b], "g": 0}: coefficients per scene unit.
+  absl::Status ParseFog(const json& value) {
+    ObjectReader r(value, path_, "fog");
+    RN_RETURN_IF_ERROR(r.CheckIsObject());
+    Medium m;
+    RN_ASSIGN_OR_RETURN(m.sigma_a, r.Vector("sigma_a", Vec3(0), 0, 1e6));
+    RN_ASSIGN_OR_RETURN(m.sigma_s, r.Vector("sigma_s", Vec3(0), 0, 1e6));
+    RN_ASSIGN_OR_RETURN(const double g, r.Number("g", 0.0, -0.99, 0.99));
+    m.g = static_cast<float>(g);
+    if (MaxComponent(m.sigma_t()) <= 0) {
+      return r.Error("fog", "sigma_a and sigma_s are all zero: no fog (leave \"fog\" out)");
+    }
+    scene_.fog = m;
+    return r.CheckNoUnknownKeys();
   }
 
   absl::Status ParseRender(const json& value) {

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -124,6 +125,15 @@ struct Light {
   Vec3 direction{0, -1, 0};
 };
 
+// A homogeneous participating medium: absorption and scattering coefficients (per scene unit,
+// per channel) and the Henyey-Greenstein asymmetry g (0 isotropic, > 0 forward).
+struct Medium {
+  Vec3 sigma_a{0, 0, 0};
+  Vec3 sigma_s{0, 0, 0};
+  float g = 0;
+  Vec3 sigma_t() const { return sigma_a + sigma_s; }
+};
+
 struct Scene {
   std::string path;          // the scene file
   std::string content_hash;  // SHA-256 (hex) of the scene file and every asset it loads
@@ -134,6 +144,9 @@ struct Scene {
   std::vector<Material> materials;
   std::vector<Object> objects;
   std::vector<Light> lights;
+  // Fog filling the box around every object (outside it, vacuum: the sky still lights the
+  // scene). Unset: no medium.
+  std::optional<Medium> fog;
   std::vector<std::string> warnings;  // e.g. what a shade-tree backend cannot honour
 };
 

@@ -14,6 +14,7 @@
 #include "renderer/lights/light_set.h"
 #include "renderer/materials/bsdf.h"
 #include "renderer/scene/render_settings.h"
+#include "renderer/techniques/media.h"
 
 namespace rendernode::renderer {
 
@@ -27,7 +28,8 @@ inline Vec3 OffsetRayOrigin(const SurfaceHit& hit, const Vec3& dir) {
   return hit.p + hit.ng * (Dot(dir, hit.ng) > 0 ? eps : -eps);
 }
 
-// One light chosen uniformly, sampled from `hit` and tested for visibility; with
+// One light chosen uniformly, sampled from `hit` and tested for visibility (and attenuated by
+// `fog` along the shadow ray when given); with
 // kMultipleImportance weighted by the power heuristic against sampling `bsdf` (the caller then
 // adds emission found by BSDF sampling with the matching weight), else unweighted.
 inline Vec3 SampleDirectLight(const LightSet& lights,
@@ -39,7 +41,8 @@ inline Vec3 SampleDirectLight(const LightSet& lights,
                               const SurfaceHit& hit,
                               bool transmissive,
                               Pcg32& rng,
-                              WorkCounters* counters) {
+                              WorkCounters* counters,
+                              const Fog* fog = nullptr) {
   const size_t index = lights.Select(rng.NextFloat());
   const auto u = rng.Next2D();
   const auto ls = lights.Sample(index, hit.p, u);
@@ -71,7 +74,8 @@ inline Vec3 SampleDirectLight(const LightSet& lights,
   const float weight = (ls->delta || mode != LightSampling::kMultipleImportance)
                            ? 1.0f
                            : PowerHeuristic(light_pdf, bsdf.Pdf(wo, wi));
-  return f * ls->radiance * (weight / light_pdf);
+  const Vec3 direct = f * ls->radiance * (weight / light_pdf);
+  return fog == nullptr ? direct : direct * fog->Transmittance(origin, shadow_dir, t_max);
 }
 
 }  // namespace rendernode::renderer

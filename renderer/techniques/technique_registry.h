@@ -24,6 +24,8 @@ struct TechniqueInfo {
   // Expected cost per camera sample relative to the others (path tracing 100): which side of a
   // blend zone is "the more expensive technique" until the cost model has measured them.
   int relative_cost = 100;
+  // Whether it renders participating media (the scene's fog); scenes with fog refuse the others.
+  bool media = false;
   std::function<absl::StatusOr<std::unique_ptr<Technique>>(const FrameInputs&)> create;
   // Why the technique cannot render what the camera sees of a surface of this material, or
   // empty when it can. Unset: it renders every material.

@@ -170,6 +170,16 @@ TEST_F(CliTest, RendersObjectsWithTheirOwnTechniques) {
   }
   EXPECT_EQ(techniques.size(), 3u);  // raster+irradiance_cache, vpl, path
 
+  // The foggy Cornell box renders through the node (path traced).
+  ASSERT_EQ(Cli("render " + SourcePath("scenes/foggy/scene.json") +
+                    " --spp 2 --resolution 32x32 --out " + dir_.File("foggy"),
+                &out),
+            0)
+      << out;
+  EXPECT_TRUE(std::filesystem::exists(dir_.File("foggy/foggy.0001.exr")));
+  EXPECT_EQ(Cli("render " + SourcePath("scenes/foggy/scene.json") + " --technique vpl", &out), 2);
+  EXPECT_THAT(out, HasSubstr("does not render participating media"));
+
   // The estimate splits the prediction by technique and says what "auto" chose.
   ASSERT_EQ(Cli("estimate " + SourcePath("scenes/mixed/scene.json") +
                     " --resolution 64x36 --technique floor=auto --technique glass_ball=auto",

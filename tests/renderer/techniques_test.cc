@@ -20,6 +20,7 @@
 #include "renderer/io/resource_manager.h"
 #include "renderer/io/scene_loader.h"
 #include "renderer/techniques/irradiance_cache/irradiance_cache.h"
+#include "renderer/techniques/media.h"
 #include "renderer/techniques/path/path_tracer.h"
 #include "renderer/techniques/raster/raster.h"
 #include "renderer/techniques/technique_registry.h"
@@ -591,6 +592,119 @@ TEST(AutoTest, SmallObjectsAreRasterisedPlainlyWithHysteresis) {
   // About 0.1% of the image: between the two thresholds, the previous choice stays.
   EXPECT_EQ(choose(13.3f, "raster"), "raster");
   EXPECT_EQ(choose(13.3f, "raster+irradiance_cache"), "raster+irradiance_cache");
+}
+
+// A glowing backdrop `distance` ahead of a pinhole camera with a narrow view, and a pebble
+// behind the camera so that the fog's box (the objects' bounds) contains the camera.
+std::string FogScene(float distance, const std::string& fog, const std::string& lights) {
+  return absl::StrCat(R"({
+    "render": {"resolution": [4, 4], "max_depth": 1},
+    "camera": {"position": [0, 0, 0], "look_at": [0, 0, -1], "fov_y": 0.5},
+    "materials": [{"name": "glow", "type": "diffuse", "base_color": [0, 0, 0],
+                   "emission": [2, 2, 2]},
+                  {"name": "m", "type": "diffuse"}],
+    "objects": [{"name": "backdrop", "primitive": {"type": "plane", "size": 100}, "material": "glow",
+                 "transform": {"rotate": {"axis": [1, 0, 0], "degrees": 90},
+                               "translate": [0, 0, )",
+                      -distance, R"(]}},
+                {"name": "pebble", "primitive": {"type": "sphere", "radius": 0.01}, "material": "m",
+                 "transform": {"translate": [0, 0, 2]}}],
+    "fog": )",
+                      fog, R"(,
+    "lights": [)",
+                      lights, R"(]
+  })");
+}
+
+TEST(FogTest, AbsorbingFogAttenuatesByBeersLaw) {
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene =
+      ParseScene(FogScene(5, R"({"sigma_a": [0.1, 0.2, 0.05]})", ""), "fog.json", ".", resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  RenderSettings s = scene->settings;
+  s.samples_per_pixel = 4096;
+  s.capture_performance = false;
+  Renderer renderer(RendererOptions{});
+  const FrameResult r = RenderFrameWith(renderer, *scene, 1, s);
+  // The backdrop's emission (2) through 5 units of fog (the plane faces +z after the turn? the
+  // emitting side faces the camera either way: it is lit from the front or black).
+  const Vec3 c = r.stats.mean_rgb;
+  ASSERT_GT(c.x, 0) << "the backdrop's emitting side should face the camera";
+  EXPECT_NEAR(c.x, 2 * std::exp(-0.1 * 5), 0.03 * c.x);
+  EXPECT_NEAR(c.y, 2 * std::exp(-0.2 * 5), 0.03 * c.y);
+  EXPECT_NEAR(c.z, 2 * std::exp(-0.05 * 5), 0.03 * c.z);
+}
+
+TEST(FogTest, SingleScatteringFromAPointLightMatchesQuadrature) {
+  for (const float g : {0.0f, 0.6f}) {
+    ResourceManager resources;
+    const std::string fog = absl::StrCat(
+        R"({"sigma_a": [0.05, 0.05, 0.05], "sigma_s": [0.3, 0.2, 0.1], "g": )", g, "}");
+    absl::StatusOr<Scene> scene = ParseScene(
+        FogScene(6, fog, R"({"type": "point", "position": [1, 0.5, -3], "intensity": [5, 5, 5]})"),
+        "fog.json", ".", resources);
+    ASSERT_TRUE(scene.ok()) << scene.status();
+    scene->materials[0].emission = Vec3(0);  // only the fog's light
+    RenderSettings s = scene->settings;
+    s.samples_per_pixel = 8192;  // a forward-peaked phase makes single samples noisy
+    s.capture_performance = false;
+    Renderer renderer(RendererOptions{});
+    const FrameResult r = RenderFrameWith(renderer, *scene, 1, s);
+    // The integral of sigma_s p(theta) I / r^2 T(camera, x) T(x, light) along the view ray.
+    const std::vector<Transform> xf = {scene->objects[0].TransformAt(1),
+                                       scene->objects[1].TransformAt(1)};
+    const Fog f = *Fog::Of(*scene, xf);
+    const Vec3 light(1, 0.5f, -3), d(0, 0, -1);
+    float t0 = 0, t1 = 0;
+    ASSERT_TRUE(f.Clip(Vec3(0), d, 6, &t0, &t1));
+    double sum[3] = {0, 0, 0};
+    constexpr int kSteps = 20000;
+    for (int k = 0; k < kSteps; ++k) {
+      const float t = t0 + (t1 - t0) * (static_cast<float>(k) + 0.5f) / kSteps;
+      const Vec3 x = d * t;
+      const Vec3 to = light - x;
+      const float dist = Length(to);
+      const Vec3 wi = to / dist;
+      const Vec3 tl = f.Transmittance(x, wi, dist);
+      const float phase = HenyeyGreenstein(Dot(wi, d), g);
+      const float dt = (t1 - t0) / kSteps;
+      const Vec3 sigma_t = f.sigma_t;
+      const float run = t - t0;
+      sum[0] += 0.3 * phase * 5 / (dist * dist) * std::exp(-sigma_t.x * run) * tl.x * dt;
+      sum[1] += 0.2 * phase * 5 / (dist * dist) * std::exp(-sigma_t.y * run) * tl.y * dt;
+      sum[2] += 0.1 * phase * 5 / (dist * dist) * std::exp(-sigma_t.z * run) * tl.z * dt;
+    }
+    const Vec3 c = r.stats.mean_rgb;
+    EXPECT_NEAR(c.x, sum[0], 0.02 * sum[0]) << "g " << g;
+    EXPECT_NEAR(c.y, sum[1], 0.02 * sum[1]) << "g " << g;
+    EXPECT_NEAR(c.z, sum[2], 0.02 * sum[2]) << "g " << g;
+  }
+}
+
+TEST(FogTest, TechniquesWithoutMediaAreRefusedInFog) {
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene =
+      ParseScene(FogScene(5, R"({"sigma_s": [0.1, 0.1, 0.1]})", ""), "fog.json", ".", resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  RenderSettings s = scene->settings;
+  s.technique_overrides = {{"pebble", "vpl"}};
+  absl::Status st = PlanTechniques(*scene, s, TechniqueRegistry::BuiltIn()).status();
+  EXPECT_TRUE(absl::IsInvalidArgument(st));
+  EXPECT_THAT(st.message(), HasSubstr("object \"pebble\": technique \"vpl\" does not render "
+                                      "participating media"));
+  s.technique_overrides.clear();
+  s.technique = "irradiance_cache";
+  st = PlanTechniques(*scene, s, TechniqueRegistry::BuiltIn()).status();
+  EXPECT_TRUE(absl::IsInvalidArgument(st));
+  EXPECT_THAT(st.message(), HasSubstr("the scene has fog"));
+  // "auto" path traces everything in fog.
+  s.technique = "auto";
+  absl::StatusOr<TechniquePlan> plan = PlanTechniques(*scene, s, TechniqueRegistry::BuiltIn());
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  EXPECT_EQ(plan->of(0), "path");
+  // A fog with nothing in it is a scene error.
+  EXPECT_FALSE(
+      ParseScene(FogScene(5, R"({"sigma_a": [0, 0, 0]})", ""), "fog.json", ".", resources).ok());
 }
 
 TEST_F(CornellBoxTest, PlanTakesOverridesOverObjectsOverTheFrame) {

@@ -20,7 +20,60 @@ PathTracer::PathTracer(const FrameInputs& inputs)
       geometry_(inputs.geometry),
       lights_(inputs.lights),
       settings_(inputs.settings),
-      pixel_spread_(PixelSpreadAngle(inputs.scene.camera, inputs.settings.height)) {}
+      pixel_spread_(PixelSpreadAngle(inputs.scene.camera, inputs.settings.height)),
+      fog_(Fog::Of(inputs.scene, inputs.geometry.object_transforms())) {}
+
+Vec3 PathTracer::InScatter(const Vec3& o,
+                           const Vec3& d,
+                           float t0,
+                           float t1,
+                           float time,
+                           Pcg32& rng,
+                           WorkCounters* work) const {
+  if (lights_.empty()) {
+    return Vec3(0);
+  }
+  const size_t index = lights_.Select(rng.NextFloat());
+  const auto u = rng.Next2D();
+  const float u_distance = rng.NextFloat();
+  const Light& light = scene_.lights[index];
+  const Fog& fog = *fog_;
+  float s = 0, pdf = 0;
+  bool aimed = false;
+  if (light.type != LightType::kEnvironment && light.type != LightType::kDirectional) {
+    // The light's point `u` picks (as seen from the segment's middle) to aim the distance at.
+    const Vec3 middle = o + d * (0.5f * (t0 + t1));
+    if (const auto q = lights_.Sample(index, middle, u); q && std::isfinite(q->distance)) {
+      aimed = SampleEquiangular(o, d, t0, t1, middle + q->wi * q->distance, u_distance, &s, &pdf);
+    }
+  }
+  if (!aimed) {
+    // The fog's own fall-off, truncated to the segment.
+    const float mass = 1 - std::exp(-fog.sigma_bar * (t1 - t0));
+    if (!(mass > 0)) {
+      return Vec3(0);
+    }
+    s = t0 - std::log(1 - u_distance * mass) / fog.sigma_bar;
+    pdf = fog.sigma_bar * std::exp(-fog.sigma_bar * (s - t0)) / mass;
+  }
+  const Vec3 x = o + d * s;
+  const auto ls = lights_.Sample(index, x, u);
+  if (!ls || !(ls->pdf > 0) || !(pdf > 0) || IsBlack(ls->radiance)) {
+    return Vec3(0);
+  }
+  const float t_max = std::isfinite(ls->distance) ? ls->distance * (1 - 1e-4f) : kInfinity;
+  ++work->rays;
+  if (geometry_.Occluded(x, ls->wi, t_max, time)) {
+    return Vec3(0);
+  }
+  const float run = s - t0;
+  const Vec3 to_camera(std::exp(-fog.sigma_t.x * run), std::exp(-fog.sigma_t.y * run),
+                       std::exp(-fog.sigma_t.z * run));
+  // The light travels along -wi and scatters into -d.
+  const float phase = HenyeyGreenstein(Dot(ls->wi, d), fog.medium.g);
+  return fog.medium.sigma_s * to_camera * fog.Transmittance(x, ls->wi, t_max) * ls->radiance *
+         (phase / (pdf * lights_.SelectPdf() * ls->pdf));
+}
 
 Vec3 PathTracer::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* counters) const {
   return Trace(ray.origin, ray.dir, ray.time, settings_.max_depth, true, nullptr, rng, counters);
@@ -72,6 +125,39 @@ Vec3 PathTracer::Trace(const Vec3& origin,
     if (bounces == 0 && first_hit_distance != nullptr) {
       *first_hit_distance = found ? hit.t : kInfinity;
     }
+    float t0 = 0, t1 = 0;
+    if (fog_ && fog_->Clip(o, d, found ? hit.t : kInfinity, &t0, &t1)) {
+      if (bounces < max_depth) {
+        radiance += beta * InScatter(o, d, t0, t1, time, rng, counters);
+      }
+      // Free flight by the mean extinction; the per-channel weight corrects for it.
+      const Fog& fog = *fog_;
+      const float s = t0 - std::log(1 - rng.NextFloat()) / fog.sigma_bar;
+      const float run = std::min(s, t1) - t0;
+      const Vec3 survived(std::exp(-fog.sigma_t.x * run), std::exp(-fog.sigma_t.y * run),
+                          std::exp(-fog.sigma_t.z * run));
+      const float sampled = std::exp(-fog.sigma_bar * run);
+      if (s < t1) {
+        beta *= survived * fog.medium.sigma_s / (fog.sigma_bar * sampled);
+        if (bounces >= max_depth) {
+          break;
+        }
+        o = o + d * s;
+        prev_p = o;
+        d = SampleHenyeyGreenstein(d, fog.medium.g, rng.Next2D());
+        specular = false;
+        emission_scale = 0;  // what this direction reaches directly, InScatter has counted
+        if (bounces + 1 >= settings_.rr_start_depth) {
+          const float q = std::max(0.05f, 1 - MaxComponent(beta));
+          if (rng.NextFloat() < q) {
+            break;
+          }
+          beta *= 1 / (1 - q);
+        }
+        continue;
+      }
+      beta *= survived / sampled;
+    }
     if (!found) {
       ++counters->misses;
       if (const Light* env = lights_.environment()) {
@@ -115,7 +201,7 @@ Vec3 PathTracer::Trace(const Vec3& origin,
     const Bsdf& bsdf = any_bsdf.get();
     if (mode != LightSampling::kBsdfOnly && !bsdf.IsDelta() && !lights_.empty()) {
       radiance += beta * SampleDirectLight(lights_, geometry_, mode, bsdf, frame, wo, hit,
-                                           transmissive, rng, counters);
+                                           transmissive, rng, counters, fog_ ? &*fog_ : nullptr);
     }
     const float u_lobe = rng.NextFloat();
     const auto sample = bsdf.Sample(wo, u_lobe, rng.Next2D());
@@ -150,6 +236,7 @@ TechniqueInfo PathTracerInfo() {
   info.summary =
       "unidirectional path tracing with next-event estimation and MIS (unbiased; the reference)";
   info.unbiased = true;
+  info.media = true;
   info.create = [](const FrameInputs& inputs) -> absl::StatusOr<std::unique_ptr<Technique>> {
     return std::make_unique<PathTracer>(inputs);
   };

@@ -9,15 +9,26 @@
 // max_depth, rr_start_depth, light_sampling (kMultipleImportance; kBsdfOnly and kLightOnly are
 // the two single-strategy estimators, kept to verify the combination).
 //
+// Fog (a homogeneous medium filling the scene's box): the camera ray and every path segment
+// add light scattered once towards them, sampled equiangularly towards a point on a light
+// (Kulla & Fajardo 2012; distances by the fog's mean extinction for lights at infinity), and
+// paths scatter in the fog at free-flight distances (mean extinction, reweighted per channel)
+// into Henyey-Greenstein directions; emission a path reaches from a scattering point is left to
+// that in-scattering estimate. Shadow rays carry the fog's transmittance. A scattering event
+// counts as a bounce.
+//
 // Emission is found three ways: quad and environment lights (MIS-weighted against next-event
 // estimation), mesh lights (an emitting material: MIS against sampling its triangles by area),
 // and varying shade-tree emission (BSDF sampling only). Opaque surfaces are two-sided.
 #ifndef RENDERNODE_RENDERER_TECHNIQUES_PATH_PATH_TRACER_H_
 #define RENDERNODE_RENDERER_TECHNIQUES_PATH_PATH_TRACER_H_
 
+#include <optional>
+
 #include "renderer/geometry/embree_scene.h"
 #include "renderer/lights/light_set.h"
 #include "renderer/materials/bsdf.h"
+#include "renderer/techniques/media.h"
 #include "renderer/techniques/technique.h"
 #include "renderer/techniques/technique_registry.h"
 
@@ -50,11 +61,23 @@ class PathTracer final : public Technique {
              float* first_hit_distance,
              Pcg32& rng,
              WorkCounters* work) const;
+  // Light scattered once towards the ray's origin from [t0, t1] of o + t d (inside the fog):
+  // one light, one distance (equiangular towards the light's sampled point; exponential for
+  // lights at infinity), one shadow ray.
+  Vec3 InScatter(const Vec3& o,
+                 const Vec3& d,
+                 float t0,
+                 float t1,
+                 float time,
+                 Pcg32& rng,
+                 WorkCounters* work) const;
+
   const Scene& scene_;
   const EmbreeScene& geometry_;
   const LightSet& lights_;
   const RenderSettings& settings_;
   float pixel_spread_ = 0;  // angle a pixel subtends at the camera (radians)
+  std::optional<Fog> fog_;
 };
 
 // The registry entry of the path tracer.
