@@ -136,7 +136,7 @@ class RenderCommand final : public Command {
             "Tasks: quadtree (default) / kdtree by predicted cost, or fixed buckets in scan order")
         ->check(CLI::IsMember({"fixed", "quadtree", "kdtree", "pixels"}));
     cmd_->add_option("--technique", techniques_,
-                     "Technique for the frame (NAME: path, vpl, irradiance_cache, raster, "
+                     "Technique for the frame (NAME: path, vpl, irradiance_cache, vrl, raster, "
                      "raster+irradiance_cache, raster+vpl) or for one object "
                      "(OBJECT=NAME), repeatable; later ones win (default: the scene's)");
   }

@@ -7,6 +7,7 @@
 #include "renderer/techniques/path/path_tracer.h"
 #include "renderer/techniques/raster/raster.h"
 #include "renderer/techniques/vpl/vpl.h"
+#include "renderer/techniques/vrl/vrl.h"
 
 namespace rendernode::renderer {
 
@@ -17,6 +18,7 @@ const TechniqueRegistry& TechniqueRegistry::BuiltIn() {
     (void)r->Register(PathTracerInfo());
     (void)r->Register(VplInfo());
     (void)r->Register(IrradianceCacheInfo());
+    (void)r->Register(VrlInfo());
     for (TechniqueInfo& info : RasterInfos()) {
       (void)r->Register(std::move(info));
     }

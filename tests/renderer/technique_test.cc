@@ -61,7 +61,7 @@ Scene LoadTestScene(ResourceManager& resources) {
 
 TEST(TechniqueRegistryTest, TheBuiltInsAreListedInRegistrationOrder) {
   const TechniqueRegistry& registry = TechniqueRegistry::BuiltIn();
-  EXPECT_THAT(registry.Names(), ElementsAre("path", "vpl", "irradiance_cache", "raster",
+  EXPECT_THAT(registry.Names(), ElementsAre("path", "vpl", "irradiance_cache", "vrl", "raster",
                                             "raster+irradiance_cache", "raster+vpl"));
   const TechniqueInfo* path = registry.Find("path");
   ASSERT_NE(path, nullptr);

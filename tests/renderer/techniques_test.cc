@@ -681,6 +681,32 @@ TEST(FogTest, SingleScatteringFromAPointLightMatchesQuadrature) {
   }
 }
 
+TEST(FogTest, VirtualRayLightsMatchVolumetricPathTracing) {
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene =
+      LoadScene(std::string(RENDERNODE_SOURCE_DIR) + "/scenes/foggy/scene.json", resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  Renderer renderer(RendererOptions{});
+  RenderSettings p = Small(*scene, 24, 512, "path");
+  p.tile_size = 8;  // both cores
+  const FrameResult path = RenderFrameWith(renderer, *scene, 1, p);
+  RenderSettings v = Small(*scene, 24, 32, "vrl");
+  v.tile_size = 8;
+  v.vpl_paths = 128;
+  const FrameResult vrl = RenderFrameWith(renderer, *scene, 1, v);
+  EXPECT_GT(Counter(vrl, "vrl.lights"), 128);
+  const std::vector<double> a = RegionMeans(path.images, 2), b = RegionMeans(vrl.images, 2);
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_NEAR(b[i] / a[i], 1.0, 0.08) << "region " << i;
+  }
+  EXPECT_NEAR(Mean(b) / Mean(a), 1.0, 0.03);
+  // Without fog there is nothing for VRLs to do.
+  Scene clear = *scene;
+  clear.fog.reset();
+  EXPECT_TRUE(
+      absl::IsInvalidArgument(renderer.RenderFrame(clear, 1, v, nullptr, nullptr).status()));
+}
+
 TEST(FogTest, TechniquesWithoutMediaAreRefusedInFog) {
   ResourceManager resources;
   absl::StatusOr<Scene> scene =

@@ -30,7 +30,7 @@ Vec3 PathTracer::InScatter(const Vec3& o,
                            float time,
                            Pcg32& rng,
                            WorkCounters* work) const {
-  if (lights_.empty()) {
+  if (lights_.empty() || !fog_) {
     return Vec3(0);
   }
   const size_t index = lights_.Select(rng.NextFloat());

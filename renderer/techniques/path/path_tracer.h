@@ -52,6 +52,17 @@ class PathTracer final : public Technique {
                  Pcg32& rng,
                  WorkCounters* work) const;
 
+  // Light from the scene's lights scattered once towards the ray's origin from [t0, t1] of
+  // o + t d (inside the fog): one light, one distance (equiangular towards the light's sampled
+  // point; exponential for lights at infinity), one shadow ray. Zero without fog.
+  Vec3 InScatter(const Vec3& o,
+                 const Vec3& d,
+                 float t0,
+                 float t1,
+                 float time,
+                 Pcg32& rng,
+                 WorkCounters* work) const;
+
  private:
   Vec3 Trace(const Vec3& origin,
              const Vec3& dir,
@@ -61,16 +72,6 @@ class PathTracer final : public Technique {
              float* first_hit_distance,
              Pcg32& rng,
              WorkCounters* work) const;
-  // Light scattered once towards the ray's origin from [t0, t1] of o + t d (inside the fog):
-  // one light, one distance (equiangular towards the light's sampled point; exponential for
-  // lights at infinity), one shadow ray.
-  Vec3 InScatter(const Vec3& o,
-                 const Vec3& d,
-                 float t0,
-                 float t1,
-                 float time,
-                 Pcg32& rng,
-                 WorkCounters* work) const;
 
   const Scene& scene_;
   const EmbreeScene& geometry_;
