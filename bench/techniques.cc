@@ -144,6 +144,52 @@ void CacheAcrossFrames(const rn::Scene& still, int size) {
   }
 }
 
+// The foggy Cornell box: volumetric path tracing against virtual ray lights.
+void FoggyBox(rn::ResourceManager& resources, int size, int reference_spp) {
+  auto scene =
+      rn::LoadScene(std::string(RENDERNODE_SOURCE_DIR) + "/scenes/foggy/scene.json", resources);
+  if (!scene.ok()) {
+    std::fprintf(stderr, "%s\n", scene.status().ToString().c_str());
+    std::exit(1);
+  }
+  auto render = [&](const std::string& technique, int spp, int paths, double* seconds) {
+    rn::Renderer renderer(rn::RendererOptions{});
+    rn::RenderSettings s = scene->settings;
+    s.width = s.height = size;
+    s.samples_per_pixel = spp;
+    s.technique = technique;
+    s.vpl_paths = paths;
+    s.capture_performance = false;
+    const auto start = std::chrono::steady_clock::now();
+    auto r = renderer.RenderFrame(*scene, 1, s, nullptr, nullptr);
+    *seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (!r.ok()) {
+      std::fprintf(stderr, "%s\n", r.status().ToString().c_str());
+      std::exit(1);
+    }
+    return Luminance(r->images);
+  };
+  double t = 0;
+  const std::vector<double> reference = render("path", reference_spp, 64, &t);
+  std::printf("\nfoggy Cornell box %dx%d; reference: path %d spp (%.1f s)\n\n", size, size,
+              reference_spp, t);
+  std::printf("| variant | seconds | relMSE | SSIM |\n|---|---|---|---|\n");
+  const struct {
+    const char* label;
+    const char* technique;
+    int spp, paths;
+  } rows[] = {{"path 16 spp", "path", 16, 64},
+              {"path 64 spp", "path", 64, 64},
+              {"vrl 16 spp, 64 paths/set", "vrl", 16, 64},
+              {"vrl 16 spp, 128 paths/set", "vrl", 16, 128}};
+  for (const auto& row : rows) {
+    double seconds = 0;
+    const std::vector<double> image = render(row.technique, row.spp, row.paths, &seconds);
+    std::printf("| %s | %.2f | %.5f | %.4f |\n", row.label, seconds, RelMse(image, reference),
+                Ssim(image, reference, size, size));
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -220,5 +266,6 @@ int main(int argc, char** argv) {
                 RelMse(image, reference), Ssim(image, reference, size, size));
   }
   CacheAcrossFrames(*scene, size);
+  FoggyBox(resources, size / 2, reference_spp / 2);
   return 0;
 }
