@@ -22,8 +22,13 @@ void PrintEstimate(const v1::FrameEstimate& e) {
                 r.region().y0(), r.region().x1(), r.region().y1(), r.predicted_seconds());
   }
   for (const v1::TechniqueEstimate& t : e.techniques()) {
-    std::printf("  technique %-24s %8lld pixels  predicted %.3f s\n", t.technique().c_str(),
+    std::printf("  technique %-24s %8lld pixels  predicted %.3f s", t.technique().c_str(),
                 static_cast<long long>(t.pixels()), t.predicted_seconds());
+    if (t.measured_seconds() > 0) {
+      std::printf("  (at this node's measured cost of the technique: %.3f s)",
+                  t.measured_seconds());
+    }
+    std::printf("\n");
   }
   for (const v1::ObjectTechnique& c : e.auto_choices()) {
     std::printf("  auto: %s -> %s (%s)\n", c.object().c_str(), c.technique().c_str(),

@@ -488,6 +488,7 @@ grpc::Status RenderNodeService::EstimateFrame(grpc::ServerContext* context,
       out->set_technique(t.name);
       out->set_pixels(t.pixels);
       out->set_predicted_seconds(t.predicted_seconds);
+      out->set_measured_seconds(t.measured_seconds);
     }
     for (const FrameEstimate::AutoChoice& c : e->auto_choices) {
       v1::ObjectTechnique* out = response->add_auto_choices();

@@ -22,6 +22,7 @@
 #include "server/node/logging.h"
 #include "server/node/node_config.h"
 #include "server/prediction/cost_estimator.h"
+#include "server/prediction/technique_costs.h"
 
 namespace rendernode::server {
 namespace fs = std::filesystem;
@@ -298,6 +299,12 @@ void RenderPipeline::Learn(const FrameTask& task,
   const std::string& job_id = task.job.id;
   const int frame = task.frame.frame;
   RecordPerformance(job_id, frame, result.performance);
+  if (absl::Status s =
+          TechniqueCosts(store_).Learn(result.stats.techniques, settings.samples_per_pixel);
+      !s.ok()) {
+    JobsLog()->warn("[job {}] frame {}: technique costs not updated: {}", job_id, frame,
+                    s.ToString());
+  }
   if (settings.region) {
     return;  // part of a frame says little about the whole
   }

@@ -28,6 +28,7 @@
 #include "server/bundles/output_dir.h"
 #include "server/node/host_info.h"
 #include "server/node/logging.h"
+#include "server/prediction/technique_costs.h"
 
 namespace rendernode::server {
 namespace fs = std::filesystem;
@@ -802,6 +803,12 @@ absl::Status JobManager::EstimateTechniques(const renderer::Scene& scene,
     FrameEstimate::Technique& t = estimate->techniques[aovs.images.technique[i]];
     ++t.pixels;
     t.predicted_seconds += cost_map[i];
+  }
+  TechniqueCosts costs(store_);
+  for (FrameEstimate::Technique& t : estimate->techniques) {
+    if (const std::optional<double> per_sample = costs.SecondsPerSample(t.name)) {
+      t.measured_seconds = *per_sample * static_cast<double>(t.pixels) * settings.samples_per_pixel;
+    }
   }
   return absl::OkStatus();
 }

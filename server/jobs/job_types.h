@@ -58,6 +58,7 @@ struct FrameEstimate {
     std::string name;
     int64_t pixels = 0;
     double predicted_seconds = 0;
+    double measured_seconds = 0;  // pixels x samples x this node's learned cost; 0: unknown
   };
   std::vector<Technique> techniques;
   struct AutoChoice {

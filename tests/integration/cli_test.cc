@@ -189,6 +189,7 @@ TEST_F(CliTest, RendersObjectsWithTheirOwnTechniques) {
   EXPECT_THAT(out, HasSubstr("technique raster+irradiance_cache"));
   EXPECT_THAT(out, HasSubstr("technique vpl"));
   EXPECT_THAT(out, HasSubstr("auto: floor -> raster+irradiance_cache"));
+  EXPECT_THAT(out, HasSubstr("measured cost of the technique"));  // the mixed frame taught it
   EXPECT_THAT(out, HasSubstr("auto: glass_ball -> path (glass"));
 
   // The irradiance cache keeps its records in the state directory, one file per frame.
