@@ -156,4 +156,24 @@ float LightSet::MeshPdf(int light, const Vec3& p, const Vec3& q, const Vec3& ng)
   return cos_l > 0 && e.area > 0 ? dist2 / (cos_l * e.area) : 0;
 }
 
+std::optional<EmissionSample> LightSet::StartLightPath(Pcg32& rng,
+                                                       int paths,
+                                                       const Vec3& centre,
+                                                       float radius) const {
+  if (empty()) {
+    return std::nullopt;
+  }
+  const size_t light = Select(rng.NextFloat());
+  const auto u_position = rng.Next2D();
+  const auto u_direction = rng.Next2D();
+  std::optional<EmissionSample> e = SampleEmission(light, u_position, u_direction, centre, radius);
+  if (!e || IsBlack(e->power)) {
+    return std::nullopt;
+  }
+  e->power = e->power / (SelectPdf() * static_cast<float>(paths));
+  const float scale = std::max({1.0f, std::abs(e->p.x), std::abs(e->p.y), std::abs(e->p.z)});
+  e->p = e->p + e->dir * (1e-4f * scale);
+  return e;
+}
+
 }  // namespace rendernode::renderer

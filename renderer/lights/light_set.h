@@ -16,6 +16,8 @@
 
 namespace rendernode::renderer {
 
+class Pcg32;
+
 // A ray of light leaving a light, for techniques that trace light paths (VPLs). `power` is the
 // flux the ray carries: emitted radiance times |cos| over the position and direction pdfs
 // (the light's selection probability not included).
@@ -53,6 +55,15 @@ class LightSet {
   std::optional<EmissionSample> SampleEmission(size_t index,
                                                std::array<float, 2> u_position,
                                                std::array<float, 2> u_direction,
+                                               const Vec3& centre,
+                                               float radius) const;
+
+  // The start of one of `paths` light paths: a light chosen uniformly and a ray sampled from
+  // it, its origin moved off the light, carrying the flux over the selection probability and
+  // the path count (so a set of `paths` paths sums to the lights' power). Empty when the
+  // sample carries nothing.
+  std::optional<EmissionSample> StartLightPath(Pcg32& rng,
+                                               int paths,
                                                const Vec3& centre,
                                                float radius) const;
 

@@ -95,18 +95,13 @@ void VplTechnique::TraceLightPaths() {
       Pcg32 rng = SequenceRng(
           settings_.seed, frame_,
           static_cast<uint64_t>(s) * static_cast<uint64_t>(paths) + static_cast<uint64_t>(k));
-      const size_t light = lights_.Select(rng.NextFloat());
-      const auto u_position = rng.Next2D();
-      const auto u_direction = rng.Next2D();
-      const auto emitted = lights_.SampleEmission(light, u_position, u_direction, centre, radius);
-      if (!emitted || IsBlack(emitted->power)) {
+      const auto emitted = lights_.StartLightPath(rng, paths, centre, radius);
+      if (!emitted) {
         continue;
       }
-      const Vec3 start = emitted->power / (lights_.SelectPdf() * static_cast<float>(paths));
+      const Vec3 start = emitted->power;
       Vec3 beta = start;
-      const float scale =
-          std::max({1.0f, std::abs(emitted->p.x), std::abs(emitted->p.y), std::abs(emitted->p.z)});
-      Vec3 o = emitted->p + emitted->dir * (1e-4f * scale);
+      Vec3 o = emitted->p;
       Vec3 d = emitted->dir;
       for (int depth = 1; depth < settings_.max_depth; ++depth) {
         SurfaceHit hit;

@@ -57,19 +57,13 @@ void VrlTechnique::TraceLightPaths() {
       Pcg32 rng = SequenceRng(
           s.seed ^ 0x9e37, inputs_.frame,
           static_cast<uint64_t>(set) * static_cast<uint64_t>(paths) + static_cast<uint64_t>(k));
-      const size_t light = lights.Select(rng.NextFloat());
-      const auto u_position = rng.Next2D();
-      const auto u_direction = rng.Next2D();
-      const auto emitted =
-          lights.SampleEmission(light, u_position, u_direction, sphere.centre, sphere.radius);
-      if (!emitted || IsBlack(emitted->power)) {
+      const auto emitted = lights.StartLightPath(rng, paths, sphere.centre, sphere.radius);
+      if (!emitted) {
         continue;
       }
-      const Vec3 start = emitted->power / (lights.SelectPdf() * static_cast<float>(paths));
+      const Vec3 start = emitted->power;
       Vec3 beta = start;
-      const float scale =
-          std::max({1.0f, std::abs(emitted->p.x), std::abs(emitted->p.y), std::abs(emitted->p.z)});
-      Vec3 o = emitted->p + emitted->dir * (1e-4f * scale);
+      Vec3 o = emitted->p;
       Vec3 d = emitted->dir;
       // A VRL scattered into at v and gathered at u adds two vertices to the light's path.
       for (int depth = 0; depth + 2 <= s.max_depth; ++depth) {
