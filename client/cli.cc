@@ -224,6 +224,12 @@ void PrintFrameStats(const v1::Frame& f) {
     std::printf("    beauty %s\n    png    %s\n    aovs   %s\n    pi     %s\n",
                 f.beauty_exr().c_str(), f.beauty_png().c_str(), f.aov_exr().c_str(),
                 f.performance_exr().c_str());
+    if (f.techniques_size() > 1) {
+      for (const v1::FrameTechnique& t : f.techniques()) {
+        std::printf("    technique %-24s %8lld pixels  %.3f s\n", t.technique().c_str(),
+                    static_cast<long long>(t.pixels()), t.seconds());
+      }
+    }
     std::fflush(stdout);  // keep the order with the progress bar on stderr
   } else if (!f.error().empty()) {
     std::printf(": %s\n", f.error().c_str());

@@ -164,6 +164,10 @@ CREATE INDEX jobs_by_time ON jobs (created_at DESC);
 ALTER TABLE jobs ADD COLUMN technique TEXT NOT NULL DEFAULT 'path';
 ALTER TABLE jobs ADD COLUMN technique_overrides TEXT NOT NULL DEFAULT '';
 )sql"},
+      {12, "what each technique rendered of a frame",
+       R"sql(
+ALTER TABLE frames ADD COLUMN techniques TEXT NOT NULL DEFAULT '';
+)sql"},
   };
   return kMigrations;
 }

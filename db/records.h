@@ -65,6 +65,9 @@ struct FrameRecord {
   std::string beauty_png;
   std::string aov_exr;
   std::string pi_exr;  // the performance image
+  // What each technique rendered: "name pixels seconds" lines (pixel centres it shaded and the
+  // render-thread seconds spent in them).
+  std::string techniques;
   std::string error;
   double mean_r = 0, mean_g = 0, mean_b = 0;
 };

@@ -23,7 +23,7 @@ constexpr const char* kJobColumns =
 
 constexpr const char* kFrameColumns =
     "job_id, frame, state, started_at, finished_at, render_seconds, samples, rays, beauty_exr, "
-    "beauty_png, aov_exr, error, mean_r, mean_g, mean_b, pi_exr";
+    "beauty_png, aov_exr, error, mean_r, mean_g, mean_b, pi_exr, techniques";
 
 JobRecord ReadJob(const Statement& s) {
   JobRecord j;
@@ -76,6 +76,7 @@ FrameRecord ReadFrame(const Statement& s) {
   f.mean_g = s.Double(13);
   f.mean_b = s.Double(14);
   f.pi_exr = s.Text(15);
+  f.techniques = s.Text(16);
   return f;
 }
 
@@ -296,11 +297,13 @@ absl::Status SqliteJobStore::UpdateFrame(const FrameRecord& f) {
       conn_->Prepare("UPDATE frames SET state = ?3, started_at = ?4, finished_at = ?5, "
                      "render_seconds = ?6, samples = ?7, rays = ?8, beauty_exr = ?9, "
                      "beauty_png = ?10, aov_exr = ?11, error = ?12, mean_r = ?13, mean_g = ?14, "
-                     "mean_b = ?15, pi_exr = ?16 WHERE job_id = ?1 AND frame = ?2"));
+                     "mean_b = ?15, pi_exr = ?16, techniques = ?17 "
+                     "WHERE job_id = ?1 AND frame = ?2"));
   s.Bind(1, f.job_id).BindInt(2, f.frame).Bind(3, ToString(f.state)).Bind(4, f.started_at);
   s.Bind(5, f.finished_at).Bind(6, f.render_seconds).Bind(7, f.samples).Bind(8, f.rays);
   s.Bind(9, f.beauty_exr).Bind(10, f.beauty_png).Bind(11, f.aov_exr).Bind(12, f.error);
   s.Bind(13, f.mean_r).Bind(14, f.mean_g).Bind(15, f.mean_b).Bind(16, f.pi_exr);
+  s.Bind(17, f.techniques);
   RN_RETURN_IF_ERROR(s.Run());
   if (conn_->Changes() == 0) {
     return absl::NotFoundError(absl::StrCat("no frame ", f.frame, " in job \"", f.job_id, "\""));

@@ -12,6 +12,8 @@
 #include <string>
 #include <thread>
 
+#include <absl/strings/numbers.h>
+#include <absl/strings/str_split.h>
 #include <sys/stat.h>
 #include <sys/sysinfo.h>
 
@@ -245,6 +247,18 @@ void ToProto(const JobSnapshot& snap, v1::Job* job) {
     frame->set_beauty_png(f.beauty_png);
     frame->set_aov_exr(f.aov_exr);
     frame->set_performance_exr(f.pi_exr);
+    for (const absl::string_view line : absl::StrSplit(f.techniques, '\n', absl::SkipEmpty())) {
+      const std::vector<std::string> parts = absl::StrSplit(line, ' ');
+      int64_t pixels = 0;
+      double seconds = 0;
+      if (parts.size() == 3 && absl::SimpleAtoi(parts[1], &pixels) &&
+          absl::SimpleAtod(parts[2], &seconds)) {
+        v1::FrameTechnique* t = frame->add_techniques();
+        t->set_technique(parts[0]);
+        t->set_pixels(pixels);
+        t->set_seconds(seconds);
+      }
+    }
     frame->set_error(f.error);
     frame->set_mean_r(f.mean_r);
     frame->set_mean_g(f.mean_g);

@@ -260,6 +260,11 @@ void RenderPipeline::Write(const db::JobRecord& job,
   const renderer::FrameStats& stats = result.stats;
   frame->state = db::FrameState::kDone;
   frame->pi_exr = outputs.recorded.pi_exr;
+  frame->techniques.clear();
+  for (const renderer::TechniqueShare& t : stats.techniques) {
+    absl::StrAppend(&frame->techniques, frame->techniques.empty() ? "" : "\n", t.name, " ",
+                    t.pixels, " ", t.seconds);
+  }
   frame->beauty_exr = outputs.recorded.beauty_exr;
   frame->beauty_png = outputs.recorded.beauty_png;
   frame->aov_exr = outputs.recorded.aov_exr;

@@ -136,6 +136,8 @@ TEST_F(CliTest, RendersObjectsWithTheirOwnTechniques) {
   ASSERT_TRUE(std::regex_search(out, m, std::regex("submitted job ([0-9a-f]+)")));
   ASSERT_EQ(Cli("job " + m[1].str(), &out), 0);
   EXPECT_THAT(out, HasSubstr("technique path  tall_block=vpl  floor=vpl"));
+  // What each technique rendered of the frame, and its time.
+  EXPECT_TRUE(std::regex_search(out, std::regex(R"(technique vpl +[1-9][0-9]* pixels)"))) << out;
   // The technique AOV says which pixels the VPLs rendered.
   absl::StatusOr<renderer::DecodedImage> aovs =
       renderer::ReadImage(dir_.File("mixed/cornell-box.0001.aovs.exr"));
