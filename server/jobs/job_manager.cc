@@ -754,17 +754,17 @@ absl::StatusOr<FrameEstimate> JobManager::Estimate(const JobRequest& request,
   RN_ASSIGN_OR_RETURN(const renderer::Scene scene, validator_.LoadAllowedScene(job.scene_path));
   const renderer::RenderSettings settings = SettingsFor(job, scene.settings);
   const int wanted = frame != 0 ? frame : job.frame_start;
-  RN_ASSIGN_OR_RETURN(const CostPrediction prediction,
+  RN_ASSIGN_OR_RETURN(CostPrediction prediction,
                       estimator_->PredictFrame(scene, wanted, settings, PredictionUse::kEstimate));
-  const renderer::PiChannelStats stats = renderer::Summarize(*prediction.cost_map);
   FrameEstimate estimate;
+  RN_RETURN_IF_ERROR(EstimateTechniques(scene, wanted, settings, &prediction, &estimate));
+  const renderer::PiChannelStats stats = renderer::Summarize(*prediction.cost_map);
   estimate.predicted_seconds = stats.sum;
   estimate.mean_pixel_seconds = stats.mean;
   estimate.max_pixel_seconds = stats.max;
   estimate.p99_pixel_seconds = stats.p99;
   estimate.source = prediction.source;
   estimate.valid_fraction = prediction.valid_fraction;
-  RN_RETURN_IF_ERROR(EstimateTechniques(scene, wanted, settings, *prediction.cost_map, &estimate));
   if (split > 1) {
     const renderer::SummedAreaTable sat(job.width, job.height, *prediction.cost_map);
     for (const renderer::TileRect& r :
@@ -778,7 +778,7 @@ absl::StatusOr<FrameEstimate> JobManager::Estimate(const JobRequest& request,
 absl::Status JobManager::EstimateTechniques(const renderer::Scene& scene,
                                             int frame,
                                             const renderer::RenderSettings& settings,
-                                            const std::vector<float>& cost_map,
+                                            CostPrediction* prediction,
                                             FrameEstimate* estimate) {
   renderer::AutoContext context;
   context.frame = frame;
@@ -796,18 +796,39 @@ absl::Status JobManager::EstimateTechniques(const renderer::Scene& scene,
   preview.capture_performance = false;
   RN_ASSIGN_OR_RETURN(const renderer::FrameResult aovs,
                       renderer_->RenderFrame(scene, frame, preview, nullptr, nullptr));
-  for (const std::string& name : aovs.images.technique_names) {
-    estimate->techniques.push_back({name, 0, 0});
-  }
-  for (size_t i = 0; i < aovs.images.technique.size() && i < cost_map.size(); ++i) {
-    FrameEstimate::Technique& t = estimate->techniques[aovs.images.technique[i]];
-    ++t.pixels;
-    t.predicted_seconds += cost_map[i];
-  }
+  const std::vector<uint8_t>& technique = aovs.images.technique;
   TechniqueCosts costs(store_);
-  for (FrameEstimate::Technique& t : estimate->techniques) {
-    if (const std::optional<double> per_sample = costs.SecondsPerSample(t.name)) {
-      t.measured_seconds = *per_sample * static_cast<double>(t.pixels) * settings.samples_per_pixel;
+  std::vector<std::optional<double>> per_sample;
+  for (const std::string& name : aovs.images.technique_names) {
+    estimate->techniques.push_back({name, 0, 0, 0});
+    per_sample.push_back(costs.SecondsPerSample(name));
+  }
+  // The cold model predicts path-tracing cost: where this node has measured both, a pixel of
+  // another technique costs the ratio of their measured costs per sample.
+  const std::optional<double> path = costs.SecondsPerSample("path");
+  std::vector<float> map = *prediction->cost_map;
+  const bool scale = prediction->references.empty() && path && *path > 0;
+  bool scaled = false;
+  for (size_t i = 0; i < technique.size() && i < map.size(); ++i) {
+    const std::optional<double>& own = per_sample[technique[i]];
+    if (scale && own && aovs.images.technique_names[technique[i]] != "path") {
+      map[i] = static_cast<float>(map[i] * (*own / *path));
+      scaled = true;
+    }
+    FrameEstimate::Technique& t = estimate->techniques[technique[i]];
+    ++t.pixels;
+    t.predicted_seconds += map[i];
+  }
+  if (scaled) {
+    prediction->cost_map = std::make_shared<const std::vector<float>>(std::move(map));
+    absl::StrAppend(&prediction->source,
+                    "; other techniques' pixels scaled by this node's measured costs");
+  }
+  for (size_t k = 0; k < estimate->techniques.size(); ++k) {
+    if (per_sample[k]) {
+      estimate->techniques[k].measured_seconds =
+          *per_sample[k] * static_cast<double>(estimate->techniques[k].pixels) *
+          settings.samples_per_pixel;
     }
   }
   return absl::OkStatus();

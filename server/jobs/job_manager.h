@@ -125,10 +125,13 @@ class JobManager {
 
  private:
   // The techniques of a frame estimate: what "auto" chose, and the prediction per technique.
+  // The techniques of a frame estimate: what "auto" chose, the prediction per technique, and
+  // for a cold prediction each pixel scaled by its technique's measured cost relative to the
+  // path tracer's.
   absl::Status EstimateTechniques(const renderer::Scene& scene,
                                   int frame,
                                   const renderer::RenderSettings& settings,
-                                  const std::vector<float>& cost_map,
+                                  CostPrediction* prediction,
                                   FrameEstimate* estimate);
   class Host;
   struct Running {

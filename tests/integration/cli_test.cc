@@ -193,6 +193,11 @@ TEST_F(CliTest, RendersObjectsWithTheirOwnTechniques) {
   EXPECT_THAT(out, HasSubstr("auto: floor -> raster+irradiance_cache"));
   EXPECT_THAT(out, HasSubstr("measured cost of the technique"));  // the mixed frame taught it
   EXPECT_THAT(out, HasSubstr("auto: glass_ball -> path (glass"));
+  // A cold prediction (a resolution never rendered) scales other techniques' pixels by the
+  // costs measured for them against the path tracer's.
+  ASSERT_EQ(Cli("estimate " + scene + " --resolution 40x40 --technique floor=vpl", &out), 0) << out;
+  EXPECT_THAT(out, HasSubstr("cold model"));
+  EXPECT_THAT(out, HasSubstr("scaled by this node's measured costs"));
 
   // The irradiance cache keeps its records in the state directory, one file per frame.
   ASSERT_EQ(Cli("render " + scene +
