@@ -205,6 +205,10 @@ double BuiltinMaterialCost::Cost(const Material& material,
       continuation = 0.95;  // glass reflects or transmits: paths go on (through two interfaces)
       delta = material.roughness * material.roughness < 1e-3;
       break;
+    case MaterialType::kInterface:
+      continuation = 0.999;  // paths cross it without a bounce
+      delta = true;
+      break;
   }
   continuation = std::min(continuation, 0.999);
   const double chain = std::min(cap, 1 / (1 - continuation));  // expected interactions

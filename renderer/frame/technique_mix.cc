@@ -68,8 +68,8 @@ std::pair<std::string, std::string> SuggestTechnique(const Scene& scene,
                                                      const AutoContext& context) {
   const Object& o = scene.objects[object];
   const Material& m = scene.materials[static_cast<size_t>(o.material)];
-  if (scene.fog) {
-    return {"path", "in fog: the path tracer renders media"};
+  if (scene.HasMedia()) {
+    return {"path", "the scene has media: the path tracer renders them"};
   }
   if (m.shader != nullptr) {
     return {"path", "a shade tree (what it computes is known only at the surface)"};
@@ -135,11 +135,14 @@ absl::StatusOr<TechniquePlan> PlanTechniques(const Scene& scene,
   // Index 0, for the background and lights: the frame's technique ("auto" frames: path).
   const std::string frame_technique = settings.technique == "auto" ? "path" : settings.technique;
   RN_RETURN_IF_ERROR(registry.CheckKnown(frame_technique));
-  if (scene.fog && !registry.Find(frame_technique)->media) {
+  const bool media = scene.HasMedia();
+  const char* const which = scene.fog ? "fog" : "an object with an interior medium";
+  if (media && !registry.Find(frame_technique)->media) {
     return absl::InvalidArgumentError(
         absl::StrCat(scene.path, ": the frame's technique \"", frame_technique,
-                     "\" does not render participating media, and the scene has fog (the "
-                     "background is seen through it); render the frame with \"path\""));
+                     "\" does not render participating media, and the scene has ", which,
+                     " (the background and every secondary ray may pass through it); render "
+                     "the frame with \"path\" or \"vrl\""));
   }
   index_of(frame_technique);
   std::vector<std::string> chosen(scene.objects.size());
@@ -173,11 +176,11 @@ absl::StatusOr<TechniquePlan> PlanTechniques(const Scene& scene,
       return absl::InvalidArgumentError(absl::StrCat(
           scene.path, ": object \"", o.name, "\": ", registry.CheckKnown(chosen[i]).message()));
     }
-    if (scene.fog && !info->media) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          scene.path, ": object \"", o.name, "\": technique \"", chosen[i],
-          "\" does not render participating media, and the scene has fog; render it with "
-          "\"path\""));
+    if (media && !info->media) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(scene.path, ": object \"", o.name, "\": technique \"", chosen[i],
+                       "\" does not render participating media, and the scene has ", which,
+                       "; render it with \"path\" or \"vrl\""));
     }
     const Material& material = scene.materials[static_cast<size_t>(o.material)];
     if (info->cannot_render) {

@@ -7,6 +7,8 @@
 #ifndef RENDERNODE_RENDERER_GEOMETRY_EMBREE_SCENE_H_
 #define RENDERNODE_RENDERER_GEOMETRY_EMBREE_SCENE_H_
 
+#include <algorithm>
+#include <cmath>
 #include <future>
 #include <limits>
 #include <map>
@@ -62,6 +64,16 @@ struct SurfaceHit {
   int light = -1;   // index into Scene::lights for emitters, or -1
   float time = 0;   // of the ray, in [0, 1] over the shutter interval
 };
+
+// The origin of a ray leaving `hit` along `dir`: off the surface on the side `dir` points to,
+// by an offset proportional to the coordinates' magnitude, so float rounding at the hit point
+// never puts the new origin behind the surface.
+inline Vec3 OffsetRayOrigin(const SurfaceHit& hit, const Vec3& dir) {
+  constexpr float kEpsilon = 1e-4f;
+  const float scale = std::max({1.0f, std::abs(hit.p.x), std::abs(hit.p.y), std::abs(hit.p.z)});
+  const float eps = kEpsilon * scale;
+  return hit.p + hit.ng * (Dot(dir, hit.ng) > 0 ? eps : -eps);
+}
 
 // The geometry of a scene kept across frames (thesis §3.1.6: reuse the acceleration structure).
 // Objects with a single keyframe and the quad lights share one world-space BVH; each animated

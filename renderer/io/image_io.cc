@@ -174,6 +174,11 @@ absl::StatusOr<DecodedImage> ReadImage(const std::string& path) {
   image.width = spec.width;
   image.height = spec.height;
   image.channel_names = spec.channelnames;
+  for (const OIIO::ParamValue& p : spec.extra_attribs) {
+    if (p.type() == OIIO::TypeDesc::STRING && p.name().string().rfind("rendernode:", 0) == 0) {
+      image.attributes.emplace_back(p.name().string(), p.get_string());
+    }
+  }
   image.pixels.resize(static_cast<size_t>(spec.width) * spec.height * spec.nchannels);
   if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, image.pixels.data())) {
     return absl::DataLossError(absl::StrCat("cannot decode image ", path, ": ", in->geterror()));

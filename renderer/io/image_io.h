@@ -4,6 +4,7 @@
 #define RENDERNODE_RENDERER_IO_IMAGE_IO_H_
 
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <absl/status/status.h>
@@ -44,6 +45,8 @@ struct DecodedImage {
   int height = 0;
   std::vector<std::string> channel_names;
   std::vector<float> pixels;  // interleaved
+  // The file's string attributes named "rendernode:..." (e.g. the AOVs' technique names).
+  std::vector<std::pair<std::string, std::string>> attributes;
 };
 absl::StatusOr<DecodedImage> ReadImage(const std::string& path);
 

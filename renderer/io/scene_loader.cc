@@ -245,9 +245,10 @@ class SceneParser {
     return absl::OkStatus();
   }
 
-  // {"sigma_a": [r, g, b], "sigma_s": [r, g, b], "g": 0}: coefficients per scene unit.
-  absl::Status ParseFog(const json& value) {
-    ObjectReader r(value, path_, "fog");
+  // {"sigma_a": [r, g, b], "sigma_s": [r, g, b], "g": 0}: coefficients per scene unit, for
+  // the fog or an object's interior (`where` names it).
+  absl::StatusOr<Medium> ParseMedium(const json& value, const std::string& where) {
+    ObjectReader r(value, path_, where);
     RN_RETURN_IF_ERROR(r.CheckIsObject());
     Medium m;
     RN_ASSIGN_OR_RETURN(m.sigma_a, r.Vector("sigma_a", Vec3(0), 0, 1e6));
@@ -255,10 +256,15 @@ class SceneParser {
     RN_ASSIGN_OR_RETURN(const double g, r.Number("g", 0.0, -0.99, 0.99));
     m.g = static_cast<float>(g);
     if (MaxComponent(m.sigma_t()) <= 0) {
-      return r.Error("fog", "sigma_a and sigma_s are all zero: no fog (leave \"fog\" out)");
+      return r.Error(where, "sigma_a and sigma_s are all zero: no medium (leave the key out)");
     }
-    scene_.fog = m;
-    return r.CheckNoUnknownKeys();
+    RN_RETURN_IF_ERROR(r.CheckNoUnknownKeys());
+    return m;
+  }
+
+  absl::Status ParseFog(const json& value) {
+    RN_ASSIGN_OR_RETURN(scene_.fog, ParseMedium(value, "fog"));
+    return absl::OkStatus();
   }
 
   absl::Status ParseRender(const json& value) {
@@ -717,10 +723,19 @@ class SceneParser {
       m.type = MaterialType::kConductor;
     } else if (type == "dielectric") {
       m.type = MaterialType::kDielectric;
+    } else if (type == "interface") {
+      // Invisible: it only bounds the interior medium of the objects that use it.
+      m.type = MaterialType::kInterface;
+      m.base_color = Vec3(1);
+      m.ior = 1;
+      RN_RETURN_IF_ERROR(r.CheckNoUnknownKeys());
+      material_index_[m.name] = static_cast<int>(scene_.materials.size());
+      scene_.materials.push_back(std::move(m));
+      return absl::OkStatus();
     } else {
       return r.Error(r.Field("type"),
                      absl::StrCat("unknown material type \"", type,
-                                  "\" (expected diffuse, conductor or dielectric)"));
+                                  "\" (expected diffuse, conductor, dielectric or interface)"));
     }
     const Vec3 default_color = m.type == MaterialType::kDiffuse ? Vec3(0.8f) : Vec3(1.0f);
     RN_ASSIGN_OR_RETURN(m.base_color, r.Vector("base_color", default_color, 0.0, 1.0));
@@ -967,11 +982,15 @@ class SceneParser {
     if (r.Has("technique")) {
       RN_ASSIGN_OR_RETURN(o.technique, r.Technique("technique", ""));
     }
+    if (r.Has("interior")) {
+      RN_ASSIGN_OR_RETURN(o.interior, ParseMedium(r.Get("interior"), r.Field("interior")));
+    }
     RN_RETURN_IF_ERROR(r.CheckNoUnknownKeys());
     for (const auto& [suffix, mesh, material] : parts) {
       if (mesh->triangles.empty()) {
         return r.Error(r.Field("mesh"), absl::StrCat("the mesh", suffix, " has no triangles"));
       }
+      RN_RETURN_IF_ERROR(CheckMediumBoundary(r, o, *mesh, material));
       Object part = o;
       part.name = o.name + suffix;
       part.guid =
@@ -980,6 +999,41 @@ class SceneParser {
       part.mesh = mesh;
       part.material = material;
       scene_.objects.push_back(std::move(part));
+    }
+    return absl::OkStatus();
+  }
+
+  // An interior medium needs a closed mesh and a surface light can enter by (not diffuse or
+  // metal); an interface material needs an interior to bound.
+  absl::Status CheckMediumBoundary(ObjectReader& r,
+                                   const Object& o,
+                                   const Mesh& mesh,
+                                   int material) {
+    const Material& m = scene_.materials[static_cast<size_t>(material)];
+    if (!o.interior) {
+      if (m.type == MaterialType::kInterface) {
+        return r.Error(r.Field("material"),
+                       absl::StrCat("\"", m.name,
+                                    "\" is an interface: it only bounds a medium, and the object "
+                                    "has no \"interior\""));
+      }
+      return absl::OkStatus();
+    }
+    if (m.shader != nullptr ||
+        (m.type != MaterialType::kDielectric && m.type != MaterialType::kInterface)) {
+      return r.Error(r.Field("interior"),
+                     absl::StrCat("light cannot enter through the material \"", m.name,
+                                  "\": an interior needs a dielectric or interface material"));
+    }
+    // The closure check's welding grid and edge table, counted before they are built.
+    RN_RETURN_IF_ERROR(gate_.Charge(static_cast<int64_t>(mesh.positions.size()) * 48 +
+                                        static_cast<int64_t>(mesh.triangles.size()) * 3 * 48,
+                                    absl::StrCat(path_, ": ", r.Field("interior"))));
+    if (const int64_t open = OpenEdges(mesh); open > 0) {
+      return r.Error(r.Field("interior"),
+                     absl::StrCat("the mesh is not closed (", open,
+                                  " edges not shared by exactly two triangles): an interior "
+                                  "medium needs a closed surface"));
     }
     return absl::OkStatus();
   }

@@ -80,7 +80,9 @@ SurfaceShading ShadeSurface(const Scene& scene,
   s.roughness = material.roughness;
   s.ior = material.ior;
   s.metallic = material.type == MaterialType::kConductor ? 1 : 0;
-  s.transmission = material.type == MaterialType::kDielectric ? 1 : 0;
+  s.transmission =
+      material.type == MaterialType::kDielectric || material.type == MaterialType::kInterface ? 1
+                                                                                              : 0;
   return s;
 }
 

@@ -38,7 +38,8 @@ SurfaceShading FromShadeOutputs(const Material& material, const ShadeOutputs& ou
 // Inline with MakeBsdf: both run once per path vertex.
 inline bool IsTransmissive(const Material& material, const SurfaceShading& s) {
   return material.shader != nullptr ? s.transmission > 0 && s.metallic < 1
-                                    : material.type == MaterialType::kDielectric;
+                                    : material.type == MaterialType::kDielectric ||
+                                          material.type == MaterialType::kInterface;
 }
 
 // Orients `hit` for shading a ray travelling along `dir`: the shade tree's normal (turned to the
@@ -72,6 +73,8 @@ inline AnyBsdf MakeBsdf(const Material& material, const SurfaceShading& s) {
         return AnyBsdf(ConductorBsdf(s.color, alpha));
       case MaterialType::kDielectric:
         return AnyBsdf(DielectricBsdf(s.ior, alpha, s.color));
+      case MaterialType::kInterface:  // straight through (the media techniques step over it)
+        return AnyBsdf(DielectricBsdf(1, 0, Vec3(1)));
     }
   }
   // A shade tree: one built-in lobe when the blend is at an end, else the mixture.

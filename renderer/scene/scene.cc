@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <unordered_map>
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -150,6 +151,67 @@ BoundingSphere SceneBoundingSphere(const Scene& scene,
     return {};
   }
   return {(world.lo + world.hi) * 0.5f, std::max(1e-3f, 0.5f * Length(world.hi - world.lo))};
+}
+
+bool Scene::HasMedia() const {
+  return fog.has_value() ||
+         std::any_of(objects.begin(), objects.end(), [](const Object& o) { return o.interior; });
+}
+
+int64_t OpenEdges(const Mesh& mesh) {
+  Bounds3 box;
+  for (const Vec3& p : mesh.positions) {
+    box.Extend(p);
+  }
+  if (box.empty()) {
+    return 0;
+  }
+  // Weld: each vertex takes the id of the first vertex within `eps`, found through a grid of
+  // cells `eps` wide (a cell and its 26 neighbours).
+  const float eps = 1e-5f * std::max(Length(box.hi - box.lo), 1e-20f);
+  const auto cell_of = [&](const Vec3& p) {
+    return std::array<int64_t, 3>{static_cast<int64_t>((p.x - box.lo.x) / eps),
+                                  static_cast<int64_t>((p.y - box.lo.y) / eps),
+                                  static_cast<int64_t>((p.z - box.lo.z) / eps)};
+  };
+  const auto key = [](int64_t x, int64_t y, int64_t z) {
+    return static_cast<uint64_t>(x & 0x1fffff) | (static_cast<uint64_t>(y & 0x1fffff) << 21) |
+           (static_cast<uint64_t>(z & 0x1fffff) << 42);
+  };
+  std::unordered_map<uint64_t, std::vector<uint32_t>> cells;
+  std::vector<uint32_t> weld(mesh.positions.size());
+  for (uint32_t i = 0; i < mesh.positions.size(); ++i) {
+    const Vec3& p = mesh.positions[i];
+    const auto c = cell_of(p);
+    weld[i] = i;
+    for (int n = 0; n < 27 && weld[i] == i; ++n) {
+      const auto it = cells.find(key(c[0] + n % 3 - 1, c[1] + n / 3 % 3 - 1, c[2] + n / 9 - 1));
+      if (it == cells.end()) {
+        continue;
+      }
+      for (const uint32_t j : it->second) {
+        if (Length(mesh.positions[j] - p) <= eps) {
+          weld[i] = j;
+          break;
+        }
+      }
+    }
+    if (weld[i] == i) {
+      cells[key(c[0], c[1], c[2])].push_back(i);
+    }
+  }
+  std::unordered_map<uint64_t, int> uses;
+  for (const auto& t : mesh.triangles) {
+    const uint32_t v[3] = {weld[t[0]], weld[t[1]], weld[t[2]]};
+    if (v[0] == v[1] || v[1] == v[2] || v[0] == v[2]) {
+      continue;  // degenerate: no area, no edges
+    }
+    for (int e = 0; e < 3; ++e) {
+      const uint32_t a = std::min(v[e], v[(e + 1) % 3]), b = std::max(v[e], v[(e + 1) % 3]);
+      ++uses[(static_cast<uint64_t>(a) << 32) | b];
+    }
+  }
+  return std::count_if(uses.begin(), uses.end(), [](const auto& u) { return u.second != 2; });
 }
 
 }  // namespace rendernode::renderer

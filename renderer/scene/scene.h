@@ -44,7 +44,9 @@ struct RigidKey {
   Vec3 scale{1, 1, 1};
 };
 
-enum class MaterialType { kDiffuse, kConductor, kDielectric };
+// kInterface: an invisible surface that only bounds an object's interior medium (light passes
+// straight through it, shadow rays too).
+enum class MaterialType { kDiffuse, kConductor, kDielectric, kInterface };
 
 class MipTexture;
 class ShadeMaterial;
@@ -77,6 +79,15 @@ struct WaveDeform {
   Vec3 direction{1, 0, 0};
 };
 
+// A homogeneous participating medium: absorption and scattering coefficients (per scene unit,
+// per channel) and the Henyey-Greenstein asymmetry g (0 isotropic, > 0 forward).
+struct Medium {
+  Vec3 sigma_a{0, 0, 0};
+  Vec3 sigma_s{0, 0, 0};
+  float g = 0;
+  Vec3 sigma_t() const { return sigma_a + sigma_s; }
+};
+
 struct Object {
   std::string guid;
   std::string name;
@@ -88,6 +99,9 @@ struct Object {
   // Technique that renders what the camera sees of this object (techniques/); empty: the
   // frame's (RenderSettings::technique).
   std::string technique;
+  // The medium inside the object (its mesh is closed); paths entering it by refraction or
+  // through an interface material travel in it. Unset: none.
+  std::optional<Medium> interior;
 
   Transform TransformAt(float frame) const;
   bool deforms() const { return deform.amplitude != 0; }
@@ -125,15 +139,6 @@ struct Light {
   Vec3 direction{0, -1, 0};
 };
 
-// A homogeneous participating medium: absorption and scattering coefficients (per scene unit,
-// per channel) and the Henyey-Greenstein asymmetry g (0 isotropic, > 0 forward).
-struct Medium {
-  Vec3 sigma_a{0, 0, 0};
-  Vec3 sigma_s{0, 0, 0};
-  float g = 0;
-  Vec3 sigma_t() const { return sigma_a + sigma_s; }
-};
-
 struct Scene {
   std::string path;          // the scene file
   std::string content_hash;  // SHA-256 (hex) of the scene file and every asset it loads
@@ -148,6 +153,9 @@ struct Scene {
   // scene). Unset: no medium.
   std::optional<Medium> fog;
   std::vector<std::string> warnings;  // e.g. what a shade-tree backend cannot honour
+
+  // Fog or any object's interior medium.
+  bool HasMedia() const;
 };
 
 // An axis-aligned box; empty (lo > hi) until extended.
@@ -160,6 +168,10 @@ struct Bounds3 {
   }
   bool empty() const { return lo.x > hi.x; }
 };
+
+// Edges of `mesh` not shared by exactly two triangles, vertices welded by position (within
+// 1e-5 of the mesh's size): 0 for a closed surface, the boundary an interior medium needs.
+int64_t OpenEdges(const Mesh& mesh);
 
 // World bounds of `object` placed by `object_to_world` (a deforming mesh's by its amplitude).
 Bounds3 WorldBounds(const Object& object, const Transform& object_to_world);

@@ -18,18 +18,16 @@
 
 namespace rendernode::renderer {
 
-// The origin of a ray leaving `hit` along `dir`: off the surface on the side `dir` points to,
-// by an offset proportional to the coordinates' magnitude, so float rounding at the hit point
-// never puts the new origin behind the surface.
-inline Vec3 OffsetRayOrigin(const SurfaceHit& hit, const Vec3& dir) {
-  constexpr float kEpsilon = 1e-4f;
-  const float scale = std::max({1.0f, std::abs(hit.p.x), std::abs(hit.p.y), std::abs(hit.p.z)});
-  const float eps = kEpsilon * scale;
-  return hit.p + hit.ng * (Dot(dir, hit.ng) > 0 ? eps : -eps);
-}
+// A path's media at a surface: the scene's media, the interiors the path is in and the
+// direction it arrived along (which side of the surface it is on).
+struct MediumPath {
+  const SceneMedia& media;
+  const MediumStack& stack;
+  const Vec3& arrival;
+};
 
 // One light chosen uniformly, sampled from `hit` and tested for visibility (and attenuated by
-// `fog` along the shadow ray when given); with
+// the media along the shadow ray when `media` is given); with
 // kMultipleImportance weighted by the power heuristic against sampling `bsdf` (the caller then
 // adds emission found by BSDF sampling with the matching weight), else unweighted.
 inline Vec3 SampleDirectLight(const LightSet& lights,
@@ -42,7 +40,7 @@ inline Vec3 SampleDirectLight(const LightSet& lights,
                               bool transmissive,
                               Pcg32& rng,
                               WorkCounters* counters,
-                              const Fog* fog = nullptr) {
+                              const MediumPath* media = nullptr) {
   const size_t index = lights.Select(rng.NextFloat());
   const auto u = rng.Next2D();
   const auto ls = lights.Sample(index, hit.p, u);
@@ -66,8 +64,18 @@ inline Vec3 SampleDirectLight(const LightSet& lights,
     t_max = length * (1 - 1e-4f);
   }
   ++counters->rays;
-  if (geometry.Occluded(origin, shadow_dir, t_max, hit.time)) {
-    return Vec3(0);
+  Vec3 survived(1);
+  if (media == nullptr) {
+    if (geometry.Occluded(origin, shadow_dir, t_max, hit.time)) {
+      return Vec3(0);
+    }
+  } else {
+    survived =
+        media->media.Visibility(media->media.After(media->stack, hit, media->arrival, ls->wi),
+                                origin, shadow_dir, t_max, hit.time, counters);
+    if (IsBlack(survived)) {
+      return Vec3(0);
+    }
   }
   const float select_pdf = lights.SelectPdf();
   const float light_pdf = select_pdf * ls->pdf;
@@ -75,7 +83,7 @@ inline Vec3 SampleDirectLight(const LightSet& lights,
                            ? 1.0f
                            : PowerHeuristic(light_pdf, bsdf.Pdf(wo, wi));
   const Vec3 direct = f * ls->radiance * (weight / light_pdf);
-  return fog == nullptr ? direct : direct * fog->Transmittance(origin, shadow_dir, t_max);
+  return media == nullptr ? direct : direct * survived;
 }
 
 }  // namespace rendernode::renderer

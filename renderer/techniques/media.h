@@ -1,6 +1,8 @@
-// Homogeneous fog for the techniques that render media: where it is (a box), how much light
-// survives a stretch of it, the Henyey-Greenstein phase function, and equiangular sampling of
-// a distance along a ray towards a point (Kulla & Fajardo 2012). Pure functions.
+// Homogeneous participating media for the techniques that render them: the fog (a box around
+// the objects) and objects' interior media (bounded by their closed meshes), which interiors a
+// path is in, how much light survives a stretch of them (crossing interface surfaces on the
+// way), the Henyey-Greenstein phase function, and equiangular sampling of a distance along a
+// ray towards a point (Kulla & Fajardo 2012).
 #ifndef RENDERNODE_RENDERER_TECHNIQUES_MEDIA_H_
 #define RENDERNODE_RENDERER_TECHNIQUES_MEDIA_H_
 
@@ -8,17 +10,33 @@
 #include <array>
 #include <cmath>
 #include <optional>
+#include <vector>
 
 #include "renderer/core/math.h"
+#include "renderer/film/performance_image.h"
+#include "renderer/geometry/embree_scene.h"
 #include "renderer/scene/scene.h"
 
 namespace rendernode::renderer {
 
-// A scene's fog at a frame: its medium and the box it fills.
-struct Fog {
+// A homogeneous medium with what sampling it needs.
+struct HomogeneousMedium {
   Medium medium;
   Vec3 sigma_t;
   float sigma_bar = 0;  // mean of sigma_t: distances are sampled with it
+
+  HomogeneousMedium() = default;
+  explicit HomogeneousMedium(const Medium& m)
+      : medium(m), sigma_t(m.sigma_t()), sigma_bar((sigma_t.x + sigma_t.y + sigma_t.z) / 3) {}
+  // Light surviving `length` of it.
+  Vec3 Transmittance(float length) const {
+    return Vec3(std::exp(-sigma_t.x * length), std::exp(-sigma_t.y * length),
+                std::exp(-sigma_t.z * length));
+  }
+};
+
+// A scene's fog at a frame: its medium and the box it fills.
+struct Fog : HomogeneousMedium {
   Bounds3 box;
 
   static std::optional<Fog> Of(const Scene& scene, const std::vector<Transform>& object_to_world) {
@@ -26,9 +44,7 @@ struct Fog {
       return std::nullopt;
     }
     Fog f;
-    f.medium = *scene.fog;
-    f.sigma_t = f.medium.sigma_t();
-    f.sigma_bar = (f.sigma_t.x + f.sigma_t.y + f.sigma_t.z) / 3;
+    static_cast<HomogeneousMedium&>(f) = HomogeneousMedium(*scene.fog);
     for (size_t i = 0; i < scene.objects.size() && i < object_to_world.size(); ++i) {
       const Bounds3 b = WorldBounds(scene.objects[i], object_to_world[i]);
       if (!b.empty()) {
@@ -81,6 +97,113 @@ struct Fog {
     return Vec3(std::exp(-sigma_t.x * len), std::exp(-sigma_t.y * len), std::exp(-sigma_t.z * len));
   }
 };
+
+// The objects with an interior medium a path is inside, innermost last. Crossing such an
+// object's surface enters it, or leaves it when the path is already inside (so a mesh's
+// winding does not matter). Nesting deeper than kDepth ignores the innermost objects.
+struct MediumStack {
+  static constexpr int kDepth = 4;
+  std::array<int, kDepth> objects{};
+  int size = 0;
+
+  void Cross(int object) {
+    for (int i = 0; i < size; ++i) {
+      if (objects[static_cast<size_t>(i)] == object) {
+        std::copy(objects.begin() + i + 1, objects.begin() + size, objects.begin() + i);
+        --size;
+        return;
+      }
+    }
+    if (size < kDepth) {
+      objects[static_cast<size_t>(size++)] = object;
+    }
+  }
+  int innermost() const { return size > 0 ? objects[static_cast<size_t>(size - 1)] : -1; }
+};
+
+// The media of one frame: the fog and every object's interior. A path outside every interior
+// is in the fog inside the fog's box and in vacuum elsewhere; inside interiors it is in the
+// innermost one's medium. Interface surfaces (MaterialType::kInterface) are invisible: paths
+// and shadow rays step through them, at most kMaxCrossings times per ray.
+class SceneMedia {
+ public:
+  static constexpr int kMaxCrossings = 64;
+
+  SceneMedia(const Scene& scene, const EmbreeScene& geometry);
+
+  bool empty() const { return !fog_ && interiors_.empty(); }
+  bool has_interiors() const { return !interiors_.empty(); }
+  const std::optional<Fog>& fog() const { return fog_; }
+  // Whether crossing a surface of `object` changes the medium.
+  bool Bounds(int object) const {
+    return object >= 0 && medium_of_[static_cast<size_t>(object)] >= 0;
+  }
+  // Whether `object`'s surface is an invisible interface.
+  bool IsInterface(int object) const {
+    return object >= 0 && interface_[static_cast<size_t>(object)];
+  }
+
+  // The stretch [t0, t1] of o + t d, t in [0, t_hit], spent in a medium by a path in `stack`;
+  // `medium` null: none (vacuum, or outside the fog's box).
+  struct Stretch {
+    const HomogeneousMedium* medium = nullptr;
+    float t0 = 0, t1 = 0;
+  };
+  Stretch StretchOf(const MediumStack& stack, const Vec3& o, const Vec3& d, float t_hit) const;
+
+  // The stack of light leaving `hit` along `dir` for a path in `stack` that arrived along
+  // `arrival`: crossed when `dir` goes through the surface of an object with an interior.
+  MediumStack After(const MediumStack& stack,
+                    const SurfaceHit& hit,
+                    const Vec3& arrival,
+                    const Vec3& dir) const {
+    MediumStack after = stack;
+    if (Bounds(hit.object) && (Dot(dir, hit.ng) > 0) == (Dot(arrival, hit.ng) > 0)) {
+      after.Cross(hit.object);
+    }
+    return after;
+  }
+
+  // The light surviving o + t d for t in (0, t_max) from a path in `stack`: zero when a
+  // surface other than an interface is in the way, else the media's transmittance. Counts the
+  // rays past the first in `counters`. Without interiors one occlusion ray and the fog's
+  // closed form.
+  Vec3 Visibility(const MediumStack& stack,
+                  const Vec3& o,
+                  const Vec3& d,
+                  float t_max,
+                  float time,
+                  WorkCounters* counters) const;
+
+  // The interiors `p` is inside (surface crossings of each interior's mesh along a fixed ray,
+  // an odd number: inside; the farther the first crossing, the further out).
+  MediumStack StackAt(const Vec3& p, float time) const;
+
+ private:
+  const EmbreeScene& geometry_;
+  std::optional<Fog> fog_;
+  std::vector<HomogeneousMedium> interiors_;
+  std::vector<int> medium_of_;   // per object: index into interiors_, or -1
+  std::vector<bool> interface_;  // per object: its material is an interface
+};
+
+// A free flight through `m` over [t0, t1] of a ray, sampled by the mean extinction (the
+// per-channel weight corrects for it): the distance at which the path scatters, or nullopt when
+// it passes through; `beta` takes the weight either way. One random number.
+inline std::optional<float> FreeFlight(
+    const HomogeneousMedium& m, float t0, float t1, float u, Vec3* beta) {
+  const float s = t0 - std::log(1 - u) / m.sigma_bar;
+  const float run = std::min(s, t1) - t0;
+  const Vec3 survived(std::exp(-m.sigma_t.x * run), std::exp(-m.sigma_t.y * run),
+                      std::exp(-m.sigma_t.z * run));
+  const float sampled = std::exp(-m.sigma_bar * run);
+  if (s < t1) {
+    *beta *= survived * m.medium.sigma_s / (m.sigma_bar * sampled);
+    return s;
+  }
+  *beta *= survived / sampled;
+  return std::nullopt;
+}
 
 // Henyey-Greenstein phase function of cos(angle between the light's travel before and after).
 inline float HenyeyGreenstein(float cos_theta, float g) {

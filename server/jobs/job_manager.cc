@@ -104,7 +104,12 @@ JobManager::JobManager(db::JobStore& store,
           config_.render_threads, /*reuse_geometry=*/true, config_.async_bvh_rebuild,
           /*techniques=*/nullptr, (fs::path(config_.state_dir) / "cache" / "techniques").string(),
           renderer::MakeGlRasterDevice})),
-      estimator_(std::make_unique<CostEstimator>(store_, *renderer_)),
+      estimator_(std::make_unique<CostEstimator>(store_,
+                                                 *renderer_,
+                                                 [this](const std::string& technique) {
+                                                   return TechniqueCosts(store_).SecondsPerSample(
+                                                       technique);
+                                                 })),
       pipeline_(std::move(pipeline)),
       started_(std::chrono::steady_clock::now()),
       capacity_(config_.render_threads > 0 ? config_.render_threads : HardwareCores()),

@@ -5,9 +5,12 @@
 
 #include <algorithm>
 #include <chrono>
+#include <map>
+#include <utility>
 
 #include <absl/strings/str_cat.h>
 #include <absl/strings/str_format.h>
+#include <absl/strings/str_split.h>
 
 #include "common/status_macros.h"
 #include "renderer/cost/cost_model.h"
@@ -15,7 +18,9 @@
 #include "renderer/cost/performance_warp.h"
 #include "renderer/film/performance_image.h"
 #include "renderer/frame/renderer.h"
+#include "renderer/frame/technique_mix.h"
 #include "renderer/io/image_io.h"
+#include "renderer/techniques/technique_registry.h"
 #include "server/bundles/output_dir.h"
 #include "server/node/host_info.h"
 
@@ -82,7 +87,8 @@ db::CostConstantsRecord ToRecord(const renderer::CostConstants& k,
 absl::StatusOr<ReferenceMap> CostEstimator::LoadReference(const db::ReferenceFrame& ref,
                                                           int frame,
                                                           const renderer::RenderSettings& settings,
-                                                          const renderer::FrameImages* aovs) {
+                                                          const renderer::FrameImages* aovs,
+                                                          const TechniquesById& wanted) {
   absl::StatusOr<renderer::PerformanceImage> pi = ReadReferencePi(ref.pi_exr);
   if (!pi.ok()) {
     return absl::DataLossError(
@@ -90,6 +96,8 @@ absl::StatusOr<ReferenceMap> CostEstimator::LoadReference(const db::ReferenceFra
   }
   std::vector<float> costs = std::move((*pi)[renderer::PiChannel::kTime]);
   ReferenceMap out;
+  const bool rescaled = !wanted.empty() && RescaleTechniques(ref.aov_exr, wanted, &costs,
+                                                             &out.technique_rescaled_pixels);
   out.frame_distance = frame - ref.frame;
   if (aovs != nullptr && out.frame_distance != 0) {
     RN_ASSIGN_OR_RETURN(const std::vector<uint32_t> ids, ReadObjectIds(ref.aov_exr));
@@ -115,7 +123,70 @@ absl::StatusOr<ReferenceMap> CostEstimator::LoadReference(const db::ReferenceFra
   if (scale != 1) {
     absl::StrAppend(&out.source, absl::StrFormat(" (samples x%.3g)", scale));
   }
+  if (rescaled && out.technique_rescaled_pixels > 0) {
+    absl::StrAppend(&out.source,
+                    absl::StrFormat(" (%.1f%% of its pixels rescaled to other techniques' "
+                                    "measured costs)",
+                                    100.0 * static_cast<double>(out.technique_rescaled_pixels) /
+                                        static_cast<double>(std::max<size_t>(1, costs.size()))));
+  }
   return out;
+}
+
+bool CostEstimator::RescaleTechniques(const std::string& aov_exr,
+                                      const TechniquesById& wanted,
+                                      std::vector<float>* costs,
+                                      int64_t* rescaled) {
+  if (!OpenWrittenOutput(aov_exr).ok()) {
+    return false;
+  }
+  absl::StatusOr<renderer::DecodedImage> aov = renderer::ReadImage(aov_exr);
+  if (!aov.ok() || static_cast<size_t>(aov->width) * aov->height != costs->size()) {
+    return false;
+  }
+  const auto channel = [&](const char* name) -> std::optional<size_t> {
+    const auto it = std::find(aov->channel_names.begin(), aov->channel_names.end(), name);
+    return it == aov->channel_names.end()
+               ? std::nullopt
+               : std::optional<size_t>(static_cast<size_t>(it - aov->channel_names.begin()));
+  };
+  const std::optional<size_t> id = channel("id"), technique = channel("technique");
+  if (!id) {
+    return false;
+  }
+  // Written before techniques were recorded: everything was path traced.
+  std::vector<std::string> names = {"path"};
+  for (const auto& [key, value] : aov->attributes) {
+    if (key == "rendernode:techniques" && !value.empty()) {
+      names = absl::StrSplit(value, ',');
+    }
+  }
+  // The ratio per (reference technique, wanted technique), looked up once each.
+  std::map<std::pair<std::string, std::string>, std::optional<double>> ratio;
+  const auto ratio_of = [&](const std::string& from, const std::string& to) {
+    const auto key = std::make_pair(from, to);
+    auto it = ratio.find(key);
+    if (it == ratio.end()) {
+      const std::optional<double> a = technique_rate_(from), b = technique_rate_(to);
+      it = ratio.emplace(key, a && b && *a > 0 ? std::optional<double>(*b / *a) : std::nullopt)
+               .first;
+    }
+    return it->second;
+  };
+  const size_t stride = aov->channel_names.size();
+  for (size_t i = 0; i < costs->size(); ++i) {
+    const float* p = &aov->pixels[i * stride];
+    const size_t t = technique ? static_cast<size_t>(p[*technique]) : 0;
+    const size_t object = static_cast<size_t>(p[*id]);
+    if (t >= names.size() || object >= wanted.size() || names[t] == wanted[object]) {
+      continue;
+    }
+    if (const std::optional<double> r = ratio_of(names[t], wanted[object])) {
+      (*costs)[i] = static_cast<float>((*costs)[i] * *r);
+      ++*rescaled;
+    }
+  }
+  return true;
 }
 
 absl::StatusOr<CostPrediction> CostEstimator::Predict(const renderer::Scene& scene,
@@ -154,10 +225,24 @@ absl::StatusOr<CostPrediction> CostEstimator::Predict(const renderer::Scene& sce
     preview.cost_map.reset();
     RN_ASSIGN_OR_RETURN(aovs, renderer_.RenderFrame(scene, frame, preview, nullptr, nullptr));
   }
+  // The technique of every object id in the wanted frame, when techniques' costs are known.
+  TechniquesById wanted;
+  if (technique_rate_) {
+    renderer::AutoContext context;
+    context.frame = frame;
+    if (const absl::StatusOr<renderer::TechniquePlan> plan = renderer::PlanTechniques(
+            scene, settings, renderer::TechniqueRegistry::BuiltIn(), context);
+        plan.ok()) {
+      wanted.push_back(plan->names.front());
+      for (size_t i = 0; i < scene.objects.size(); ++i) {
+        wanted.push_back(plan->of(i));
+      }
+    }
+  }
   CostPrediction prediction;
   for (const db::ReferenceFrame& ref : refs) {
-    RN_ASSIGN_OR_RETURN(ReferenceMap map,
-                        LoadReference(ref, frame, settings, aovs ? &aovs->images : nullptr));
+    RN_ASSIGN_OR_RETURN(ReferenceMap map, LoadReference(ref, frame, settings,
+                                                        aovs ? &aovs->images : nullptr, wanted));
     prediction.references.push_back(std::move(map));
   }
   const ReferenceMap& first = prediction.references.front();

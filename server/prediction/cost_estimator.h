@@ -4,11 +4,18 @@
 //
 // Motion: the velocity AOV maps a frame to the one before it, so a reference d frames away is
 // warped with d times the velocity (linear motion over the gap; exact for d = 1, the identity
-// for d = 0). Thread-safe if the store and renderer are.
+// for d = 0).
+//
+// Techniques: a reference's pixels were rendered by the techniques its AOVs record; where the
+// wanted frame renders an object by another technique (a scene edit, a per-object override),
+// its pixels are scaled by the ratio of the two techniques' measured costs per sample on this
+// node (TechniqueCosts), before any warp. Thread-safe if the store and renderer are.
 #ifndef RENDERNODE_SERVER_PREDICTION_COST_ESTIMATOR_H_
 #define RENDERNODE_SERVER_PREDICTION_COST_ESTIMATOR_H_
 
+#include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -31,6 +38,7 @@ struct ReferenceMap {
   std::vector<uint8_t> valid;                      // empty: all valid (not warped)
   int frame_distance = 0;
   std::string source;
+  int64_t technique_rescaled_pixels = 0;  // scaled to another technique's cost
 };
 
 struct CostPrediction {
@@ -53,8 +61,13 @@ enum class PredictionUse {
 
 class CostEstimator {
  public:
-  CostEstimator(db::CostRepository& store, renderer::Renderer& renderer)
-      : store_(store), renderer_(renderer) {}
+  // Measured CPU seconds per sample of a pixel rendered by a technique; empty when unknown.
+  using TechniqueRate = std::function<std::optional<double>(const std::string& technique)>;
+
+  CostEstimator(db::CostRepository& store,
+                renderer::Renderer& renderer,
+                TechniqueRate technique_rate = nullptr)
+      : store_(store), renderer_(renderer), technique_rate_(std::move(technique_rate)) {}
 
   // The node's prediction policy, for EstimateFrame and the scheduler alike: the warm
   // prediction from the nearest rendered frame where there is one (for kEstimate warped along
@@ -109,13 +122,23 @@ class CostEstimator {
   static std::string Machine();
 
  private:
+  // Technique per object id (0: the background) of the wanted frame; empty when no rates.
+  using TechniquesById = std::vector<std::string>;
   absl::StatusOr<ReferenceMap> LoadReference(const db::ReferenceFrame& ref,
                                              int frame,
                                              const renderer::RenderSettings& settings,
-                                             const renderer::FrameImages* aovs);
+                                             const renderer::FrameImages* aovs,
+                                             const TechniquesById& wanted);
+  // Scales the reference's pixels whose technique differs from `wanted`'s; false (nothing
+  // done) when its AOVs are unreadable.
+  bool RescaleTechniques(const std::string& aov_exr,
+                         const TechniquesById& wanted,
+                         std::vector<float>* costs,
+                         int64_t* rescaled);
 
   db::CostRepository& store_;
   renderer::Renderer& renderer_;
+  TechniqueRate technique_rate_;
 };
 
 }  // namespace rendernode::server

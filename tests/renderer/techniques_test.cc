@@ -313,6 +313,21 @@ TEST(IrradianceCacheTest, AMovingObjectInvalidatesTheRecordsItComesNear) {
   EXPECT_LT(dropped, 0.9 * before);  // the others are kept
   EXPECT_EQ(Counter(second, "irradiance_cache.records_reused"), before - dropped);
   EXPECT_GT(Counter(second, "irradiance_cache.records_computed"), 0);
+
+  // A glowing slider changes the light everywhere: every record is recomputed.
+  Scene glowing = *scene;
+  Material lamp = glowing.materials[glowing.objects.back().material];
+  lamp.name = "lamp";
+  lamp.emission = Vec3(5);
+  glowing.materials.push_back(lamp);
+  glowing.objects.back().material = static_cast<int>(glowing.materials.size() - 1);
+  glowing.content_hash += "-glowing";
+  Renderer fresh(RendererOptions{});
+  const FrameResult lit = RenderFrameWith(fresh, glowing, 1, s);
+  const FrameResult moved = RenderFrameWith(fresh, glowing, 2, s);
+  EXPECT_EQ(Counter(moved, "irradiance_cache.records_invalidated"),
+            Counter(lit, "irradiance_cache.records"));
+  EXPECT_EQ(Counter(moved, "irradiance_cache.records_reused"), 0);
 }
 
 TEST(IrradianceCacheTest, RecordsPersistInTheCacheDirectory) {
@@ -686,6 +701,9 @@ TEST(FogTest, VirtualRayLightsMatchVolumetricPathTracing) {
   absl::StatusOr<Scene> scene =
       LoadScene(std::string(RENDERNODE_SOURCE_DIR) + "/scenes/foggy/scene.json", resources);
   ASSERT_TRUE(scene.ok()) << scene.status();
+  // The fog alone: the glass ball's caustics would need far more path-traced samples.
+  ASSERT_EQ(scene->objects.back().name, "amber_ball");
+  scene->objects.pop_back();
   Renderer renderer(RendererOptions{});
   RenderSettings p = Small(*scene, 24, 512, "path");
   p.tile_size = 8;  // both cores

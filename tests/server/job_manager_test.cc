@@ -11,9 +11,12 @@
 
 #include "common/temp_file.h"
 #include "db/sqlite_job_store.h"
+#include "renderer/frame/renderer.h"
 #include "renderer/io/image_io.h"
 #include "renderer/io/resource_manager.h"
+#include "renderer/io/scene_loader.h"
 #include "server/node/host_info.h"
+#include "server/prediction/technique_costs.h"
 #include "tests/server/job_test_util.h"
 #include "tests/test_util.h"
 
@@ -118,6 +121,55 @@ TEST_F(JobManagerTest, RendersEveryFrameAndRecordsIt) {
   EXPECT_FALSE(CostEstimator::DecompressMap("garbage", 10).ok());
   EXPECT_THAT(done.frames[0].beauty_exr,
               HasSubstr(dir_.path().string() + "/state/outputs/" + done.job.id));
+}
+
+TEST_F(JobManagerTest, WarmPredictionsFollowAChangeOfTechnique) {
+  const JobSnapshot done = WaitForEnd(jobs_->Submit(Small())->job.id);  // path traced
+  ASSERT_EQ(done.job.state, db::JobState::kSucceeded) << done.job.error;
+  // This node has measured vpl at three times the path tracer's cost per sample.
+  TechniqueCosts costs(*store_);
+  ASSERT_TRUE(costs.SecondsPerSample("path"));
+  ASSERT_TRUE(costs.Learn({{"vpl", 100, *costs.SecondsPerSample("path") * 100 * 2 * 3}}, 2).ok());
+  renderer::Renderer renderer(renderer::RendererOptions{});
+  CostEstimator estimator(*store_, renderer, [&costs](const std::string& technique) {
+    return costs.SecondsPerSample(technique);
+  });
+  absl::StatusOr<renderer::Scene> scene =
+      renderer::LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources_);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  renderer::RenderSettings s = scene->settings;
+  s.width = s.height = 24;
+  s.samples_per_pixel = 2;
+  absl::StatusOr<CostPrediction> same =
+      estimator.PredictFrame(*scene, 1, s, PredictionUse::kTileOrder);
+  ASSERT_TRUE(same.ok()) << same.status();
+  EXPECT_THAT(same->source, ::testing::Not(HasSubstr("rescaled")));
+  s.technique_overrides = {{"floor", "vpl"}};
+  absl::StatusOr<CostPrediction> swapped =
+      estimator.PredictFrame(*scene, 1, s, PredictionUse::kTileOrder);
+  ASSERT_TRUE(swapped.ok()) << swapped.status();
+  EXPECT_THAT(swapped->source,
+              HasSubstr("of its pixels rescaled to other techniques' measured costs"));
+  // The floor's pixels (by the reference's id AOV) cost three times as much; the rest the same.
+  absl::StatusOr<renderer::DecodedImage> aovs = renderer::ReadImage(done.frames[0].aov_exr);
+  ASSERT_TRUE(aovs.ok()) << aovs.status();
+  const size_t id =
+      static_cast<size_t>(std::find(aovs->channel_names.begin(), aovs->channel_names.end(), "id") -
+                          aovs->channel_names.begin());
+  uint32_t floor_id = 0;
+  for (const renderer::Object& o : scene->objects) {
+    floor_id = o.name == "floor" ? o.id : floor_id;
+  }
+  int floor_pixels = 0;
+  for (size_t i = 0; i < 24 * 24; ++i) {
+    const bool floor =
+        static_cast<uint32_t>(aovs->pixels[i * aovs->channel_names.size() + id]) == floor_id;
+    floor_pixels += floor;
+    EXPECT_NEAR((*swapped->cost_map)[i], (*same->cost_map)[i] * (floor ? 3 : 1),
+                1e-4 * (*same->cost_map)[i])
+        << "pixel " << i;
+  }
+  EXPECT_GT(floor_pixels, 24 * 24 / 20);
 }
 
 TEST_F(JobManagerTest, HalfWrittenCacheFilesAreSweptAtStart) {

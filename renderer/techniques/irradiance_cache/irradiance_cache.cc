@@ -13,6 +13,7 @@
 
 #include "renderer/core/sampling.h"
 #include "renderer/materials/surface_shading.h"
+#include "renderer/shade/shade_material.h"
 #include "renderer/techniques/direct_light.h"
 
 namespace rendernode::renderer {
@@ -178,8 +179,14 @@ IrradianceCacheTechnique::IrradianceCacheTechnique(const FrameInputs& inputs)
   } else {
     IrradianceRecords working = base != nullptr ? *base : IrradianceRecords(cell);
     if (base != nullptr) {
-      invalidated_ =
-          working.Invalidate(MovedBetween(base_frame, inputs.frame), settings_.ic_motion_tolerance);
+      bool emitter_moved = false;
+      const std::vector<Bounds3> moved = MovedBetween(base_frame, inputs.frame, &emitter_moved);
+      if (emitter_moved) {
+        invalidated_ = working.size();
+        working = IrradianceRecords(cell);
+      } else {
+        invalidated_ = working.Invalidate(moved, settings_.ic_motion_tolerance);
+      }
     }
     reused_ = working.size();
     Prime(&working);
@@ -214,7 +221,9 @@ IrradianceCacheTechnique::IrradianceCacheTechnique(const FrameInputs& inputs)
   }
 }
 
-std::vector<Bounds3> IrradianceCacheTechnique::MovedBetween(int from, int to) const {
+std::vector<Bounds3> IrradianceCacheTechnique::MovedBetween(int from,
+                                                            int to,
+                                                            bool* emitter_moved) const {
   std::vector<Bounds3> moved;
   const int lo = std::min(from, to), hi = std::max(from, to);
   // At most 256 frames of the interval are looked at; the swept box is their union.
@@ -238,6 +247,11 @@ std::vector<Bounds3> IrradianceCacheTechnique::MovedBetween(int from, int to) co
     }
     if (moves) {
       moved.push_back(swept);
+      const Material& m = scene_.materials[static_cast<size_t>(o.material)];
+      *emitter_moved =
+          *emitter_moved || !IsBlack(m.emission) ||
+          (m.shader != nullptr && m.shader->program().output(ShadeOutput::kEmission) >= 0 &&
+           !m.shader->program().ConstantOutput(ShadeOutput::kEmission, nullptr));
     }
   }
   return moved;
@@ -279,7 +293,7 @@ IrradianceRecord IrradianceCacheTechnique::ComputeRecord(const SurfaceHit& hit,
       const float phi = 2 * kPi * (static_cast<float>(k) + u[1]) / static_cast<float>(n);
       const Vec3 dir = frame.ToWorld(Vec3(sin_t * std::cos(phi), sin_t * std::sin(phi), cos_t));
       const size_t c = static_cast<size_t>(j * n + k);
-      radiance[c] = path_.Reflected(OffsetRayOrigin(hit, dir), dir, hit.time,
+      radiance[c] = path_.Reflected(OffsetRayOrigin(hit, dir), dir, hit.time, MediumStack{},
                                     settings_.max_depth - 1, &distance[c], rng, work);
       tan_theta[c] = sin_t / std::max(cos_t, 1e-3f);
     }
@@ -477,7 +491,8 @@ Vec3 IrradianceCacheTechnique::Li(const CameraRay& ray, Pcg32& rng, WorkCounters
   // Not covered (a jittered sample past an edge): one cosine-weighted path-traced sample.
   const Vec3 dir = frame.ToWorld(SampleCosineHemisphere(rng.Next2D()));
   return radiance + shading.color * path_.Reflected(OffsetRayOrigin(hit, dir), dir, ray.time,
-                                                    settings_.max_depth - 1, nullptr, rng, work);
+                                                    MediumStack{}, settings_.max_depth - 1, nullptr,
+                                                    rng, work);
 }
 
 void IrradianceCacheTechnique::ReportCounters(
@@ -502,7 +517,9 @@ TechniqueInfo IrradianceCacheInfo() {
   info.cannot_render = [](const Material& m) -> std::string {
     if (m.shader == nullptr && m.type != MaterialType::kDiffuse) {
       return absl::StrCat("it is a ",
-                          m.type == MaterialType::kConductor ? "conductor" : "dielectric",
+                          m.type == MaterialType::kConductor    ? "conductor"
+                          : m.type == MaterialType::kDielectric ? "dielectric"
+                                                                : "medium interface",
                           ", and the cache holds irradiance, which only a diffuse surface turns "
                           "into radiance; render it with \"path\"");
     }

@@ -16,7 +16,8 @@
 // Across frames: records are view-independent and stay with the scene (by content hash) in
 // the renderer: the next frame reuses them, drops those whose visibility ball (the farthest
 // surface their hemisphere rays hit; the whole scene if a ray escaped) a moving object's swept
-// bounds touch, and primes only what is left uncovered. Frames of one scene take the cache in
+// bounds touch (all of them when a moving object emits light: its light reaches records
+// anywhere), and primes only what is left uncovered. Frames of one scene take the cache in
 // turn (a frame waits for one still being built) and each renders with its own copy, so what a
 // frame sees does not change under it. With a cache directory the records of every frame are
 // also written there (atomically, by scene hash and frame): a frame rendered again, or resumed
@@ -76,7 +77,9 @@ class IrradianceCacheTechnique final : public Technique {
   void Prime(IrradianceRecords* records);
   // The records to start this frame from, and the frame they were made for.
   std::pair<std::shared_ptr<const IrradianceRecords>, int> Start(const std::string& dir) const;
-  std::vector<Bounds3> MovedBetween(int from, int to) const;
+  // The swept bounds of the objects that move between two frames; `emitter_moved` is set when
+  // one of them emits light (which then reaches records anywhere).
+  std::vector<Bounds3> MovedBetween(int from, int to, bool* emitter_moved) const;
 
   const FrameInputs inputs_;
   const Scene& scene_;

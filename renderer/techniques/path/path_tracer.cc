@@ -13,6 +13,19 @@ namespace {
 
 constexpr float kInfinity = std::numeric_limits<float>::infinity();
 
+// Russian roulette past `rr_start_depth`: false when the path ends, else `beta` reweighted.
+bool Survives(int next_bounce, int rr_start_depth, Vec3* beta, Pcg32& rng) {
+  if (next_bounce < rr_start_depth) {
+    return true;
+  }
+  const float q = std::max(0.05f, 1 - MaxComponent(*beta));
+  if (rng.NextFloat() < q) {
+    return false;
+  }
+  *beta *= 1 / (1 - q);
+  return true;
+}
+
 }  // namespace
 
 PathTracer::PathTracer(const FrameInputs& inputs)
@@ -21,23 +34,25 @@ PathTracer::PathTracer(const FrameInputs& inputs)
       lights_(inputs.lights),
       settings_(inputs.settings),
       pixel_spread_(PixelSpreadAngle(inputs.scene.camera, inputs.settings.height)),
-      fog_(Fog::Of(inputs.scene, inputs.geometry.object_transforms())) {}
+      media_(inputs.scene, inputs.geometry),
+      camera_stack_(media_.StackAt(inputs.camera.pose().position, inputs.camera.FrameTime())) {}
 
 Vec3 PathTracer::InScatter(const Vec3& o,
                            const Vec3& d,
+                           const HomogeneousMedium& fog,
                            float t0,
                            float t1,
+                           const MediumStack& stack,
                            float time,
                            Pcg32& rng,
                            WorkCounters* work) const {
-  if (lights_.empty() || !fog_) {
+  if (lights_.empty()) {
     return Vec3(0);
   }
   const size_t index = lights_.Select(rng.NextFloat());
   const auto u = rng.Next2D();
   const float u_distance = rng.NextFloat();
   const Light& light = scene_.lights[index];
-  const Fog& fog = *fog_;
   float s = 0, pdf = 0;
   bool aimed = false;
   if (light.type != LightType::kEnvironment && light.type != LightType::kDirectional) {
@@ -63,7 +78,8 @@ Vec3 PathTracer::InScatter(const Vec3& o,
   }
   const float t_max = std::isfinite(ls->distance) ? ls->distance * (1 - 1e-4f) : kInfinity;
   ++work->rays;
-  if (geometry_.Occluded(x, ls->wi, t_max, time)) {
+  const Vec3 survived = media_.Visibility(stack, x, ls->wi, t_max, time, work);
+  if (IsBlack(survived)) {
     return Vec3(0);
   }
   const float run = s - t0;
@@ -71,33 +87,47 @@ Vec3 PathTracer::InScatter(const Vec3& o,
                        std::exp(-fog.sigma_t.z * run));
   // The light travels along -wi and scatters into -d.
   const float phase = HenyeyGreenstein(Dot(ls->wi, d), fog.medium.g);
-  return fog.medium.sigma_s * to_camera * fog.Transmittance(x, ls->wi, t_max) * ls->radiance *
+  return fog.medium.sigma_s * to_camera * survived * ls->radiance *
          (phase / (pdf * lights_.SelectPdf() * ls->pdf));
 }
 
 Vec3 PathTracer::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* counters) const {
-  return Trace(ray.origin, ray.dir, ray.time, settings_.max_depth, true, nullptr, rng, counters);
+  return Trace(ray.origin, ray.dir, ray.time, camera_stack_, settings_.max_depth, true, nullptr,
+               rng, counters);
+}
+
+Vec3 PathTracer::LiFrom(const Vec3& origin,
+                        const Vec3& dir,
+                        float time,
+                        const MediumStack& stack,
+                        Pcg32& rng,
+                        WorkCounters* counters) const {
+  return Trace(origin, dir, time, stack, settings_.max_depth, true, nullptr, rng, counters);
 }
 
 Vec3 PathTracer::Reflected(const Vec3& origin,
                            const Vec3& dir,
                            float time,
+                           const MediumStack& stack,
                            int max_depth,
                            float* first_hit_distance,
                            Pcg32& rng,
                            WorkCounters* counters) const {
-  return Trace(origin, dir, time, max_depth, false, first_hit_distance, rng, counters);
+  return Trace(origin, dir, time, stack, max_depth, false, first_hit_distance, rng, counters);
 }
 
 Vec3 PathTracer::Trace(const Vec3& origin,
                        const Vec3& dir,
                        float time,
+                       const MediumStack& start,
                        int max_depth,
                        bool first_emission,
                        float* first_hit_distance,
                        Pcg32& rng,
                        WorkCounters* counters) const {
   const LightSampling mode = settings_.light_sampling;
+  MediumStack stack = start;  // the interiors the path is in
+  int crossings = 0;          // interface surfaces stepped through
   Vec3 radiance(0);
   Vec3 beta(1);
   Vec3 o = origin;
@@ -122,41 +152,31 @@ Vec3 PathTracer::Trace(const Vec3& origin,
     counters->max_depth = std::max(counters->max_depth, bounces);
     SurfaceHit hit;
     const bool found = geometry_.Intersect(o, d, kInfinity, &hit, time);
-    if (bounces == 0 && first_hit_distance != nullptr) {
+    if (bounces == 0 && crossings == 0 && first_hit_distance != nullptr) {
       *first_hit_distance = found ? hit.t : kInfinity;
     }
-    float t0 = 0, t1 = 0;
-    if (fog_ && fog_->Clip(o, d, found ? hit.t : kInfinity, &t0, &t1)) {
+    if (const SceneMedia::Stretch stretch =
+            media_.StretchOf(stack, o, d, found ? hit.t : kInfinity);
+        stretch.medium != nullptr) {
+      const HomogeneousMedium& fog = *stretch.medium;
       if (bounces < max_depth) {
-        radiance += beta * InScatter(o, d, t0, t1, time, rng, counters);
+        radiance += beta * InScatter(o, d, fog, stretch.t0, stretch.t1, stack, time, rng, counters);
       }
-      // Free flight by the mean extinction; the per-channel weight corrects for it.
-      const Fog& fog = *fog_;
-      const float s = t0 - std::log(1 - rng.NextFloat()) / fog.sigma_bar;
-      const float run = std::min(s, t1) - t0;
-      const Vec3 survived(std::exp(-fog.sigma_t.x * run), std::exp(-fog.sigma_t.y * run),
-                          std::exp(-fog.sigma_t.z * run));
-      const float sampled = std::exp(-fog.sigma_bar * run);
-      if (s < t1) {
-        beta *= survived * fog.medium.sigma_s / (fog.sigma_bar * sampled);
+      if (const std::optional<float> s =
+              FreeFlight(fog, stretch.t0, stretch.t1, rng.NextFloat(), &beta)) {
         if (bounces >= max_depth) {
           break;
         }
-        o = o + d * s;
+        o = o + d * *s;
         prev_p = o;
         d = SampleHenyeyGreenstein(d, fog.medium.g, rng.Next2D());
         specular = false;
         emission_scale = 0;  // what this direction reaches directly, InScatter has counted
-        if (bounces + 1 >= settings_.rr_start_depth) {
-          const float q = std::max(0.05f, 1 - MaxComponent(beta));
-          if (rng.NextFloat() < q) {
-            break;
-          }
-          beta *= 1 / (1 - q);
+        if (!Survives(bounces + 1, settings_.rr_start_depth, &beta, rng)) {
+          break;
         }
         continue;
       }
-      beta *= survived / sampled;
     }
     if (!found) {
       ++counters->misses;
@@ -174,6 +194,18 @@ Vec3 PathTracer::Trace(const Vec3& origin,
             beta * le * hit_weight(lights_.SelectPdf() * QuadLightPdf(light, prev_p, hit.p));
       }
       break;  // emitters absorb: they have no BSDF
+    }
+    if (media_.IsInterface(hit.object)) {
+      // An invisible boundary: the path goes on along d, into or out of the object's medium;
+      // not a bounce.
+      if (++crossings > SceneMedia::kMaxCrossings) {
+        break;
+      }
+      stack.Cross(hit.object);
+      path_length += hit.t;
+      o = OffsetRayOrigin(hit, d);
+      --bounces;
+      continue;
     }
     const Material& material = scene_.materials[static_cast<size_t>(
         scene_.objects[static_cast<size_t>(hit.object)].material)];
@@ -200,8 +232,10 @@ Vec3 PathTracer::Trace(const Vec3& origin,
     const AnyBsdf any_bsdf = MakeBsdf(material, shading);
     const Bsdf& bsdf = any_bsdf.get();
     if (mode != LightSampling::kBsdfOnly && !bsdf.IsDelta() && !lights_.empty()) {
-      radiance += beta * SampleDirectLight(lights_, geometry_, mode, bsdf, frame, wo, hit,
-                                           transmissive, rng, counters, fog_ ? &*fog_ : nullptr);
+      const MediumPath path{media_, stack, d};
+      radiance +=
+          beta * SampleDirectLight(lights_, geometry_, mode, bsdf, frame, wo, hit, transmissive,
+                                   rng, counters, media_.empty() ? nullptr : &path);
     }
     const float u_lobe = rng.NextFloat();
     const auto sample = bsdf.Sample(wo, u_lobe, rng.Next2D());
@@ -216,13 +250,10 @@ Vec3 PathTracer::Trace(const Vec3& origin,
     specular = sample->delta;
     prev_pdf = sample->pdf;
     prev_p = hit.p;
-    if (bounces + 1 >= settings_.rr_start_depth) {
-      const float q = std::max(0.05f, 1 - MaxComponent(beta));
-      if (rng.NextFloat() < q) {
-        break;
-      }
-      beta *= 1 / (1 - q);
+    if (!Survives(bounces + 1, settings_.rr_start_depth, &beta, rng)) {
+      break;
     }
+    stack = media_.After(stack, hit, d, wi);
     o = OffsetRayOrigin(hit, wi);
     d = wi;
     emission_scale = 1;

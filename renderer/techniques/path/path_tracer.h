@@ -40,33 +40,50 @@ class PathTracer final : public Technique {
 
   Vec3 Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) const override;
 
-  // Radiance arriving at `origin` along `dir` that the first surface hit reflects: its own
-  // emission and the sky seen directly are left out (for techniques that add direct light
-  // themselves), paths at most `max_depth` bounces long. `first_hit_distance` (may be null)
-  // receives the distance to that surface, +inf on a miss.
+  // Radiance arriving at `origin` along `dir` for a path starting in the interiors `stack`,
+  // as Li (emission and the sky included).
+  Vec3 LiFrom(const Vec3& origin,
+              const Vec3& dir,
+              float time,
+              const MediumStack& stack,
+              Pcg32& rng,
+              WorkCounters* work) const;
+
+  // Radiance arriving at `origin` (in the interiors `stack`) along `dir` that the first surface
+  // hit reflects: its own emission and the sky seen directly are left out (for techniques that
+  // add direct light themselves), paths at most `max_depth` bounces long.
+  // `first_hit_distance` (may be null) receives the distance to that surface, +inf on a miss.
   Vec3 Reflected(const Vec3& origin,
                  const Vec3& dir,
                  float time,
+                 const MediumStack& stack,
                  int max_depth,
                  float* first_hit_distance,
                  Pcg32& rng,
                  WorkCounters* work) const;
 
   // Light from the scene's lights scattered once towards the ray's origin from [t0, t1] of
-  // o + t d (inside the fog): one light, one distance (equiangular towards the light's sampled
-  // point; exponential for lights at infinity), one shadow ray. Zero without fog.
+  // o + t d, in `medium` for a path in `stack`: one light, one distance (equiangular towards
+  // the light's sampled point; exponential for lights at infinity), one shadow ray.
   Vec3 InScatter(const Vec3& o,
                  const Vec3& d,
+                 const HomogeneousMedium& medium,
                  float t0,
                  float t1,
+                 const MediumStack& stack,
                  float time,
                  Pcg32& rng,
                  WorkCounters* work) const;
+
+  const SceneMedia& media() const { return media_; }
+  // The interiors the camera is in.
+  const MediumStack& camera_stack() const { return camera_stack_; }
 
  private:
   Vec3 Trace(const Vec3& origin,
              const Vec3& dir,
              float time,
+             const MediumStack& stack,
              int max_depth,
              bool first_emission,
              float* first_hit_distance,
@@ -78,7 +95,8 @@ class PathTracer final : public Technique {
   const LightSet& lights_;
   const RenderSettings& settings_;
   float pixel_spread_ = 0;  // angle a pixel subtends at the camera (radians)
-  std::optional<Fog> fog_;
+  SceneMedia media_;
+  MediumStack camera_stack_;
 };
 
 // The registry entry of the path tracer.

@@ -17,24 +17,18 @@ namespace {
 constexpr float kInfinity = std::numeric_limits<float>::infinity();
 constexpr int64_t kVrlBytes = 64;
 
-Vec3 Exp(const Vec3& sigma, float length) {
-  return Vec3(std::exp(-sigma.x * length), std::exp(-sigma.y * length),
-              std::exp(-sigma.z * length));
-}
-
 }  // namespace
 
 VrlTechnique::VrlTechnique(const FrameInputs& inputs)
-    : inputs_(inputs),
-      path_(inputs),
-      fog_(*Fog::Of(inputs.scene, inputs.geometry.object_transforms())) {}
+    : inputs_(inputs), path_(inputs), media_(path_.media()) {}
 
 absl::StatusOr<std::unique_ptr<VrlTechnique>> VrlTechnique::Create(const FrameInputs& inputs) {
-  if (!inputs.scene.fog) {
+  if (!inputs.scene.HasMedia()) {
     return absl::InvalidArgumentError(
         absl::StrCat(inputs.scene.path,
-                     ": the vrl technique renders the light scattered by fog, and the scene has "
-                     "none; render it with \"path\""));
+                     ": the vrl technique renders the light scattered by participating media, "
+                     "and the scene has none (no fog, no object with an interior); render it "
+                     "with \"path\""));
   }
   auto technique = std::unique_ptr<VrlTechnique>(new VrlTechnique(inputs));
   technique->TraceLightPaths();
@@ -65,27 +59,35 @@ void VrlTechnique::TraceLightPaths() {
       Vec3 beta = start;
       Vec3 o = emitted->p;
       Vec3 d = emitted->dir;
+      MediumStack stack = media_.StackAt(o, time);
+      int crossings = 0;
       // A VRL scattered into at v and gathered at u adds two vertices to the light's path.
       for (int depth = 0; depth + 2 <= s.max_depth; ++depth) {
         SurfaceHit hit;
         const bool found = inputs_.geometry.Intersect(o, d, kInfinity, &hit, time);
-        float t0 = 0, t1 = 0;
-        if (fog_.Clip(o, d, found ? hit.t : kInfinity, &t0, &t1)) {
-          vrls_.push_back(Vrl{o + d * t0, d, t1 - t0, beta});
-          const float f = t0 - std::log(1 - rng.NextFloat()) / fog_.sigma_bar;
-          const float run = std::min(f, t1) - t0;
-          const Vec3 survived = Exp(fog_.sigma_t, run);
-          const float sampled = std::exp(-fog_.sigma_bar * run);
-          if (f < t1) {
-            beta *= survived * fog_.medium.sigma_s / (fog_.sigma_bar * sampled);
-            o = o + d * f;
-            d = SampleHenyeyGreenstein(d, fog_.medium.g, rng.Next2D());
+        const SceneMedia::Stretch st = media_.StretchOf(stack, o, d, found ? hit.t : kInfinity);
+        if (st.medium != nullptr && st.t1 > st.t0) {
+          const HomogeneousMedium& m = *st.medium;
+          if (std::isfinite(st.t1)) {
+            vrls_.push_back(Vrl{o + d * st.t0, d, st.t1 - st.t0, beta, &m, stack});
+          }
+          if (const std::optional<float> f = FreeFlight(m, st.t0, st.t1, rng.NextFloat(), &beta)) {
+            o = o + d * *f;
+            d = SampleHenyeyGreenstein(d, m.medium.g, rng.Next2D());
             continue;
           }
-          beta *= survived / sampled;
         }
         if (!found || hit.light >= 0) {
           break;
+        }
+        if (media_.IsInterface(hit.object)) {
+          if (++crossings > SceneMedia::kMaxCrossings) {
+            break;
+          }
+          stack.Cross(hit.object);
+          o = OffsetRayOrigin(hit, d);
+          --depth;  // stepping through an interface is not a bounce
+          continue;
         }
         const Material& material = scene.materials[static_cast<size_t>(
             scene.objects[static_cast<size_t>(hit.object)].material)];
@@ -110,6 +112,7 @@ void VrlTechnique::TraceLightPaths() {
           }
           beta *= 1 / (1 - q);
         }
+        stack = media_.After(stack, hit, d, wi);
         o = OffsetRayOrigin(hit, wi);
         d = wi;
       }
@@ -118,19 +121,15 @@ void VrlTechnique::TraceLightPaths() {
   }
 }
 
-Vec3 VrlTechnique::Gather(const Vec3& o,
-                          const Vec3& d,
-                          float t0,
-                          float t1,
-                          int set,
-                          float time,
-                          Pcg32& rng,
-                          WorkCounters* work) const {
-  const Medium& m = fog_.medium;
+Vec3 VrlTechnique::Gather(const CameraStretch& c, int set, Pcg32& rng, WorkCounters* work) const {
+  const Vec3& o = c.o;
+  const Vec3& d = c.d;
+  const HomogeneousMedium& mu = *c.medium;
   Vec3 sum(0);
   for (size_t i = set_begin_[static_cast<size_t>(set)];
        i < set_begin_[static_cast<size_t>(set) + 1]; ++i) {
     const Vrl& l = vrls_[i];
+    const HomogeneousMedium& mv = *l.medium;
     // v on the VRL: density ~ 1 / (distance to the camera ray's line), by inverse sinh.
     const Vec3 r = o - l.start;
     const float b = Dot(d, l.dir);
@@ -160,7 +159,7 @@ Vec3 VrlTechnique::Gather(const Vec3& o,
     }
     const Vec3 v = l.start + l.dir * tv;
     float tu = 0, pu = 0;
-    if (!SampleEquiangular(o, d, t0, t1, v, rng.NextFloat(), &tu, &pu) || !(pv > 0)) {
+    if (!SampleEquiangular(o, d, c.t0, c.t1, v, rng.NextFloat(), &tu, &pu) || !(pv > 0)) {
       continue;
     }
     const Vec3 u = o + d * tu;
@@ -171,76 +170,101 @@ Vec3 VrlTechnique::Gather(const Vec3& o,
     }
     const float dist = std::sqrt(dist2);
     const Vec3 w = to_u / dist;  // from v towards u
-    const float f_v = HenyeyGreenstein(Dot(l.dir, w), m.g);
-    const float f_u = HenyeyGreenstein(Dot(w, -d), m.g);
-    const Vec3 throughput = m.sigma_s * m.sigma_s * l.power * Exp(fog_.sigma_t, tu - t0) *
-                            Exp(fog_.sigma_t, tv) * fog_.Transmittance(v, w, dist) *
+    const float f_v = HenyeyGreenstein(Dot(l.dir, w), mv.medium.g);
+    const float f_u = HenyeyGreenstein(Dot(w, -d), mu.medium.g);
+    const Vec3 throughput = mu.medium.sigma_s * mv.medium.sigma_s * l.power *
+                            mu.Transmittance(tu - c.t0) * mv.Transmittance(tv) *
                             (f_u * f_v / (dist2 * pu * pv));
     if (IsBlack(throughput)) {
       continue;
     }
     ++work->rays;
-    if (!inputs_.geometry.Occluded(v, w, dist * (1 - 1e-4f), time)) {
-      sum += throughput;
-    }
+    sum += throughput * media_.Visibility(l.stack, v, w, dist * (1 - 1e-4f), c.time, work);
   }
   return sum;
 }
 
-Vec3 VrlTechnique::FromSurfaces(
-    const CameraRay& ray, float t0, float t1, Pcg32& rng, WorkCounters* work) const {
-  const float mass = 1 - std::exp(-fog_.sigma_bar * (t1 - t0));
+Vec3 VrlTechnique::FromSurfaces(const CameraStretch& c, Pcg32& rng, WorkCounters* work) const {
+  const HomogeneousMedium& m = *c.medium;
+  const float mass = 1 - std::exp(-m.sigma_bar * (c.t1 - c.t0));
   if (!(mass > 0)) {
     return Vec3(0);
   }
-  const float tu = t0 - std::log(1 - rng.NextFloat() * mass) / fog_.sigma_bar;
-  const float pu = fog_.sigma_bar * std::exp(-fog_.sigma_bar * (tu - t0)) / mass;
-  const Vec3 u = ray.origin + ray.dir * tu;
-  // Light arriving along -w scatters into -ray.dir: w about ray.dir by the phase function.
-  const Vec3 w = SampleHenyeyGreenstein(ray.dir, fog_.medium.g, rng.Next2D());
+  const float tu = c.t0 - std::log(1 - rng.NextFloat() * mass) / m.sigma_bar;
+  const float pu = m.sigma_bar * std::exp(-m.sigma_bar * (tu - c.t0)) / mass;
+  Vec3 o = c.o + c.d * tu;
+  // Light arriving along -w scatters into -d: w about d by the phase function.
+  const Vec3 w = SampleHenyeyGreenstein(c.d, m.medium.g, rng.Next2D());
+  // To the first surface that is not an interface, through the media on the way.
+  MediumStack stack = c.stack;
+  Vec3 survived(1);
   SurfaceHit hit;
-  ++work->rays;
-  if (!inputs_.geometry.Intersect(u, w, kInfinity, &hit, ray.time) || hit.light >= 0) {
-    return Vec3(0);  // the sky and the lights seen from u: InScatter's
+  for (int crossing = 0;; ++crossing) {
+    ++work->rays;
+    if (!inputs_.geometry.Intersect(o, w, kInfinity, &hit, c.time) || hit.light >= 0 ||
+        crossing > SceneMedia::kMaxCrossings) {
+      return Vec3(0);  // the sky and the lights seen from u: InScatter's
+    }
+    if (const SceneMedia::Stretch st = media_.StretchOf(stack, o, w, hit.t); st.medium) {
+      survived *= st.medium->Transmittance(st.t1 - st.t0);
+    }
+    if (!media_.IsInterface(hit.object)) {
+      break;
+    }
+    stack.Cross(hit.object);
+    o = OffsetRayOrigin(hit, w);
   }
   const float step = std::max(1e-4f, 1e-4f * hit.t);
-  const Vec3 near = u + w * std::max(0.0f, hit.t - step);
+  const Vec3 near = o + w * std::max(0.0f, hit.t - step);
   // The phase function's pdf cancels its value: sigma_s T / p(u) times the reflected light.
   const Vec3 reflected =
-      path_.Reflected(near, w, ray.time, inputs_.settings.max_depth - 1, nullptr, rng, work);
-  return fog_.medium.sigma_s * Exp(fog_.sigma_t, tu - t0) * fog_.Transmittance(u, w, hit.t) *
-         reflected / pu;
+      path_.Reflected(near, w, c.time, stack, inputs_.settings.max_depth - 1, nullptr, rng, work);
+  return m.medium.sigma_s * m.Transmittance(tu - c.t0) * survived * reflected / pu;
 }
 
 Vec3 VrlTechnique::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) const {
   const int sets = inputs_.settings.vpl_sets;
   const int set = std::min(sets - 1, static_cast<int>(rng.NextFloat() * static_cast<float>(sets)));
-  SurfaceHit hit;
-  ++work->rays;
-  const bool found = inputs_.geometry.Intersect(ray.origin, ray.dir, kInfinity, &hit, ray.time);
-  const float t_hit = found ? hit.t : kInfinity;
+  CameraStretch c;
+  c.o = ray.origin;
+  c.d = ray.dir;
+  c.time = ray.time;
+  c.stack = path_.camera_stack();
   Vec3 radiance(0);
-  float t0 = 0, t1 = 0;
-  const bool in_fog = fog_.Clip(ray.origin, ray.dir, t_hit, &t0, &t1);
-  if (in_fog) {
-    // Scattered once at u on the camera ray: light straight from the lights ...
-    radiance += path_.InScatter(ray.origin, ray.dir, t0, t1, ray.time, rng, work);
-    // ... light the fog scattered before (the VRLs: two or more scatterings) ...
-    radiance += Gather(ray.origin, ray.dir, t0, t1, set, ray.time, rng, work);
-    // ... and light from surfaces: a point u by the fog's fall-off, a direction by the phase
-    // function, and what the surface there reflects (path traced from just before it).
-    radiance += FromSurfaces(ray, t0, t1, rng, work);
+  Vec3 through(1);  // what the media so far let through
+  for (int crossing = 0;; ++crossing) {
+    SurfaceHit hit;
+    ++work->rays;
+    const bool found = inputs_.geometry.Intersect(c.o, c.d, kInfinity, &hit, ray.time);
+    const float t_hit = found ? hit.t : kInfinity;
+    if (const SceneMedia::Stretch st = media_.StretchOf(c.stack, c.o, c.d, t_hit);
+        st.medium != nullptr && std::isfinite(st.t1)) {
+      c.medium = st.medium;
+      c.t0 = st.t0;
+      c.t1 = st.t1;
+      // Scattered once at u: light straight from the lights, light the media scattered before
+      // (the VRLs), and light from surfaces.
+      // (in this order: each draws from rng).
+      Vec3 scattered =
+          path_.InScatter(c.o, c.d, *st.medium, st.t0, st.t1, c.stack, ray.time, rng, work);
+      scattered += Gather(c, set, rng, work);
+      scattered += FromSurfaces(c, rng, work);
+      radiance += through * scattered;
+      through *= st.medium->Transmittance(st.t1 - st.t0);
+    }
+    if (!found) {
+      const Light* env = inputs_.lights.environment();
+      return radiance + (env != nullptr ? EnvironmentRadiance(*env, ray.dir) * through : Vec3(0));
+    }
+    if (!media_.IsInterface(hit.object) || crossing >= SceneMedia::kMaxCrossings) {
+      // What the end of the ray sends back, path traced from just before it.
+      const float step = std::max(1e-4f, 1e-4f * hit.t);
+      const Vec3 near = c.o + c.d * std::max(0.0f, hit.t - step);
+      return radiance + path_.LiFrom(near, c.d, ray.time, c.stack, rng, work) * through;
+    }
+    c.stack.Cross(hit.object);
+    c.o = OffsetRayOrigin(hit, c.d);
   }
-  // What arrives from the end of the ray, path traced from just before it, through the fog.
-  const Vec3 through = in_fog ? Exp(fog_.sigma_t, t1 - t0) : Vec3(1);
-  if (!found) {
-    const Light* env = inputs_.lights.environment();
-    return radiance + (env != nullptr ? EnvironmentRadiance(*env, ray.dir) * through : Vec3(0));
-  }
-  CameraRay near = ray;
-  const float step = std::max(1e-4f, 1e-4f * hit.t);
-  near.origin = ray.origin + ray.dir * std::max(0.0f, hit.t - step);
-  return radiance + path_.Li(near, rng, work) * through;
 }
 
 void VrlTechnique::ReportCounters(std::vector<std::pair<std::string, double>>* counters) const {
@@ -251,8 +275,8 @@ TechniqueInfo VrlInfo() {
   TechniqueInfo info;
   info.name = "vrl";
   info.summary =
-      "virtual ray lights for the light fog scatters, surfaces path traced (consistent; needs "
-      "fog)";
+      "virtual ray lights for the light media scatter, surfaces path traced (consistent; "
+      "needs fog or an interior medium)";
   info.unbiased = false;
   info.relative_cost = 70;
   info.media = true;
