@@ -30,6 +30,7 @@ struct RenderOptions {
   std::optional<std::array<int, 4>> region;                              // x0, y0, x1, y1
   std::string technique;                                                 // empty: the scene's
   std::vector<std::pair<std::string, std::string>> technique_overrides;  // (object, technique)
+  bool allow_idle_tests = false;  // the node may test cheaper choices on the frames when idle
 };
 
 // Returns a process exit code (see cli.h).

@@ -7,12 +7,16 @@
 #include <absl/status/statusor.h>
 
 #include "db/cost_repository.h"
+#include "db/decision_repository.h"
 #include "db/job_repository.h"
 #include "db/node_settings_repository.h"
 
 namespace rendernode::db {
 
-class JobStore : public JobRepository, public CostRepository, public NodeSettingsRepository {
+class JobStore : public JobRepository,
+                 public CostRepository,
+                 public NodeSettingsRepository,
+                 public DecisionRepository {
  public:
   ~JobStore() override = default;
   // The schema version the database is at (the last migration applied).

@@ -168,6 +168,62 @@ ALTER TABLE jobs ADD COLUMN technique_overrides TEXT NOT NULL DEFAULT '';
        R"sql(
 ALTER TABLE frames ADD COLUMN techniques TEXT NOT NULL DEFAULT '';
 )sql"},
+      {13, "idle-time trials, their decisions, and who allows idle tests",
+       R"sql(
+ALTER TABLE jobs ADD COLUMN allow_idle_tests INTEGER NOT NULL DEFAULT 0;
+CREATE TABLE trials (
+  id INTEGER PRIMARY KEY AUTOINCREMENT,
+  scene_path TEXT NOT NULL,
+  scene_hash TEXT NOT NULL,
+  job_id TEXT NOT NULL,
+  frame INTEGER NOT NULL,
+  kind TEXT NOT NULL CHECK (kind IN ('technique','samples')),
+  target TEXT NOT NULL,
+  from_choice TEXT NOT NULL,
+  to_choice TEXT NOT NULL,
+  metric TEXT NOT NULL,
+  tau REAL NOT NULL,
+  error REAL NOT NULL,
+  target_error REAL NOT NULL,
+  ssim REAL NOT NULL,
+  seconds_saved REAL NOT NULL,
+  seconds_spent REAL NOT NULL,
+  renders INTEGER NOT NULL,
+  method TEXT NOT NULL,
+  node TEXT NOT NULL,
+  object_hash TEXT NOT NULL,
+  material_hash TEXT NOT NULL,
+  visibility_hash TEXT NOT NULL,
+  created_at REAL NOT NULL
+);
+CREATE INDEX trials_by_scene ON trials (scene_path, id);
+CREATE TABLE decisions (
+  scene_path TEXT NOT NULL,
+  scene_hash TEXT NOT NULL,
+  kind TEXT NOT NULL CHECK (kind IN ('technique','samples')),
+  target TEXT NOT NULL,
+  from_choice TEXT NOT NULL,
+  decision TEXT NOT NULL,
+  metric TEXT NOT NULL,
+  tau REAL NOT NULL,
+  error REAL NOT NULL,
+  seconds_saved REAL NOT NULL,
+  frames INTEGER NOT NULL,
+  agreeing INTEGER NOT NULL,
+  confidence REAL NOT NULL,
+  status TEXT NOT NULL CHECK (status IN ('recommended','rejected','stale')),
+  object_hash TEXT NOT NULL,
+  material_hash TEXT NOT NULL,
+  visibility_hash TEXT NOT NULL,
+  updated_at REAL NOT NULL,
+  PRIMARY KEY (scene_path, kind, target, decision)
+);
+CREATE TABLE idle_permissions (
+  scene_path TEXT PRIMARY KEY,
+  allowed INTEGER NOT NULL,
+  set_at REAL NOT NULL
+);
+)sql"},
   };
   return kMigrations;
 }

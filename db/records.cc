@@ -22,6 +22,12 @@ constexpr std::array<std::pair<FrameState, std::string_view>, 5> kFrameStates = 
     {FrameState::kCancelled, "cancelled"},
 }};
 
+constexpr std::array<std::pair<DecisionStatus, std::string_view>, 3> kDecisionStates = {{
+    {DecisionStatus::kRecommended, "recommended"},
+    {DecisionStatus::kRejected, "rejected"},
+    {DecisionStatus::kStale, "stale"},
+}};
+
 template <typename Enum, size_t N>
 std::string_view Name(const std::array<std::pair<Enum, std::string_view>, N>& table, Enum value) {
   for (const auto& [e, name] : table) {
@@ -56,6 +62,12 @@ std::optional<JobState> ParseJobState(std::string_view text) {
 }
 std::optional<FrameState> ParseFrameState(std::string_view text) {
   return Parse(kFrameStates, text);
+}
+std::string_view ToString(DecisionStatus status) {
+  return Name(kDecisionStates, status);
+}
+std::optional<DecisionStatus> ParseDecisionStatus(std::string_view text) {
+  return Parse(kDecisionStates, text);
 }
 
 }  // namespace rendernode::db

@@ -44,6 +44,8 @@ struct JobRecord {
   std::string technique = "path";     // the frames' technique where no object chooses its own
   // Per-object technique overrides as the job gave them: "OBJECT=NAME" lines, in order.
   std::string technique_overrides;
+  // Whoever submitted the job lets the node test cheaper choices on its frames in idle time.
+  bool allow_idle_tests = false;
   // Region of each frame to render, half-open; all zero means the whole frame.
   int region_x0 = 0, region_y0 = 0, region_x1 = 0, region_y1 = 0;
   double created_at = 0;
@@ -130,6 +132,58 @@ struct SceneRecord {
   std::string content_hash;
   double first_seen = 0;
   double last_used = 0;
+};
+
+// One idle-time trial: a frame of a finished job rendered with a cheaper choice and measured
+// against that frame's reference image.
+struct TrialRecord {
+  int64_t id = 0;
+  std::string scene_path;
+  std::string scene_hash;
+  std::string job_id;  // the finished job whose frame was tried
+  int frame = 0;
+  std::string kind;    // "technique" (an object's technique swapped) or "samples"
+  std::string target;  // the object's name, or "" (the whole frame) or "x0,y0,x1,y1" (a region)
+  std::string from_choice, to_choice;  // technique names, or samples per pixel
+  std::string metric;                  // "rel_rmse" (root of relMSE)
+  double tau = 0;                      // the threshold the trial was judged by
+  double error = 0;                    // whole image against the reference
+  double target_error = 0;             // inside the target's pixels
+  double ssim = 0;                     // whole image
+  double seconds_saved = 0;            // per frame, render-thread seconds (may be negative)
+  double seconds_spent = 0;            // what the trial took
+  int renders = 1;                     // renders the trial took (sample searches: several)
+  std::string method;                  // samples: "closed_form" or "walk"
+  std::string node;
+  std::string object_hash, material_hash, visibility_hash;  // what the result depends on
+  double created_at = 0;
+};
+
+enum class DecisionStatus { kRecommended, kRejected, kStale };
+std::string_view ToString(DecisionStatus s);
+std::optional<DecisionStatus> ParseDecisionStatus(std::string_view s);
+
+// What the trials of a scene concluded about one choice (kind, target, to_choice).
+struct DecisionRecord {
+  std::string scene_path;
+  std::string scene_hash;                           // of the scene the last trial used
+  std::string kind, target, from_choice, decision;  // decision: the to_choice
+  std::string metric;
+  double tau = 0;
+  double error = 0;          // worst target error over the frames tried
+  double seconds_saved = 0;  // mean per frame
+  int frames = 0;            // frames tried
+  int agreeing = 0;          // frames within tau
+  double confidence = 0;     // agreeing / (frames + 1): more frames, more trust
+  DecisionStatus status = DecisionStatus::kRejected;
+  std::string object_hash, material_hash, visibility_hash;
+  double updated_at = 0;
+};
+
+// Totals of the trials the node has run.
+struct TrialTotals {
+  int64_t trials = 0;
+  double seconds = 0;
 };
 
 }  // namespace rendernode::db

@@ -1,7 +1,7 @@
 // JobStore over one SQLite database file (WAL): the job, cost and node-settings repositories
 // on one connection behind a mutex (thread-safe). Opening applies every pending migration
 // (migrations.h). The repositories' methods live in sqlite_job_store.cc (jobs and frames),
-// sqlite_cost_repository.cc and sqlite_node_settings.cc.
+// sqlite_cost_repository.cc, sqlite_node_settings.cc and sqlite_decision_repository.cc.
 #ifndef RENDERNODE_DB_SQLITE_JOB_STORE_H_
 #define RENDERNODE_DB_SQLITE_JOB_STORE_H_
 
@@ -71,6 +71,19 @@ class SqliteJobStore final : public JobStore {
                                       const std::vector<PerformanceSummary>& channels) override;
   absl::StatusOr<std::vector<PerformanceSummary>> GetPerformanceSummary(const std::string& job_id,
                                                                         int frame) override;
+  // DecisionRepository.
+  absl::StatusOr<int64_t> InsertTrial(const TrialRecord& trial) override;
+  absl::StatusOr<std::vector<TrialRecord>> ListTrials(const std::string& scene_path,
+                                                      int limit) override;
+  absl::StatusOr<std::vector<TrialRecord>> TrialsOf(const std::string& scene_path,
+                                                    const std::string& kind,
+                                                    const std::string& target,
+                                                    const std::string& to_choice) override;
+  absl::StatusOr<TrialTotals> CountTrials() override;
+  absl::Status SaveDecision(const DecisionRecord& decision) override;
+  absl::StatusOr<std::vector<DecisionRecord>> ListDecisions(const std::string& scene_path) override;
+  absl::StatusOr<std::optional<bool>> GetIdlePermission(const std::string& scene_path) override;
+  absl::Status SetIdlePermission(const std::string& scene_path, bool allowed) override;
 
  private:
   explicit SqliteJobStore(std::unique_ptr<Connection> conn) : conn_(std::move(conn)) {}

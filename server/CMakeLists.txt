@@ -1,8 +1,8 @@
 # rendernoded, one target per folder, layered:
-#   node <- bundles <- prediction <- jobs <- api <- app
+#   node <- bundles <- prediction <- jobs <- idle <- api <- app
 # node: configuration, capacity, host facts, logs; bundles: what jobs may read and write
 # (bundles, path policy, output directories); prediction: the cost estimator; jobs: the
-# scheduler and the frame pipeline; api: the gRPC service, authentication, metrics; app: the
+# scheduler and the frame pipeline; idle: idle-time trials and decisions; api: the gRPC service, authentication, metrics; app: the
 # composition root (daemon.cc), the config file and main().
 
 rendernode_folder_library(server node
@@ -21,9 +21,14 @@ rendernode_folder_library(server jobs
     PUBLIC rendernode::server_prediction)
 # The scheduler's units share their heavy headers (the renderer's, the store's): one unit.
 set_target_properties(rendernode_server_jobs PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
+rendernode_folder_library(server idle
+    SOURCES idle/decisions.cc idle/idle_tester.cc idle/image_metrics.cc idle/sample_search.cc
+            idle/scene_hashes.cc
+    PUBLIC rendernode::server_jobs
+    PRIVATE opencv_core opencv_quality TBB::tbb)
 rendernode_folder_library(server api
-    SOURCES api/auth.cc api/metrics.cc api/render_node_service.cc
-    PUBLIC rendernode::server_jobs rendernode::proto
+    SOURCES api/auth.cc api/idle_service.cc api/metrics.cc api/render_node_service.cc
+    PUBLIC rendernode::server_idle rendernode::proto
     PRIVATE OpenSSL::Crypto prometheus-cpp::pull)
 rendernode_folder_library(server app
     SOURCES app/config_file.cc app/daemon.cc

@@ -46,6 +46,7 @@ rendernode_add_test(db_tests
 rendernode_add_test(server_tests
   SOURCES server/job_manager_test.cc server/config_file_test.cc server/bundle_store_test.cc
           server/scheduler_test.cc server/node_capacity_test.cc server/technique_costs_test.cc
+          server/idle_logic_test.cc
   LIBS rendernode::server GTest::gmock PkgConfig::LIBZIP)
 
 # Standard gRPC protocols the tests speak to the daemon (health, reflection).
@@ -72,7 +73,7 @@ target_link_libraries(rendernode_test_protos PUBLIC protobuf::libprotobuf gRPC::
 rendernode_add_test(integration_tests
   SOURCES integration/daemon_process.cc integration/daemon_test.cc integration/cli_test.cc
           integration/node_control_test.cc integration/tls_test.cc integration/crash_test.cc
-          integration/hostile_test.cc
+          integration/hostile_test.cc integration/idle_test.cc
   LIBS rendernode::proto rendernode_test_protos rendernode::renderer GTest::gmock PkgConfig::LIBZIP)
 add_dependencies(integration_tests rendernoded rendernode)
 

@@ -16,6 +16,7 @@ std::vector<std::unique_ptr<Command>> AllCommands() {
   commands.push_back(MakeFetchCommand());
   commands.push_back(MakeConstantsCommand());
   commands.push_back(MakePerformanceImageCommand());
+  commands.push_back(MakeIdleCommands());
   return commands;
 }
 

@@ -43,6 +43,7 @@ std::unique_ptr<Command> MakeNodeControlCommands();  // report, drain, resume, l
 std::unique_ptr<Command> MakeFetchCommand();
 std::unique_ptr<Command> MakeConstantsCommand();
 std::unique_ptr<Command> MakePerformanceImageCommand();
+std::unique_ptr<Command> MakeIdleCommands();  // idle, trials, decisions
 
 }  // namespace rendernode::client
 

@@ -70,6 +70,7 @@ v1::SubmitJobRequest SubmitRequest(const RenderOptions& o) {
     t->set_object(object);
     t->set_technique(technique);
   }
+  request.set_allow_idle_tests(o.allow_idle_tests);
   return request;
 }
 
@@ -139,6 +140,9 @@ class RenderCommand final : public Command {
                      "Technique for the frame (NAME: path, vpl, irradiance_cache, vrl, raster, "
                      "raster+irradiance_cache, raster+vpl) or for one object "
                      "(OBJECT=NAME), repeatable; later ones win (default: the scene's)");
+    cmd_->add_flag("--allow-idle-tests", o_.allow_idle_tests,
+                   "Let the node test cheaper techniques and sample counts on these frames when "
+                   "it is idle (rendernode decisions shows what it found)");
   }
   bool Chosen() const override { return cmd_->parsed(); }
 

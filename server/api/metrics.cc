@@ -9,6 +9,7 @@
 #include <prometheus/exposer.h>
 #include <prometheus/metric_family.h>
 
+#include "server/idle/idle_tester.h"
 #include "server/jobs/job_manager.h"
 #include "server/node/host_info.h"
 
@@ -105,8 +106,34 @@ void RpcMetrics::Collect(std::vector<prometheus::MetricFamily>* out) const {
   }
 }
 
-std::vector<prometheus::MetricFamily> CollectMetrics(JobManager& jobs, const RpcMetrics& rpcs) {
+static void CollectIdleMetrics(IdleTester& idle, std::vector<prometheus::MetricFamily>* out) {
+  const IdleStatus s = idle.Status();
+  Family(out, "rendernode_idle_trials_total", prometheus::MetricType::Counter,
+         "Idle-time trials finished since the daemon started.");
+  Sample(out, {}, static_cast<double>(s.trials_this_run));
+  Family(out, "rendernode_idle_trial_seconds_total", prometheus::MetricType::Counter,
+         "Seconds spent in idle-time trials since the daemon started.");
+  Sample(out, {}, s.seconds_this_run);
+  Family(out, "rendernode_idle_preemptions_total", prometheus::MetricType::Counter,
+         "Times jobs pre-empted running trials since the daemon started.");
+  Sample(out, {}, static_cast<double>(s.preemptions));
+  Family(out, "rendernode_idle_preempt_seconds", prometheus::MetricType::Gauge,
+         "Pre-emption latency: median, 99th percentile and worst (a job arriving to every trial "
+         "thread stopped).");
+  Sample(out, {{"quantile", "0.5"}}, s.preempt_p50);
+  Sample(out, {{"quantile", "0.99"}}, s.preempt_p99);
+  Sample(out, {{"quantile", "1"}}, s.preempt_max);
+  Family(out, "rendernode_idle_testing", prometheus::MetricType::Gauge, "Trials in flight.");
+  Sample(out, {}, static_cast<double>(s.running.size()));
+}
+
+std::vector<prometheus::MetricFamily> CollectMetrics(JobManager& jobs,
+                                                     const RpcMetrics& rpcs,
+                                                     IdleTester* idle) {
   std::vector<prometheus::MetricFamily> out;
+  if (idle != nullptr) {
+    CollectIdleMetrics(*idle, &out);
+  }
   const NodeSnapshot node = jobs.Status();
   Family(&out, "rendernode_up", prometheus::MetricType::Gauge, "1 while the daemon serves.");
   Sample(&out, {}, 1);

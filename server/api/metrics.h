@@ -24,6 +24,8 @@ struct MetricFamily;
 
 namespace rendernode::server {
 
+class IdleTester;
+
 class JobManager;
 
 // Thread-safe. Histogram buckets (seconds) suit RPCs from sub-millisecond to seconds.
@@ -47,7 +49,10 @@ class RpcMetrics {
 };
 
 // Every family: node gauges, job counts, render totals, RPC metrics.
-std::vector<prometheus::MetricFamily> CollectMetrics(JobManager& jobs, const RpcMetrics& rpcs);
+// `idle` may be null (no idle-time trial metrics).
+std::vector<prometheus::MetricFamily> CollectMetrics(JobManager& jobs,
+                                                     const RpcMetrics& rpcs,
+                                                     IdleTester* idle = nullptr);
 
 // Serves GET /metrics on `listen` (host:port; port 0 picks one) through prometheus-cpp's pull
 // exposer (civetweb): scrapes are served by a pool of threads with a request timeout, so a

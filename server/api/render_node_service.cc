@@ -18,6 +18,7 @@
 #include <sys/sysinfo.h>
 
 #include "common/status_macros.h"
+#include "server/api/rpc_guard.h"
 #include "server/bundles/output_dir.h"
 #include "server/node/host_info.h"
 #include "server/node/logging.h"
@@ -28,42 +29,6 @@
 
 namespace rendernode::server {
 namespace {
-
-grpc::Status ToGrpc(const absl::Status& s) {
-  if (s.ok()) {
-    return grpc::Status::OK;
-  }
-  return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()));
-}
-
-// Authenticates, runs a handler body, and translates escaped exceptions exactly once.
-// Also records the RPC's status and latency in the metrics.
-template <typename Body>
-grpc::Status Guard(const Authenticator& auth,
-                   RpcMetrics& metrics,
-                   const grpc::ServerContext* context,
-                   const char* rpc,
-                   Body&& body) {
-  const auto start = std::chrono::steady_clock::now();
-  auto done = [&](grpc::Status status) {
-    metrics.Record(rpc, static_cast<int>(status.error_code()),
-                   std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
-    return status;
-  };
-  if (absl::Status s = auth.Check(*context); !s.ok()) {
-    ServerLog()->warn("{} refused from {}: {}", rpc, context->peer(), std::string(s.message()));
-    return done(ToGrpc(s));
-  }
-  try {
-    return done(ToGrpc(body()));
-  } catch (const std::bad_alloc&) {
-    ServerLog()->error("{}: out of memory", rpc);
-    return done(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "out of memory"));
-  } catch (const std::exception& e) {
-    ServerLog()->error("{}: internal error: {}", rpc, e.what());
-    return done(grpc::Status(grpc::StatusCode::INTERNAL, e.what()));
-  }
-}
 
 v1::JobState ToProto(db::JobState s) {
   switch (s) {
@@ -204,6 +169,7 @@ void ToProto(const JobSnapshot& snap, v1::Job* job) {
   s->set_deadline(r.deadline);
   s->set_memory_limit_mb(r.memory_limit_bytes >> 20);
   s->set_technique(r.technique);
+  s->set_allow_idle_tests(r.allow_idle_tests);
   for (const auto& [object, technique] : DecodeTechniqueOverrides(r.technique_overrides)) {
     v1::TechniqueOverride* o = s->add_technique_overrides();
     o->set_object(object);
@@ -350,6 +316,7 @@ grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
     for (const v1::TechniqueOverride& o : request->technique_overrides()) {
       r.technique_overrides.emplace_back(o.object(), o.technique());
     }
+    r.allow_idle_tests = request->allow_idle_tests();
     absl::StatusOr<JobSnapshot> snap =
         jobs_.Submit(r, [context] { return context->IsCancelled(); });
     if (!snap.ok()) {

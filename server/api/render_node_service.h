@@ -6,6 +6,7 @@
 #include "rendernode/v1/render_node.grpc.pb.h"
 #include "server/api/auth.h"
 #include "server/api/metrics.h"
+#include "server/idle/idle_tester.h"
 #include "server/jobs/job_manager.h"
 
 namespace rendernode::server {
@@ -14,10 +15,11 @@ class RenderNodeService final : public v1::RenderNode::Service {
  public:
   // `log_dir` holds the per-job log files (see AttachJobLogFiles).
   RenderNodeService(JobManager& jobs,
+                    IdleTester& idle,
                     const Authenticator& auth,
                     std::string log_dir,
                     RpcMetrics& metrics)
-      : jobs_(jobs), auth_(auth), log_dir_(std::move(log_dir)), metrics_(metrics) {}
+      : jobs_(jobs), idle_(idle), auth_(auth), log_dir_(std::move(log_dir)), metrics_(metrics) {}
 
   grpc::Status SubmitJob(grpc::ServerContext* context,
                          const v1::SubmitJobRequest* request,
@@ -73,12 +75,26 @@ class RenderNodeService final : public v1::RenderNode::Service {
   grpc::Status UnlockCores(grpc::ServerContext* context,
                            const v1::UnlockCoresRequest* request,
                            v1::NodeReport* response) override;
+  // Idle-time trials (idle_service.cc).
+  grpc::Status GetIdleStatus(grpc::ServerContext* context,
+                             const v1::GetIdleStatusRequest* request,
+                             v1::IdleStatus* response) override;
+  grpc::Status SetIdlePolicy(grpc::ServerContext* context,
+                             const v1::SetIdlePolicyRequest* request,
+                             v1::IdleStatus* response) override;
+  grpc::Status ListTrials(grpc::ServerContext* context,
+                          const v1::ListTrialsRequest* request,
+                          v1::ListTrialsResponse* response) override;
+  grpc::Status ListDecisions(grpc::ServerContext* context,
+                             const v1::ListDecisionsRequest* request,
+                             v1::ListDecisionsResponse* response) override;
 
   // Largest EXR GetPerformanceImage returns inline (the server's message limit is set above it).
   static constexpr int64_t kMaxInlineExrBytes = 64 << 20;
 
  private:
   JobManager& jobs_;
+  IdleTester& idle_;
   const Authenticator& auth_;
   std::string log_dir_;
   RpcMetrics& metrics_;

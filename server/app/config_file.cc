@@ -137,6 +137,34 @@ absl::Status ReadCheckpointSection(const toml::table& table,
   return absl::OkStatus();
 }
 
+// The [idle] table.
+absl::Status ReadIdleSection(const toml::table& table, const std::string& path, NodeConfig* c) {
+  const std::string p = "idle.";
+  RN_RETURN_IF_ERROR(CheckKeys(
+      table,
+      {"enabled", "threads", "tau", "min_idle_seconds", "frames_per_choice", "reference_factor"},
+      path, p));
+  IdleConfig& i = c->idle;
+  long long min_idle = static_cast<long long>(i.min_idle_seconds);
+  for (absl::Status s :
+       {ReadBool(table, "enabled", path, p, &i.enabled),
+        ReadInt(table, "threads", path, p, 0, 1024, &i.threads),
+        ReadInt(table, "min_idle_seconds", path, p, 0, 86400, &min_idle),
+        ReadInt(table, "frames_per_choice", path, p, 1, 1000, &i.frames_per_choice),
+        ReadInt(table, "reference_factor", path, p, 2, 64, &i.reference_factor)}) {
+    RN_RETURN_IF_ERROR(s);
+  }
+  i.min_idle_seconds = static_cast<double>(min_idle);
+  if (const toml::node* tau = table.get("tau")) {
+    const std::optional<double> v = tau->value<double>();
+    if (!v || !(*v > 0 && *v < 10)) {
+      return Error(path, "idle.tau", "expected a number in (0, 10)");
+    }
+    i.tau = *v;
+  }
+  return absl::OkStatus();
+}
+
 // The [metrics] table.
 absl::Status ReadMetricsSection(const toml::table& table, const std::string& path, NodeConfig* c) {
   const toml::table* metrics = &table;
@@ -228,7 +256,7 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
   if (absl::Status s = CheckKeys(
           root,
           {"listen", "state_dir", "threads", "async_bvh_rebuild", "shutdown_grace_seconds",
-           "limits", "checkpoint", "security", "paths", "metrics"},
+           "limits", "checkpoint", "security", "paths", "metrics", "idle"},
           path, "");
       !s.ok()) {
     return s;
@@ -242,11 +270,10 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& path, N
     if (!s.ok())
       return s;
   }
-  const std::pair<const char*, SectionReader> sections[] = {{"limits", ReadLimitsSection},
-                                                            {"checkpoint", ReadCheckpointSection},
-                                                            {"metrics", ReadMetricsSection},
-                                                            {"paths", ReadPathsSection},
-                                                            {"security", ReadSecuritySection}};
+  const std::pair<const char*, SectionReader> sections[] = {
+      {"limits", ReadLimitsSection},   {"checkpoint", ReadCheckpointSection},
+      {"metrics", ReadMetricsSection}, {"idle", ReadIdleSection},
+      {"paths", ReadPathsSection},     {"security", ReadSecuritySection}};
   for (const auto& [name, read] : sections) {
     if (const toml::node* node = root.get(name)) {
       const toml::table* table = node->as_table();

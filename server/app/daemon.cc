@@ -17,10 +17,12 @@
 
 #include "common/status_macros.h"
 #include "db/sqlite_job_store.h"
+#include "renderer/glraster/gl_raster_device.h"
 #include "renderer/io/resource_manager.h"
 #include "server/api/auth.h"
 #include "server/api/metrics.h"
 #include "server/api/render_node_service.h"
+#include "server/idle/idle_tester.h"
 #include "server/jobs/job_manager.h"
 #include "server/node/logging.h"
 
@@ -33,6 +35,7 @@ struct Daemon::Impl {
   std::unique_ptr<db::SqliteJobStore> store;
   std::unique_ptr<renderer::ResourceManager> resources;
   std::unique_ptr<JobManager> jobs;
+  std::unique_ptr<IdleTester> idle;  // after jobs: destroyed before them
   std::unique_ptr<Authenticator> auth;
   RpcMetrics rpc_metrics;
   std::unique_ptr<RenderNodeService> service;
@@ -150,9 +153,12 @@ absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) 
   // Converted textures and compiled shaders; safe to delete when the daemon is stopped.
   impl->resources = std::make_unique<renderer::ResourceManager>((state / "cache").string());
   impl->jobs = std::make_unique<JobManager>(*impl->store, *impl->resources, impl->config);
+  impl->idle = std::make_unique<IdleTester>(*impl->store, *impl->jobs, impl->config,
+                                            renderer::MakeGlRasterDevice);
+  impl->jobs->SetWorkArrived([idle = impl->idle.get()] { idle->Preempt(); });
   impl->auth = std::make_unique<Authenticator>(impl->config.auth_tokens);
   AttachJobLogFiles((state / "logs").string(), 8u << 20);  // 8 MiB per job
-  impl->service = std::make_unique<RenderNodeService>(*impl->jobs, *impl->auth,
+  impl->service = std::make_unique<RenderNodeService>(*impl->jobs, *impl->idle, *impl->auth,
                                                       (state / "logs").string(), impl->rpc_metrics);
 
   grpc::EnableDefaultHealthCheckService(true);
@@ -171,10 +177,11 @@ absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) 
                                                " (is another daemon using the port?)"));
   }
   RN_RETURN_IF_ERROR(impl->jobs->Start());
+  impl->idle->Start();
   if (!impl->config.metrics_listen.empty()) {
     Impl* raw = impl.get();
     RN_ASSIGN_OR_RETURN(impl->metrics, MetricsServer::Start(impl->config.metrics_listen, [raw] {
-                          return CollectMetrics(*raw->jobs, raw->rpc_metrics);
+                          return CollectMetrics(*raw->jobs, raw->rpc_metrics, raw->idle.get());
                         }));
     if (!IsLoopbackListen(impl->config.metrics_listen)) {
       ServerLog()->warn("the metrics endpoint {} is unauthenticated and beyond loopback",
@@ -205,6 +212,7 @@ void Daemon::Shutdown() {
   impl_->shut_down = true;
   ServerLog()->info("shutting down: the running frame stops at its next sample pass");
   impl_->metrics.reset();
+  impl_->idle->Shutdown();
   impl_->jobs->Shutdown();
   // Give streams a moment to see the final state, then stop.
   impl_->server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));

@@ -410,6 +410,9 @@ absl::StatusOr<JobSnapshot> JobManager::Submit(const JobRequest& request,
   RN_RETURN_IF_ERROR(store_.InsertJob(job));
   JobsLog()->info("[job {}] queued: {} frames {}-{} {}x{} {} spp", job.id, job.scene_path,
                   job.frame_start, job.frame_end, job.width, job.height, job.samples_per_pixel);
+  if (work_arrived_) {
+    work_arrived_();  // idle-time trials stop for it
+  }
   // The reply describes the job as it was queued, whatever the worker does with it meanwhile.
   JobSnapshot snapshot;
   snapshot.job = job;
@@ -837,6 +840,15 @@ absl::Status JobManager::EstimateTechniques(const renderer::Scene& scene,
     }
   }
   return absl::OkStatus();
+}
+
+absl::StatusOr<renderer::Scene> JobManager::LoadScene(const std::string& scene_path) const {
+  absl::StatusOr<renderer::Scene> scene =
+      validator_.LoadAllowedScene(scene_path, frame_memory_limit_);
+  if (!scene.ok()) {
+    return validator_.ForClient(scene.status());
+  }
+  return scene;
 }
 
 absl::StatusOr<db::CostConstantsRecord> JobManager::GetCostConstants(

@@ -112,6 +112,11 @@ class JobManager {
   absl::StatusOr<BundleInfo> UploadBundle(
       const std::function<absl::StatusOr<bool>(std::string*)>& next);
   const PathPolicy& path_policy() const { return policy_; }
+  // A scene as jobs load it: confined by the path policy, within the node's frame memory.
+  absl::StatusOr<renderer::Scene> LoadScene(const std::string& scene_path) const;
+  // Called (from the submitting thread) after every job is queued: the idle tester's
+  // pre-emption. Set before Start.
+  void SetWorkArrived(std::function<void()> arrived) { work_arrived_ = std::move(arrived); }
 
   // NOT_FOUND for an unknown job or frame, FAILED_PRECONDITION if the frame is not done.
   absl::StatusOr<FramePerformance> GetPerformance(const std::string& job_id, int frame);
@@ -187,6 +192,7 @@ class JobManager {
   std::optional<Running> running_;
   RenderTotals totals_;
   const JobValidator validator_;  // after the members it borrows
+  std::function<void()> work_arrived_;
   std::thread worker_;
 };
 

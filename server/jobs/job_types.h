@@ -37,6 +37,8 @@ struct JobRequest {
   std::string bundle_id;           // an uploaded bundle instead of scene_path
   std::string technique;           // empty: the scene's
   std::vector<std::pair<std::string, std::string>> technique_overrides;  // (object, technique)
+  // The node may test cheaper choices on the job's frames in idle time (server/idle).
+  bool allow_idle_tests = false;
 };
 
 // A job's technique overrides as stored ("OBJECT=NAME" lines) and back. Technique names hold

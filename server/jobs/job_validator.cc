@@ -267,6 +267,7 @@ absl::Status JobValidator::Validate(const JobRequest& r, db::JobRecord* job) con
   }
   job->priority = r.priority;
   job->deadline = r.deadline;
+  job->allow_idle_tests = r.allow_idle_tests;
   RN_RETURN_IF_ERROR(CheckTechniques(r, scene, job));
   RN_RETURN_IF_ERROR(CheckMemory(r, scene, job));
   RN_RETURN_IF_ERROR(CheckRegion(r, job));

@@ -36,6 +36,17 @@ struct CheckpointConfig {
   int interval_seconds = 60;  // 0: checkpoint only when draining or shutting down
 };
 
+// Idle-time trials (server/idle): off unless enabled here or by SetIdlePolicy, and then only on
+// scenes their submitters allow.
+struct IdleConfig {
+  bool enabled = false;
+  int threads = 0;              // trial threads; 0: the node's render cores
+  double tau = 0.05;            // the rel_rmse a cheaper choice may add (or a sample count reach)
+  double min_idle_seconds = 5;  // the node must have been idle this long before a trial starts
+  int frames_per_choice = 3;    // frames of a shot each choice is tried on
+  int reference_factor = 4;     // references render this many times the job's samples
+};
+
 struct NodeConfig {
   std::string listen = kDefaultListen;
   std::string state_dir;   // database, outputs and logs live here
@@ -48,6 +59,7 @@ struct NodeConfig {
   int shutdown_grace_seconds = 60;
   Limits limits;
   CheckpointConfig checkpoint;
+  IdleConfig idle;
   std::vector<std::string> auth_tokens;  // non-empty: every RPC needs one of them
   // TLS: PEM files of the server's certificate chain and key. With a client CA the node asks
   // every client for a certificate signed by it (mutual TLS).

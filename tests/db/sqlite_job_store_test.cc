@@ -374,3 +374,78 @@ TEST(RecordsTest, StatesRoundTrip) {
 
 }  // namespace
 }  // namespace rendernode::db
+
+namespace rendernode::db {
+namespace {
+
+TEST(DecisionRepositoryTest, StoresTrialsDecisionsAndIdlePermissions) {
+  testing::TempDir dir;
+  auto store = SqliteJobStore::Open(dir.File("store.db"));
+  ASSERT_TRUE(store.ok()) << store.status();
+  SqliteJobStore& s = **store;
+  // A job remembers whether its submitter allows idle tests.
+  JobRecord j = MakeJob("j1", 1);
+  j.allow_idle_tests = true;
+  ASSERT_TRUE(s.InsertJob(j).ok());
+  EXPECT_TRUE(s.GetJob("j1")->allow_idle_tests);
+  EXPECT_FALSE(*s.GetIdlePermission("/shows/a/scene.json"));
+  ASSERT_TRUE(s.SetIdlePermission("/shows/a/scene.json", false).ok());
+  EXPECT_EQ(*s.GetIdlePermission("/shows/a/scene.json"), std::optional<bool>(false));
+  ASSERT_TRUE(s.SetIdlePermission("/shows/a/scene.json", true).ok());
+  EXPECT_EQ(*s.GetIdlePermission("/shows/a/scene.json"), std::optional<bool>(true));
+
+  TrialRecord t;
+  t.scene_path = "/shows/a/scene.json";
+  t.job_id = "j1";
+  t.frame = 2;
+  t.kind = "technique";
+  t.target = "floor";
+  t.from_choice = "path";
+  t.to_choice = "irradiance_cache";
+  t.metric = "rel_rmse";
+  t.tau = 0.05;
+  t.error = 0.01;
+  t.target_error = 0.03;
+  t.seconds_saved = 1.5;
+  t.seconds_spent = 4;
+  t.material_hash = "m1";
+  const absl::StatusOr<int64_t> first = s.InsertTrial(t);
+  ASSERT_TRUE(first.ok()) << first.status();
+  t.frame = 3;
+  t.to_choice = "vpl";
+  const absl::StatusOr<int64_t> second = s.InsertTrial(t);
+  ASSERT_TRUE(second.ok());
+  EXPECT_GT(*second, *first);
+  t.scene_path = "/shows/b/scene.json";
+  ASSERT_TRUE(s.InsertTrial(t).ok());
+  EXPECT_EQ(s.ListTrials("", 10)->size(), 3u);
+  const std::vector<TrialRecord> a = *s.ListTrials("/shows/a/scene.json", 10);
+  ASSERT_EQ(a.size(), 2u);
+  EXPECT_EQ(a[0].to_choice, "vpl");  // newest first
+  EXPECT_EQ(a[1].target_error, 0.03);
+  EXPECT_EQ(a[1].material_hash, "m1");
+  EXPECT_EQ(s.TrialsOf("/shows/a/scene.json", "technique", "floor", "vpl")->size(), 1u);
+  EXPECT_EQ(s.CountTrials()->trials, 3);
+  EXPECT_DOUBLE_EQ(s.CountTrials()->seconds, 12);
+
+  DecisionRecord d;
+  d.scene_path = "/shows/a/scene.json";
+  d.kind = "technique";
+  d.target = "floor";
+  d.from_choice = "path";
+  d.decision = "irradiance_cache";
+  d.status = DecisionStatus::kRecommended;
+  d.frames = 2;
+  d.agreeing = 2;
+  ASSERT_TRUE(s.SaveDecision(d).ok());
+  d.status = DecisionStatus::kStale;  // the same key: replaced
+  ASSERT_TRUE(s.SaveDecision(d).ok());
+  const std::vector<DecisionRecord> ds = *s.ListDecisions("/shows/a/scene.json");
+  ASSERT_EQ(ds.size(), 1u);
+  EXPECT_EQ(ds[0].status, DecisionStatus::kStale);
+  EXPECT_EQ(ds[0].agreeing, 2);
+  EXPECT_TRUE(s.ListDecisions("/shows/b/scene.json")->empty());
+}
+
+}  // namespace
+}  // namespace rendernode::db

@@ -1,0 +1,42 @@
+// Decisions from trials: what the trials of one choice (a scene's object moved to a technique,
+// or a frame or region rendered at fewer samples) add up to, and whether a stored decision
+// still holds for the scene as it is now.
+//   - A choice is recommended when every frame tried met tau and it saves time on average,
+//     rejected otherwise (a sample count above the frame's is a finding, not a saving); confidence
+//     is agreeing frames / (frames + 1), so one frame alone is never certain.
+//   - A decision goes stale when what it depends on changed: a technique swap on its object's
+//     material or geometry, every decision on the camera and lights (the visibility hash), a
+//     sample count on any object (samples decisions record hashes over all objects).
+#ifndef RENDERNODE_SERVER_IDLE_DECISIONS_H_
+#define RENDERNODE_SERVER_IDLE_DECISIONS_H_
+
+#include <string>
+#include <vector>
+
+#include "db/records.h"
+#include "renderer/scene/scene.h"
+#include "server/idle/scene_hashes.h"
+
+namespace rendernode::server {
+
+// The trials (of one scene, kind, target and to_choice; any order) folded into a decision:
+// the newest trial of every frame counts.
+db::DecisionRecord Decide(const std::vector<db::TrialRecord>& trials, double now);
+
+// The hashes a trial of `kind` on `target` depends on, for the scene as loaded.
+struct TrialDependencies {
+  std::string object_hash, material_hash, visibility_hash;
+};
+TrialDependencies DependenciesOf(const renderer::Scene& scene,
+                                 const SceneHashes& hashes,
+                                 const std::string& kind,
+                                 const std::string& target);
+
+// Whether `decision` no longer holds for the scene (hashes as now).
+bool IsStale(const db::DecisionRecord& decision,
+             const renderer::Scene& scene,
+             const SceneHashes& hashes);
+
+}  // namespace rendernode::server
+
+#endif  // RENDERNODE_SERVER_IDLE_DECISIONS_H_
