@@ -26,3 +26,7 @@ target_link_libraries(shade_tree PRIVATE rendernode::renderer rendernode::warnin
 add_executable(techniques techniques.cc)
 target_compile_definitions(techniques PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(techniques PRIVATE rendernode::renderer rendernode::warnings)
+
+add_executable(deadline deadline.cc)
+target_compile_definitions(deadline PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(deadline PRIVATE rendernode::server rendernode::warnings absl::strings)

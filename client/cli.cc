@@ -230,6 +230,14 @@ void PrintFrameStats(const v1::Frame& f) {
                     static_cast<long long>(t.pixels()), t.seconds());
       }
     }
+    for (const v1::AppliedDecision& d : f.decisions()) {
+      std::printf("    decision  %s %s: %s -> %s (error %.4f, saves %.0f%%)\n", d.kind().c_str(),
+                  d.target().c_str(), d.from_choice().c_str(), d.to_choice().c_str(), d.error(),
+                  100 * d.saved_fraction());
+    }
+    if (!f.deadline_note().empty()) {
+      std::printf("    %s\n", f.deadline_note().c_str());
+    }
     std::fflush(stdout);  // keep the order with the progress bar on stderr
   } else if (!f.error().empty()) {
     std::printf(": %s\n", f.error().c_str());
@@ -250,6 +258,13 @@ void PrintJob(const v1::Job& job, bool verbose) {
     std::printf("  %s=%s", o.object().c_str(), o.technique().c_str());
   }
   std::printf("\n");
+  if (s.deadline() > 0 || s.allow_idle_tests()) {
+    std::printf(
+        "  %s%s%s\n",
+        s.deadline() > 0 ? absl::StrFormat("deadline %.0f", s.deadline()).c_str() : "",
+        s.max_error() > 0 ? absl::StrFormat(" (max error %.3g)", s.max_error()).c_str() : "",
+        s.allow_idle_tests() ? "  idle tests allowed" : "");
+  }
   std::printf("  output %s\n  progress %d/%d frames (%.1f%%)", s.output_dir().c_str(),
               job.frames_done(), job.frames_total(), job.progress() * 100);
   if (job.state() == v1::JOB_STATE_RUNNING && job.eta_seconds() >= 0) {

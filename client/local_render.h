@@ -31,6 +31,7 @@ struct RenderOptions {
   std::string technique;                                                 // empty: the scene's
   std::vector<std::pair<std::string, std::string>> technique_overrides;  // (object, technique)
   bool allow_idle_tests = false;  // the node may test cheaper choices on the frames when idle
+  double max_error = 0;  // with a deadline: the error a decision applied to meet it may add
 };
 
 // Returns a process exit code (see cli.h).

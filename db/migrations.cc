@@ -224,6 +224,13 @@ CREATE TABLE idle_permissions (
   set_at REAL NOT NULL
 );
 )sql"},
+      {14, "deadline-aware frames: the error a job accepts, the decisions each frame used",
+       R"sql(
+ALTER TABLE jobs ADD COLUMN max_error REAL NOT NULL DEFAULT 0;
+ALTER TABLE frames ADD COLUMN decisions TEXT NOT NULL DEFAULT '';
+ALTER TABLE trials ADD COLUMN frame_seconds REAL NOT NULL DEFAULT 0;
+ALTER TABLE decisions ADD COLUMN saved_fraction REAL NOT NULL DEFAULT 0;
+)sql"},
   };
   return kMigrations;
 }

@@ -46,6 +46,9 @@ struct JobRecord {
   std::string technique_overrides;
   // Whoever submitted the job lets the node test cheaper choices on its frames in idle time.
   bool allow_idle_tests = false;
+  // With a deadline: the most error a decision applied to meet it may add (rel_rmse); 0: each
+  // decision's own threshold.
+  double max_error = 0;
   // Region of each frame to render, half-open; all zero means the whole frame.
   int region_x0 = 0, region_y0 = 0, region_x1 = 0, region_y1 = 0;
   double created_at = 0;
@@ -70,6 +73,9 @@ struct FrameRecord {
   // What each technique rendered: "name pixels seconds" lines (pixel centres it shaded and the
   // render-thread seconds spent in them).
   std::string techniques;
+  // The idle-time decisions applied to meet the job's deadline, one per line
+  // (deadline.h: EncodeApplied), and a last line "deadline: ..." when even they were not enough.
+  std::string decisions;
   std::string error;
   double mean_r = 0, mean_g = 0, mean_b = 0;
 };
@@ -96,7 +102,7 @@ struct PerformanceSummary {
 struct ReferenceFrame {
   std::string job_id;
   int frame = 0;
-  int samples_per_pixel = 0;
+  int samples_per_pixel = 0;  // what the frame was rendered with (a deadline may lower it)
   std::string pi_exr;
   std::string aov_exr;
 };
@@ -151,6 +157,7 @@ struct TrialRecord {
   double target_error = 0;             // inside the target's pixels
   double ssim = 0;                     // whole image
   double seconds_saved = 0;            // per frame, render-thread seconds (may be negative)
+  double frame_seconds = 0;            // the frame's render-thread seconds as the job rendered it
   double seconds_spent = 0;            // what the trial took
   int renders = 1;                     // renders the trial took (sample searches: several)
   std::string method;                  // samples: "closed_form" or "walk"
@@ -170,11 +177,12 @@ struct DecisionRecord {
   std::string kind, target, from_choice, decision;  // decision: the to_choice
   std::string metric;
   double tau = 0;
-  double error = 0;          // worst target error over the frames tried
-  double seconds_saved = 0;  // mean per frame
-  int frames = 0;            // frames tried
-  int agreeing = 0;          // frames within tau
-  double confidence = 0;     // agreeing / (frames + 1): more frames, more trust
+  double error = 0;           // worst target error over the frames tried
+  double seconds_saved = 0;   // mean per frame
+  double saved_fraction = 0;  // of the frame's time: what a frame of another size saves
+  int frames = 0;             // frames tried
+  int agreeing = 0;           // frames within tau
+  double confidence = 0;      // agreeing / (frames + 1): more frames, more trust
   DecisionStatus status = DecisionStatus::kRejected;
   std::string object_hash, material_hash, visibility_hash;
   double updated_at = 0;

@@ -17,7 +17,10 @@ absl::StatusOr<std::optional<ReferenceFrame>> SqliteJobStore::FindReferenceFrame
   std::lock_guard lock(mu_);
   RN_ASSIGN_OR_RETURN(
       Statement s,
-      conn_->Prepare("SELECT j.id, f.frame, j.samples_per_pixel, f.pi_exr, f.aov_exr FROM frames f "
+      // The samples the frame was rendered with (a deadline may have lowered the job's).
+      conn_->Prepare("SELECT j.id, f.frame, CASE WHEN f.samples > 0 THEN f.samples / "
+                     "(j.width * j.height) ELSE j.samples_per_pixel END, f.pi_exr, f.aov_exr "
+                     "FROM frames f "
                      "JOIN jobs j ON j.id = f.job_id WHERE j.scene_hash = ?1 AND j.width = ?2 AND "
                      "j.height = ?3 AND f.state = 'done' AND f.pi_exr != '' AND j.region_x1 = 0 "
                      "AND NOT (f.job_id = ?5 AND f.frame = ?6) "

@@ -12,7 +12,7 @@ namespace {
 constexpr const char* kTrialColumns =
     "id, scene_path, scene_hash, job_id, frame, kind, target, from_choice, to_choice, metric, "
     "tau, error, target_error, ssim, seconds_saved, seconds_spent, renders, method, node, "
-    "object_hash, material_hash, visibility_hash, created_at";
+    "object_hash, material_hash, visibility_hash, created_at, frame_seconds";
 
 TrialRecord ReadTrial(const Statement& s) {
   TrialRecord t;
@@ -39,13 +39,14 @@ TrialRecord ReadTrial(const Statement& s) {
   t.material_hash = s.Text(20);
   t.visibility_hash = s.Text(21);
   t.created_at = s.Double(22);
+  t.frame_seconds = s.Double(23);
   return t;
 }
 
 constexpr const char* kDecisionColumns =
     "scene_path, scene_hash, kind, target, from_choice, decision, metric, tau, error, "
     "seconds_saved, frames, agreeing, confidence, status, object_hash, material_hash, "
-    "visibility_hash, updated_at";
+    "visibility_hash, updated_at, saved_fraction";
 
 DecisionRecord ReadDecision(const Statement& s) {
   DecisionRecord d;
@@ -67,6 +68,7 @@ DecisionRecord ReadDecision(const Statement& s) {
   d.material_hash = s.Text(15);
   d.visibility_hash = s.Text(16);
   d.updated_at = s.Double(17);
+  d.saved_fraction = s.Double(18);
   return d;
 }
 
@@ -74,16 +76,16 @@ DecisionRecord ReadDecision(const Statement& s) {
 
 absl::StatusOr<int64_t> SqliteJobStore::InsertTrial(const TrialRecord& t) {
   std::lock_guard lock(mu_);
-  RN_ASSIGN_OR_RETURN(
-      Statement s,
-      conn_->Prepare(absl::StrCat("INSERT INTO trials (", kTrialColumns,
-                                  ") VALUES (NULL,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")));
+  RN_ASSIGN_OR_RETURN(Statement s,
+                      conn_->Prepare(absl::StrCat(
+                          "INSERT INTO trials (", kTrialColumns,
+                          ") VALUES (NULL,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")));
   s.Bind(1, t.scene_path).Bind(2, t.scene_hash).Bind(3, t.job_id).BindInt(4, t.frame);
   s.Bind(5, t.kind).Bind(6, t.target).Bind(7, t.from_choice).Bind(8, t.to_choice);
   s.Bind(9, t.metric).Bind(10, t.tau).Bind(11, t.error).Bind(12, t.target_error);
   s.Bind(13, t.ssim).Bind(14, t.seconds_saved).Bind(15, t.seconds_spent).BindInt(16, t.renders);
   s.Bind(17, t.method).Bind(18, t.node).Bind(19, t.object_hash).Bind(20, t.material_hash);
-  s.Bind(21, t.visibility_hash).Bind(22, t.created_at);
+  s.Bind(21, t.visibility_hash).Bind(22, t.created_at).Bind(23, t.frame_seconds);
   RN_RETURN_IF_ERROR(s.Run());
   RN_ASSIGN_OR_RETURN(Statement id, conn_->Prepare("SELECT last_insert_rowid()"));
   RN_ASSIGN_OR_RETURN(const bool row, id.Step());
@@ -145,12 +147,13 @@ absl::Status SqliteJobStore::SaveDecision(const DecisionRecord& d) {
   std::lock_guard lock(mu_);
   RN_ASSIGN_OR_RETURN(Statement s, conn_->Prepare(absl::StrCat(
                                        "INSERT OR REPLACE INTO decisions (", kDecisionColumns,
-                                       ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")));
+                                       ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")));
   s.Bind(1, d.scene_path).Bind(2, d.scene_hash).Bind(3, d.kind).Bind(4, d.target);
   s.Bind(5, d.from_choice).Bind(6, d.decision).Bind(7, d.metric).Bind(8, d.tau);
   s.Bind(9, d.error).Bind(10, d.seconds_saved).BindInt(11, d.frames).BindInt(12, d.agreeing);
   s.Bind(13, d.confidence).Bind(14, ToString(d.status)).Bind(15, d.object_hash);
   s.Bind(16, d.material_hash).Bind(17, d.visibility_hash).Bind(18, d.updated_at);
+  s.Bind(19, d.saved_fraction);
   return s.Run();
 }
 

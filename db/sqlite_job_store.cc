@@ -14,16 +14,16 @@ namespace {
 constexpr int64_t kMaxFramesPerJob = 1000000;
 
 // Columns of kJobColumns (ReadJob reads them in order).
-constexpr int kJobColumnCount = 29;
+constexpr int kJobColumnCount = 30;
 constexpr const char* kJobColumns =
     "id, state, name, scene_path, scene_hash, frame_start, frame_end, width, height, "
     "samples_per_pixel, max_depth, seed, filter, output_dir, created_at, started_at, "
     "finished_at, error, subdivision, region_x0, region_y0, region_x1, region_y1, priority, "
-    "deadline, memory_limit_bytes, technique, technique_overrides, allow_idle_tests";
+    "deadline, memory_limit_bytes, technique, technique_overrides, allow_idle_tests, max_error";
 
 constexpr const char* kFrameColumns =
     "job_id, frame, state, started_at, finished_at, render_seconds, samples, rays, beauty_exr, "
-    "beauty_png, aov_exr, error, mean_r, mean_g, mean_b, pi_exr, techniques";
+    "beauty_png, aov_exr, error, mean_r, mean_g, mean_b, pi_exr, techniques, decisions";
 
 JobRecord ReadJob(const Statement& s) {
   JobRecord j;
@@ -56,6 +56,7 @@ JobRecord ReadJob(const Statement& s) {
   j.technique = s.Text(26);
   j.technique_overrides = s.Text(27);
   j.allow_idle_tests = s.Int(28) != 0;
+  j.max_error = s.Double(29);
   return j;
 }
 
@@ -78,6 +79,7 @@ FrameRecord ReadFrame(const Statement& s) {
   f.mean_b = s.Double(14);
   f.pi_exr = s.Text(15);
   f.techniques = s.Text(16);
+  f.decisions = s.Text(17);
   return f;
 }
 
@@ -138,10 +140,10 @@ absl::Status SqliteJobStore::InsertJob(const JobRecord& j) {
   std::lock_guard lock(mu_);
   Transaction tx(*conn_);
   RN_RETURN_IF_ERROR(tx.begin_status());
-  RN_ASSIGN_OR_RETURN(Statement s,
-                      conn_->Prepare(absl::StrCat(
-                          "INSERT INTO jobs (", kJobColumns,
-                          ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")));
+  RN_ASSIGN_OR_RETURN(
+      Statement s, conn_->Prepare(absl::StrCat(
+                       "INSERT INTO jobs (", kJobColumns,
+                       ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")));
   s.Bind(1, j.id).Bind(2, ToString(j.state)).Bind(3, j.name).Bind(4, j.scene_path);
   s.Bind(5, j.scene_hash).BindInt(6, j.frame_start).BindInt(7, j.frame_end).BindInt(8, j.width);
   s.BindInt(9, j.height).BindInt(10, j.samples_per_pixel).BindInt(11, j.max_depth);
@@ -150,7 +152,7 @@ absl::Status SqliteJobStore::InsertJob(const JobRecord& j) {
   s.Bind(19, j.subdivision).BindInt(20, j.region_x0).BindInt(21, j.region_y0);
   s.BindInt(22, j.region_x1).BindInt(23, j.region_y1).BindInt(24, j.priority).Bind(25, j.deadline);
   s.Bind(26, j.memory_limit_bytes).Bind(27, j.technique).Bind(28, j.technique_overrides);
-  s.BindInt(29, j.allow_idle_tests ? 1 : 0);
+  s.BindInt(29, j.allow_idle_tests ? 1 : 0).Bind(30, j.max_error);
   RN_RETURN_IF_ERROR(s.Run());
   RN_ASSIGN_OR_RETURN(Statement row, conn_->Prepare("INSERT INTO frames (job_id, frame, state) "
                                                     "VALUES (?, ?, 'pending')"));
@@ -299,13 +301,13 @@ absl::Status SqliteJobStore::UpdateFrame(const FrameRecord& f) {
       conn_->Prepare("UPDATE frames SET state = ?3, started_at = ?4, finished_at = ?5, "
                      "render_seconds = ?6, samples = ?7, rays = ?8, beauty_exr = ?9, "
                      "beauty_png = ?10, aov_exr = ?11, error = ?12, mean_r = ?13, mean_g = ?14, "
-                     "mean_b = ?15, pi_exr = ?16, techniques = ?17 "
+                     "mean_b = ?15, pi_exr = ?16, techniques = ?17, decisions = ?18 "
                      "WHERE job_id = ?1 AND frame = ?2"));
   s.Bind(1, f.job_id).BindInt(2, f.frame).Bind(3, ToString(f.state)).Bind(4, f.started_at);
   s.Bind(5, f.finished_at).Bind(6, f.render_seconds).Bind(7, f.samples).Bind(8, f.rays);
   s.Bind(9, f.beauty_exr).Bind(10, f.beauty_png).Bind(11, f.aov_exr).Bind(12, f.error);
   s.Bind(13, f.mean_r).Bind(14, f.mean_g).Bind(15, f.mean_b).Bind(16, f.pi_exr);
-  s.Bind(17, f.techniques);
+  s.Bind(17, f.techniques).Bind(18, f.decisions);
   RN_RETURN_IF_ERROR(s.Run());
   if (conn_->Changes() == 0) {
     return absl::NotFoundError(absl::StrCat("no frame ", f.frame, " in job \"", f.job_id, "\""));

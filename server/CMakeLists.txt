@@ -17,13 +17,13 @@ rendernode_folder_library(server prediction
     PUBLIC rendernode::server_bundles rendernode::db rendernode::renderer
     PRIVATE ZLIB::ZLIB)
 rendernode_folder_library(server jobs
-    SOURCES jobs/frame_pipeline.cc jobs/job_manager.cc jobs/job_validator.cc
+    SOURCES jobs/deadline.cc jobs/decisions.cc jobs/frame_pipeline.cc jobs/job_manager.cc
+            jobs/job_validator.cc jobs/scene_hashes.cc
     PUBLIC rendernode::server_prediction)
 # The scheduler's units share their heavy headers (the renderer's, the store's): one unit.
 set_target_properties(rendernode_server_jobs PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
 rendernode_folder_library(server idle
-    SOURCES idle/decisions.cc idle/idle_tester.cc idle/image_metrics.cc idle/sample_search.cc
-            idle/scene_hashes.cc
+    SOURCES idle/idle_tester.cc idle/image_metrics.cc idle/sample_search.cc
     PUBLIC rendernode::server_jobs
     PRIVATE opencv_core opencv_quality TBB::tbb)
 rendernode_folder_library(server api

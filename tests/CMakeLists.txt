@@ -46,7 +46,7 @@ rendernode_add_test(db_tests
 rendernode_add_test(server_tests
   SOURCES server/job_manager_test.cc server/config_file_test.cc server/bundle_store_test.cc
           server/scheduler_test.cc server/node_capacity_test.cc server/technique_costs_test.cc
-          server/idle_logic_test.cc
+          server/idle_logic_test.cc server/deadline_test.cc
   LIBS rendernode::server GTest::gmock PkgConfig::LIBZIP)
 
 # Standard gRPC protocols the tests speak to the daemon (health, reflection).

@@ -71,6 +71,7 @@ v1::SubmitJobRequest SubmitRequest(const RenderOptions& o) {
     t->set_technique(technique);
   }
   request.set_allow_idle_tests(o.allow_idle_tests);
+  request.set_max_error(o.max_error);
   return request;
 }
 
@@ -140,6 +141,10 @@ class RenderCommand final : public Command {
                      "Technique for the frame (NAME: path, vpl, irradiance_cache, vrl, raster, "
                      "raster+irradiance_cache, raster+vpl) or for one object "
                      "(OBJECT=NAME), repeatable; later ones win (default: the scene's)");
+    cmd_->add_option("--max-error", o_.max_error,
+                     "With --deadline: the most error (rel_rmse) an idle-time decision applied to "
+                     "meet it may add (default: the decision's own threshold)")
+        ->check(CLI::Range(0.0, 9.99));
     cmd_->add_flag("--allow-idle-tests", o_.allow_idle_tests,
                    "Let the node test cheaper techniques and sample counts on these frames when "
                    "it is idle (rendernode decisions shows what it found)");

@@ -20,6 +20,7 @@
 #include "common/status_macros.h"
 #include "server/api/rpc_guard.h"
 #include "server/bundles/output_dir.h"
+#include "server/jobs/deadline.h"
 #include "server/node/host_info.h"
 #include "server/node/logging.h"
 
@@ -170,6 +171,7 @@ void ToProto(const JobSnapshot& snap, v1::Job* job) {
   s->set_memory_limit_mb(r.memory_limit_bytes >> 20);
   s->set_technique(r.technique);
   s->set_allow_idle_tests(r.allow_idle_tests);
+  s->set_max_error(r.max_error);
   for (const auto& [object, technique] : DecodeTechniqueOverrides(r.technique_overrides)) {
     v1::TechniqueOverride* o = s->add_technique_overrides();
     o->set_object(object);
@@ -224,6 +226,18 @@ void ToProto(const JobSnapshot& snap, v1::Job* job) {
         t->set_pixels(pixels);
         t->set_seconds(seconds);
       }
+    }
+    for (const db::DecisionRecord& d : DecodeApplied(f.decisions)) {
+      v1::AppliedDecision* a = frame->add_decisions();
+      a->set_kind(d.kind);
+      a->set_target(d.target);
+      a->set_from_choice(d.from_choice);
+      a->set_to_choice(d.decision);
+      a->set_error(d.error);
+      a->set_saved_fraction(d.saved_fraction);
+    }
+    if (const size_t note = f.decisions.find("deadline: "); note != std::string::npos) {
+      frame->set_deadline_note(f.decisions.substr(note, f.decisions.find('\n', note) - note));
     }
     frame->set_error(f.error);
     frame->set_mean_r(f.mean_r);
@@ -317,6 +331,7 @@ grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
       r.technique_overrides.emplace_back(o.object(), o.technique());
     }
     r.allow_idle_tests = request->allow_idle_tests();
+    r.max_error = request->max_error();
     absl::StatusOr<JobSnapshot> snap =
         jobs_.Submit(r, [context] { return context->IsCancelled(); });
     if (!snap.ok()) {

@@ -23,12 +23,12 @@
 #include "renderer/io/image_io.h"
 #include "renderer/techniques/technique_registry.h"
 #include "server/bundles/output_dir.h"
-#include "server/idle/decisions.h"
 #include "server/idle/image_metrics.h"
 #include "server/idle/sample_search.h"
-#include "server/idle/scene_hashes.h"
+#include "server/jobs/decisions.h"
 #include "server/jobs/frame_pipeline.h"
 #include "server/jobs/job_manager.h"
+#include "server/jobs/scene_hashes.h"
 #include "server/node/host_info.h"
 #include "server/node/logging.h"
 #include "server/prediction/technique_costs.h"
@@ -712,10 +712,31 @@ absl::Status IdleTester::RunTrial(Worker& worker, Planned& trial) {
   return StoreTrials(scene, trial.Describe(), &records);
 }
 
+absl::StatusOr<double> IdleTester::ControlSeconds(TrialFrame& f) {
+  const std::string key = absl::StrCat(f.base.job_id, "|", f.base.frame);
+  {
+    std::lock_guard lock(mu_);
+    if (const auto it = control_.find(key); it != control_.end()) {
+      return it->second;
+    }
+  }
+  const auto start = std::chrono::steady_clock::now();
+  RN_RETURN_IF_ERROR(f.render(f.settings, nullptr).status());
+  const double seconds = Seconds(start);
+  std::lock_guard lock(mu_);
+  control_[key] = seconds;
+  return seconds;
+}
+
 absl::StatusOr<std::vector<db::TrialRecord>> IdleTester::SwapTrial(TrialFrame& f, Planned& trial) {
+  // The frame as the job asked it, rendered as the trial is (one thread, idle priority): what
+  // the swap's time is compared with, everything per frame (a technique's setup) included.
+  RN_ASSIGN_OR_RETURN(const double control, ControlSeconds(f));
   renderer::RenderSettings s = f.settings;
   s.technique_overrides.emplace_back(trial.object, trial.to);
+  const auto start = std::chrono::steady_clock::now();
   RN_ASSIGN_OR_RETURN(const renderer::FrameResult r, f.render(s, &trial.resume));
+  const double seconds = Seconds(start);
   const PixelMask mask = ObjectMask(f.data.ids, trial.object_id);
   db::TrialRecord t = f.base;
   t.kind = "technique";
@@ -726,9 +747,8 @@ absl::StatusOr<std::vector<db::TrialRecord>> IdleTester::SwapTrial(TrialFrame& f
   t.target_error = Excess(RelRmse(r.images.beauty, f.reference, mask),
                           RelRmse(f.data.beauty, f.reference, mask));
   t.ssim = Ssim(r.images.beauty, f.reference, f.data.width, f.data.height);
-  t.seconds_saved = f.data.time.empty() || r.performance.empty()
-                        ? 0
-                        : Sum(f.data.time) - Sum(r.performance[renderer::PiChannel::kTime]);
+  t.frame_seconds = control;
+  t.seconds_saved = control - seconds;
   return std::vector<db::TrialRecord>{t};
 }
 
@@ -760,7 +780,7 @@ absl::StatusOr<std::vector<db::TrialRecord>> IdleTester::SampleTrials(TrialFrame
   const double closed_seconds = Seconds(start);
   const auto walk_start = std::chrono::steady_clock::now();
   RN_ASSIGN_OR_RETURN(const SearchResult walk, HalvingWalk(n, tau, limits, error_of));
-  const double frame_seconds = f.data.time.empty() ? 0 : Sum(f.data.time);
+  RN_ASSIGN_OR_RETURN(const double frame_seconds, ControlSeconds(f));
   const std::string target = absl::StrCat("frame ", f.base.frame);
   const auto record = [&](const SearchResult& r, const std::string& method, double spent) {
     db::TrialRecord s = f.base;
@@ -772,6 +792,7 @@ absl::StatusOr<std::vector<db::TrialRecord>> IdleTester::SampleTrials(TrialFrame
     s.renders = r.renders + (method == "closed_form" ? 1 : 0);  // the halves are two renders
     s.error = s.target_error = r.error;
     s.seconds_saved = frame_seconds * (1 - static_cast<double>(r.samples) / n);
+    s.frame_seconds = frame_seconds;
     s.seconds_spent = spent;
     return s;
   };
@@ -795,7 +816,9 @@ absl::StatusOr<std::vector<db::TrialRecord>> IdleTester::SampleTrials(TrialFrame
     s.method = "closed_form";
     s.renders = 0;  // from the halves already rendered
     s.error = s.target_error = er * std::sqrt(static_cast<double>(n) / nr);
-    s.seconds_saved = Sum(f.data.time, mask) * (1 - static_cast<double>(nr) / n);
+    // The region's share of the frame, by its performance image.
+    s.frame_seconds = frame_seconds * Sum(f.data.time, mask) / std::max(1e-12, Sum(f.data.time));
+    s.seconds_saved = s.frame_seconds * (1 - static_cast<double>(nr) / n);
     records.push_back(s);
   }
   return records;

@@ -109,6 +109,9 @@ class IdleTester {
   absl::Status RunTrial(Worker& worker, Planned& trial);
   absl::StatusOr<std::vector<db::TrialRecord>> SwapTrial(TrialFrame& frame, Planned& trial);
   absl::StatusOr<std::vector<db::TrialRecord>> SampleTrials(TrialFrame& frame);
+  // Seconds of the frame rendered as the job asked it, by a trial thread (measured once per
+  // frame while the daemon runs).
+  absl::StatusOr<double> ControlSeconds(TrialFrame& frame);
   // Stores the trials with what they depend on, and the decisions they change.
   absl::Status StoreTrials(const renderer::Scene& scene,
                            const std::string& what,
@@ -133,7 +136,8 @@ class IdleTester {
   int64_t trials_this_run_ = 0;
   double seconds_this_run_ = 0;
   bool planned_once_ = false;
-  std::set<std::string> failed_;  // trials that failed (Key), not planned again
+  std::set<std::string> failed_;           // trials that failed (Key), not planned again
+  std::map<std::string, double> control_;  // ControlSeconds by "job|frame"
   std::vector<std::unique_ptr<Worker>> workers_;
   std::thread dispatcher_;
 };

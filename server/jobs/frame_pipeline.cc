@@ -18,6 +18,9 @@
 #include "renderer/io/image_io.h"
 #include "server/bundles/output_dir.h"
 #include "server/bundles/path_policy.h"
+#include "server/jobs/deadline.h"
+#include "server/jobs/decisions.h"
+#include "server/jobs/scene_hashes.h"
 #include "server/node/host_info.h"
 #include "server/node/logging.h"
 #include "server/node/node_config.h"
@@ -33,11 +36,13 @@ double Now() {
 }
 
 // Everything a frame's pixels depend on: a checkpoint written under another key is not used.
-std::string CheckpointKey(const db::JobRecord& job, int frame) {
+// What a checkpoint must match: the job's settings and the decisions the frame applied.
+std::string CheckpointKey(const db::JobRecord& job, int frame, const std::string& decisions) {
   return absl::StrCat("job ", job.id, " frame ", frame, " scene ", job.scene_hash, " ", job.width,
                       "x", job.height, " spp ", job.samples_per_pixel, " depth ", job.max_depth,
                       " seed ", job.seed, " filter ", job.filter, " region ", job.region_x0, ",",
-                      job.region_y0, ",", job.region_x1, ",", job.region_y1);
+                      job.region_y0, ",", job.region_x1, ",", job.region_y1,
+                      decisions.empty() ? "" : " decisions ", decisions);
 }
 
 // Forwards renderer progress to the host (called from render threads). Also checkpoints the
@@ -150,9 +155,16 @@ class RenderPipeline final : public FramePipeline {
 
  private:
   // The checkpoint to continue from, if a usable one exists (an unusable one is removed).
+  // A job with a deadline: the decisions that make the frames left fit (the frame's stored
+  // ones when it ran before), applied to `settings` and recorded in `frame`.
+  void PlanForDeadline(const FrameTask& task,
+                       FrameHost& host,
+                       db::FrameRecord* frame,
+                       renderer::RenderSettings* settings);
   std::optional<renderer::Accumulation> Resume(const db::JobRecord& job,
                                                int frame,
-                                               const std::string& path);
+                                               const std::string& path,
+                                               const std::string& key);
   // Opens the job's output directory (checked now, when it is written) and sweeps what a crash
   // left of this frame's files there.
   absl::StatusOr<FrameOutputs> OpenOutputs(const db::JobRecord& job, int frame);
@@ -189,9 +201,9 @@ void RenderPipeline::Store(const db::JobRecord& job, const db::FrameRecord& fram
 
 std::optional<renderer::Accumulation> RenderPipeline::Resume(const db::JobRecord& job,
                                                              int frame,
-                                                             const std::string& path) {
-  absl::StatusOr<renderer::Accumulation> saved =
-      renderer::ReadCheckpoint(path, CheckpointKey(job, frame));
+                                                             const std::string& path,
+                                                             const std::string& key) {
+  absl::StatusOr<renderer::Accumulation> saved = renderer::ReadCheckpoint(path, key);
   if (saved.ok()) {
     JobsLog()->info("[job {}] frame {} resumes from its checkpoint at {} of {} samples per pixel",
                     job.id, frame, saved->samples_done, job.samples_per_pixel);
@@ -327,6 +339,66 @@ void RenderPipeline::Learn(const FrameTask& task,
   }
 }
 
+void RenderPipeline::PlanForDeadline(const FrameTask& task,
+                                     FrameHost& host,
+                                     db::FrameRecord* frame,
+                                     renderer::RenderSettings* settings) {
+  const db::JobRecord& job = task.job;
+  if (!frame->decisions.empty()) {
+    ApplyDecisions(DecodeApplied(frame->decisions), settings);  // as the frame started
+    return;
+  }
+  const absl::StatusOr<CostPrediction> prediction =
+      estimator_.PredictFrame(task.scene, frame->frame, *settings, PredictionUse::kTileOrder);
+  absl::StatusOr<std::vector<db::FrameRecord>> frames = store_.ListFrames(job.id);
+  if (!prediction.ok() || !frames.ok()) {
+    JobsLog()->warn("[job {}] frame {}: no prediction to plan the deadline by", job.id,
+                    frame->frame);
+    return;
+  }
+  const int frames_left =
+      static_cast<int>(std::count_if(frames->begin(), frames->end(), [](const db::FrameRecord& f) {
+        return f.state == db::FrameState::kPending || f.state == db::FrameState::kRunning;
+      }));
+  const int threads = host.PassThreads() > 0 ? host.PassThreads() : HardwareCores();
+  const double budget = std::max(0.0, job.deadline - Now()) * threads;
+  const double frame_seconds = renderer::Summarize(*prediction->cost_map).sum;
+  std::vector<db::DecisionRecord> valid;
+  if (frame_seconds * frames_left > budget) {
+    const SceneHashes hashes = HashScene(task.scene);
+    for (db::DecisionRecord& d :
+         store_.ListDecisions(job.scene_path).value_or(std::vector<db::DecisionRecord>{})) {
+      if (d.status == db::DecisionStatus::kRecommended && !IsStale(d, task.scene, hashes)) {
+        valid.push_back(std::move(d));
+      }
+    }
+  }
+  const DeadlinePlan plan =
+      PlanDeadline(frame_seconds, frames_left, budget, frame->frame, job.max_error, valid);
+  if (!plan.at_risk) {
+    return;
+  }
+  frame->decisions = EncodeApplied(plan);
+  std::string names;
+  for (const db::DecisionRecord& d : plan.applied) {
+    absl::StrAppend(&names, names.empty() ? "" : ", ", d.target, " ", d.from_choice, " -> ",
+                    d.decision);
+  }
+  JobsLog()->info(
+      "[job {}] frame {}: the deadline is at risk ({:.1f} s of rendering for {} frames, {:.1f} s "
+      "left): {} decision(s) applied{}{}",
+      job.id, frame->frame, plan.predicted_seconds, frames_left, plan.budget_seconds,
+      plan.applied.size(), names.empty() ? "" : ": ", names);
+  if (!plan.met) {
+    JobsLog()->warn(
+        "[job {}] frame {}: the deadline cannot be met even so ({:.1f} s of rendering predicted, "
+        "{:.1f} s left); rendering the best it can",
+        job.id, frame->frame, plan.planned_seconds, plan.budget_seconds);
+  }
+  ApplyDecisions(plan.applied, settings);
+  Store(job, *frame);
+}
+
 db::FrameRecord RenderPipeline::Run(const FrameTask& task, FrameHost& host) {
   const db::JobRecord& job = task.job;
   db::FrameRecord frame = task.frame;
@@ -342,8 +414,12 @@ db::FrameRecord RenderPipeline::Run(const FrameTask& task, FrameHost& host) {
   host.Changed();
   renderer::RenderSettings settings = SettingsFor(job, task.scene.settings);
   settings.samples_per_pass = config_.checkpoint.samples_per_pass;
+  if (job.deadline > 0) {
+    PlanForDeadline(task, host, &frame, &settings);
+  }
   const std::string checkpoint = CheckpointPath(config_.state_dir, job.id, frame.frame);
-  std::optional<renderer::Accumulation> resume = Resume(job, frame.frame, checkpoint);
+  const std::string key = CheckpointKey(job, frame.frame, frame.decisions);
+  std::optional<renderer::Accumulation> resume = Resume(job, frame.frame, checkpoint, key);
   absl::StatusOr<FrameOutputs> outputs = OpenOutputs(job, frame.frame);
   if (!outputs.ok()) {
     frame.state = db::FrameState::kFailed;
@@ -356,8 +432,8 @@ db::FrameRecord RenderPipeline::Run(const FrameTask& task, FrameHost& host) {
   const int64_t memory_limit =
       job.memory_limit_bytes > 0 ? job.memory_limit_bytes : frame_memory_limit_;
   host.ReportEstimate(renderer::EstimateFrameMemory(task.scene, settings));
-  FrameProgress progress(host, job.id, checkpoint, CheckpointKey(job, frame.frame),
-                         config_.checkpoint.interval_seconds, memory_limit, task.cancel);
+  FrameProgress progress(host, job.id, checkpoint, key, config_.checkpoint.interval_seconds,
+                         memory_limit, task.cancel);
   Predict(task, &settings);
   absl::StatusOr<renderer::FrameResult> result = renderer_.RenderFrame(
       task.scene, frame.frame, settings, &progress, task.cancel, resume ? &*resume : nullptr);

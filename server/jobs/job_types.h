@@ -39,6 +39,7 @@ struct JobRequest {
   std::vector<std::pair<std::string, std::string>> technique_overrides;  // (object, technique)
   // The node may test cheaper choices on the job's frames in idle time (server/idle).
   bool allow_idle_tests = false;
+  double max_error = 0;  // with a deadline: the error a decision applied to meet it may add
 };
 
 // A job's technique overrides as stored ("OBJECT=NAME" lines) and back. Technique names hold

@@ -268,6 +268,11 @@ absl::Status JobValidator::Validate(const JobRequest& r, db::JobRecord* job) con
   job->priority = r.priority;
   job->deadline = r.deadline;
   job->allow_idle_tests = r.allow_idle_tests;
+  if (!(r.max_error >= 0 && r.max_error < 10)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("max_error must be in [0, 10) (a rel_rmse), got ", r.max_error));
+  }
+  job->max_error = r.max_error;
   RN_RETURN_IF_ERROR(CheckTechniques(r, scene, job));
   RN_RETURN_IF_ERROR(CheckMemory(r, scene, job));
   RN_RETURN_IF_ERROR(CheckRegion(r, job));

@@ -91,6 +91,21 @@ TEST_F(IdleTest, FinishedFramesAreTestedInIdleTimeAndJobsPreemptTheTrials) {
   ASSERT_EQ(Cli("idle status", &out), 0) << out;
   std::printf("%s", out.c_str());  // the measured pre-emption latency, for the log
 
+  // A job that cannot meet its deadline says so per frame (`rendernode job`).
+  const double soon =
+      std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count() +
+      0.01;
+  ASSERT_EQ(Cli("render " + scene + " --spp 4 --resolution 32x32 --max-error 0.05 --deadline " +
+                    std::to_string(soon),
+                &out),
+            0)
+      << out;
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(out, m, std::regex("job ([0-9a-f]+) succeeded"))) << out;
+  ASSERT_EQ(Cli("job " + m[1].str(), &out), 0) << out;
+  EXPECT_THAT(out, HasSubstr("(max error 0.05)"));
+  EXPECT_THAT(out, HasSubstr("deadline: cannot be met even with"));
+
   // Turned off, nothing runs; a denied scene's planned trials go.
   ASSERT_EQ(Cli("idle deny " + scene, &out), 0) << out;
   ASSERT_EQ(Cli("idle off", &out), 0) << out;

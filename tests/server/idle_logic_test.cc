@@ -7,10 +7,10 @@
 
 #include "renderer/io/resource_manager.h"
 #include "renderer/io/scene_loader.h"
-#include "server/idle/decisions.h"
 #include "server/idle/image_metrics.h"
 #include "server/idle/sample_search.h"
-#include "server/idle/scene_hashes.h"
+#include "server/jobs/decisions.h"
+#include "server/jobs/scene_hashes.h"
 #include "tests/test_util.h"
 
 namespace rendernode::server {

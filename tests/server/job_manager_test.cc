@@ -15,6 +15,8 @@
 #include "renderer/io/image_io.h"
 #include "renderer/io/resource_manager.h"
 #include "renderer/io/scene_loader.h"
+#include "server/jobs/decisions.h"
+#include "server/jobs/scene_hashes.h"
 #include "server/node/host_info.h"
 #include "server/prediction/technique_costs.h"
 #include "tests/server/job_test_util.h"
@@ -170,6 +172,59 @@ TEST_F(JobManagerTest, WarmPredictionsFollowAChangeOfTechnique) {
         << "pixel " << i;
   }
   EXPECT_GT(floor_pixels, 24 * 24 / 20);
+}
+
+TEST_F(JobManagerTest, DeadlineJobsApplyRecommendedDecisionsThatStillHold) {
+  const JobSnapshot first = WaitForEnd(jobs_->Submit(Small())->job.id);
+  ASSERT_EQ(first.job.state, db::JobState::kSucceeded) << first.job.error;
+  absl::StatusOr<renderer::Scene> scene =
+      renderer::LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources_);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  const SceneHashes hashes = HashScene(*scene);
+  const auto save = [&](const std::string& kind, const std::string& target, const std::string& from,
+                        const std::string& to, double fraction) {
+    db::DecisionRecord d;
+    d.scene_path = first.job.scene_path;
+    d.kind = kind;
+    d.target = target;
+    d.from_choice = from;
+    d.decision = to;
+    d.tau = 0.05;
+    d.error = 0.01;
+    d.saved_fraction = fraction;
+    d.frames = d.agreeing = 2;
+    d.status = db::DecisionStatus::kRecommended;
+    const TrialDependencies deps = DependenciesOf(*scene, hashes, kind, target);
+    d.object_hash = deps.object_hash;
+    d.material_hash = deps.material_hash;
+    d.visibility_hash = deps.visibility_hash;
+    return d;
+  };
+  ASSERT_TRUE(store_->SaveDecision(save("samples", "frame 1", "2", "1", 0.5)).ok());
+  ASSERT_TRUE(
+      store_->SaveDecision(save("technique", "floor", "path", "irradiance_cache", 0.1)).ok());
+  db::DecisionRecord stale = save("technique", "ceiling", "path", "vpl", 0.2);
+  stale.material_hash = "from an older material";
+  ASSERT_TRUE(store_->SaveDecision(stale).ok());
+  // A deadline nothing can meet: every valid decision is applied, and the frame says so.
+  JobRequest r = Small();
+  r.deadline =
+      std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count() +
+      1e-3;
+  const JobSnapshot done = WaitForEnd(jobs_->Submit(r)->job.id);
+  ASSERT_EQ(done.job.state, db::JobState::kSucceeded) << done.job.error;
+  ASSERT_EQ(done.frames.size(), 1u);
+  const db::FrameRecord& f = done.frames[0];
+  EXPECT_EQ(f.samples, 24 * 24 * 1);  // 2 -> 1 samples per pixel
+  EXPECT_THAT(f.decisions, HasSubstr("samples\tframe 1\t2\t1"));
+  EXPECT_THAT(f.decisions, HasSubstr("technique\tfloor\tpath\tirradiance_cache"));
+  EXPECT_THAT(f.decisions, ::testing::Not(HasSubstr("ceiling")));  // stale: its material changed
+  EXPECT_THAT(f.decisions, HasSubstr("deadline: cannot be met even with 2 decision(s)"));
+  EXPECT_THAT(f.techniques, HasSubstr("irradiance_cache"));
+  // Without a deadline nothing is applied.
+  const JobSnapshot plain = WaitForEnd(jobs_->Submit(Small())->job.id);
+  EXPECT_EQ(plain.frames[0].samples, 24 * 24 * 2);
+  EXPECT_EQ(plain.frames[0].decisions, "");
 }
 
 TEST_F(JobManagerTest, HalfWrittenCacheFilesAreSweptAtStart) {

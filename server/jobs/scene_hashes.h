@@ -4,8 +4,8 @@
 // (camera and lights). Editing one object's material changes that object's material hash only,
 // so the other objects' decisions survive; moving the camera or a light changes the
 // visibility hash, which every decision depends on.
-#ifndef RENDERNODE_SERVER_IDLE_SCENE_HASHES_H_
-#define RENDERNODE_SERVER_IDLE_SCENE_HASHES_H_
+#ifndef RENDERNODE_SERVER_JOBS_SCENE_HASHES_H_
+#define RENDERNODE_SERVER_JOBS_SCENE_HASHES_H_
 
 #include <string>
 #include <vector>
@@ -27,4 +27,4 @@ SceneHashes HashScene(const renderer::Scene& scene);
 
 }  // namespace rendernode::server
 
-#endif  // RENDERNODE_SERVER_IDLE_SCENE_HASHES_H_
+#endif  // RENDERNODE_SERVER_JOBS_SCENE_HASHES_H_

@@ -1,4 +1,4 @@
-#include "server/idle/decisions.h"
+#include "server/jobs/decisions.h"
 
 #include <algorithm>
 #include <map>
@@ -22,12 +22,13 @@ db::DecisionRecord Decide(const std::vector<db::TrialRecord>& trials, double now
     }
   }
   const db::TrialRecord* last = nullptr;
-  double saved = 0;
+  double saved = 0, frame_seconds = 0;
   for (const auto& [key, t] : newest) {
     ++d.frames;
     d.agreeing += t->target_error <= t->tau ? 1 : 0;
     d.error = std::max(d.error, t->target_error);
     saved += t->seconds_saved;
+    frame_seconds += t->frame_seconds;
     if (last == nullptr || t->id > last->id) {
       last = t;
     }
@@ -41,6 +42,7 @@ db::DecisionRecord Decide(const std::vector<db::TrialRecord>& trials, double now
   d.metric = last->metric;
   d.tau = last->tau;
   d.seconds_saved = saved / d.frames;
+  d.saved_fraction = frame_seconds > 0 ? saved / frame_seconds : 0;
   d.confidence = static_cast<double>(d.agreeing) / (d.frames + 1);
   // Safe on every frame tried, and cheaper.
   d.status = d.agreeing == d.frames && d.seconds_saved > 0 ? db::DecisionStatus::kRecommended

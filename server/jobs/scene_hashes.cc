@@ -1,4 +1,4 @@
-#include "server/idle/scene_hashes.h"
+#include "server/jobs/scene_hashes.h"
 
 #include <cstring>
 

@@ -7,15 +7,15 @@
 //   - A decision goes stale when what it depends on changed: a technique swap on its object's
 //     material or geometry, every decision on the camera and lights (the visibility hash), a
 //     sample count on any object (samples decisions record hashes over all objects).
-#ifndef RENDERNODE_SERVER_IDLE_DECISIONS_H_
-#define RENDERNODE_SERVER_IDLE_DECISIONS_H_
+#ifndef RENDERNODE_SERVER_JOBS_DECISIONS_H_
+#define RENDERNODE_SERVER_JOBS_DECISIONS_H_
 
 #include <string>
 #include <vector>
 
 #include "db/records.h"
 #include "renderer/scene/scene.h"
-#include "server/idle/scene_hashes.h"
+#include "server/jobs/scene_hashes.h"
 
 namespace rendernode::server {
 
@@ -39,4 +39,4 @@ bool IsStale(const db::DecisionRecord& decision,
 
 }  // namespace rendernode::server
 
-#endif  // RENDERNODE_SERVER_IDLE_DECISIONS_H_
+#endif  // RENDERNODE_SERVER_JOBS_DECISIONS_H_

@@ -1,0 +1,55 @@
+// Deadline-aware frames: before each frame of a job with a deadline, the predicted time of
+// the frames left against the time left. When they do not fit, the scene's recommended,
+// still-valid idle-time decisions (decisions.h) are applied in order of least error per second
+// saved, each within the job's max_error (0: the decision's own tau), until the prediction
+// fits; when even all of them are not enough the plan says so, and the frame renders with all
+// of them (the best the node can do).
+//
+// Time is counted in render-thread seconds: the cost model's prediction of the frame times the
+// frames left, against the wall seconds left times the render threads. A technique decision
+// sheds its measured share of the frame's time (savings of several objects add); a sample
+// decision scales the samples per pixel by its ratio (to / from), taken from the tested frame
+// nearest to this one, and scales what is left. Region sample decisions are not applied: a
+// frame has one sample count.
+#ifndef RENDERNODE_SERVER_JOBS_DEADLINE_H_
+#define RENDERNODE_SERVER_JOBS_DEADLINE_H_
+
+#include <string>
+#include <vector>
+
+#include "db/records.h"
+#include "renderer/scene/render_settings.h"
+
+namespace rendernode::server {
+
+struct DeadlinePlan {
+  bool at_risk = false;          // the frames left do not fit without decisions
+  bool met = true;               // they fit with `applied`
+  double predicted_seconds = 0;  // render-thread seconds of the frames left, as asked
+  double planned_seconds = 0;    // with `applied`
+  double budget_seconds = 0;     // wall seconds left x render threads
+  std::vector<db::DecisionRecord> applied;
+};
+
+// `frame_seconds`: the predicted render-thread seconds of one frame as the job asks it.
+DeadlinePlan PlanDeadline(double frame_seconds,
+                          int frames_left,
+                          double budget_seconds,
+                          int frame,
+                          double max_error,
+                          const std::vector<db::DecisionRecord>& recommended);
+
+// The job's settings with the decisions applied: per-object technique overrides, and the
+// samples per pixel scaled by a sample decision's ratio (at least 1).
+void ApplyDecisions(const std::vector<db::DecisionRecord>& applied,
+                    renderer::RenderSettings* settings);
+
+// FrameRecord::decisions: one tab-separated line per decision (kind, target, from, to, error,
+// saved fraction), then "deadline: ..." when the plan was not met. Decode reads the decisions
+// back (a resumed frame renders as it started).
+std::string EncodeApplied(const DeadlinePlan& plan);
+std::vector<db::DecisionRecord> DecodeApplied(const std::string& text);
+
+}  // namespace rendernode::server
+
+#endif  // RENDERNODE_SERVER_JOBS_DEADLINE_H_
