@@ -30,3 +30,8 @@ target_link_libraries(techniques PRIVATE rendernode::renderer rendernode::warnin
 add_executable(deadline deadline.cc)
 target_compile_definitions(deadline PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(deadline PRIVATE rendernode::server rendernode::warnings absl::strings)
+
+add_executable(cold_probe cold_probe.cc)
+target_compile_definitions(cold_probe PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(cold_probe PRIVATE rendernode::renderer rendernode::renderer_glraster
+                                         rendernode::warnings)

@@ -6,7 +6,10 @@
 //      time: met or missed and by how much, each frame's error against the full-quality frame,
 //      the decisions each frame used;
 //   4. the same with the scene at another path (no stored decisions), for comparison.
-// Usage: deadline [--frames N] [--size WxH] [--spp N] [--fraction F] [--tau T]
+//   5. pre-emption: with trials running on that second job's frames, --preemptions (20) tiny
+//      jobs are submitted one after another; the latency from each submission to every trial
+//      thread stopped is reported (target: p99 <= 1 s).
+// Usage: deadline [--frames N] [--size WxH] [--spp N] [--fraction F] [--tau T] [--preemptions N]
 #include "server/jobs/deadline.h"
 
 #include <chrono>
@@ -124,6 +127,7 @@ void Report(const char* label,
 int main(int argc, char** argv) {
   int frames = 4, width = 160, height = 90, spp = 32;
   double fraction = 0.5, tau = 0.05;
+  int preemptions = 20;
   for (int i = 1; i + 1 < argc; ++i) {
     if (!std::strcmp(argv[i], "--frames")) {
       frames = std::atoi(argv[++i]);
@@ -135,6 +139,8 @@ int main(int argc, char** argv) {
       fraction = std::atof(argv[++i]);
     } else if (!std::strcmp(argv[i], "--tau")) {
       tau = std::atof(argv[++i]);
+    } else if (!std::strcmp(argv[i], "--preemptions")) {
+      preemptions = std::atoi(argv[++i]);
     }
   }
   const fs::path dir = fs::temp_directory_path() / absl::StrCat("rendernode-deadline-", getpid());
@@ -237,8 +243,32 @@ int main(int argc, char** argv) {
   Report("with decisions", RenderWithDeadline(jobs, r, budget), quality, reference, tau);
   rs::JobRequest elsewhere = r;
   elsewhere.scene_path = (dir / "elsewhere" / "scene.json").string();
+  elsewhere.allow_idle_tests = true;  // trials for the pre-emption measurement
   Report("without decisions (same scene at another path)",
          RenderWithDeadline(jobs, elsewhere, budget), quality, reference, tau);
+
+  rs::JobRequest tiny = r;
+  tiny.width = tiny.height = 16;
+  tiny.samples_per_pixel = 1;
+  tiny.frame_end = 1;
+  tiny.allow_idle_tests = false;
+  int done = 0;
+  for (int k = 0; k < preemptions; ++k) {
+    const double wait = Now();
+    while (idle.Status().running.empty() && Now() - wait < 60) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    if (idle.Status().running.empty()) {
+      break;  // nothing left to pre-empt
+    }
+    WaitForEnd(jobs, jobs.Submit(tiny)->job.id);
+    ++done;
+  }
+  const rs::IdleStatus p = idle.Status();
+  std::printf(
+      "\npre-emption: %d jobs submitted while trials ran, %lld pre-emptions; latency "
+      "p50 %.3f s, p99 %.3f s, max %.3f s (target p99 <= 1 s)\n",
+      done, static_cast<long long>(p.preemptions), p.preempt_p50, p.preempt_p99, p.preempt_max);
   idle.Shutdown();
   jobs.Shutdown();
   std::error_code ec;

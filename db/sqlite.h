@@ -8,6 +8,7 @@
 #include <string>
 #include <string_view>
 #include <unordered_map>
+#include <vector>
 
 #include <absl/status/status.h>
 #include <absl/status/statusor.h>
@@ -67,6 +68,22 @@ class Statement {
   // true if a row is available, false when done.
   absl::StatusOr<bool> Step();
   absl::Status Run();  // steps to completion
+
+  // Steps to completion, turning every row into a T with `read`.
+  template <typename T, typename Read>
+  absl::StatusOr<std::vector<T>> Collect(Read read) {
+    std::vector<T> rows;
+    for (;;) {
+      absl::StatusOr<bool> row = Step();
+      if (!row.ok()) {
+        return row.status();
+      }
+      if (!*row) {
+        return rows;
+      }
+      rows.push_back(read(*this));
+    }
+  }
 
   int64_t Int(int column) const;
   double Double(int column) const;

@@ -100,14 +100,7 @@ absl::StatusOr<std::vector<TrialRecord>> SqliteJobStore::ListTrials(const std::s
                                                   " FROM trials WHERE (?1 = '' OR scene_path = ?1) "
                                                   "ORDER BY id DESC LIMIT ?2")));
   s.Bind(1, scene_path).BindInt(2, limit);
-  std::vector<TrialRecord> out;
-  for (;;) {
-    RN_ASSIGN_OR_RETURN(const bool row, s.Step());
-    if (!row) {
-      return out;
-    }
-    out.push_back(ReadTrial(s));
-  }
+  return s.Collect<TrialRecord>(ReadTrial);
 }
 
 absl::StatusOr<std::vector<TrialRecord>> SqliteJobStore::TrialsOf(const std::string& scene_path,
@@ -120,14 +113,7 @@ absl::StatusOr<std::vector<TrialRecord>> SqliteJobStore::TrialsOf(const std::str
                                                   " FROM trials WHERE scene_path = ? AND kind = ? "
                                                   "AND target = ? AND to_choice = ? ORDER BY id")));
   s.Bind(1, scene_path).Bind(2, kind).Bind(3, target).Bind(4, to_choice);
-  std::vector<TrialRecord> out;
-  for (;;) {
-    RN_ASSIGN_OR_RETURN(const bool row, s.Step());
-    if (!row) {
-      return out;
-    }
-    out.push_back(ReadTrial(s));
-  }
+  return s.Collect<TrialRecord>(ReadTrial);
 }
 
 absl::StatusOr<TrialTotals> SqliteJobStore::CountTrials() {
@@ -165,14 +151,7 @@ absl::StatusOr<std::vector<DecisionRecord>> SqliteJobStore::ListDecisions(
                                                   " FROM decisions WHERE scene_path = ? "
                                                   "ORDER BY kind, target, decision")));
   s.Bind(1, scene_path);
-  std::vector<DecisionRecord> out;
-  for (;;) {
-    RN_ASSIGN_OR_RETURN(const bool row, s.Step());
-    if (!row) {
-      return out;
-    }
-    out.push_back(ReadDecision(s));
-  }
+  return s.Collect<DecisionRecord>(ReadDecision);
 }
 
 absl::StatusOr<std::optional<bool>> SqliteJobStore::GetIdlePermission(

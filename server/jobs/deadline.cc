@@ -31,14 +31,17 @@ double SampleRatio(const db::DecisionRecord& d) {
 }  // namespace
 
 DeadlinePlan PlanDeadline(double frame_seconds,
+                          double overhead_seconds,
                           int frames_left,
                           double budget_seconds,
                           int frame,
                           double max_error,
                           const std::vector<db::DecisionRecord>& recommended) {
   DeadlinePlan plan;
-  plan.predicted_seconds = frame_seconds * std::max(0, frames_left);
+  const int n = std::max(0, frames_left);
+  plan.predicted_seconds = (frame_seconds + overhead_seconds) * n;
   plan.planned_seconds = plan.predicted_seconds;
+  plan.planned_frame_seconds = frame_seconds;
   plan.budget_seconds = budget_seconds;
   plan.at_risk = plan.predicted_seconds > budget_seconds;
   if (!plan.at_risk) {
@@ -82,11 +85,20 @@ DeadlinePlan PlanDeadline(double frame_seconds,
     }
     plan.applied.push_back(*d);
     if (d->kind == "samples") {
-      ratio = SampleRatio(*d);
+      // No fewer samples than the time needs: between the decision's count (its error within
+      // tau) and the job's, whatever just fits.
+      const double per_frame = budget_seconds / std::max(1, n) - overhead_seconds;
+      const double needed = per_frame / std::max(1e-12, frame_seconds * (1 - shed));
+      ratio = std::clamp(needed, SampleRatio(*d), 1.0);
+      double from = 0;
+      if (absl::SimpleAtod(d->from_choice, &from)) {
+        plan.applied.back().decision = std::to_string(std::max(1L, std::lround(from * ratio)));
+      }
     } else {
       shed = std::min(0.95, shed + d->saved_fraction);
     }
-    plan.planned_seconds = plan.predicted_seconds * (1 - shed) * ratio;
+    plan.planned_frame_seconds = frame_seconds * (1 - shed) * ratio;
+    plan.planned_seconds = (plan.planned_frame_seconds + overhead_seconds) * n;
     if (plan.planned_seconds <= budget_seconds) {
       break;
     }

@@ -8,9 +8,10 @@
 // Time is counted in render-thread seconds: the cost model's prediction of the frame times the
 // frames left, against the wall seconds left times the render threads. A technique decision
 // sheds its measured share of the frame's time (savings of several objects add); a sample
-// decision scales the samples per pixel by its ratio (to / from), taken from the tested frame
-// nearest to this one, and scales what is left. Region sample decisions are not applied: a
-// frame has one sample count.
+// decision, taken from the tested frame nearest to this one, scales the samples per pixel by
+// the ratio that just fits the time left, but never below its own ratio (to / from: the count
+// whose error the trials kept within tau), and scales what is left. Region sample decisions are
+// not applied: a frame has one sample count.
 #ifndef RENDERNODE_SERVER_JOBS_DEADLINE_H_
 #define RENDERNODE_SERVER_JOBS_DEADLINE_H_
 
@@ -23,16 +24,20 @@
 namespace rendernode::server {
 
 struct DeadlinePlan {
-  bool at_risk = false;          // the frames left do not fit without decisions
-  bool met = true;               // they fit with `applied`
-  double predicted_seconds = 0;  // render-thread seconds of the frames left, as asked
-  double planned_seconds = 0;    // with `applied`
-  double budget_seconds = 0;     // wall seconds left x render threads
+  bool at_risk = false;              // the frames left do not fit without decisions
+  bool met = true;                   // they fit with `applied`
+  double predicted_seconds = 0;      // render-thread seconds of the frames left, as asked
+  double planned_seconds = 0;        // with `applied`
+  double budget_seconds = 0;         // wall seconds left x render threads
+  double planned_frame_seconds = 0;  // one frame's predicted seconds with `applied`
   std::vector<db::DecisionRecord> applied;
 };
 
-// `frame_seconds`: the predicted render-thread seconds of one frame as the job asks it.
+// `frame_seconds`: the predicted render-thread seconds of one frame as the job asks it;
+// `overhead_seconds`: what a frame costs beyond that (set-up, writing, learning), which no
+// decision reduces. `planned_frame_seconds` of the plan is the first alone, after decisions.
 DeadlinePlan PlanDeadline(double frame_seconds,
+                          double overhead_seconds,
                           int frames_left,
                           double budget_seconds,
                           int frame,

@@ -4,6 +4,8 @@
 #include <atomic>
 #include <chrono>
 #include <filesystem>
+#include <map>
+#include <mutex>
 #include <optional>
 
 #include <absl/strings/str_cat.h>
@@ -157,10 +159,14 @@ class RenderPipeline final : public FramePipeline {
   // The checkpoint to continue from, if a usable one exists (an unusable one is removed).
   // A job with a deadline: the decisions that make the frames left fit (the frame's stored
   // ones when it ran before), applied to `settings` and recorded in `frame`.
-  void PlanForDeadline(const FrameTask& task,
-                       FrameHost& host,
-                       db::FrameRecord* frame,
-                       renderer::RenderSettings* settings);
+  // Returns the frame's planned render-thread seconds (0: no plan was made).
+  double PlanForDeadline(const FrameTask& task,
+                         FrameHost& host,
+                         db::FrameRecord* frame,
+                         renderer::RenderSettings* settings);
+  // A finished frame: what it cost beyond its predicted render-thread seconds (set-up,
+  // writing, learning, and the prediction's own error), for the deadline plans of the scene.
+  void LearnOverhead(const db::JobRecord& job, double wall_seconds, double planned, int threads);
   std::optional<renderer::Accumulation> Resume(const db::JobRecord& job,
                                                int frame,
                                                const std::string& path,
@@ -191,6 +197,10 @@ class RenderPipeline final : public FramePipeline {
   const PathPolicy& policy_;
   const NodeConfig& config_;
   const int64_t frame_memory_limit_;
+  std::mutex overhead_mu_;
+  // Per scene (content hash): render-thread seconds a deadline frame cost beyond its
+  // prediction, a running mean.
+  std::map<std::string, double> overhead_;
 };
 
 void RenderPipeline::Store(const db::JobRecord& job, const db::FrameRecord& frame) {
@@ -339,14 +349,29 @@ void RenderPipeline::Learn(const FrameTask& task,
   }
 }
 
-void RenderPipeline::PlanForDeadline(const FrameTask& task,
-                                     FrameHost& host,
-                                     db::FrameRecord* frame,
-                                     renderer::RenderSettings* settings) {
+void RenderPipeline::LearnOverhead(const db::JobRecord& job,
+                                   double wall_seconds,
+                                   double planned,
+                                   int threads) {
+  if (!(planned > 0)) {
+    return;
+  }
+  const double extra = std::max(0.0, wall_seconds * threads - planned);
+  std::lock_guard lock(overhead_mu_);
+  const auto [it, fresh] = overhead_.emplace(job.scene_hash, extra);
+  if (!fresh) {
+    it->second = 0.5 * (it->second + extra);
+  }
+}
+
+double RenderPipeline::PlanForDeadline(const FrameTask& task,
+                                       FrameHost& host,
+                                       db::FrameRecord* frame,
+                                       renderer::RenderSettings* settings) {
   const db::JobRecord& job = task.job;
   if (!frame->decisions.empty()) {
     ApplyDecisions(DecodeApplied(frame->decisions), settings);  // as the frame started
-    return;
+    return 0;
   }
   const absl::StatusOr<CostPrediction> prediction =
       estimator_.PredictFrame(task.scene, frame->frame, *settings, PredictionUse::kTileOrder);
@@ -354,7 +379,7 @@ void RenderPipeline::PlanForDeadline(const FrameTask& task,
   if (!prediction.ok() || !frames.ok()) {
     JobsLog()->warn("[job {}] frame {}: no prediction to plan the deadline by", job.id,
                     frame->frame);
-    return;
+    return 0;
   }
   const int frames_left =
       static_cast<int>(std::count_if(frames->begin(), frames->end(), [](const db::FrameRecord& f) {
@@ -373,10 +398,17 @@ void RenderPipeline::PlanForDeadline(const FrameTask& task,
       }
     }
   }
-  const DeadlinePlan plan =
-      PlanDeadline(frame_seconds, frames_left, budget, frame->frame, job.max_error, valid);
+  double overhead = 0;
+  {
+    std::lock_guard lock(overhead_mu_);
+    if (const auto it = overhead_.find(job.scene_hash); it != overhead_.end()) {
+      overhead = it->second;
+    }
+  }
+  const DeadlinePlan plan = PlanDeadline(frame_seconds, overhead, frames_left, budget, frame->frame,
+                                         job.max_error, valid);
   if (!plan.at_risk) {
-    return;
+    return plan.planned_frame_seconds;
   }
   frame->decisions = EncodeApplied(plan);
   std::string names;
@@ -397,6 +429,7 @@ void RenderPipeline::PlanForDeadline(const FrameTask& task,
   }
   ApplyDecisions(plan.applied, settings);
   Store(job, *frame);
+  return plan.planned_frame_seconds;
 }
 
 db::FrameRecord RenderPipeline::Run(const FrameTask& task, FrameHost& host) {
@@ -414,9 +447,7 @@ db::FrameRecord RenderPipeline::Run(const FrameTask& task, FrameHost& host) {
   host.Changed();
   renderer::RenderSettings settings = SettingsFor(job, task.scene.settings);
   settings.samples_per_pass = config_.checkpoint.samples_per_pass;
-  if (job.deadline > 0) {
-    PlanForDeadline(task, host, &frame, &settings);
-  }
+  const double planned = job.deadline > 0 ? PlanForDeadline(task, host, &frame, &settings) : 0;
   const std::string checkpoint = CheckpointPath(config_.state_dir, job.id, frame.frame);
   const std::string key = CheckpointKey(job, frame.frame, frame.decisions);
   std::optional<renderer::Accumulation> resume = Resume(job, frame.frame, checkpoint, key);
@@ -435,6 +466,11 @@ db::FrameRecord RenderPipeline::Run(const FrameTask& task, FrameHost& host) {
   FrameProgress progress(host, job.id, checkpoint, key, config_.checkpoint.interval_seconds,
                          memory_limit, task.cancel);
   Predict(task, &settings);
+  // What the frame is predicted to cost: its deadline plan's, else its tile order's.
+  const double predicted = planned > 0 ? planned
+                           : settings.cost_map != nullptr
+                               ? renderer::Summarize(*settings.cost_map).sum
+                               : 0;
   absl::StatusOr<renderer::FrameResult> result = renderer_.RenderFrame(
       task.scene, frame.frame, settings, &progress, task.cancel, resume ? &*resume : nullptr);
   resume.reset();
@@ -474,6 +510,9 @@ db::FrameRecord RenderPipeline::Run(const FrameTask& task, FrameHost& host) {
     std::error_code ec;
     fs::remove(checkpoint, ec);
     Learn(task, settings, *result);
+    // Everything the frame took, its writing and learning included.
+    LearnOverhead(job, Now() - frame.started_at, predicted,
+                  host.PassThreads() > 0 ? host.PassThreads() : HardwareCores());
   }
   JobsLog()->info("[job {}] frame {} {} in {:.2f} s{}{}", job.id, frame.frame,
                   db::ToString(frame.state), frame.finished_at - frame.started_at,

@@ -104,12 +104,13 @@ JobManager::JobManager(db::JobStore& store,
           config_.render_threads, /*reuse_geometry=*/true, config_.async_bvh_rebuild,
           /*techniques=*/nullptr, (fs::path(config_.state_dir) / "cache" / "techniques").string(),
           renderer::MakeGlRasterDevice})),
-      estimator_(std::make_unique<CostEstimator>(store_,
-                                                 *renderer_,
-                                                 [this](const std::string& technique) {
-                                                   return TechniqueCosts(store_).SecondsPerSample(
-                                                       technique);
-                                                 })),
+      estimator_(std::make_unique<CostEstimator>(
+          store_,
+          *renderer_,
+          [this](const std::string& technique) {
+            return TechniqueCosts(store_).SecondsPerSample(technique);
+          },
+          &store_)),
       pipeline_(std::move(pipeline)),
       started_(std::chrono::steady_clock::now()),
       capacity_(config_.render_threads > 0 ? config_.render_threads : HardwareCores()),
@@ -815,7 +816,7 @@ absl::Status JobManager::EstimateTechniques(const renderer::Scene& scene,
   // another technique costs the ratio of their measured costs per sample.
   const std::optional<double> path = costs.SecondsPerSample("path");
   std::vector<float> map = *prediction->cost_map;
-  const bool scale = prediction->references.empty() && path && *path > 0;
+  const bool scale = prediction->references.empty() && !prediction->probed && path && *path > 0;
   bool scaled = false;
   for (size_t i = 0; i < technique.size() && i < map.size(); ++i) {
     const std::optional<double>& own = per_sample[technique[i]];

@@ -23,6 +23,7 @@
 #include "renderer/techniques/technique_registry.h"
 #include "server/bundles/output_dir.h"
 #include "server/node/host_info.h"
+#include "server/prediction/probe.h"
 
 namespace rendernode::server {
 namespace {
@@ -302,6 +303,13 @@ absl::StatusOr<CostPrediction> CostEstimator::PredictFrame(const renderer::Scene
   if (warm.ok() && !warp) {
     return warm;
   }
+  if (!warm.ok() && settings_ != nullptr && use == PredictionUse::kEstimate) {
+    // Nothing rendered yet: measure the frame with a probe; the geometric model if that fails.
+    absl::StatusOr<CostPrediction> probed = PredictByProbe(scene, frame, settings);
+    if (probed.ok()) {
+      return probed;
+    }
+  }
   absl::StatusOr<CostPrediction> cold = PredictCold(scene, frame, settings);
   if (!warm.ok()) {
     return cold;  // nothing rendered yet
@@ -321,6 +329,42 @@ absl::StatusOr<CostPrediction> CostEstimator::PredictFrame(const renderer::Scene
       renderer::BlendPredictions(*cold->cost_map, refs, renderer::BlendConstants{1.0, k_img}));
   prediction.source = absl::StrCat(warm->source, ", blended with the cold model (Eq. 8, k_img ",
                                    absl::StrFormat("%.3g", k_img), ")");
+  return prediction;
+}
+
+std::string CostEstimator::ProbeKey(const renderer::Scene& scene,
+                                    int frame,
+                                    const renderer::RenderSettings& settings) {
+  return absl::StrCat(scene.content_hash, " ", frame, " ", settings.width, "x", settings.height,
+                      " ", settings.samples_per_pixel, " ", settings.technique);
+}
+
+absl::StatusOr<CostPrediction> CostEstimator::PredictByProbe(
+    const renderer::Scene& scene, int frame, const renderer::RenderSettings& settings) {
+  RN_ASSIGN_OR_RETURN(const ProbeResult probe, ProbeFrame(renderer_, scene, frame, settings));
+  ProbeCalibration calibration(*settings_);
+  const auto [factor, frames] = calibration.Factor();
+  std::vector<float> map = probe.cost;
+  double raw = 0;
+  for (float& c : map) {
+    raw += c;
+    c = static_cast<float>(c * factor);
+  }
+  {
+    std::lock_guard lock(probe_mu_);
+    if (probed_.size() > 1000) {
+      probed_.clear();  // bounded: predictions of frames never rendered
+    }
+    probed_[ProbeKey(scene, frame, settings)] = raw;
+  }
+  CostPrediction prediction;
+  prediction.probed = true;
+  prediction.cost_map = std::make_shared<const std::vector<float>>(std::move(map));
+  prediction.source = absl::StrFormat(
+      "cold: a probe render (%.1f%% of the frame's samples, %.2f s), %s",
+      100 * probe.sample_fraction, probe.seconds,
+      frames == 0 ? std::string("not calibrated yet")
+                  : absl::StrFormat("calibrated x%.3f by %d rendered frame(s)", factor, frames));
   return prediction;
 }
 
@@ -420,6 +464,20 @@ absl::Status CostEstimator::Learn(const renderer::Scene& scene,
     record.measured_seconds += measured_time[i];
   }
   record.cost_map = CompressMap(predicted);
+  if (settings_ != nullptr && !settings.region) {
+    // A frame probed before it was rendered calibrates the probe.
+    std::optional<double> raw;
+    {
+      std::lock_guard lock(probe_mu_);
+      if (const auto it = probed_.find(ProbeKey(scene, frame, settings)); it != probed_.end()) {
+        raw = it->second;
+        probed_.erase(it);
+      }
+    }
+    if (raw) {
+      RN_RETURN_IF_ERROR(ProbeCalibration(*settings_).Learn(record.measured_seconds, *raw));
+    }
+  }
   RN_RETURN_IF_ERROR(store_.SaveFrameComplexity(record));
 
   RN_ASSIGN_OR_RETURN(const renderer::CostConstants k,

@@ -14,7 +14,9 @@
 #define RENDERNODE_SERVER_PREDICTION_COST_ESTIMATOR_H_
 
 #include <functional>
+#include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -22,6 +24,7 @@
 #include <absl/status/statusor.h>
 
 #include "db/cost_repository.h"
+#include "db/node_settings_repository.h"
 #include "renderer/scene/render_settings.h"
 
 namespace rendernode::renderer {
@@ -47,6 +50,7 @@ struct CostPrediction {
   double valid_fraction = 1;                           // pixels not disoccluded by the warp
   std::vector<uint8_t> valid;                          // per pixel; empty when not warped
   int frame_distance = 0;                              // to the reference frame (warm only)
+  bool probed = false;  // measured by a probe render: every technique's pixels as they cost
   // Warm with warping: the nearest rendered frames (up to two, e.g. one before and one after),
   // nearest first; cost_map/valid/frame_distance above describe the first.
   std::vector<ReferenceMap> references;
@@ -64,10 +68,16 @@ class CostEstimator {
   // Measured CPU seconds per sample of a pixel rendered by a technique; empty when unknown.
   using TechniqueRate = std::function<std::optional<double>(const std::string& technique)>;
 
+  // With `settings`, an estimate for a scene never rendered at the resolution is a probe
+  // render (probe.h) calibrated by the frames this node rendered after probing them.
   CostEstimator(db::CostRepository& store,
                 renderer::Renderer& renderer,
-                TechniqueRate technique_rate = nullptr)
-      : store_(store), renderer_(renderer), technique_rate_(std::move(technique_rate)) {}
+                TechniqueRate technique_rate = nullptr,
+                db::NodeSettingsRepository* settings = nullptr)
+      : store_(store),
+        renderer_(renderer),
+        technique_rate_(std::move(technique_rate)),
+        settings_(settings) {}
 
   // The node's prediction policy, for EstimateFrame and the scheduler alike: the warm
   // prediction from the nearest rendered frame where there is one (for kEstimate warped along
@@ -136,9 +146,21 @@ class CostEstimator {
                          std::vector<float>* costs,
                          int64_t* rescaled);
 
+  // The probe's prediction of a frame never rendered, kept until the frame is rendered and
+  // calibrates the probe.
+  absl::StatusOr<CostPrediction> PredictByProbe(const renderer::Scene& scene,
+                                                int frame,
+                                                const renderer::RenderSettings& settings);
+  static std::string ProbeKey(const renderer::Scene& scene,
+                              int frame,
+                              const renderer::RenderSettings& settings);
+
   db::CostRepository& store_;
   renderer::Renderer& renderer_;
   TechniqueRate technique_rate_;
+  db::NodeSettingsRepository* settings_;
+  std::mutex probe_mu_;
+  std::map<std::string, double> probed_;  // ProbeKey -> uncalibrated predicted seconds
 };
 
 }  // namespace rendernode::server

@@ -87,9 +87,9 @@ TEST_F(CliTest, RendersThroughTheDaemonAndPrintsOutputsAndStatistics) {
   EXPECT_THAT(out, HasSubstr("predicted"));
   EXPECT_THAT(out, HasSubstr("region 1: --region"));
   EXPECT_THAT(out, HasSubstr("performance image of job"));
-  // At a resolution never rendered, the cold model answers.
+  // At a resolution never rendered, a probe render answers.
   ASSERT_EQ(Cli("estimate " + scene + " --resolution 64x64", &out), 0) << out;
-  EXPECT_THAT(out, HasSubstr("cold model"));
+  EXPECT_THAT(out, HasSubstr("cold: a probe render"));
   ASSERT_EQ(Cli("constants " + scene, &out), 0) << out;
   EXPECT_THAT(out, HasSubstr("fit"));
   ASSERT_EQ(Cli("constants --set t_t=1e-6 --set k_mat=2e-9", &out), 0) << out;
@@ -193,11 +193,19 @@ TEST_F(CliTest, RendersObjectsWithTheirOwnTechniques) {
   EXPECT_THAT(out, HasSubstr("auto: floor -> raster+irradiance_cache"));
   EXPECT_THAT(out, HasSubstr("measured cost of the technique"));  // the mixed frame taught it
   EXPECT_THAT(out, HasSubstr("auto: glass_ball -> path (glass"));
-  // A cold prediction (a resolution never rendered) scales other techniques' pixels by the
-  // costs measured for them against the path tracer's.
+  // A probe (a resolution never rendered) renders the floor with the VPLs themselves: nothing
+  // is scaled by learned costs, and the frame rendered later calibrates the probe.
   ASSERT_EQ(Cli("estimate " + scene + " --resolution 40x40 --technique floor=vpl", &out), 0) << out;
-  EXPECT_THAT(out, HasSubstr("cold model"));
-  EXPECT_THAT(out, HasSubstr("scaled by this node's measured costs"));
+  EXPECT_THAT(out, HasSubstr("cold: a probe render"));
+  EXPECT_THAT(out, ::testing::Not(HasSubstr("scaled by this node's measured costs")));
+  ASSERT_EQ(Cli("render " + scene + " --resolution 40x40 --technique floor=vpl --out " +
+                    dir_.File("probed"),
+                &out),
+            0)
+      << out;
+  ASSERT_EQ(Cli("estimate " + scene + " --resolution 48x48 --technique floor=vpl", &out), 0) << out;
+  EXPECT_THAT(out, HasSubstr("calibrated x"));
+  EXPECT_THAT(out, HasSubstr("by 1 rendered frame(s)"));
 
   // The irradiance cache keeps its records in the state directory, one file per frame.
   ASSERT_EQ(Cli("render " + scene +

@@ -296,11 +296,11 @@ TEST_F(DaemonTest, PredictsFramesFromPerformanceImagesAndSplitsThemForNodes) {
   estimate.set_split(4);
   v1::FrameEstimate predicted;
   {
-    // Nothing rendered yet: the cold model answers, with the thesis' initial constants.
+    // Nothing rendered yet: a probe render answers, not calibrated by any frame yet.
     grpc::ClientContext context;
     ASSERT_TRUE(stub_->EstimateFrame(&context, estimate, &predicted).ok());
-    EXPECT_THAT(predicted.source(), HasSubstr("cold model"));
-    EXPECT_THAT(predicted.source(), HasSubstr("default constants"));
+    EXPECT_THAT(predicted.source(), HasSubstr("cold: a probe render"));
+    EXPECT_THAT(predicted.source(), HasSubstr("not calibrated yet"));
     EXPECT_GT(predicted.predicted_seconds(), 0);
     EXPECT_EQ(predicted.regions_size(), 4);
   }

@@ -33,7 +33,7 @@ db::DecisionRecord Samples(int frame, int from, int to, double error) {
 }
 
 TEST(DeadlineTest, NothingIsAppliedWhenTheFramesFit) {
-  const DeadlinePlan plan = PlanDeadline(10, 5, 60, 1, 0, {Swap("floor", "vpl", 0.01, 0.5)});
+  const DeadlinePlan plan = PlanDeadline(10, 0, 5, 60, 1, 0, {Swap("floor", "vpl", 0.01, 0.5)});
   EXPECT_FALSE(plan.at_risk);
   EXPECT_TRUE(plan.met);
   EXPECT_TRUE(plan.applied.empty());
@@ -48,7 +48,7 @@ TEST(DeadlineTest, LeastErrorPerTimeSavedFirstUntilThePredictionFits) {
       Swap("floor", "vpl", 0.005, 0.01),             // 0.5 per unit: floor is already taken
       Swap("ball", "raster", 0.2, 0.9),              // over tau: never
   };
-  const DeadlinePlan plan = PlanDeadline(10, 5, 40, 1, 0, decisions);
+  const DeadlinePlan plan = PlanDeadline(10, 0, 5, 40, 1, 0, decisions);
   EXPECT_TRUE(plan.at_risk);
   EXPECT_TRUE(plan.met);
   ASSERT_EQ(plan.applied.size(), 2u);
@@ -57,7 +57,7 @@ TEST(DeadlineTest, LeastErrorPerTimeSavedFirstUntilThePredictionFits) {
   EXPECT_EQ(plan.applied[1].target, "wall");
   EXPECT_NEAR(plan.planned_seconds, 50 * 0.7, 1e-9);
   // A tighter max_error leaves the wall out, and the plan says it cannot make it.
-  const DeadlinePlan strict = PlanDeadline(10, 5, 40, 1, 0.02, decisions);
+  const DeadlinePlan strict = PlanDeadline(10, 0, 5, 40, 1, 0.02, decisions);
   ASSERT_EQ(strict.applied.size(), 1u);
   EXPECT_FALSE(strict.met);
   EXPECT_NE(EncodeApplied(strict).find("deadline: cannot be met even with 1 decision(s)"),
@@ -67,16 +67,27 @@ TEST(DeadlineTest, LeastErrorPerTimeSavedFirstUntilThePredictionFits) {
 TEST(DeadlineTest, TheNearestTestedFramesSampleCountScalesTheRest) {
   const std::vector<db::DecisionRecord> decisions = {
       Samples(1, 16, 8, 0.03), Samples(10, 16, 4, 0.04), Samples(12, 16, 12, 0.01)};
-  // Frame 9 is nearest to frame 10's test: 16 -> 4 samples.
-  const DeadlinePlan plan = PlanDeadline(10, 4, 20, 9, 0, decisions);
+  // Frame 9 is nearest to frame 10's test, which allows 16 -> 4 samples; the time needs only
+  // half: 16 -> 8, no fewer.
+  const DeadlinePlan plan = PlanDeadline(10, 0, 4, 20, 9, 0, decisions);
   ASSERT_EQ(plan.applied.size(), 1u);
   EXPECT_EQ(plan.applied[0].target, "frame 10");
+  EXPECT_EQ(plan.applied[0].decision, "8");
   EXPECT_TRUE(plan.met);
-  EXPECT_NEAR(plan.planned_seconds, 10, 1e-9);
+  EXPECT_NEAR(plan.planned_seconds, 20, 1e-9);
   renderer::RenderSettings s;
   s.samples_per_pixel = 32;  // a job at other settings keeps the ratio
   ApplyDecisions(plan.applied, &s);
-  EXPECT_EQ(s.samples_per_pixel, 8);
+  EXPECT_EQ(s.samples_per_pixel, 16);
+  // A tighter deadline takes the decision's whole ratio, and no more.
+  const DeadlinePlan tight = PlanDeadline(10, 0, 4, 5, 9, 0, decisions);
+  EXPECT_EQ(tight.applied[0].decision, "4");
+  EXPECT_FALSE(tight.met);
+  // A per-frame overhead no decision reduces leaves less for the samples: 2.5 s of 5 s a frame.
+  const DeadlinePlan costly = PlanDeadline(10, 2.5, 4, 20, 9, 0, decisions);
+  EXPECT_EQ(costly.applied[0].decision, "4");
+  EXPECT_TRUE(costly.met);
+  EXPECT_NEAR(costly.planned_frame_seconds, 2.5, 1e-9);
 }
 
 TEST(DeadlineTest, AppliedDecisionsRoundTripAndApply) {

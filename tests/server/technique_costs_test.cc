@@ -1,9 +1,16 @@
-// Per-technique costs learned from rendered frames and kept in the node settings.
+// Per-technique costs learned from rendered frames and kept in the node settings, and the cold
+// probe render with its calibration.
 #include "server/prediction/technique_costs.h"
 
 #include <map>
 
 #include <gtest/gtest.h>
+
+#include "renderer/frame/renderer.h"
+#include "renderer/io/resource_manager.h"
+#include "renderer/io/scene_loader.h"
+#include "server/prediction/probe.h"
+#include "tests/test_util.h"
 
 namespace rendernode::server {
 namespace {
@@ -40,6 +47,51 @@ TEST(TechniqueCostsTest, LearnsSecondsPerSampleAsARunningMean) {
   // A damaged value is ignored, not trusted.
   settings.values_["technique_cost.vpl"] = "nonsense";
   EXPECT_FALSE(costs.SecondsPerSample("vpl"));
+}
+
+}  // namespace
+}  // namespace rendernode::server
+
+namespace rendernode::server {
+namespace {
+
+TEST(ProbeTest, ABriefRenderPredictsTheFrameAndRenderedFramesCalibrateIt) {
+  renderer::ResourceManager resources;
+  absl::StatusOr<renderer::Scene> scene =
+      renderer::LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  renderer::RenderSettings s = scene->settings;
+  s.width = s.height = 64;
+  s.samples_per_pixel = 32;
+  renderer::Renderer renderer(renderer::RendererOptions{});
+  absl::StatusOr<ProbeResult> probe = ProbeFrame(renderer, *scene, 1, s);
+  ASSERT_TRUE(probe.ok()) << probe.status();
+  ASSERT_EQ(probe->cost.size(), 64u * 64u);
+  // A quarter of the pixels at 1 + 2 samples, and a tiny first render: under 3% of the frame.
+  EXPECT_LT(probe->sample_fraction, 0.03);
+  EXPECT_GT(probe->sample_fraction, 0.02);
+  s.capture_performance = true;
+  absl::StatusOr<renderer::FrameResult> frame =
+      renderer.RenderFrame(*scene, 1, s, nullptr, nullptr);
+  ASSERT_TRUE(frame.ok());
+  double predicted = 0, measured = 0;
+  for (size_t i = 0; i < probe->cost.size(); ++i) {
+    predicted += probe->cost[i];
+    measured += frame->performance[renderer::PiChannel::kTime][i];
+  }
+  // Within a factor of two before any calibration (bench/cold_probe measures it properly).
+  EXPECT_GT(predicted, 0.5 * measured);
+  EXPECT_LT(predicted, 2.0 * measured);
+  // The calibration: a running mean of measured / predicted, kept in the node settings.
+  MemorySettings settings;
+  ProbeCalibration calibration(settings);
+  EXPECT_EQ(calibration.Factor(), std::make_pair(1.0, 0));
+  ASSERT_TRUE(calibration.Learn(2, 1).ok());
+  ASSERT_TRUE(calibration.Learn(4, 1).ok());
+  EXPECT_DOUBLE_EQ(calibration.Factor().first, 3);
+  EXPECT_EQ(calibration.Factor().second, 2);
+  ASSERT_TRUE(calibration.Learn(0, 1).ok());  // nothing measured: ignored
+  EXPECT_EQ(calibration.Factor().second, 2);
 }
 
 }  // namespace

@@ -1,0 +1,290 @@
+// Cold prediction by a probe render, on every bundled scene and two scenes made only for this
+// measurement. The probe renders the frame at 1/S of its resolution (--probe-scale S, 2 as the
+// node's probe, server/prediction/probe.h) twice, at 1 and at 2 samples per pixel, after a tiny
+// render that loads textures and shaders, timing every pixel through the performance image:
+// the difference is the time per sample, the rest the time per pixel that does not grow with
+// samples (its AOV ray). A full-resolution pixel is predicted from the probe pixel it falls in:
+// N x (per sample) + (per pixel). One scale factor, the measured over the predicted frame time
+// of every OTHER scene (leave-one-out), calibrates it: what a node that has rendered the other
+// scenes knows. Warm: the performance image of the same frame rendered before, as the node
+// uses it. Prints per scene the frame-time error cold (raw and calibrated) and warm, the
+// Spearman rank correlation of 16x16 tile costs, and what the probe cost.
+// Usage: cold_probe [--width W] [--spp N] [--probe-scale S]
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <numeric>
+#include <string>
+#include <vector>
+
+#include "renderer/frame/renderer.h"
+#include "renderer/glraster/gl_raster_device.h"
+#include "renderer/io/resource_manager.h"
+#include "renderer/io/scene_loader.h"
+
+namespace rn = rendernode::renderer;
+
+namespace {
+
+// Two scenes no one tuned anything on: a field of metal and plastic balls under an area
+// light, and a corridor of glass blocks lit through a doorway.
+constexpr char kBallField[] = R"({
+  "name": "ball field", "render": {"max_depth": 8},
+  "camera": {"position": [0, 3, 9], "look_at": [0, 0.5, 0], "fov_y": 40},
+  "materials": [{"name": "ground", "type": "diffuse", "base_color": [0.5, 0.5, 0.45]},
+                {"name": "gold", "type": "conductor", "base_color": [1, 0.8, 0.4], "roughness": 0.2},
+                {"name": "plastic", "type": "diffuse", "base_color": [0.2, 0.3, 0.8]}],
+  "objects": [{"name": "ground", "primitive": {"type": "plane", "size": 30}, "material": "ground"},
+BALLS
+  ],
+  "lights": [{"type": "quad", "corner": [-2, 6, -2], "edge_u": [4, 0, 0], "edge_v": [0, 0, 4],
+              "radiance": [12, 12, 12]}]
+})";
+
+constexpr char kGlassCorridor[] = R"({
+  "name": "glass corridor", "render": {"max_depth": 12},
+  "camera": {"position": [0, 1.2, 7], "look_at": [0, 1, 0], "fov_y": 50},
+  "materials": [{"name": "wall", "type": "diffuse", "base_color": [0.7, 0.7, 0.7]},
+                {"name": "glass", "type": "dielectric", "ior": 1.5}],
+  "objects": [{"name": "floor", "primitive": {"type": "plane", "size": 20}, "material": "wall"},
+              {"name": "left", "primitive": {"type": "box", "size": 1}, "material": "wall",
+               "transform": {"translate": [-2.5, 1.5, 0], "scale": [0.2, 3, 14]}},
+              {"name": "right", "primitive": {"type": "box", "size": 1}, "material": "wall",
+               "transform": {"translate": [2.5, 1.5, 0], "scale": [0.2, 3, 14]}},
+BLOCKS
+  ],
+  "lights": [{"type": "quad", "corner": [-1, 2.9, -6], "edge_u": [2, 0, 0], "edge_v": [0, 0, 2],
+              "radiance": [20, 18, 15]}]
+})";
+
+std::string Expand(std::string text, const std::string& key, const std::string& with) {
+  text.replace(text.find(key), key.size(), with);
+  return text;
+}
+
+std::string BallField() {
+  std::string balls;
+  for (int i = 0; i < 25; ++i) {
+    const float x = -4 + 2.0f * (i % 5), z = -4 + 2.0f * (i / 5);
+    balls += std::string(i == 0 ? "" : ",\n") + "{\"name\": \"ball" + std::to_string(i) +
+             "\", \"primitive\": {\"type\": \"sphere\", \"radius\": 0.6}, \"material\": \"" +
+             (i % 3 == 0 ? "plastic" : "gold") + "\", \"transform\": {\"translate\": [" +
+             std::to_string(x) + ", 0.6, " + std::to_string(z) + "]}}";
+  }
+  return Expand(kBallField, "BALLS", balls);
+}
+
+std::string GlassCorridor() {
+  std::string blocks;
+  for (int i = 0; i < 6; ++i) {
+    blocks += std::string(i == 0 ? "" : ",\n") + "{\"name\": \"block" + std::to_string(i) +
+              "\", \"primitive\": {\"type\": \"box\", \"size\": 0.8}, \"material\": \"glass\", " +
+              "\"transform\": {\"translate\": [" + std::to_string(i % 2 == 0 ? -0.9 : 0.9) +
+              ", 0.4, " + std::to_string(3 - 1.6 * i) + "]}}";
+  }
+  return Expand(kGlassCorridor, "BLOCKS", blocks);
+}
+
+struct Measured {
+  std::string name;
+  int width = 0, height = 0;
+  std::vector<float> time;   // per pixel, render-thread seconds
+  std::vector<float> warm;   // the same frame rendered again
+  std::vector<float> probe;  // predicted per pixel from the probe (uncalibrated)
+  double probe_seconds = 0;  // wall time of the two probe renders
+  double frame_seconds = 0;  // wall time of the frame
+};
+
+double Seconds(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+std::vector<double> TileSums(const std::vector<float>& v, int w, int h, int tile) {
+  std::vector<double> sums;
+  for (int y0 = 0; y0 < h; y0 += tile) {
+    for (int x0 = 0; x0 < w; x0 += tile) {
+      double s = 0;
+      for (int y = y0; y < std::min(h, y0 + tile); ++y) {
+        for (int x = x0; x < std::min(w, x0 + tile); ++x) {
+          s += v[static_cast<size_t>(y * w + x)];
+        }
+      }
+      sums.push_back(s);
+    }
+  }
+  return sums;
+}
+
+std::vector<double> Ranks(const std::vector<double>& v) {
+  std::vector<size_t> order(v.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return v[a] < v[b]; });
+  std::vector<double> r(v.size());
+  for (size_t i = 0; i < order.size(); ++i) {
+    r[order[i]] = static_cast<double>(i);
+  }
+  return r;
+}
+
+double Pearson(const std::vector<double>& a, const std::vector<double>& b) {
+  const double n = static_cast<double>(a.size());
+  const double ma = std::accumulate(a.begin(), a.end(), 0.0) / n;
+  const double mb = std::accumulate(b.begin(), b.end(), 0.0) / n;
+  double sab = 0, saa = 0, sbb = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    sab += (a[i] - ma) * (b[i] - mb);
+    saa += (a[i] - ma) * (a[i] - ma);
+    sbb += (b[i] - mb) * (b[i] - mb);
+  }
+  return sab / std::sqrt(saa * sbb);
+}
+
+double Sum(const std::vector<float>& v) {
+  return std::accumulate(v.begin(), v.end(), 0.0);
+}
+
+Measured Measure(const std::string& name,
+                 const rn::Scene& scene,
+                 int width,
+                 int spp,
+                 int scale,
+                 rn::Renderer& renderer) {
+  Measured m;
+  m.name = name;
+  rn::RenderSettings s = scene.settings;
+  m.width = width;
+  m.height = std::max(8, width * s.height / std::max(1, s.width));
+  s.width = m.width;
+  s.height = m.height;
+  s.samples_per_pixel = spp;
+  s.capture_performance = true;
+  const int frame = s.frame_start;
+  // The probe: 1/scale of the resolution, at 1 and 2 samples, after a tiny render that loads
+  // what a first render loads (textures, compiled shaders), which the frame would not pay.
+  rn::RenderSettings p = s;
+  p.width = (s.width + scale - 1) / scale;
+  p.height = (s.height + scale - 1) / scale;
+  std::vector<float> t1, t2;
+  const auto probe_start = std::chrono::steady_clock::now();
+  for (const int n : {0, 1, 2}) {
+    rn::RenderSettings q = p;
+    if (n == 0) {
+      q.width = std::max(1, s.width / 16);
+      q.height = std::max(1, s.height / 16);
+    }
+    q.samples_per_pixel = std::max(1, n);
+    const absl::StatusOr<rn::FrameResult> r =
+        renderer.RenderFrame(scene, frame, q, nullptr, nullptr);
+    if (!r.ok()) {
+      std::fprintf(stderr, "%s probe: %s\n", name.c_str(), r.status().ToString().c_str());
+      return m;
+    }
+    if (n > 0) {
+      (n == 1 ? t1 : t2) = r->performance[rn::PiChannel::kTime];
+    }
+  }
+  m.probe_seconds = Seconds(probe_start);
+  const auto frame_start = std::chrono::steady_clock::now();
+  const absl::StatusOr<rn::FrameResult> full =
+      renderer.RenderFrame(scene, frame, s, nullptr, nullptr);
+  m.frame_seconds = Seconds(frame_start);
+  const absl::StatusOr<rn::FrameResult> again =
+      renderer.RenderFrame(scene, frame, s, nullptr, nullptr);
+  if (!full.ok() || !again.ok()) {
+    return m;
+  }
+  m.time = full->performance[rn::PiChannel::kTime];
+  m.warm = again->performance[rn::PiChannel::kTime];
+  // Per probe pixel: per sample = t2 - t1, per pixel = 2 t1 - t2, over the whole probe (a
+  // single pixel's difference is noise); the pixel's share from its 2-sample time.
+  const double per_sample = std::max(0.0, Sum(t2) - Sum(t1));
+  const double per_pixel = std::max(0.0, 2 * Sum(t1) - Sum(t2));
+  const double total_t2 = std::max(1e-12, Sum(t2));
+  m.probe.resize(m.time.size());
+  for (int y = 0; y < s.height; ++y) {
+    for (int x = 0; x < s.width; ++x) {
+      const double share = t2[static_cast<size_t>((y / scale) * p.width + x / scale)] / total_t2;
+      m.probe[static_cast<size_t>(y * s.width + x)] =
+          static_cast<float>(share * (spp * per_sample + per_pixel));
+    }
+  }
+  return m;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int width = 256, spp = 32, scale = 2;  // scale 2: what the node's probe (probe.h) uses
+  for (int i = 1; i + 1 < argc; ++i) {
+    if (!std::strcmp(argv[i], "--width")) {
+      width = std::atoi(argv[++i]);
+    } else if (!std::strcmp(argv[i], "--spp")) {
+      spp = std::atoi(argv[++i]);
+    } else if (!std::strcmp(argv[i], "--probe-scale")) {
+      scale = std::max(1, std::atoi(argv[++i]));
+    }
+  }
+  rn::RendererOptions options;
+  options.raster_device = rn::MakeGlRasterDevice;
+  rn::Renderer renderer(options);
+  rn::ResourceManager resources;
+  std::vector<Measured> all;
+  for (const char* dir : {"cornell-box", "materials", "hotspot", "animated", "wave", "spectral",
+                          "shaded", "gltf", "lenses", "foggy", "mixed"}) {
+    const std::string path = std::string(RENDERNODE_SOURCE_DIR) + "/scenes/" + dir + "/scene.json";
+    absl::StatusOr<rn::Scene> scene = rn::LoadScene(path, resources);
+    if (!scene.ok()) {
+      std::fprintf(stderr, "%s: %s\n", dir, scene.status().ToString().c_str());
+      continue;
+    }
+    all.push_back(Measure(dir, *scene, width, spp, scale, renderer));
+  }
+  for (const auto& [name, text] : {std::pair<std::string, std::string>{"ball-field", BallField()},
+                                   {"glass-corridor", GlassCorridor()}}) {
+    absl::StatusOr<rn::Scene> scene = rn::ParseScene(text, name + ".json", ".", resources);
+    if (!scene.ok()) {
+      std::fprintf(stderr, "%s: %s\n", name.c_str(), scene.status().ToString().c_str());
+      continue;
+    }
+    all.push_back(Measure(name, *scene, width, spp, scale, renderer));
+  }
+  std::printf("Frame time predicted before rendering, %d px wide, %d spp (render-thread s)\n\n",
+              width, spp);
+  std::printf(
+      "| scene | measured s | cold raw | cold calibrated (leave-one-out) | warm | "
+      "Spearman cold 16x16 | Spearman warm | probe cost |\n");
+  std::printf("|---|---|---|---|---|---|---|---|\n");
+  int within = 0, counted = 0;
+  for (size_t i = 0; i < all.size(); ++i) {
+    const Measured& m = all[i];
+    if (m.time.empty()) {
+      continue;
+    }
+    double others_measured = 0, others_probe = 0;
+    for (size_t j = 0; j < all.size(); ++j) {
+      if (j != i && !all[j].time.empty()) {
+        others_measured += Sum(all[j].time);
+        others_probe += Sum(all[j].probe);
+      }
+    }
+    const double k = others_probe > 0 ? others_measured / others_probe : 1;
+    const double real = Sum(m.time);
+    const double raw = (Sum(m.probe) - real) / real;
+    const double calibrated = (k * Sum(m.probe) - real) / real;
+    const double warm = (Sum(m.warm) - real) / real;
+    const std::vector<double> tr = TileSums(m.time, m.width, m.height, 16);
+    const double spearman = Pearson(Ranks(TileSums(m.probe, m.width, m.height, 16)), Ranks(tr));
+    const double spearman_warm = Pearson(Ranks(TileSums(m.warm, m.width, m.height, 16)), Ranks(tr));
+    ++counted;
+    within += std::abs(calibrated) <= 0.15 ? 1 : 0;
+    std::printf(
+        "| %s | %.3f | %+.1f%% | %+.1f%% (k %.3f) | %+.1f%% | %.3f | %.3f | %.1f%% of the "
+        "frame's wall time |\n",
+        m.name.c_str(), real, 100 * raw, 100 * calibrated, k, 100 * warm, spearman, spearman_warm,
+        100 * m.probe_seconds / m.frame_seconds);
+  }
+  std::printf("\n%d of %d scenes within +-15%% cold (calibrated)\n", within, counted);
+  return 0;
+}
