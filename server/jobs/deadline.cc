@@ -99,11 +99,11 @@ DeadlinePlan PlanDeadline(double frame_seconds,
     }
     plan.planned_frame_seconds = frame_seconds * (1 - shed) * ratio;
     plan.planned_seconds = (plan.planned_frame_seconds + overhead_seconds) * n;
-    if (plan.planned_seconds <= budget_seconds) {
+    if (plan.planned_seconds <= budget_seconds * (1 + 1e-9)) {
       break;
     }
   }
-  plan.met = plan.planned_seconds <= budget_seconds;
+  plan.met = plan.planned_seconds <= budget_seconds * (1 + 1e-9);
   return plan;
 }
 

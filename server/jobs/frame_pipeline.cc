@@ -386,7 +386,9 @@ double RenderPipeline::PlanForDeadline(const FrameTask& task,
         return f.state == db::FrameState::kPending || f.state == db::FrameState::kRunning;
       }));
   const int threads = host.PassThreads() > 0 ? host.PassThreads() : HardwareCores();
-  const double budget = std::max(0.0, job.deadline - Now()) * threads;
+  // Planned to finish with a tenth of the time to spare: for what the prediction misses.
+  constexpr double kMargin = 0.9;
+  const double budget = kMargin * std::max(0.0, job.deadline - Now()) * threads;
   const double frame_seconds = renderer::Summarize(*prediction->cost_map).sum;
   std::vector<db::DecisionRecord> valid;
   if (frame_seconds * frames_left > budget) {
