@@ -19,12 +19,15 @@
 #include <string>
 #include <vector>
 
+#include "bench/rank_stats.h"
 #include "renderer/frame/renderer.h"
 #include "renderer/glraster/gl_raster_device.h"
 #include "renderer/io/resource_manager.h"
 #include "renderer/io/scene_loader.h"
 
 namespace rn = rendernode::renderer;
+using rendernode::bench::Pearson;
+using rendernode::bench::Ranks;
 
 namespace {
 
@@ -115,30 +118,6 @@ std::vector<double> TileSums(const std::vector<float>& v, int w, int h, int tile
     }
   }
   return sums;
-}
-
-std::vector<double> Ranks(const std::vector<double>& v) {
-  std::vector<size_t> order(v.size());
-  std::iota(order.begin(), order.end(), 0);
-  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return v[a] < v[b]; });
-  std::vector<double> r(v.size());
-  for (size_t i = 0; i < order.size(); ++i) {
-    r[order[i]] = static_cast<double>(i);
-  }
-  return r;
-}
-
-double Pearson(const std::vector<double>& a, const std::vector<double>& b) {
-  const double n = static_cast<double>(a.size());
-  const double ma = std::accumulate(a.begin(), a.end(), 0.0) / n;
-  const double mb = std::accumulate(b.begin(), b.end(), 0.0) / n;
-  double sab = 0, saa = 0, sbb = 0;
-  for (size_t i = 0; i < a.size(); ++i) {
-    sab += (a[i] - ma) * (b[i] - mb);
-    saa += (a[i] - ma) * (a[i] - ma);
-    sbb += (b[i] - mb) * (b[i] - mb);
-  }
-  return sab / std::sqrt(saa * sbb);
 }
 
 double Sum(const std::vector<float>& v) {

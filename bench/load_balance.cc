@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/rank_stats.h"
 #include "renderer/cost/cost_model.h"
 #include "renderer/cost/performance_warp.h"
 #include "renderer/frame/cost_partition.h"
@@ -28,6 +29,8 @@
 namespace {
 
 using namespace rendernode::renderer;  // NOLINT: a benchmark program
+using rendernode::bench::Pearson;
+using rendernode::bench::Ranks;
 
 struct Case {
   std::string name;
@@ -88,35 +91,6 @@ Efficiencies Simulate(
       Efficiency(total, p, StaticMakespan(TileCosts(real, KdTreePartition(pred, frame, p)), p));
   e.sorted_pixels = Efficiency(total, p, SortedPixels(predicted, actual, p));
   return e;
-}
-
-// Ranks with ties averaged, for Spearman's rho.
-std::vector<double> Ranks(const std::vector<double>& v) {
-  std::vector<size_t> idx(v.size());
-  std::iota(idx.begin(), idx.end(), 0);
-  std::sort(idx.begin(), idx.end(), [&](size_t a, size_t b) { return v[a] < v[b]; });
-  std::vector<double> r(v.size());
-  for (size_t i = 0; i < idx.size();) {
-    size_t j = i;
-    while (j + 1 < idx.size() && v[idx[j + 1]] == v[idx[i]])
-      ++j;
-    for (size_t k = i; k <= j; ++k)
-      r[idx[k]] = (i + j) / 2.0;
-    i = j + 1;
-  }
-  return r;
-}
-
-double Pearson(const std::vector<double>& a, const std::vector<double>& b) {
-  const double ma = std::accumulate(a.begin(), a.end(), 0.0) / a.size();
-  const double mb = std::accumulate(b.begin(), b.end(), 0.0) / b.size();
-  double sab = 0, saa = 0, sbb = 0;
-  for (size_t i = 0; i < a.size(); ++i) {
-    sab += (a[i] - ma) * (b[i] - mb);
-    saa += (a[i] - ma) * (a[i] - ma);
-    sbb += (b[i] - mb) * (b[i] - mb);
-  }
-  return sab / std::sqrt(saa * sbb);
 }
 
 }  // namespace
