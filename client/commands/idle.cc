@@ -121,15 +121,16 @@ class IdleCommands final : public Command {
       std::printf("no trials\n");
       return;
     }
-    std::printf("%-6s %-10s %-6s %-9s %-26s %-24s %9s %9s %7s %9s %8s\n", "id", "job", "frame",
-                "kind", "target", "choice", "error", "in target", "SSIM", "saved s", "spent s");
+    std::printf("%-6s %-10s %-6s %-9s %-26s %-24s %9s %9s %7s %9s %8s %7s\n", "id", "job", "frame",
+                "kind", "target", "choice", "error", "in target", "SSIM", "saved s", "spent s",
+                "renders");
     for (const v1::Trial& t : r.trials()) {
       const std::string choice = t.from_choice() + " -> " + t.to_choice() +
                                  (t.method().empty() ? "" : " (" + t.method() + ")");
-      std::printf("%-6lld %-10.10s %-6d %-9s %-26.26s %-24.24s %9.4f %9.4f %7.4f %9.3f %8.2f\n",
+      std::printf("%-6lld %-10.10s %-6d %-9s %-26.26s %-24.24s %9.4f %9.4f %7.4f %9.3f %8.2f %7d\n",
                   static_cast<long long>(t.id()), t.job_id().c_str(), t.frame(), t.kind().c_str(),
                   t.target().c_str(), choice.c_str(), t.error(), t.target_error(), t.ssim(),
-                  t.seconds_saved(), t.seconds_spent());
+                  t.seconds_saved(), t.seconds_spent(), t.renders());
     }
   }
 

@@ -165,6 +165,11 @@ std::vector<prometheus::MetricFamily> CollectMetrics(JobManager& jobs,
     }
   }
   const RenderTotals t = jobs.Totals();
+  Family(&out, "rendernode_deadline_frames_total", prometheus::MetricType::Counter,
+         "Frames of jobs with a deadline that were at risk: decisions applied (at_risk), and "
+         "those that could not be made to fit even so (unmet).");
+  Sample(&out, {{"result", "at_risk"}}, static_cast<double>(t.deadline_frames_at_risk));
+  Sample(&out, {{"result", "unmet"}}, static_cast<double>(t.deadline_frames_unmet));
   Family(&out, "rendernode_frames_total", prometheus::MetricType::Counter,
          "Frames finished since start, by result.");
   Sample(&out, {{"result", "done"}}, static_cast<double>(t.frames_done));

@@ -742,6 +742,10 @@ void JobManager::CountFrame(const db::FrameRecord& frame) {
     }
   }
   ++totals_.frames_done;
+  if (!frame.decisions.empty()) {
+    ++totals_.deadline_frames_at_risk;
+    totals_.deadline_frames_unmet += frame.decisions.find("deadline: ") != std::string::npos;
+  }
   totals_.rays += frame.rays;
   totals_.samples += frame.samples;
   totals_.render_seconds += frame.render_seconds;

@@ -123,6 +123,10 @@ struct RenderTotals {
   double last_predicted_seconds = 0;  // the cost model's wall-time prediction; 0 if none
   double last_rays_per_second = 0;
   double last_samples_per_second = 0;
+  // Frames of jobs with a deadline that were at risk (decisions applied, or none to apply),
+  // and those of them that could not be made to fit.
+  int64_t deadline_frames_at_risk = 0;
+  int64_t deadline_frames_unmet = 0;
 };
 
 }  // namespace rendernode::server
