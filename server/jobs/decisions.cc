@@ -6,6 +6,12 @@
 #include "renderer/core/content_hash.h"
 
 namespace rendernode::server {
+namespace {
+
+// Savings below this share of the frame are within the timing noise of two renders.
+constexpr double kMinSaving = 0.05;
+
+}  // namespace
 
 db::DecisionRecord Decide(const std::vector<db::TrialRecord>& trials, double now) {
   db::DecisionRecord d;
@@ -44,9 +50,10 @@ db::DecisionRecord Decide(const std::vector<db::TrialRecord>& trials, double now
   d.seconds_saved = saved / d.frames;
   d.saved_fraction = frame_seconds > 0 ? saved / frame_seconds : 0;
   d.confidence = static_cast<double>(d.agreeing) / (d.frames + 1);
-  // Safe on every frame tried, and cheaper.
-  d.status = d.agreeing == d.frames && d.seconds_saved > 0 ? db::DecisionStatus::kRecommended
-                                                           : db::DecisionStatus::kRejected;
+  // Safe on every frame tried, and cheaper by more than timing noise (5% of the frame).
+  d.status = d.agreeing == d.frames && d.seconds_saved > 0 && d.saved_fraction >= kMinSaving
+                 ? db::DecisionStatus::kRecommended
+                 : db::DecisionStatus::kRejected;
   d.object_hash = last->object_hash;
   d.material_hash = last->material_hash;
   d.visibility_hash = last->visibility_hash;

@@ -1,7 +1,8 @@
 // Decisions from trials: what the trials of one choice (a scene's object moved to a technique,
 // or a frame or region rendered at fewer samples) add up to, and whether a stored decision
 // still holds for the scene as it is now.
-//   - A choice is recommended when every frame tried met tau and it saves time on average,
+//   - A choice is recommended when every frame tried met tau and it saves at least 5% of the
+//     frame's time on average (less is within the timing noise of two renders),
 //     rejected otherwise (a sample count above the frame's is a finding, not a saving); confidence
 //     is agreeing frames / (frames + 1), so one frame alone is never certain.
 //   - A decision goes stale when what it depends on changed: a technique swap on its object's

@@ -130,6 +130,7 @@ db::TrialRecord Trial(int64_t id, const std::string& job, int frame, double erro
   t.tau = 0.05;
   t.target_error = error;
   t.seconds_saved = saved;
+  t.frame_seconds = 10;
   return t;
 }
 
@@ -149,8 +150,10 @@ TEST(DecisionsTest, EveryFrameMustAgreeAndSaveTime) {
       Decide({Trial(1, "j", 1, 0.01, 2), Trial(2, "j", 2, 0.09, 4), Trial(3, "j", 2, 0.02, 4)}, 10)
           .status,
       db::DecisionStatus::kRecommended);
-  // Safe but slower is no saving.
+  EXPECT_DOUBLE_EQ(d.saved_fraction, 0.3);
+  // Safe but slower is no saving, and neither is a saving within timing noise.
   EXPECT_EQ(Decide({Trial(1, "j", 1, 0.01, -1)}, 10).status, db::DecisionStatus::kRejected);
+  EXPECT_EQ(Decide({Trial(1, "j", 1, 0.01, 0.2)}, 10).status, db::DecisionStatus::kRejected);
 }
 
 TEST(DecisionsTest, EditingAMaterialStalesThatObjectsDecisionsOnly) {
