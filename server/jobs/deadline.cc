@@ -63,48 +63,50 @@ DeadlinePlan PlanDeadline(double frame_seconds,
            std::abs(tested - frame) < std::abs(SampleFrame(*samples) - frame))) {
         samples = &d;
       }
-    } else if (d.saved_fraction > 0) {
+    } else if (d.kind == "technique" && d.saved_fraction > 0) {
       candidates.push_back(&d);
     }
   }
-  if (samples != nullptr) {
-    candidates.push_back(samples);
-  }
-  const auto saving = [](const db::DecisionRecord* d) {
-    return d->kind == "samples" ? 1 - SampleRatio(*d) : d->saved_fraction;
-  };
-  // Least error per share of time saved first.
-  std::stable_sort(candidates.begin(), candidates.end(), [&](const auto* a, const auto* b) {
-    return a->error / saving(a) < b->error / saving(b);
+  // Technique swaps first, least error per share of time saved first, one per object.
+  std::stable_sort(candidates.begin(), candidates.end(), [](const auto* a, const auto* b) {
+    return a->error / a->saved_fraction < b->error / b->saved_fraction;
   });
+  DeadlinePlan swaps = plan;
   std::map<std::string, bool> objects;
-  double shed = 0, ratio = 1;
+  double shed = 0;
   for (const db::DecisionRecord* d : candidates) {
-    if (d->kind == "technique" && !objects.emplace(d->target, true).second) {
-      continue;  // one technique per object
+    if (!objects.emplace(d->target, true).second) {
+      continue;
     }
-    plan.applied.push_back(*d);
-    if (d->kind == "samples") {
-      // No fewer samples than the time needs: between the decision's count (its error within
-      // tau) and the job's, whatever just fits.
-      const double per_frame = budget_seconds / std::max(1, n) - overhead_seconds;
-      const double needed = per_frame / std::max(1e-12, frame_seconds * (1 - shed));
-      ratio = std::clamp(needed, SampleRatio(*d), 1.0);
-      double from = 0;
-      if (absl::SimpleAtod(d->from_choice, &from)) {
-        plan.applied.back().decision = std::to_string(std::max(1L, std::lround(from * ratio)));
-      }
-    } else {
-      shed = std::min(0.95, shed + d->saved_fraction);
-    }
-    plan.planned_frame_seconds = frame_seconds * (1 - shed) * ratio;
-    plan.planned_seconds = (plan.planned_frame_seconds + overhead_seconds) * n;
-    if (plan.planned_seconds <= budget_seconds * (1 + 1e-9)) {
+    swaps.applied.push_back(*d);
+    shed = std::min(0.95, shed + d->saved_fraction);
+    swaps.planned_frame_seconds = frame_seconds * (1 - shed);
+    swaps.planned_seconds = (swaps.planned_frame_seconds + overhead_seconds) * n;
+    if (swaps.planned_seconds <= budget_seconds * (1 + 1e-9)) {
       break;
     }
   }
-  plan.met = plan.planned_seconds <= budget_seconds * (1 + 1e-9);
-  return plan;
+  swaps.met = swaps.planned_seconds <= budget_seconds * (1 + 1e-9);
+  if (swaps.met || samples == nullptr) {
+    return swaps;
+  }
+  // Else fewer samples, alone: a swap's saving was measured at the job's samples and does not
+  // carry to fewer (its per-frame set-up stays). No fewer than the time needs: between the
+  // decision's count (its error within tau) and the job's, whatever just fits.
+  DeadlinePlan fewer = plan;
+  const double per_frame = budget_seconds / std::max(1, n) - overhead_seconds;
+  const double ratio =
+      std::clamp(per_frame / std::max(1e-12, frame_seconds), SampleRatio(*samples), 1.0);
+  fewer.applied.push_back(*samples);
+  double from = 0;
+  if (absl::SimpleAtod(samples->from_choice, &from)) {
+    fewer.applied.back().decision = std::to_string(std::max(1L, std::lround(from * ratio)));
+  }
+  fewer.planned_frame_seconds = frame_seconds * ratio;
+  fewer.planned_seconds = (fewer.planned_frame_seconds + overhead_seconds) * n;
+  fewer.met = fewer.planned_seconds <= budget_seconds * (1 + 1e-9);
+  // The one that comes closer.
+  return fewer.planned_seconds < swaps.planned_seconds ? fewer : swaps;
 }
 
 void ApplyDecisions(const std::vector<db::DecisionRecord>& applied,

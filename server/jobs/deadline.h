@@ -1,17 +1,20 @@
 // Deadline-aware frames: before each frame of a job with a deadline, the predicted time of
 // the frames left against the time left. When they do not fit, the scene's recommended,
-// still-valid idle-time decisions (decisions.h) are applied in order of least error per second
-// saved, each within the job's max_error (0: the decision's own tau), until the prediction
-// fits; when even all of them are not enough the plan says so, and the frame renders with all
-// of them (the best the node can do).
+// still-valid idle-time decisions (decisions.h), each within the job's max_error (0: the
+// decision's own tau), make them fit:
+//   1. technique swaps, least error per share of time saved first, one per object, until the
+//      prediction fits (their savings add);
+//   2. if the swaps cannot make it, fewer samples instead: the sample decision of the tested
+//      frame nearest to this one, scaled to just fit the time left but never below its own
+//      ratio (to / from: the count whose error the trials kept within tau). Swaps and fewer
+//      samples are not combined: a swap's saving was measured at the job's samples and does
+//      not carry to fewer (its per-frame set-up stays).
+// When neither makes it, the one that comes closer is applied and the plan says so.
 //
-// Time is counted in render-thread seconds: the cost model's prediction of the frame times the
-// frames left, against the wall seconds left times the render threads. A technique decision
-// sheds its measured share of the frame's time (savings of several objects add); a sample
-// decision, taken from the tested frame nearest to this one, scales the samples per pixel by
-// the ratio that just fits the time left, but never below its own ratio (to / from: the count
-// whose error the trials kept within tau), and scales what is left. Region sample decisions are
-// not applied: a frame has one sample count.
+// Time is counted in render-thread seconds: the cost model's prediction of the frame, plus the
+// scene's per-frame overhead (what frames cost beyond their pixels), times the frames left,
+// against the wall seconds left times the render threads. Region sample decisions are not
+// applied: a frame has one sample count.
 #ifndef RENDERNODE_SERVER_JOBS_DEADLINE_H_
 #define RENDERNODE_SERVER_JOBS_DEADLINE_H_
 

@@ -164,9 +164,12 @@ class RenderPipeline final : public FramePipeline {
                          FrameHost& host,
                          db::FrameRecord* frame,
                          renderer::RenderSettings* settings);
-  // A finished frame: what it cost beyond its predicted render-thread seconds (set-up,
-  // writing, learning, and the prediction's own error), for the deadline plans of the scene.
-  void LearnOverhead(const db::JobRecord& job, double wall_seconds, double planned, int threads);
+  // A finished frame: what it cost beyond its pixels' render-thread seconds (set-up, writing,
+  // learning), for the deadline plans of the scene.
+  void LearnOverhead(const db::JobRecord& job,
+                     double wall_seconds,
+                     double pixel_seconds,
+                     int threads);
   std::optional<renderer::Accumulation> Resume(const db::JobRecord& job,
                                                int frame,
                                                const std::string& path,
@@ -351,12 +354,12 @@ void RenderPipeline::Learn(const FrameTask& task,
 
 void RenderPipeline::LearnOverhead(const db::JobRecord& job,
                                    double wall_seconds,
-                                   double planned,
+                                   double pixel_seconds,
                                    int threads) {
-  if (!(planned > 0)) {
+  if (!(pixel_seconds > 0)) {
     return;
   }
-  const double extra = std::max(0.0, wall_seconds * threads - planned);
+  const double extra = std::max(0.0, wall_seconds * threads - pixel_seconds);
   std::lock_guard lock(overhead_mu_);
   const auto [it, fresh] = overhead_.emplace(job.scene_hash, extra);
   if (!fresh) {
@@ -419,9 +422,9 @@ double RenderPipeline::PlanForDeadline(const FrameTask& task,
                     d.decision);
   }
   JobsLog()->info(
-      "[job {}] frame {}: the deadline is at risk ({:.1f} s of rendering for {} frames, {:.1f} s "
-      "left): {} decision(s) applied{}{}",
-      job.id, frame->frame, plan.predicted_seconds, frames_left, plan.budget_seconds,
+      "[job {}] frame {}: the deadline is at risk ({:.1f} s of rendering for {} frames, {:.2f} s "
+      "of them per-frame overhead, {:.1f} s left): {} decision(s) applied{}{}",
+      job.id, frame->frame, plan.predicted_seconds, frames_left, overhead, plan.budget_seconds,
       plan.applied.size(), names.empty() ? "" : ": ", names);
   if (!plan.met) {
     JobsLog()->warn(
@@ -449,7 +452,9 @@ db::FrameRecord RenderPipeline::Run(const FrameTask& task, FrameHost& host) {
   host.Changed();
   renderer::RenderSettings settings = SettingsFor(job, task.scene.settings);
   settings.samples_per_pass = config_.checkpoint.samples_per_pass;
-  const double planned = job.deadline > 0 ? PlanForDeadline(task, host, &frame, &settings) : 0;
+  if (job.deadline > 0) {
+    PlanForDeadline(task, host, &frame, &settings);
+  }
   const std::string checkpoint = CheckpointPath(config_.state_dir, job.id, frame.frame);
   const std::string key = CheckpointKey(job, frame.frame, frame.decisions);
   std::optional<renderer::Accumulation> resume = Resume(job, frame.frame, checkpoint, key);
@@ -468,11 +473,7 @@ db::FrameRecord RenderPipeline::Run(const FrameTask& task, FrameHost& host) {
   FrameProgress progress(host, job.id, checkpoint, key, config_.checkpoint.interval_seconds,
                          memory_limit, task.cancel);
   Predict(task, &settings);
-  // What the frame is predicted to cost: its deadline plan's, else its tile order's.
-  const double predicted = planned > 0 ? planned
-                           : settings.cost_map != nullptr
-                               ? renderer::Summarize(*settings.cost_map).sum
-                               : 0;
+
   absl::StatusOr<renderer::FrameResult> result = renderer_.RenderFrame(
       task.scene, frame.frame, settings, &progress, task.cancel, resume ? &*resume : nullptr);
   resume.reset();
@@ -512,8 +513,11 @@ db::FrameRecord RenderPipeline::Run(const FrameTask& task, FrameHost& host) {
     std::error_code ec;
     fs::remove(checkpoint, ec);
     Learn(task, settings, *result);
-    // Everything the frame took, its writing and learning included.
-    LearnOverhead(job, Now() - frame.started_at, predicted,
+    // Everything the frame took, its writing and learning included, beyond its pixels' time.
+    LearnOverhead(job, Now() - frame.started_at,
+                  result->performance.empty()
+                      ? 0
+                      : renderer::Summarize(result->performance[renderer::PiChannel::kTime]).sum,
                   host.PassThreads() > 0 ? host.PassThreads() : HardwareCores());
   }
   JobsLog()->info("[job {}] frame {} {} in {:.2f} s{}{}", job.id, frame.frame,

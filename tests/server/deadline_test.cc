@@ -90,6 +90,22 @@ TEST(DeadlineTest, TheNearestTestedFramesSampleCountScalesTheRest) {
   EXPECT_NEAR(costly.planned_frame_seconds, 2.5, 1e-9);
 }
 
+TEST(DeadlineTest, SwapsAndFewerSamplesAreNotCombined) {
+  const std::vector<db::DecisionRecord> decisions = {Swap("floor", "irradiance_cache", 0.01, 0.2),
+                                                     Samples(1, 16, 4, 0.04)};
+  // Swaps make it: no samples taken.
+  const DeadlinePlan swap = PlanDeadline(10, 0, 4, 35, 1, 0, decisions);
+  ASSERT_EQ(swap.applied.size(), 1u);
+  EXPECT_EQ(swap.applied[0].kind, "technique");
+  EXPECT_TRUE(swap.met);
+  // They cannot: fewer samples alone, scaled to fit.
+  const DeadlinePlan fewer = PlanDeadline(10, 0, 4, 20, 1, 0, decisions);
+  ASSERT_EQ(fewer.applied.size(), 1u);
+  EXPECT_EQ(fewer.applied[0].kind, "samples");
+  EXPECT_EQ(fewer.applied[0].decision, "8");
+  EXPECT_TRUE(fewer.met);
+}
+
 TEST(DeadlineTest, AppliedDecisionsRoundTripAndApply) {
   DeadlinePlan plan;
   plan.at_risk = true;

@@ -202,11 +202,12 @@ TEST_F(JobManagerTest, DeadlineJobsApplyRecommendedDecisionsThatStillHold) {
   };
   ASSERT_TRUE(store_->SaveDecision(save("samples", "frame 1", "2", "1", 0.5)).ok());
   ASSERT_TRUE(
-      store_->SaveDecision(save("technique", "floor", "path", "irradiance_cache", 0.1)).ok());
+      store_->SaveDecision(save("technique", "floor", "path", "irradiance_cache", 0.9)).ok());
   db::DecisionRecord stale = save("technique", "ceiling", "path", "vpl", 0.2);
   stale.material_hash = "from an older material";
   ASSERT_TRUE(store_->SaveDecision(stale).ok());
-  // A deadline nothing can meet: every valid decision is applied, and the frame says so.
+  // A deadline nothing can meet: the swap comes closer than half the samples (they are not
+  // combined), the stale decision is left out, and the frame says so.
   JobRequest r = Small();
   r.deadline =
       std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count() +
@@ -215,12 +216,20 @@ TEST_F(JobManagerTest, DeadlineJobsApplyRecommendedDecisionsThatStillHold) {
   ASSERT_EQ(done.job.state, db::JobState::kSucceeded) << done.job.error;
   ASSERT_EQ(done.frames.size(), 1u);
   const db::FrameRecord& f = done.frames[0];
-  EXPECT_EQ(f.samples, 24 * 24 * 1);  // 2 -> 1 samples per pixel
-  EXPECT_THAT(f.decisions, HasSubstr("samples\tframe 1\t2\t1"));
+  EXPECT_EQ(f.samples, 24 * 24 * 2);
   EXPECT_THAT(f.decisions, HasSubstr("technique\tfloor\tpath\tirradiance_cache"));
+  EXPECT_THAT(f.decisions, ::testing::Not(HasSubstr("samples")));
   EXPECT_THAT(f.decisions, ::testing::Not(HasSubstr("ceiling")));  // stale: its material changed
-  EXPECT_THAT(f.decisions, HasSubstr("deadline: cannot be met even with 2 decision(s)"));
+  EXPECT_THAT(f.decisions, HasSubstr("deadline: cannot be met even with 1 decision(s)"));
   EXPECT_THAT(f.techniques, HasSubstr("irradiance_cache"));
+  // Without a swap to apply, fewer samples: 2 -> 1.
+  db::DecisionRecord gone = save("technique", "floor", "path", "irradiance_cache", 0.9);
+  gone.status = db::DecisionStatus::kRejected;
+  ASSERT_TRUE(store_->SaveDecision(gone).ok());
+  const JobSnapshot fewer = WaitForEnd(jobs_->Submit(r)->job.id);
+  ASSERT_EQ(fewer.job.state, db::JobState::kSucceeded) << fewer.job.error;
+  EXPECT_EQ(fewer.frames[0].samples, 24 * 24 * 1);
+  EXPECT_THAT(fewer.frames[0].decisions, HasSubstr("samples\tframe 1\t2\t1"));
   // Without a deadline nothing is applied.
   const JobSnapshot plain = WaitForEnd(jobs_->Submit(Small())->job.id);
   EXPECT_EQ(plain.frames[0].samples, 24 * 24 * 2);
