@@ -9,7 +9,7 @@ packages=(
   clang libclang-rt-14-dev
   libembree-dev libtbb-dev
   libopenimageio-dev openimageio-tools
-  libopencv-dev libosmesa6-dev
+  libopencv-dev libopencv-contrib-dev libosmesa6-dev
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
   libsqlite3-dev libabsl-dev libssl-dev zlib1g-dev
   libspdlog-dev libfmt-dev libcli11-dev nlohmann-json3-dev
