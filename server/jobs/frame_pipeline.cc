@@ -376,8 +376,14 @@ double RenderPipeline::PlanForDeadline(const FrameTask& task,
     ApplyDecisions(DecodeApplied(frame->decisions), settings);  // as the frame started
     return 0;
   }
-  const absl::StatusOr<CostPrediction> prediction =
+  // The nearest rendered frame's performance image; for a scene never rendered at this
+  // resolution a probe render rather than the geometric model: the plan rests on it.
+  absl::StatusOr<CostPrediction> prediction =
       estimator_.PredictFrame(task.scene, frame->frame, *settings, PredictionUse::kTileOrder);
+  if (prediction.ok() && prediction->references.empty()) {
+    prediction =
+        estimator_.PredictFrame(task.scene, frame->frame, *settings, PredictionUse::kEstimate);
+  }
   absl::StatusOr<std::vector<db::FrameRecord>> frames = store_.ListFrames(job.id);
   if (!prediction.ok() || !frames.ok()) {
     JobsLog()->warn("[job {}] frame {}: no prediction to plan the deadline by", job.id,
