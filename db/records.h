@@ -103,6 +103,7 @@ struct ReferenceFrame {
   std::string job_id;
   int frame = 0;
   int samples_per_pixel = 0;  // what the frame was rendered with (a deadline may lower it)
+  std::string techniques;     // FrameRecord::techniques
   std::string pi_exr;
   std::string aov_exr;
 };

@@ -19,7 +19,8 @@ absl::StatusOr<std::optional<ReferenceFrame>> SqliteJobStore::FindReferenceFrame
       Statement s,
       // The samples the frame was rendered with (a deadline may have lowered the job's).
       conn_->Prepare("SELECT j.id, f.frame, CASE WHEN f.samples > 0 THEN f.samples / "
-                     "(j.width * j.height) ELSE j.samples_per_pixel END, f.pi_exr, f.aov_exr "
+                     "(j.width * j.height) ELSE j.samples_per_pixel END, f.pi_exr, f.aov_exr, "
+                     "f.techniques "
                      "FROM frames f "
                      "JOIN jobs j ON j.id = f.job_id WHERE j.scene_hash = ?1 AND j.width = ?2 AND "
                      "j.height = ?3 AND f.state = 'done' AND f.pi_exr != '' AND j.region_x1 = 0 "
@@ -31,8 +32,9 @@ absl::StatusOr<std::optional<ReferenceFrame>> SqliteJobStore::FindReferenceFrame
   if (!row) {
     return std::optional<ReferenceFrame>();
   }
-  return std::optional<ReferenceFrame>(ReferenceFrame{
-      s.Text(0), static_cast<int>(s.Int(1)), static_cast<int>(s.Int(2)), s.Text(3), s.Text(4)});
+  return std::optional<ReferenceFrame>(ReferenceFrame{s.Text(0), static_cast<int>(s.Int(1)),
+                                                      static_cast<int>(s.Int(2)), s.Text(5),
+                                                      s.Text(3), s.Text(4)});
 }
 
 namespace {

@@ -13,7 +13,8 @@ rendernode_folder_library(server bundles
     PUBLIC rendernode::server_node
     PRIVATE PkgConfig::LIBZIP OpenSSL::Crypto)
 rendernode_folder_library(server prediction
-    SOURCES prediction/cost_estimator.cc prediction/probe.cc prediction/technique_costs.cc
+    SOURCES prediction/cost_estimator.cc prediction/frame_aovs.cc prediction/probe.cc
+            prediction/technique_costs.cc
     PUBLIC rendernode::server_bundles rendernode::db rendernode::renderer
     PRIVATE ZLIB::ZLIB)
 rendernode_folder_library(server jobs

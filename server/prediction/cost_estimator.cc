@@ -23,6 +23,7 @@
 #include "renderer/techniques/technique_registry.h"
 #include "server/bundles/output_dir.h"
 #include "server/node/host_info.h"
+#include "server/prediction/frame_aovs.h"
 #include "server/prediction/probe.h"
 
 namespace rendernode::server {
@@ -35,27 +36,6 @@ absl::StatusOr<renderer::PerformanceImage> ReadReferencePi(const std::string& pi
     return fd.status();
   }
   return renderer::ReadPerformanceImage(pi_exr);
-}
-
-absl::StatusOr<std::vector<uint32_t>> ReadObjectIds(const std::string& aov_exr) {
-  if (absl::StatusOr<UniqueFd> fd = OpenWrittenOutput(aov_exr); !fd.ok()) {
-    return absl::DataLossError(absl::StrCat("reference AOVs unusable: ", fd.status().message()));
-  }
-  absl::StatusOr<renderer::DecodedImage> aov = renderer::ReadImage(aov_exr);
-  if (!aov.ok()) {
-    return absl::DataLossError(absl::StrCat("reference AOVs unreadable: ", aov.status().message()));
-  }
-  const auto it = std::find(aov->channel_names.begin(), aov->channel_names.end(), "id");
-  if (it == aov->channel_names.end()) {
-    return absl::DataLossError(absl::StrCat(aov_exr, " has no id channel"));
-  }
-  const size_t k = static_cast<size_t>(it - aov->channel_names.begin());
-  const size_t stride = aov->channel_names.size();
-  std::vector<uint32_t> ids(static_cast<size_t>(aov->width) * aov->height);
-  for (size_t i = 0; i < ids.size(); ++i) {
-    ids[i] = static_cast<uint32_t>(aov->pixels[i * stride + k]);
-  }
-  return ids;
 }
 
 renderer::CostConstants ToModel(const db::CostConstantsRecord& c) {
@@ -97,11 +77,26 @@ absl::StatusOr<ReferenceMap> CostEstimator::LoadReference(const db::ReferenceFra
   }
   std::vector<float> costs = std::move((*pi)[renderer::PiChannel::kTime]);
   ReferenceMap out;
-  const bool rescaled = !wanted.empty() && RescaleTechniques(ref.aov_exr, wanted, &costs,
-                                                             &out.technique_rescaled_pixels);
   out.frame_distance = frame - ref.frame;
-  if (aovs != nullptr && out.frame_distance != 0) {
-    RN_ASSIGN_OR_RETURN(const std::vector<uint32_t> ids, ReadObjectIds(ref.aov_exr));
+  const bool warp = aovs != nullptr && out.frame_distance != 0;
+  // The reference's AOVs, read once for the warp and the technique rescaling: the warp cannot
+  // do without them; the rescaling is skipped when they are unreadable, or when the reference
+  // and the wanted frame render everything by one and the same technique.
+  std::optional<FrameAovs> ref_aovs;
+  if (warp || (!wanted.empty() && !SameSingleTechnique(ref, wanted))) {
+    absl::StatusOr<FrameAovs> read = ReadFrameAovs(ref.aov_exr);
+    if (!read.ok() && warp) {
+      return absl::DataLossError(absl::StrCat("reference ", read.status().message()));
+    }
+    if (read.ok()) {
+      ref_aovs = *std::move(read);
+    }
+  }
+  const bool rescaled =
+      ref_aovs && !wanted.empty() &&
+      RescaleTechniques(*ref_aovs, wanted, &costs, &out.technique_rescaled_pixels);
+  if (warp) {
+    const std::vector<uint32_t>& ids = ref_aovs->ids;
     renderer::FrameImages moved = *aovs;
     const float d = static_cast<float>(out.frame_distance);
     for (auto& v : moved.velocity) {
@@ -134,34 +129,28 @@ absl::StatusOr<ReferenceMap> CostEstimator::LoadReference(const db::ReferenceFra
   return out;
 }
 
-bool CostEstimator::RescaleTechniques(const std::string& aov_exr,
+bool CostEstimator::SameSingleTechnique(const db::ReferenceFrame& ref,
+                                        const TechniquesById& wanted) {
+  if (std::any_of(wanted.begin(), wanted.end(),
+                  [&](const std::string& t) { return t != wanted.front(); })) {
+    return false;
+  }
+  // The frame record's "name pixels seconds" lines; none for frames before they were kept.
+  std::vector<std::string> names;
+  for (const absl::string_view line : absl::StrSplit(ref.techniques, '\n', absl::SkipEmpty())) {
+    names.emplace_back(line.substr(0, line.find(' ')));
+  }
+  return names.size() == 1 && names.front() == wanted.front();
+}
+
+bool CostEstimator::RescaleTechniques(const FrameAovs& aovs,
                                       const TechniquesById& wanted,
                                       std::vector<float>* costs,
                                       int64_t* rescaled) {
-  if (!OpenWrittenOutput(aov_exr).ok()) {
+  if (aovs.ids.size() != costs->size()) {
     return false;
   }
-  absl::StatusOr<renderer::DecodedImage> aov = renderer::ReadImage(aov_exr);
-  if (!aov.ok() || static_cast<size_t>(aov->width) * aov->height != costs->size()) {
-    return false;
-  }
-  const auto channel = [&](const char* name) -> std::optional<size_t> {
-    const auto it = std::find(aov->channel_names.begin(), aov->channel_names.end(), name);
-    return it == aov->channel_names.end()
-               ? std::nullopt
-               : std::optional<size_t>(static_cast<size_t>(it - aov->channel_names.begin()));
-  };
-  const std::optional<size_t> id = channel("id"), technique = channel("technique");
-  if (!id) {
-    return false;
-  }
-  // Written before techniques were recorded: everything was path traced.
-  std::vector<std::string> names = {"path"};
-  for (const auto& [key, value] : aov->attributes) {
-    if (key == "rendernode:techniques" && !value.empty()) {
-      names = absl::StrSplit(value, ',');
-    }
-  }
+  const std::vector<std::string>& names = aovs.technique_names;
   // The ratio per (reference technique, wanted technique), looked up once each.
   std::map<std::pair<std::string, std::string>, std::optional<double>> ratio;
   const auto ratio_of = [&](const std::string& from, const std::string& to) {
@@ -174,11 +163,9 @@ bool CostEstimator::RescaleTechniques(const std::string& aov_exr,
     }
     return it->second;
   };
-  const size_t stride = aov->channel_names.size();
   for (size_t i = 0; i < costs->size(); ++i) {
-    const float* p = &aov->pixels[i * stride];
-    const size_t t = technique ? static_cast<size_t>(p[*technique]) : 0;
-    const size_t object = static_cast<size_t>(p[*id]);
+    const size_t t = aovs.technique[i];
+    const size_t object = aovs.ids[i];
     if (t >= names.size() || object >= wanted.size() || names[t] == wanted[object]) {
       continue;
     }
@@ -279,7 +266,11 @@ absl::Status CostEstimator::MeasureReuse(const renderer::Scene& scene,
     return absl::DataLossError(
         absl::StrCat("reference performance image unreadable: ", pi.status().message()));
   }
-  RN_ASSIGN_OR_RETURN(const std::vector<uint32_t> ids, ReadObjectIds(ref->aov_exr));
+  absl::StatusOr<FrameAovs> ref_aovs = ReadFrameAovs(ref->aov_exr);
+  if (!ref_aovs.ok()) {
+    return absl::DataLossError(absl::StrCat("reference ", ref_aovs.status().message()));
+  }
+  const std::vector<uint32_t>& ids = ref_aovs->ids;
   const int distance = frame - ref->frame;
   renderer::FrameImages moved = images;
   for (auto& v : moved.velocity) {

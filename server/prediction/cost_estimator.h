@@ -35,6 +35,8 @@ struct Scene;
 
 namespace rendernode::server {
 
+struct FrameAovs;
+
 // One rendered frame's PI carried into the wanted frame.
 struct ReferenceMap {
   std::shared_ptr<const std::vector<float>> cost;  // seconds per pixel, spp-scaled
@@ -139,9 +141,12 @@ class CostEstimator {
                                              const renderer::RenderSettings& settings,
                                              const renderer::FrameImages* aovs,
                                              const TechniquesById& wanted);
+  // Whether the reference (by its frame record) and `wanted` render everything by one and the
+  // same technique: no pixel to rescale, no file to read.
+  static bool SameSingleTechnique(const db::ReferenceFrame& ref, const TechniquesById& wanted);
   // Scales the reference's pixels whose technique differs from `wanted`'s; false (nothing
-  // done) when its AOVs are unreadable.
-  bool RescaleTechniques(const std::string& aov_exr,
+  // done) when the AOVs are not the frame's size.
+  bool RescaleTechniques(const FrameAovs& aovs,
                          const TechniquesById& wanted,
                          std::vector<float>* costs,
                          int64_t* rescaled);
