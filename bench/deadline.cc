@@ -113,7 +113,7 @@ void Report(const char* label,
       absl::StrAppend(&used, used.empty() ? "" : "; ", d.kind == "samples" ? "spp" : d.target, " ",
                       d.from_choice, "->", d.decision);
     }
-    if (f.decisions.find("deadline:") != std::string::npos) {
+    if (!rs::DeadlineNote(f.decisions).empty()) {
       absl::StrAppend(&used, used.empty() ? "" : "; ", "(not enough)");
     }
     std::printf("| %d | %.2f | %.4f | %.4f | %.4f | %s | %s |\n", f.frame,

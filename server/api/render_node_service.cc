@@ -236,9 +236,7 @@ void ToProto(const JobSnapshot& snap, v1::Job* job) {
       a->set_error(d.error);
       a->set_saved_fraction(d.saved_fraction);
     }
-    if (const size_t note = f.decisions.find("deadline: "); note != std::string::npos) {
-      frame->set_deadline_note(f.decisions.substr(note, f.decisions.find('\n', note) - note));
-    }
+    frame->set_deadline_note(DeadlineNote(f.decisions));
     frame->set_error(f.error);
     frame->set_mean_r(f.mean_r);
     frame->set_mean_g(f.mean_g);

@@ -31,6 +31,7 @@
 #include "server/jobs/scene_hashes.h"
 #include "server/node/host_info.h"
 #include "server/node/logging.h"
+#include "server/prediction/frame_aovs.h"
 #include "server/prediction/technique_costs.h"
 
 namespace fs = std::filesystem;
@@ -104,17 +105,11 @@ absl::StatusOr<Image> ReadBeauty(const std::string& path, int* width, int* heigh
 absl::StatusOr<FrameData> ReadFrame(const db::FrameRecord& f) {
   FrameData d;
   RN_ASSIGN_OR_RETURN(d.beauty, ReadBeauty(f.beauty_exr, &d.width, &d.height));
-  RN_RETURN_IF_ERROR(OpenWrittenOutput(f.aov_exr).status());
-  RN_ASSIGN_OR_RETURN(const renderer::DecodedImage aov, renderer::ReadImage(f.aov_exr));
-  const auto it = std::find(aov.channel_names.begin(), aov.channel_names.end(), "id");
-  if (it == aov.channel_names.end() || aov.width != d.width || aov.height != d.height) {
-    return absl::DataLossError(absl::StrCat(f.aov_exr, ": no id channel of the frame's size"));
+  RN_ASSIGN_OR_RETURN(FrameAovs aovs, ReadFrameAovs(f.aov_exr));
+  if (aovs.width != d.width || aovs.height != d.height) {
+    return absl::DataLossError(absl::StrCat(f.aov_exr, ": not the frame's size"));
   }
-  const size_t k = static_cast<size_t>(it - aov.channel_names.begin());
-  d.ids.resize(d.beauty.size());
-  for (size_t i = 0; i < d.ids.size(); ++i) {
-    d.ids[i] = static_cast<uint32_t>(aov.pixels[i * aov.channel_names.size() + k]);
-  }
+  d.ids = std::move(aovs.ids);
   if (!f.pi_exr.empty() && OpenWrittenOutput(f.pi_exr).ok()) {
     if (absl::StatusOr<renderer::PerformanceImage> pi = renderer::ReadPerformanceImage(f.pi_exr);
         pi.ok()) {
@@ -184,6 +179,36 @@ struct IdleTester::Planned {
     return where;
   }
 };
+
+// A frame's reference and its files as the job wrote them: read once for all its trials.
+struct IdleTester::TrialInputs {
+  Image reference;
+  FrameData data;
+};
+
+absl::StatusOr<std::shared_ptr<const IdleTester::TrialInputs>> IdleTester::Inputs(
+    const Planned& trial, const std::string& reference_exr) {
+  const std::string key = absl::StrCat(trial.job.id, "|", trial.frame.frame);
+  {
+    std::lock_guard lock(mu_);
+    if (const auto it = inputs_.find(key); it != inputs_.end()) {
+      return it->second;
+    }
+  }
+  auto in = std::make_shared<TrialInputs>();
+  int w = 0, h = 0;
+  RN_ASSIGN_OR_RETURN(in->reference, ReadBeauty(reference_exr, &w, &h));
+  RN_ASSIGN_OR_RETURN(in->data, ReadFrame(trial.frame));
+  if (w != in->data.width || h != in->data.height) {
+    return absl::DataLossError("the reference and the frame differ in size");
+  }
+  std::lock_guard lock(mu_);
+  if (inputs_.size() >= 16) {
+    inputs_.clear();  // bounded: frames are tried in turn
+  }
+  inputs_[key] = in;
+  return std::shared_ptr<const TrialInputs>(in);
+}
 
 std::string IdleTester::Key(const Planned& p) {
   return absl::StrCat(p.job.id, "|", p.Describe());
@@ -298,6 +323,7 @@ absl::Status IdleTester::SetEnabled(bool enabled) {
   {
     std::lock_guard lock(mu_);
     enabled_ = enabled;
+    replan_ = true;
   }
   if (!enabled) {
     Preempt();
@@ -310,6 +336,10 @@ absl::Status IdleTester::SetEnabled(bool enabled) {
 absl::Status IdleTester::SetPermission(const std::string& scene_path, bool allowed) {
   RN_RETURN_IF_ERROR(jobs_.LoadScene(scene_path).status());
   RN_RETURN_IF_ERROR(store_.SetIdlePermission(scene_path, allowed));
+  {
+    std::lock_guard lock(mu_);
+    replan_ = true;
+  }
   JobsLog()->info(
       "[idle] {}",
       absl::StrCat(allowed ? "idle tests allowed on " : "idle tests denied on ", scene_path));
@@ -423,10 +453,24 @@ void IdleTester::Dispatch() {
       preempted_ = false;
       empty = queue_.empty() && !busy;
     }
-    // Plan again when everything planned is done (references rendered, new frames finished),
-    // at most every 2 s.
-    if (empty && (!last_plan || Seconds(*last_plan) > 2)) {
+    // Plan again when everything planned is done and something may have changed since: trials
+    // ran (references written), a job finished, a permission changed; at most every 2 s.
+    const auto counts = store_.CountJobs();
+    const int finished = counts.ok() && counts->count(db::JobState::kSucceeded)
+                             ? counts->at(db::JobState::kSucceeded)
+                             : 0;
+    bool changed = false;
+    {
+      std::lock_guard lock(mu_);
+      changed = replan_ || finished != finished_jobs_;
+    }
+    if (empty && changed && (!last_plan || Seconds(*last_plan) > 2)) {
       last_plan = std::chrono::steady_clock::now();
+      {
+        std::lock_guard lock(mu_);
+        replan_ = false;
+        finished_jobs_ = finished;
+      }
       if (absl::StatusOr<int64_t> n = Plan(); !n.ok()) {
         JobsLog()->warn("[idle] {}", absl::StrCat("planning trials: ", n.status().message()));
       }
@@ -476,6 +520,8 @@ absl::StatusOr<int64_t> IdleTester::Plan() {
     if (!techniques.ok()) {
       continue;
     }
+    RN_ASSIGN_OR_RETURN(const std::vector<db::TrialRecord> tried,
+                        store_.ListTrials(job.scene_path, 10000));
     for (const int number : SpreadFrames(done, std::max(1, config_.idle.frames_per_choice))) {
       const auto frame = std::find_if(frames.begin(), frames.end(),
                                       [&](const db::FrameRecord& f) { return f.frame == number; });
@@ -502,8 +548,6 @@ absl::StatusOr<int64_t> IdleTester::Plan() {
         plan.push_back(make(Planned::Kind::kReference, 1e9));
         continue;
       }
-      RN_ASSIGN_OR_RETURN(const std::vector<db::TrialRecord> tried,
-                          store_.ListTrials(job.scene_path, 10000));
       const auto was_tried = [&](const std::string& kind, const std::string& target,
                                  const std::string& to) {
         return std::any_of(tried.begin(), tried.end(), [&](const db::TrialRecord& t) {
@@ -604,6 +648,7 @@ void IdleTester::Work(Worker* worker) {
     absl::Status status;
     arena.execute([&] { status = RunTrial(*worker, *worker->current); });
     std::lock_guard lock(mu_);
+    replan_ = true;  // a reference may now exist, or a frame be done with
     if (absl::IsCancelled(status)) {
       queue_.push_front(std::move(worker->current));  // resumes when idle again
     } else {
@@ -628,8 +673,7 @@ struct IdleTester::TrialFrame {
   const renderer::Scene& scene;
   renderer::RenderSettings settings;  // the job's, tiles in scan order
   int n = 0;                          // the job's samples per pixel
-  Image reference;
-  FrameData data;
+  std::shared_ptr<const TrialInputs> in;
   db::TrialRecord base;  // scene, job, frame, metric, tau, node filled in
   // One render of the frame; with `resume`, resumable across pre-emptions.
   std::function<absl::StatusOr<renderer::FrameResult>(
@@ -683,12 +727,7 @@ absl::Status IdleTester::RunTrial(Worker& worker, Planned& trial) {
     JobsLog()->info("[idle] {}: {} samples per pixel", trial.Describe(), s.samples_per_pixel);
     return absl::OkStatus();
   }
-  int w = 0, h = 0;
-  RN_ASSIGN_OR_RETURN(f.reference, ReadBeauty(ref_paths.beauty_exr, &w, &h));
-  RN_ASSIGN_OR_RETURN(f.data, ReadFrame(trial.frame));
-  if (w != f.data.width || h != f.data.height) {
-    return absl::DataLossError("the reference and the frame differ in size");
-  }
+  RN_ASSIGN_OR_RETURN(f.in, Inputs(trial, ref_paths.beauty_exr));
   f.base.scene_path = trial.job.scene_path;
   f.base.scene_hash = scene.content_hash;
   f.base.job_id = trial.job.id;
@@ -737,16 +776,17 @@ absl::StatusOr<std::vector<db::TrialRecord>> IdleTester::SwapTrial(TrialFrame& f
   const auto start = std::chrono::steady_clock::now();
   RN_ASSIGN_OR_RETURN(const renderer::FrameResult r, f.render(s, &trial.resume));
   const double seconds = Seconds(start);
-  const PixelMask mask = ObjectMask(f.data.ids, trial.object_id);
+  const PixelMask mask = ObjectMask(f.in->data.ids, trial.object_id);
   db::TrialRecord t = f.base;
   t.kind = "technique";
   t.target = trial.object;
   t.from_choice = trial.from;
   t.to_choice = trial.to;
-  t.error = Excess(RelRmse(r.images.beauty, f.reference), RelRmse(f.data.beauty, f.reference));
-  t.target_error = Excess(RelRmse(r.images.beauty, f.reference, mask),
-                          RelRmse(f.data.beauty, f.reference, mask));
-  t.ssim = Ssim(r.images.beauty, f.reference, f.data.width, f.data.height);
+  t.error = Excess(RelRmse(r.images.beauty, f.in->reference),
+                   RelRmse(f.in->data.beauty, f.in->reference));
+  t.target_error = Excess(RelRmse(r.images.beauty, f.in->reference, mask),
+                          RelRmse(f.in->data.beauty, f.in->reference, mask));
+  t.ssim = Ssim(r.images.beauty, f.in->reference, f.in->data.width, f.in->data.height);
   t.frame_seconds = control;
   t.seconds_saved = control - seconds;
   return std::vector<db::TrialRecord>{t};
@@ -764,14 +804,14 @@ absl::StatusOr<std::vector<db::TrialRecord>> IdleTester::SampleTrials(TrialFrame
   b.seed = f.settings.seed * 2 + 2;
   RN_ASSIGN_OR_RETURN(const renderer::FrameResult ra, f.render(a, nullptr));
   RN_ASSIGN_OR_RETURN(const renderer::FrameResult rb, f.render(b, nullptr));
-  const double e0 = RelRmseFromHalves(ra.images.beauty, rb.images.beauty, f.reference);
+  const double e0 = RelRmseFromHalves(ra.images.beauty, rb.images.beauty, f.in->reference);
   // The reference's own noise, from its sample count, taken out of measured errors.
   const double ref_share = 1.0 / std::max(2, config_.idle.reference_factor);
   const ErrorOf error_of = [&](int samples) -> absl::StatusOr<double> {
     renderer::RenderSettings s = f.settings;
     s.samples_per_pixel = samples;
     RN_ASSIGN_OR_RETURN(const renderer::FrameResult r, f.render(s, nullptr));
-    const double e = RelRmse(r.images.beauty, f.reference);
+    const double e = RelRmse(r.images.beauty, f.in->reference);
     return std::sqrt(std::max(0.0, e * e - e0 * e0 * ref_share));
   };
   SearchLimits limits;
@@ -798,15 +838,15 @@ absl::StatusOr<std::vector<db::TrialRecord>> IdleTester::SampleTrials(TrialFrame
   };
   std::vector<db::TrialRecord> records = {record(closed, "closed_form", closed_seconds),
                                           record(walk, "walk", Seconds(walk_start))};
-  if (f.data.time.empty()) {
+  if (f.in->data.time.empty()) {
     return records;
   }
   // Regions of equal predicted cost: the closed form from the same halves (not verified).
-  const int w = f.data.width, h = f.data.height;
-  const renderer::SummedAreaTable sat(w, h, f.data.time);
+  const int w = f.in->data.width, h = f.in->data.height;
+  const renderer::SummedAreaTable sat(w, h, f.in->data.time);
   for (const renderer::TileRect& region : renderer::KdTreePartition(sat, {0, 0, w, h}, kRegions)) {
     const PixelMask mask = RegionMask(w, h, region.x0, region.y0, region.x1, region.y1);
-    const double er = RelRmseFromHalves(ra.images.beauty, rb.images.beauty, f.reference, mask);
+    const double er = RelRmseFromHalves(ra.images.beauty, rb.images.beauty, f.in->reference, mask);
     const int nr = SamplesFor(n, er, tau, limits);
     db::TrialRecord s = f.base;
     s.kind = "samples";
@@ -817,7 +857,8 @@ absl::StatusOr<std::vector<db::TrialRecord>> IdleTester::SampleTrials(TrialFrame
     s.renders = 0;  // from the halves already rendered
     s.error = s.target_error = er * std::sqrt(static_cast<double>(n) / nr);
     // The region's share of the frame, by its performance image.
-    s.frame_seconds = frame_seconds * Sum(f.data.time, mask) / std::max(1e-12, Sum(f.data.time));
+    s.frame_seconds =
+        frame_seconds * Sum(f.in->data.time, mask) / std::max(1e-12, Sum(f.in->data.time));
     s.seconds_saved = s.frame_seconds * (1 - static_cast<double>(nr) / n);
     records.push_back(s);
   }

@@ -101,6 +101,7 @@ class IdleTester {
   struct Planned;
   struct Worker;
   struct TrialFrame;
+  struct TrialInputs;
 
   bool Enabled();
   bool NodeIdle();
@@ -119,6 +120,9 @@ class IdleTester {
   absl::StatusOr<int64_t> Plan();
   void StopWorkers(bool record_latency);
   static std::string Key(const Planned& p);
+  // The frame's reference and job outputs, read once per frame (cached, bounded).
+  absl::StatusOr<std::shared_ptr<const TrialInputs>> Inputs(const Planned& trial,
+                                                            const std::string& reference_exr);
 
   db::JobStore& store_;
   JobManager& jobs_;
@@ -138,6 +142,11 @@ class IdleTester {
   bool planned_once_ = false;
   std::set<std::string> failed_;           // trials that failed (Key), not planned again
   std::map<std::string, double> control_;  // ControlSeconds by "job|frame"
+  std::map<std::string, std::shared_ptr<const TrialInputs>> inputs_;  // Inputs by "job|frame"
+  // Planning again is worth it: trials ran, a permission or the switch changed (or a job
+  // finished: finished_jobs_ changed).
+  bool replan_ = true;
+  int finished_jobs_ = -1;
   std::vector<std::unique_ptr<Worker>> workers_;
   std::thread dispatcher_;
 };

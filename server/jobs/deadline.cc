@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <map>
 
+#include <absl/strings/match.h>
 #include <absl/strings/numbers.h>
 #include <absl/strings/str_cat.h>
 #include <absl/strings/str_format.h>
@@ -135,6 +136,15 @@ std::string EncodeApplied(const DeadlinePlan& plan) {
                     "\n");
   }
   return text;
+}
+
+std::string DeadlineNote(const std::string& text) {
+  for (const absl::string_view line : absl::StrSplit(text, '\n', absl::SkipEmpty())) {
+    if (absl::StartsWith(line, "deadline: ")) {
+      return std::string(line);
+    }
+  }
+  return "";
 }
 
 std::vector<db::DecisionRecord> DecodeApplied(const std::string& text) {

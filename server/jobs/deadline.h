@@ -57,6 +57,8 @@ void ApplyDecisions(const std::vector<db::DecisionRecord>& applied,
 // back (a resumed frame renders as it started).
 std::string EncodeApplied(const DeadlinePlan& plan);
 std::vector<db::DecisionRecord> DecodeApplied(const std::string& text);
+// The "deadline: ..." line of the text, empty when the plan was met.
+std::string DeadlineNote(const std::string& text);
 
 }  // namespace rendernode::server
 

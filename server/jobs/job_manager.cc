@@ -26,6 +26,7 @@
 #include "renderer/io/resource_manager.h"
 #include "renderer/io/scene_loader.h"
 #include "server/bundles/output_dir.h"
+#include "server/jobs/deadline.h"
 #include "server/node/host_info.h"
 #include "server/node/logging.h"
 #include "server/prediction/technique_costs.h"
@@ -744,7 +745,7 @@ void JobManager::CountFrame(const db::FrameRecord& frame) {
   ++totals_.frames_done;
   if (!frame.decisions.empty()) {
     ++totals_.deadline_frames_at_risk;
-    totals_.deadline_frames_unmet += frame.decisions.find("deadline: ") != std::string::npos;
+    totals_.deadline_frames_unmet += DeadlineNote(frame.decisions).empty() ? 0 : 1;
   }
   totals_.rays += frame.rays;
   totals_.samples += frame.samples;
