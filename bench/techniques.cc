@@ -144,6 +144,23 @@ void CacheAcrossFrames(const rn::Scene& still, int size) {
   }
 }
 
+// One frame with a fresh renderer (no cache carried between rows): its luminance and seconds.
+std::vector<double> RenderLuminance(const rn::Scene& scene,
+                                    const rn::RenderSettings& settings,
+                                    double* seconds) {
+  rn::RendererOptions options;
+  options.raster_device = rn::MakeGlRasterDevice;
+  rn::Renderer renderer(options);
+  const auto start = std::chrono::steady_clock::now();
+  auto r = renderer.RenderFrame(scene, 1, settings, nullptr, nullptr);
+  *seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (!r.ok()) {
+    std::fprintf(stderr, "%s\n", r.status().ToString().c_str());
+    std::exit(1);
+  }
+  return Luminance(r->images);
+}
+
 // The foggy Cornell box: volumetric path tracing against virtual ray lights.
 void FoggyBox(rn::ResourceManager& resources, int size, int reference_spp) {
   auto scene =
@@ -153,21 +170,13 @@ void FoggyBox(rn::ResourceManager& resources, int size, int reference_spp) {
     std::exit(1);
   }
   auto render = [&](const std::string& technique, int spp, int paths, double* seconds) {
-    rn::Renderer renderer(rn::RendererOptions{});
     rn::RenderSettings s = scene->settings;
     s.width = s.height = size;
     s.samples_per_pixel = spp;
     s.technique = technique;
     s.vpl_paths = paths;
     s.capture_performance = false;
-    const auto start = std::chrono::steady_clock::now();
-    auto r = renderer.RenderFrame(*scene, 1, s, nullptr, nullptr);
-    *seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    if (!r.ok()) {
-      std::fprintf(stderr, "%s\n", r.status().ToString().c_str());
-      std::exit(1);
-    }
-    return Luminance(r->images);
+    return RenderLuminance(*scene, s, seconds);
   };
   double t = 0;
   const std::vector<double> reference = render("path", reference_spp, 64, &t);
@@ -209,9 +218,6 @@ int main(int argc, char** argv) {
     return 1;
   }
   auto render = [&](const Variant& v, double* seconds) {
-    rn::RendererOptions options;
-    options.raster_device = rn::MakeGlRasterDevice;
-    rn::Renderer renderer(options);  // fresh: no cache carried between rows
     rn::RenderSettings s = scene->settings;
     s.width = s.height = size;
     s.samples_per_pixel = v.spp;
@@ -219,14 +225,7 @@ int main(int argc, char** argv) {
     s.technique_overrides = v.overrides;
     s.vpl_paths = v.vpl_paths;
     s.capture_performance = false;
-    const auto start = std::chrono::steady_clock::now();
-    auto r = renderer.RenderFrame(*scene, 1, s, nullptr, nullptr);
-    *seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    if (!r.ok()) {
-      std::fprintf(stderr, "%s\n", r.status().ToString().c_str());
-      std::exit(1);
-    }
-    return Luminance(r->images);
+    return RenderLuminance(*scene, s, seconds);
   };
   double t = 0;
   const std::vector<double> reference = render({"reference", "path", reference_spp, {}}, &t);
