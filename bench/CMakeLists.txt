@@ -33,5 +33,5 @@ target_link_libraries(deadline PRIVATE rendernode::server rendernode::warnings a
 
 add_executable(cold_probe cold_probe.cc)
 target_compile_definitions(cold_probe PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-target_link_libraries(cold_probe PRIVATE rendernode::renderer rendernode::renderer_glraster
+target_link_libraries(cold_probe PRIVATE rendernode::server_prediction rendernode::renderer_glraster
                                          rendernode::warnings)

@@ -1,15 +1,14 @@
 // Cold prediction by a probe render, on every bundled scene and two scenes made only for this
-// measurement. The probe renders the frame at 1/S of its resolution (--probe-scale S, 2 as the
-// node's probe, server/prediction/probe.h) twice, at 1 and at 2 samples per pixel, after a tiny
-// render that loads textures and shaders, timing every pixel through the performance image:
-// the difference is the time per sample, the rest the time per pixel that does not grow with
-// samples (its AOV ray). A full-resolution pixel is predicted from the probe pixel it falls in:
-// N x (per sample) + (per pixel). One scale factor, the measured over the predicted frame time
-// of every OTHER scene (leave-one-out), calibrates it: what a node that has rendered the other
-// scenes knows. Warm: the performance image of the same frame rendered before, as the node
-// uses it. Prints per scene the frame-time error cold (raw and calibrated) and warm, the
-// Spearman rank correlation of 16x16 tile costs, and what the probe cost.
-// Usage: cold_probe [--width W] [--spp N] [--probe-scale S]
+// measurement. The probe is the node's own (server/prediction/probe.h): half resolution at 1
+// and 4 samples per pixel after a warm-up, every pixel timed through the performance image;
+// the time per sample and the time per pixel that does not grow with samples (its AOV ray) come
+// from the two renders' difference, and a frame pixel is predicted from the probe pixel it falls
+// in. One scale factor, the measured over the predicted frame time of every OTHER scene
+// (leave-one-out), calibrates it: what a node that has rendered the other scenes knows. Warm:
+// the performance image of the same frame rendered before, as the node uses it. "Measured" is
+// the mean of two renders after that one. Prints per scene the frame-time error cold (raw and
+// calibrated) and warm, the Spearman rank correlation of 16x16 tile costs, and what the probe cost.
+// Usage: cold_probe [--width W] [--spp N]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -24,6 +23,7 @@
 #include "renderer/glraster/gl_raster_device.h"
 #include "renderer/io/resource_manager.h"
 #include "renderer/io/scene_loader.h"
+#include "server/prediction/probe.h"
 
 namespace rn = rendernode::renderer;
 using rendernode::bench::Pearson;
@@ -93,8 +93,8 @@ std::string GlassCorridor() {
 struct Measured {
   std::string name;
   int width = 0, height = 0;
-  std::vector<float> time;   // per pixel, render-thread seconds
-  std::vector<float> warm;   // the same frame rendered again
+  std::vector<float> time;   // per pixel, render-thread seconds: the mean of two renders
+  std::vector<float> warm;   // the same frame rendered before those two
   std::vector<float> probe;  // predicted per pixel from the probe (uncalibrated)
   double probe_seconds = 0;  // wall time of the two probe renders
   double frame_seconds = 0;  // wall time of the frame
@@ -124,12 +124,8 @@ double Sum(const std::vector<float>& v) {
   return std::accumulate(v.begin(), v.end(), 0.0);
 }
 
-Measured Measure(const std::string& name,
-                 const rn::Scene& scene,
-                 int width,
-                 int spp,
-                 int scale,
-                 rn::Renderer& renderer) {
+Measured Measure(
+    const std::string& name, const rn::Scene& scene, int width, int spp, rn::Renderer& renderer) {
   Measured m;
   m.name = name;
   rn::RenderSettings s = scene.settings;
@@ -140,54 +136,35 @@ Measured Measure(const std::string& name,
   s.samples_per_pixel = spp;
   s.capture_performance = true;
   const int frame = s.frame_start;
-  // The probe: 1/scale of the resolution, at 1 and 2 samples, after a tiny render that loads
-  // what a first render loads (textures, compiled shaders), which the frame would not pay.
-  rn::RenderSettings p = s;
-  p.width = (s.width + scale - 1) / scale;
-  p.height = (s.height + scale - 1) / scale;
-  std::vector<float> t1, t2;
-  const auto probe_start = std::chrono::steady_clock::now();
-  for (const int n : {0, 1, 2}) {
-    rn::RenderSettings q = p;
-    if (n == 0) {
-      q.width = std::max(1, s.width / 16);
-      q.height = std::max(1, s.height / 16);
-    }
-    q.samples_per_pixel = std::max(1, n);
-    const absl::StatusOr<rn::FrameResult> r =
-        renderer.RenderFrame(scene, frame, q, nullptr, nullptr);
-    if (!r.ok()) {
-      std::fprintf(stderr, "%s probe: %s\n", name.c_str(), r.status().ToString().c_str());
-      return m;
-    }
-    if (n > 0) {
-      (n == 1 ? t1 : t2) = r->performance[rn::PiChannel::kTime];
-    }
-  }
-  m.probe_seconds = Seconds(probe_start);
-  const auto frame_start = std::chrono::steady_clock::now();
-  const absl::StatusOr<rn::FrameResult> full =
-      renderer.RenderFrame(scene, frame, s, nullptr, nullptr);
-  m.frame_seconds = Seconds(frame_start);
-  const absl::StatusOr<rn::FrameResult> again =
-      renderer.RenderFrame(scene, frame, s, nullptr, nullptr);
-  if (!full.ok() || !again.ok()) {
+  // The node's own probe (server/prediction/probe.h), first: it is what a node does with a
+  // scene it has never rendered.
+  const absl::StatusOr<rendernode::server::ProbeResult> probe =
+      rendernode::server::ProbeFrame(renderer, scene, frame, s);
+  if (!probe.ok()) {
+    std::fprintf(stderr, "%s probe: %s\n", name.c_str(), probe.status().ToString().c_str());
     return m;
   }
-  m.time = full->performance[rn::PiChannel::kTime];
-  m.warm = again->performance[rn::PiChannel::kTime];
-  // Per probe pixel: per sample = t2 - t1, per pixel = 2 t1 - t2, over the whole probe (a
-  // single pixel's difference is noise); the pixel's share from its 2-sample time.
-  const double per_sample = std::max(0.0, Sum(t2) - Sum(t1));
-  const double per_pixel = std::max(0.0, 2 * Sum(t1) - Sum(t2));
-  const double total_t2 = std::max(1e-12, Sum(t2));
-  m.probe.resize(m.time.size());
-  for (int y = 0; y < s.height; ++y) {
-    for (int x = 0; x < s.width; ++x) {
-      const double share = t2[static_cast<size_t>((y / scale) * p.width + x / scale)] / total_t2;
-      m.probe[static_cast<size_t>(y * s.width + x)] =
-          static_cast<float>(share * (spp * per_sample + per_pixel));
-    }
+  m.probe_seconds = probe->seconds;
+  m.probe = probe->cost;
+  // The frame rendered before (the warm prediction's performance image), then the frame twice:
+  // what it costs is the mean of those two, as one render's pixel times carry the machine's
+  // noise (a thread descheduled mid-pixel) and the prediction is of the cost, not of the noise.
+  const absl::StatusOr<rn::FrameResult> before =
+      renderer.RenderFrame(scene, frame, s, nullptr, nullptr);
+  const auto frame_start = std::chrono::steady_clock::now();
+  const absl::StatusOr<rn::FrameResult> first =
+      renderer.RenderFrame(scene, frame, s, nullptr, nullptr);
+  m.frame_seconds = Seconds(frame_start);
+  const absl::StatusOr<rn::FrameResult> second =
+      renderer.RenderFrame(scene, frame, s, nullptr, nullptr);
+  if (!before.ok() || !first.ok() || !second.ok()) {
+    return m;
+  }
+  m.warm = before->performance[rn::PiChannel::kTime];
+  m.time = first->performance[rn::PiChannel::kTime];
+  const std::vector<float>& again = second->performance[rn::PiChannel::kTime];
+  for (size_t i = 0; i < m.time.size(); ++i) {
+    m.time[i] = 0.5f * (m.time[i] + again[i]);
   }
   return m;
 }
@@ -195,14 +172,12 @@ Measured Measure(const std::string& name,
 }  // namespace
 
 int main(int argc, char** argv) {
-  int width = 256, spp = 32, scale = 2;  // scale 2: what the node's probe (probe.h) uses
+  int width = 256, spp = 32;
   for (int i = 1; i + 1 < argc; ++i) {
     if (!std::strcmp(argv[i], "--width")) {
       width = std::atoi(argv[++i]);
     } else if (!std::strcmp(argv[i], "--spp")) {
       spp = std::atoi(argv[++i]);
-    } else if (!std::strcmp(argv[i], "--probe-scale")) {
-      scale = std::max(1, std::atoi(argv[++i]));
     }
   }
   rn::RendererOptions options;
@@ -218,7 +193,7 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "%s: %s\n", dir, scene.status().ToString().c_str());
       continue;
     }
-    all.push_back(Measure(dir, *scene, width, spp, scale, renderer));
+    all.push_back(Measure(dir, *scene, width, spp, renderer));
   }
   for (const auto& [name, text] : {std::pair<std::string, std::string>{"ball-field", BallField()},
                                    {"glass-corridor", GlassCorridor()}}) {
@@ -227,7 +202,7 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "%s: %s\n", name.c_str(), scene.status().ToString().c_str());
       continue;
     }
-    all.push_back(Measure(name, *scene, width, spp, scale, renderer));
+    all.push_back(Measure(name, *scene, width, spp, renderer));
   }
   std::printf("Frame time predicted before rendering, %d px wide, %d spp (render-thread s)\n\n",
               width, spp);
@@ -235,7 +210,7 @@ int main(int argc, char** argv) {
       "| scene | measured s | cold raw | cold calibrated (leave-one-out) | warm | "
       "Spearman cold 16x16 | Spearman warm | probe cost |\n");
   std::printf("|---|---|---|---|---|---|---|---|\n");
-  int within = 0, counted = 0;
+  int within = 0, counted = 0, ranked = 0, warm_within = 0;
   for (size_t i = 0; i < all.size(); ++i) {
     const Measured& m = all[i];
     if (m.time.empty()) {
@@ -258,12 +233,17 @@ int main(int argc, char** argv) {
     const double spearman_warm = Pearson(Ranks(TileSums(m.warm, m.width, m.height, 16)), Ranks(tr));
     ++counted;
     within += std::abs(calibrated) <= 0.15 ? 1 : 0;
+    ranked += spearman >= 0.9 ? 1 : 0;
+    warm_within += std::abs(warm) <= 0.05 ? 1 : 0;
     std::printf(
         "| %s | %.3f | %+.1f%% | %+.1f%% (k %.3f) | %+.1f%% | %.3f | %.3f | %.1f%% of the "
         "frame's wall time |\n",
         m.name.c_str(), real, 100 * raw, 100 * calibrated, k, 100 * warm, spearman, spearman_warm,
         100 * m.probe_seconds / m.frame_seconds);
   }
-  std::printf("\n%d of %d scenes within +-15%% cold (calibrated)\n", within, counted);
+  std::printf(
+      "\n%d of %d scenes within +-15%% cold (calibrated), %d with a cold Spearman >= 0.9, "
+      "%d within +-5%% warm\n",
+      within, counted, ranked, warm_within);
   return 0;
 }

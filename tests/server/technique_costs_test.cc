@@ -2,6 +2,7 @@
 // probe render with its calibration.
 #include "server/prediction/technique_costs.h"
 
+#include <algorithm>
 #include <map>
 
 #include <gtest/gtest.h>
@@ -55,6 +56,24 @@ TEST(TechniqueCostsTest, LearnsSecondsPerSampleAsARunningMean) {
 namespace rendernode::server {
 namespace {
 
+TEST(ProbeTest, TheMedianTakesOutOnePixelsSpikeAndKeepsASteps) {
+  // 6x4: the left half costs 1, the right half 3, and one pixel of the left half 500.
+  std::vector<float> v(24);
+  for (int y = 0; y < 4; ++y) {
+    for (int x = 0; x < 6; ++x) {
+      v[static_cast<size_t>(y * 6 + x)] = x < 3 ? 1.0f : 3.0f;
+    }
+  }
+  v[1 * 6 + 1] = 500;
+  const std::vector<float> m = Median3x3(v, 6, 4);
+  EXPECT_EQ(m[1 * 6 + 1], 1.0f);
+  for (int y = 0; y < 4; ++y) {
+    EXPECT_EQ(m[static_cast<size_t>(y * 6 + 0)], 1.0f);
+    EXPECT_EQ(m[static_cast<size_t>(y * 6 + 5)], 3.0f);
+  }
+  EXPECT_EQ(*std::max_element(m.begin(), m.end()), 3.0f);
+}
+
 TEST(ProbeTest, ABriefRenderPredictsTheFrameAndRenderedFramesCalibrateIt) {
   renderer::ResourceManager resources;
   absl::StatusOr<renderer::Scene> scene =
@@ -67,9 +86,10 @@ TEST(ProbeTest, ABriefRenderPredictsTheFrameAndRenderedFramesCalibrateIt) {
   absl::StatusOr<ProbeResult> probe = ProbeFrame(renderer, *scene, 1, s);
   ASSERT_TRUE(probe.ok()) << probe.status();
   ASSERT_EQ(probe->cost.size(), 64u * 64u);
-  // A quarter of the pixels at 1 + 2 samples, and a tiny first render: under 3% of the frame.
-  EXPECT_LT(probe->sample_fraction, 0.03);
-  EXPECT_GT(probe->sample_fraction, 0.02);
+  // A quarter of the pixels at 1 + 4 samples, and a sixteenth at 1 sample first: 1.31 samples
+  // per frame pixel, about 4% of a 32-sample frame.
+  EXPECT_LT(probe->sample_fraction, 0.045);
+  EXPECT_GT(probe->sample_fraction, 0.035);
   s.capture_performance = true;
   absl::StatusOr<renderer::FrameResult> frame =
       renderer.RenderFrame(*scene, 1, s, nullptr, nullptr);
