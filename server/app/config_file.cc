@@ -140,10 +140,10 @@ absl::Status ReadCheckpointSection(const toml::table& table,
 // The [idle] table.
 absl::Status ReadIdleSection(const toml::table& table, const std::string& path, NodeConfig* c) {
   const std::string p = "idle.";
-  RN_RETURN_IF_ERROR(CheckKeys(
-      table,
-      {"enabled", "threads", "tau", "min_idle_seconds", "frames_per_choice", "reference_factor"},
-      path, p));
+  RN_RETURN_IF_ERROR(CheckKeys(table,
+                               {"enabled", "threads", "tau", "min_idle_seconds",
+                                "frames_per_choice", "reference_factor", "skip_losing_after"},
+                               path, p));
   IdleConfig& i = c->idle;
   long long min_idle = static_cast<long long>(i.min_idle_seconds);
   for (absl::Status s :
@@ -151,7 +151,8 @@ absl::Status ReadIdleSection(const toml::table& table, const std::string& path, 
         ReadInt(table, "threads", path, p, 0, 1024, &i.threads),
         ReadInt(table, "min_idle_seconds", path, p, 0, 86400, &min_idle),
         ReadInt(table, "frames_per_choice", path, p, 1, 1000, &i.frames_per_choice),
-        ReadInt(table, "reference_factor", path, p, 2, 64, &i.reference_factor)}) {
+        ReadInt(table, "reference_factor", path, p, 2, 64, &i.reference_factor),
+        ReadInt(table, "skip_losing_after", path, p, 0, 100000, &i.skip_losing_after)}) {
     RN_RETURN_IF_ERROR(s);
   }
   i.min_idle_seconds = static_cast<double>(min_idle);

@@ -7,8 +7,12 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <functional>
+#include <map>
 #include <numeric>
 #include <set>
+#include <string>
+#include <vector>
 
 #include <absl/strings/str_cat.h>
 #include <absl/strings/str_format.h>
@@ -132,25 +136,95 @@ double Excess(double with, double without) {
   return std::sqrt(std::max(0.0, with * with - without * without));
 }
 
-// Keeps the state of every finished sample pass, and the share of samples done.
+// A render that a pre-emption may stop: the state after its last finished sample pass, and
+// the render seconds up to that pass, for the settings it is of.
+struct Resumable {
+  std::string key;  // SettingsKey of the render the state belongs to
+  std::optional<renderer::Accumulation> state;
+  double seconds = 0;
+};
+
+// What tells two trial renders of a frame apart.
+std::string SettingsKey(const renderer::RenderSettings& s) {
+  std::string key = absl::StrCat(s.samples_per_pixel, "|", s.seed);
+  for (const auto& [object, technique] : s.technique_overrides) {
+    absl::StrAppend(&key, "|", object, "=", technique);
+  }
+  return key;
+}
+
+// Keeps the state of every finished sample pass with the seconds it took, and the share of
+// samples done.
 class TrialSink final : public renderer::ProgressSink {
  public:
-  TrialSink(std::optional<renderer::Accumulation>* resume, std::atomic<double>* progress)
-      : resume_(resume), progress_(progress) {}
+  TrialSink(Resumable* resume, double base_seconds, std::atomic<double>* progress)
+      : resume_(resume), base_(base_seconds), progress_(progress) {}
   void OnTileDone(const renderer::TileProgress& p) override {
     if (p.samples_total > 0) {
       progress_->store(static_cast<double>(p.samples_done) / static_cast<double>(p.samples_total));
     }
   }
   bool OnPassDone(const renderer::Accumulation& state) override {
-    *resume_ = state;
+    resume_->state = state;
+    resume_->seconds = base_ + Seconds(start_);
     return true;
   }
 
  private:
-  std::optional<renderer::Accumulation>* resume_;
+  Resumable* resume_;
+  double base_;
   std::atomic<double>* progress_;
+  std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
 };
+
+// A swap worth trying: an object of the frame moved to a cheaper technique that can render its
+// material, scored by the expected seconds saved per trial second.
+struct SwapCandidate {
+  std::string object;
+  uint32_t object_id = 0;
+  std::string from, to;
+  double score = 0;
+};
+
+std::vector<SwapCandidate> SwapCandidates(
+    const renderer::Scene& scene,
+    const renderer::TechniquePlan& techniques,
+    const std::vector<uint32_t>& ids,
+    bool can_raster,
+    const std::function<double(const std::string&)>& cost_of,
+    const std::function<bool(const std::string& object, const std::string& to)>& skip) {
+  const renderer::TechniqueRegistry& registry = renderer::TechniqueRegistry::BuiltIn();
+  std::map<uint32_t, int64_t> pixels;
+  for (const uint32_t id : ids) {
+    ++pixels[id];
+  }
+  std::vector<SwapCandidate> out;
+  for (size_t i = 0; i < scene.objects.size(); ++i) {
+    const renderer::Object& o = scene.objects[i];
+    const auto visible = pixels.find(o.id);
+    if (visible == pixels.end()) {
+      continue;
+    }
+    const std::string& current = techniques.of(i);
+    const renderer::TechniqueInfo* own = registry.Find(current);
+    const renderer::Material& material = scene.materials[static_cast<size_t>(o.material)];
+    for (const std::string& name : registry.Names()) {
+      const renderer::TechniqueInfo* info = registry.Find(name);
+      if (info == nullptr || own == nullptr || info->relative_cost >= own->relative_cost ||
+          (scene.HasMedia() && !info->media) || (name == "vrl" && !scene.HasMedia()) ||
+          (name.rfind("raster", 0) == 0 && !can_raster) ||
+          (info->cannot_render && !info->cannot_render(material).empty()) || skip(o.name, name)) {
+        continue;
+      }
+      // Expected seconds saved per trial second: the object's share of the frame times the
+      // cost it sheds, over what the trial costs (one frame at the cheaper cost).
+      const double ratio = cost_of(name) / cost_of(current);
+      const double share = static_cast<double>(visible->second) / static_cast<double>(ids.size());
+      out.push_back({o.name, o.id, current, name, share * (1 - ratio) / (1 - share * (1 - ratio))});
+    }
+  }
+  return out;
+}
 
 }  // namespace
 
@@ -163,7 +237,15 @@ struct IdleTester::Planned {
   uint32_t object_id = 0;
   std::string from, to;
   double score = 0;
-  std::optional<renderer::Accumulation> resume;  // a pre-empted single render
+  Resumable resume;  // the render a pre-emption stopped
+  // A sample search's finished renders by SettingsKey: a search stopped by a job goes on from
+  // where it was.
+  struct Finished {
+    Image beauty;      // kept for the two halves only
+    double error = 0;  // rel_rmse against the reference
+    double seconds = 0;
+  };
+  std::map<std::string, Finished> finished;
 
   std::string Describe() const {
     const std::string where =
@@ -497,6 +579,7 @@ absl::StatusOr<int64_t> IdleTester::Plan() {
   };
   std::vector<std::unique_ptr<Planned>> plan;
   std::set<std::string> seen_scene_frames;
+  int64_t skipped = 0;  // swaps to techniques that lost every time on their scene
   for (const db::JobRecord& job : jobs) {
     RN_ASSIGN_OR_RETURN(const std::optional<bool> permission,
                         store_.GetIdlePermission(job.scene_path));
@@ -522,6 +605,10 @@ absl::StatusOr<int64_t> IdleTester::Plan() {
     }
     RN_ASSIGN_OR_RETURN(const std::vector<db::TrialRecord> tried,
                         store_.ListTrials(job.scene_path, 10000));
+    const std::set<std::string> losing =
+        config_.idle.skip_losing_after > 0
+            ? LosingTechniques(tried, HashScene(*scene).visibility, config_.idle.skip_losing_after)
+            : std::set<std::string>{};
     for (const int number : SpreadFrames(done, std::max(1, config_.idle.frames_per_choice))) {
       const auto frame = std::find_if(frames.begin(), frames.end(),
                                       [&](const db::FrameRecord& f) { return f.frame == number; });
@@ -559,40 +646,21 @@ absl::StatusOr<int64_t> IdleTester::Plan() {
       if (!data.ok()) {
         continue;
       }
-      std::map<uint32_t, int64_t> pixels;
-      for (const uint32_t id : data->ids) {
-        ++pixels[id];
-      }
-      for (size_t i = 0; i < scene->objects.size(); ++i) {
-        const renderer::Object& o = scene->objects[i];
-        const auto visible = pixels.find(o.id);
-        if (visible == pixels.end()) {
-          continue;
+      const auto skip = [&](const std::string& object, const std::string& to) {
+        if (was_tried("technique", object, to)) {
+          return true;
         }
-        const std::string& current = techniques->of(i);
-        const renderer::TechniqueInfo* own = registry.Find(current);
-        const renderer::Material& material = scene->materials[static_cast<size_t>(o.material)];
-        for (const std::string& name : registry.Names()) {
-          const renderer::TechniqueInfo* info = registry.Find(name);
-          if (info == nullptr || own == nullptr || info->relative_cost >= own->relative_cost ||
-              (scene->HasMedia() && !info->media) || (name == "vrl" && !scene->HasMedia()) ||
-              (name.rfind("raster", 0) == 0 && raster_ == nullptr) ||
-              (info->cannot_render && !info->cannot_render(material).empty()) ||
-              was_tried("technique", o.name, name)) {
-            continue;
-          }
-          // Expected seconds saved per trial second: the object's share of the frame times
-          // the cost it sheds, over what the trial costs (one frame at the cheaper cost).
-          const double ratio = cost_of(name) / cost_of(current);
-          const double share =
-              static_cast<double>(visible->second) / static_cast<double>(data->ids.size());
-          auto p = make(Planned::Kind::kTechnique, share * (1 - ratio) / (1 - share * (1 - ratio)));
-          p->object = o.name;
-          p->object_id = o.id;
-          p->from = current;
-          p->to = name;
-          plan.push_back(std::move(p));
-        }
+        skipped += losing.count(to);  // every swap to it tried on this scene cost time
+        return losing.count(to) > 0;
+      };
+      for (SwapCandidate& c :
+           SwapCandidates(*scene, *techniques, data->ids, raster_ != nullptr, cost_of, skip)) {
+        auto p = make(Planned::Kind::kTechnique, c.score);
+        p->object = std::move(c.object);
+        p->object_id = c.object_id;
+        p->from = std::move(c.from);
+        p->to = std::move(c.to);
+        plan.push_back(std::move(p));
       }
       if (!was_tried("samples", absl::StrCat("frame ", number), "")) {
         // A search renders about three frames' worth; fewer samples often save half.
@@ -611,8 +679,14 @@ absl::StatusOr<int64_t> IdleTester::Plan() {
   for (auto& p : plan) {
     queue_.push_back(std::move(p));
   }
-  if (n > 0) {
-    JobsLog()->info("[idle] {}", absl::StrCat(n, " trials planned"));
+  if (n > 0 || skipped > 0) {
+    JobsLog()->info("[idle] {}",
+                    absl::StrCat(n, " trials planned",
+                                 skipped > 0 ? absl::StrCat("; ", skipped,
+                                                            " swaps not planned: to techniques "
+                                                            "whose every swap on the scene cost "
+                                                            "time")
+                                             : ""));
   }
   cv_.notify_all();
   return n;
@@ -675,9 +749,10 @@ struct IdleTester::TrialFrame {
   int n = 0;                          // the job's samples per pixel
   std::shared_ptr<const TrialInputs> in;
   db::TrialRecord base;  // scene, job, frame, metric, tau, node filled in
-  // One render of the frame; with `resume`, resumable across pre-emptions.
+  // One render of the frame and its render seconds; with `resume`, resumable across
+  // pre-emptions (the seconds then add up the stopped render's passes kept and the rest).
   std::function<absl::StatusOr<renderer::FrameResult>(
-      const renderer::RenderSettings&, std::optional<renderer::Accumulation>* resume)>
+      const renderer::RenderSettings&, Resumable* resume, double* seconds)>
       render;
 };
 
@@ -693,25 +768,33 @@ absl::Status IdleTester::RunTrial(Worker& worker, Planned& trial) {
   f.settings.cost_map.reset();
   f.n = trial.job.samples_per_pixel;
   const int frame = trial.frame.frame;
-  f.render =
-      [&worker, &scene, frame](
-          const renderer::RenderSettings& s,
-          std::optional<renderer::Accumulation>* resume) -> absl::StatusOr<renderer::FrameResult> {
-    std::optional<renderer::Accumulation> scratch;
-    std::optional<renderer::Accumulation>* state = resume != nullptr ? resume : &scratch;
-    TrialSink sink(state, &worker.progress);
-    const renderer::Accumulation* from =
-        *state && state->value().samples_done < s.samples_per_pixel ? &state->value() : nullptr;
-    absl::StatusOr<renderer::FrameResult> r =
-        worker.renderer->RenderFrame(scene, frame, s, &sink, worker.cancel.get(), from);
-    if (!r.ok() && absl::IsInvalidArgument(r.status()) && from != nullptr) {
-      state->reset();  // a state that does not fit: start over
-      r = worker.renderer->RenderFrame(scene, frame, s, &sink, worker.cancel.get(), nullptr);
+  f.render = [&worker, &scene, frame](const renderer::RenderSettings& s, Resumable* resume,
+                                      double* seconds) -> absl::StatusOr<renderer::FrameResult> {
+    Resumable scratch;
+    Resumable* r = resume != nullptr ? resume : &scratch;
+    if (r->key != SettingsKey(s) || (r->state && r->state->samples_done >= s.samples_per_pixel)) {
+      *r = Resumable{};
+      r->key = SettingsKey(s);
     }
-    if (r.ok()) {
-      state->reset();
+    const renderer::Accumulation* from = r->state ? &*r->state : nullptr;
+    double base = from != nullptr ? r->seconds : 0;
+    auto start = std::chrono::steady_clock::now();
+    std::optional<TrialSink> sink(std::in_place, r, base, &worker.progress);
+    absl::StatusOr<renderer::FrameResult> result =
+        worker.renderer->RenderFrame(scene, frame, s, &*sink, worker.cancel.get(), from);
+    if (!result.ok() && absl::IsInvalidArgument(result.status()) && from != nullptr) {
+      *r = Resumable{};  // a state that does not fit: start over
+      r->key = SettingsKey(s);
+      base = 0;
+      start = std::chrono::steady_clock::now();
+      sink.emplace(r, base, &worker.progress);
+      result = worker.renderer->RenderFrame(scene, frame, s, &*sink, worker.cancel.get(), nullptr);
     }
-    return r;
+    if (result.ok()) {
+      *seconds = base + Seconds(start);
+      *r = Resumable{};
+    }
+    return result;
   };
   const renderer::FrameOutputPaths ref_paths = renderer::OutputPathsFor(
       (fs::path(config_.state_dir) / "idle" / "references" / trial.job.id).string(),
@@ -721,7 +804,8 @@ absl::Status IdleTester::RunTrial(Worker& worker, Planned& trial) {
     s.samples_per_pixel = std::min(4096, f.n * std::max(2, config_.idle.reference_factor));
     // Samples of its own: with the job's seed its first samples would be the frame's.
     s.seed ^= 0x9E3779B97F4A7C15ULL;
-    RN_ASSIGN_OR_RETURN(const renderer::FrameResult r, f.render(s, &trial.resume));
+    double seconds = 0;
+    RN_ASSIGN_OR_RETURN(const renderer::FrameResult r, f.render(s, &trial.resume, &seconds));
     fs::create_directories(fs::path(ref_paths.beauty_exr).parent_path());
     RN_RETURN_IF_ERROR(renderer::WriteFrameOutputs(r.images, ref_paths));
     JobsLog()->info("[idle] {}: {} samples per pixel", trial.Describe(), s.samples_per_pixel);
@@ -740,7 +824,7 @@ absl::Status IdleTester::RunTrial(Worker& worker, Planned& trial) {
   if (trial.kind == Planned::Kind::kTechnique) {
     RN_ASSIGN_OR_RETURN(records, SwapTrial(f, trial));
   } else {
-    RN_ASSIGN_OR_RETURN(records, SampleTrials(f));
+    RN_ASSIGN_OR_RETURN(records, SampleTrials(f, trial));
   }
   const double spent = Seconds(start);
   for (db::TrialRecord& r : records) {
@@ -759,9 +843,8 @@ absl::StatusOr<double> IdleTester::ControlSeconds(TrialFrame& f) {
       return it->second;
     }
   }
-  const auto start = std::chrono::steady_clock::now();
-  RN_RETURN_IF_ERROR(f.render(f.settings, nullptr).status());
-  const double seconds = Seconds(start);
+  double seconds = 0;
+  RN_RETURN_IF_ERROR(f.render(f.settings, nullptr, &seconds).status());
   std::lock_guard lock(mu_);
   control_[key] = seconds;
   return seconds;
@@ -773,9 +856,8 @@ absl::StatusOr<std::vector<db::TrialRecord>> IdleTester::SwapTrial(TrialFrame& f
   RN_ASSIGN_OR_RETURN(const double control, ControlSeconds(f));
   renderer::RenderSettings s = f.settings;
   s.technique_overrides.emplace_back(trial.object, trial.to);
-  const auto start = std::chrono::steady_clock::now();
-  RN_ASSIGN_OR_RETURN(const renderer::FrameResult r, f.render(s, &trial.resume));
-  const double seconds = Seconds(start);
+  double seconds = 0;
+  RN_ASSIGN_OR_RETURN(const renderer::FrameResult r, f.render(s, &trial.resume, &seconds));
   const PixelMask mask = ObjectMask(f.in->data.ids, trial.object_id);
   db::TrialRecord t = f.base;
   t.kind = "technique";
@@ -792,33 +874,56 @@ absl::StatusOr<std::vector<db::TrialRecord>> IdleTester::SwapTrial(TrialFrame& f
   return std::vector<db::TrialRecord>{t};
 }
 
-absl::StatusOr<std::vector<db::TrialRecord>> IdleTester::SampleTrials(TrialFrame& f) {
+absl::StatusOr<std::vector<db::TrialRecord>> IdleTester::SampleTrials(TrialFrame& f,
+                                                                      Planned& trial) {
   const int n = f.n;
   const double tau = config_.idle.tau;
-  const auto start = std::chrono::steady_clock::now();
+  // Every render of the search is kept with its seconds: a search a job stopped goes on from
+  // where it was (the stopped render from its last pass), and each method is charged the
+  // seconds of the renders it asked for, whether they were made now or before.
+  double* charged = nullptr;
+  const auto render = [&](const renderer::RenderSettings& s,
+                          bool keep) -> absl::StatusOr<const Planned::Finished*> {
+    const std::string key = SettingsKey(s);
+    auto it = trial.finished.find(key);
+    if (it == trial.finished.end()) {
+      Planned::Finished done;
+      RN_ASSIGN_OR_RETURN(renderer::FrameResult r, f.render(s, &trial.resume, &done.seconds));
+      done.error = RelRmse(r.images.beauty, f.in->reference);
+      if (keep) {
+        done.beauty = std::move(r.images.beauty);
+      }
+      it = trial.finished.emplace(key, std::move(done)).first;
+    }
+    *charged += it->second.seconds;
+    return &it->second;
+  };
   // The frame's own noise from two independent halves (one frame's worth of samples), then
   // the closed form, verified against the reference; and the walk on the same frame.
+  double closed_seconds = 0, walk_seconds = 0;
+  charged = &closed_seconds;
   renderer::RenderSettings a = f.settings, b = f.settings;
   a.samples_per_pixel = b.samples_per_pixel = std::max(1, n / 2);
   a.seed = f.settings.seed * 2 + 1;
   b.seed = f.settings.seed * 2 + 2;
-  RN_ASSIGN_OR_RETURN(const renderer::FrameResult ra, f.render(a, nullptr));
-  RN_ASSIGN_OR_RETURN(const renderer::FrameResult rb, f.render(b, nullptr));
-  const double e0 = RelRmseFromHalves(ra.images.beauty, rb.images.beauty, f.in->reference);
+  RN_ASSIGN_OR_RETURN(const Planned::Finished* half_a, render(a, true));
+  RN_ASSIGN_OR_RETURN(const Planned::Finished* half_b, render(b, true));
+  const Image& ha = half_a->beauty;
+  const Image& hb = half_b->beauty;
+  const double e0 = RelRmseFromHalves(ha, hb, f.in->reference);
   // The reference's own noise, from its sample count, taken out of measured errors.
   const double ref_share = 1.0 / std::max(2, config_.idle.reference_factor);
   const ErrorOf error_of = [&](int samples) -> absl::StatusOr<double> {
     renderer::RenderSettings s = f.settings;
     s.samples_per_pixel = samples;
-    RN_ASSIGN_OR_RETURN(const renderer::FrameResult r, f.render(s, nullptr));
-    const double e = RelRmse(r.images.beauty, f.in->reference);
+    RN_ASSIGN_OR_RETURN(const Planned::Finished* done, render(s, false));
+    const double e = done->error;
     return std::sqrt(std::max(0.0, e * e - e0 * e0 * ref_share));
   };
   SearchLimits limits;
   limits.max_samples = std::max(n * 4, 16);
   RN_ASSIGN_OR_RETURN(const SearchResult closed, ClosedFormSearch(n, e0, tau, limits, error_of));
-  const double closed_seconds = Seconds(start);
-  const auto walk_start = std::chrono::steady_clock::now();
+  charged = &walk_seconds;
   RN_ASSIGN_OR_RETURN(const SearchResult walk, HalvingWalk(n, tau, limits, error_of));
   RN_ASSIGN_OR_RETURN(const double frame_seconds, ControlSeconds(f));
   const std::string target = absl::StrCat("frame ", f.base.frame);
@@ -837,7 +942,7 @@ absl::StatusOr<std::vector<db::TrialRecord>> IdleTester::SampleTrials(TrialFrame
     return s;
   };
   std::vector<db::TrialRecord> records = {record(closed, "closed_form", closed_seconds),
-                                          record(walk, "walk", Seconds(walk_start))};
+                                          record(walk, "walk", walk_seconds)};
   if (f.in->data.time.empty()) {
     return records;
   }
@@ -846,7 +951,7 @@ absl::StatusOr<std::vector<db::TrialRecord>> IdleTester::SampleTrials(TrialFrame
   const renderer::SummedAreaTable sat(w, h, f.in->data.time);
   for (const renderer::TileRect& region : renderer::KdTreePartition(sat, {0, 0, w, h}, kRegions)) {
     const PixelMask mask = RegionMask(w, h, region.x0, region.y0, region.x1, region.y1);
-    const double er = RelRmseFromHalves(ra.images.beauty, rb.images.beauty, f.in->reference, mask);
+    const double er = RelRmseFromHalves(ha, hb, f.in->reference, mask);
     const int nr = SamplesFor(n, er, tau, limits);
     db::TrialRecord s = f.base;
     s.kind = "samples";

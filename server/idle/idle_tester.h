@@ -109,7 +109,7 @@ class IdleTester {
   void Work(Worker* worker);  // a trial thread
   absl::Status RunTrial(Worker& worker, Planned& trial);
   absl::StatusOr<std::vector<db::TrialRecord>> SwapTrial(TrialFrame& frame, Planned& trial);
-  absl::StatusOr<std::vector<db::TrialRecord>> SampleTrials(TrialFrame& frame);
+  absl::StatusOr<std::vector<db::TrialRecord>> SampleTrials(TrialFrame& frame, Planned& trial);
   // Seconds of the frame rendered as the job asked it, by a trial thread (measured once per
   // frame while the daemon runs).
   absl::StatusOr<double> ControlSeconds(TrialFrame& frame);

@@ -13,6 +13,27 @@ constexpr double kMinSaving = 0.05;
 
 }  // namespace
 
+std::set<std::string> LosingTechniques(const std::vector<db::TrialRecord>& trials,
+                                       const std::string& visibility_hash,
+                                       int min_trials) {
+  std::map<std::string, std::pair<int, bool>> tried;  // technique: trials, any saved enough
+  for (const db::TrialRecord& t : trials) {
+    if (t.kind != "technique" || t.visibility_hash != visibility_hash) {
+      continue;
+    }
+    auto& [count, saved] = tried[t.to_choice];
+    ++count;
+    saved = saved || (t.frame_seconds > 0 && t.seconds_saved >= kMinSaving * t.frame_seconds);
+  }
+  std::set<std::string> losing;
+  for (const auto& [technique, result] : tried) {
+    if (result.first >= min_trials && !result.second) {
+      losing.insert(technique);
+    }
+  }
+  return losing;
+}
+
 db::DecisionRecord Decide(const std::vector<db::TrialRecord>& trials, double now) {
   db::DecisionRecord d;
   d.updated_at = now;

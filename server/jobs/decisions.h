@@ -11,6 +11,7 @@
 #ifndef RENDERNODE_SERVER_JOBS_DECISIONS_H_
 #define RENDERNODE_SERVER_JOBS_DECISIONS_H_
 
+#include <set>
 #include <string>
 #include <vector>
 
@@ -23,6 +24,14 @@ namespace rendernode::server {
 // The trials (of one scene, kind, target and to_choice; any order) folded into a decision:
 // the newest trial of every frame counts.
 db::DecisionRecord Decide(const std::vector<db::TrialRecord>& trials, double now);
+
+// The techniques that lose on a scene: at least `min_trials` swaps to them were tried there
+// (any objects, the scene as it is now: `visibility_hash` matches) and not one saved 5% of its
+// frame. The idle tester plans no more swaps to them on that scene; an edit that changes the
+// visibility hash (camera, lights) gives them another chance.
+std::set<std::string> LosingTechniques(const std::vector<db::TrialRecord>& trials,
+                                       const std::string& visibility_hash,
+                                       int min_trials = 3);
 
 // The hashes a trial of `kind` on `target` depends on, for the scene as loaded.
 struct TrialDependencies {

@@ -45,6 +45,9 @@ struct IdleConfig {
   double min_idle_seconds = 5;  // the node must have been idle this long before a trial starts
   int frames_per_choice = 3;    // frames of a shot each choice is tried on
   int reference_factor = 4;     // references render this many times the job's samples
+  // After this many swaps to a technique on a scene, none of them saving time, no more swaps to
+  // it are tried there (until its camera or lights change); 0: every swap is tried.
+  int skip_losing_after = 3;
 };
 
 struct NodeConfig {

@@ -2,6 +2,7 @@
 // what makes them stale.
 #include <cmath>
 #include <random>
+#include <set>
 
 #include <gtest/gtest.h>
 
@@ -154,6 +155,30 @@ TEST(DecisionsTest, EveryFrameMustAgreeAndSaveTime) {
   // Safe but slower is no saving, and neither is a saving within timing noise.
   EXPECT_EQ(Decide({Trial(1, "j", 1, 0.01, -1)}, 10).status, db::DecisionStatus::kRejected);
   EXPECT_EQ(Decide({Trial(1, "j", 1, 0.01, 0.2)}, 10).status, db::DecisionStatus::kRejected);
+}
+
+TEST(DecisionsTest, ATechniqueWhoseEverySwapCostTimeIsNotTriedAgain) {
+  const auto swap = [](int64_t id, const std::string& object, const std::string& to, double saved,
+                       const std::string& visibility = "v1") {
+    db::TrialRecord t = Trial(id, "j", 1, 0.01, saved);
+    t.target = object;
+    t.to_choice = to;
+    t.visibility_hash = visibility;
+    return t;
+  };
+  std::vector<db::TrialRecord> trials = {
+      swap(1, "floor", "vpl", -3),    swap(2, "wall", "vpl", -1),
+      swap(3, "ball", "vpl", 0.2),  // within the noise: no saving
+      swap(4, "floor", "raster", -2), swap(5, "wall", "raster", 1),
+      swap(6, "ball", "raster", -1)};
+  // vpl lost three times out of three; raster saved 10% once.
+  EXPECT_EQ(LosingTechniques(trials, "v1", 3), std::set<std::string>{"vpl"});
+  // Not enough trials yet, or trials of a scene whose camera or lights have changed since.
+  EXPECT_TRUE(LosingTechniques(trials, "v1", 4).empty());
+  EXPECT_TRUE(LosingTechniques(trials, "v2", 3).empty());
+  // Sample-count trials do not count.
+  trials[0].kind = "samples";
+  EXPECT_TRUE(LosingTechniques(trials, "v1", 3).empty());
 }
 
 TEST(DecisionsTest, EditingAMaterialStalesThatObjectsDecisionsOnly) {
