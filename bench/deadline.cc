@@ -9,7 +9,8 @@
 //   5. pre-emption: with trials running on that second job's frames, --preemptions (20) tiny
 //      jobs are submitted one after another; the latency from each submission to every trial
 //      thread stopped is reported (target: p99 <= 1 s).
-// Usage: deadline [--frames N] [--size WxH] [--spp N] [--fraction F] [--tau T] [--preemptions N]
+// Usage: deadline [--scene NAME] [--frames N] [--size WxH] [--spp N] [--fraction F] [--tau T]
+//                 [--preemptions N]   (NAME: a bundled scene with frames, animated by default)
 #include "server/jobs/deadline.h"
 
 #include <chrono>
@@ -128,6 +129,7 @@ int main(int argc, char** argv) {
   int frames = 4, width = 160, height = 90, spp = 32;
   double fraction = 0.5, tau = 0.05;
   int preemptions = 20;
+  std::string scene_name = "animated";  // a bundled scene with frames
   for (int i = 1; i + 1 < argc; ++i) {
     if (!std::strcmp(argv[i], "--frames")) {
       frames = std::atoi(argv[++i]);
@@ -139,6 +141,8 @@ int main(int argc, char** argv) {
       fraction = std::atof(argv[++i]);
     } else if (!std::strcmp(argv[i], "--tau")) {
       tau = std::atof(argv[++i]);
+    } else if (!std::strcmp(argv[i], "--scene")) {
+      scene_name = argv[++i];
     } else if (!std::strcmp(argv[i], "--preemptions")) {
       preemptions = std::atoi(argv[++i]);
     }
@@ -146,7 +150,12 @@ int main(int argc, char** argv) {
   const fs::path dir = fs::temp_directory_path() / absl::StrCat("rendernode-deadline-", getpid());
   fs::create_directories(dir);
   // The scene twice: at its own path (decisions will be stored for it) and at another one.
-  const fs::path source = fs::path(RENDERNODE_SOURCE_DIR) / "scenes" / "animated";
+  const fs::path source = fs::path(RENDERNODE_SOURCE_DIR) / "scenes" / scene_name;
+  if (!fs::exists(source / "scene.json")) {
+    std::fprintf(stderr, "--scene %s: no %s\n", scene_name.c_str(),
+                 (source / "scene.json").c_str());
+    return 2;
+  }
   fs::copy(source, dir / "elsewhere", fs::copy_options::recursive);
   auto store = rendernode::db::SqliteJobStore::Open((dir / "node.db").string());
   if (!store.ok()) {
@@ -196,8 +205,8 @@ int main(int argc, char** argv) {
   for (const auto& f : WaitForEnd(jobs, jobs.Submit(high)->job.id).frames) {
     reference.push_back(Beauty(f.beauty_exr));
   }
-  std::printf("animated scene, %d frames %dx%d at %d spp, tau %.3g\n", frames, width, height, spp,
-              tau);
+  std::printf("%s scene, %d frames %dx%d at %d spp, tau %.3g\n", scene_name.c_str(), frames, width,
+              height, spp, tau);
   std::printf("full quality: %.2f s (cold prediction before it: %.2f render-thread s)\n",
               full_seconds, predicted);
 

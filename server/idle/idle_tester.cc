@@ -811,6 +811,17 @@ absl::Status IdleTester::RunTrial(Worker& worker, Planned& trial) {
     JobsLog()->info("[idle] {}: {} samples per pixel", trial.Describe(), s.samples_per_pixel);
     return absl::OkStatus();
   }
+  if (trial.kind == Planned::Kind::kTechnique && config_.idle.skip_losing_after > 0) {
+    // Trials of the same plan may have shown since it was made that this technique loses here.
+    RN_ASSIGN_OR_RETURN(const std::vector<db::TrialRecord> tried,
+                        store_.ListTrials(trial.job.scene_path, 10000));
+    if (LosingTechniques(tried, HashScene(scene).visibility, config_.idle.skip_losing_after)
+            .count(trial.to) > 0) {
+      JobsLog()->info("[idle] {}", absl::StrCat(trial.Describe(), ": not tried, every swap to ",
+                                                trial.to, " on this scene cost time"));
+      return absl::OkStatus();
+    }
+  }
   RN_ASSIGN_OR_RETURN(f.in, Inputs(trial, ref_paths.beauty_exr));
   f.base.scene_path = trial.job.scene_path;
   f.base.scene_hash = scene.content_hash;

@@ -164,10 +164,14 @@ class RenderPipeline final : public FramePipeline {
                          FrameHost& host,
                          db::FrameRecord* frame,
                          renderer::RenderSettings* settings);
-  // A finished frame: what it cost beyond its pixels' render-thread seconds (set-up, writing,
-  // learning), for the deadline plans of the scene.
+  // A finished frame: what it cost beyond its pixels' render-thread seconds, for the deadline
+  // plans of the scene. Two parts, as they scale differently when a decision makes the render
+  // cheaper: the time outside the render (set-up, prediction, writing, learning), fixed per
+  // frame, and the render threads' idle time inside it (waits at sample passes, the last
+  // tiles), in proportion to the render.
   void LearnOverhead(const db::JobRecord& job,
-                     double wall_seconds,
+                     double frame_wall_seconds,
+                     double render_wall_seconds,
                      double pixel_seconds,
                      int threads);
   std::optional<renderer::Accumulation> Resume(const db::JobRecord& job,
@@ -200,10 +204,13 @@ class RenderPipeline final : public FramePipeline {
   const PathPolicy& policy_;
   const NodeConfig& config_;
   const int64_t frame_memory_limit_;
+  struct FrameOverhead {
+    double fixed = 0;       // render-thread seconds outside the render, per frame
+    double efficiency = 1;  // render wall seconds x threads over the pixels' seconds
+  };
   std::mutex overhead_mu_;
-  // Per scene (content hash): render-thread seconds a deadline frame cost beyond its
-  // prediction, a running mean.
-  std::map<std::string, double> overhead_;
+  // Per scene (content hash), running means over its frames.
+  std::map<std::string, FrameOverhead> overhead_;
 };
 
 void RenderPipeline::Store(const db::JobRecord& job, const db::FrameRecord& frame) {
@@ -353,17 +360,21 @@ void RenderPipeline::Learn(const FrameTask& task,
 }
 
 void RenderPipeline::LearnOverhead(const db::JobRecord& job,
-                                   double wall_seconds,
+                                   double frame_wall_seconds,
+                                   double render_wall_seconds,
                                    double pixel_seconds,
                                    int threads) {
-  if (!(pixel_seconds > 0)) {
+  if (!(pixel_seconds > 0) || !(render_wall_seconds > 0)) {
     return;
   }
-  const double extra = std::max(0.0, wall_seconds * threads - pixel_seconds);
+  FrameOverhead measured;
+  measured.fixed = std::max(0.0, frame_wall_seconds - render_wall_seconds) * threads;
+  measured.efficiency = std::clamp(render_wall_seconds * threads / pixel_seconds, 1.0, 4.0);
   std::lock_guard lock(overhead_mu_);
-  const auto [it, fresh] = overhead_.emplace(job.scene_hash, extra);
+  const auto [it, fresh] = overhead_.emplace(job.scene_hash, measured);
   if (!fresh) {
-    it->second = 0.5 * (it->second + extra);
+    it->second.fixed = 0.5 * (it->second.fixed + measured.fixed);
+    it->second.efficiency = 0.5 * (it->second.efficiency + measured.efficiency);
   }
 }
 
@@ -398,7 +409,15 @@ double RenderPipeline::PlanForDeadline(const FrameTask& task,
   // Planned to finish with a tenth of the time to spare: for what the prediction misses.
   constexpr double kMargin = 0.9;
   const double budget = kMargin * std::max(0.0, job.deadline - Now()) * threads;
-  const double frame_seconds = renderer::Summarize(*prediction->cost_map).sum;
+  FrameOverhead overhead;
+  {
+    std::lock_guard lock(overhead_mu_);
+    if (const auto it = overhead_.find(job.scene_hash); it != overhead_.end()) {
+      overhead = it->second;
+    }
+  }
+  // The pixels' seconds as the render threads will spend them, waits included.
+  const double frame_seconds = renderer::Summarize(*prediction->cost_map).sum * overhead.efficiency;
   std::vector<db::DecisionRecord> valid;
   if (frame_seconds * frames_left > budget) {
     const SceneHashes hashes = HashScene(task.scene);
@@ -409,15 +428,8 @@ double RenderPipeline::PlanForDeadline(const FrameTask& task,
       }
     }
   }
-  double overhead = 0;
-  {
-    std::lock_guard lock(overhead_mu_);
-    if (const auto it = overhead_.find(job.scene_hash); it != overhead_.end()) {
-      overhead = it->second;
-    }
-  }
-  const DeadlinePlan plan = PlanDeadline(frame_seconds, overhead, frames_left, budget, frame->frame,
-                                         job.max_error, valid);
+  const DeadlinePlan plan = PlanDeadline(frame_seconds, overhead.fixed, frames_left, budget,
+                                         frame->frame, job.max_error, valid);
   if (!plan.at_risk) {
     return plan.planned_frame_seconds;
   }
@@ -430,8 +442,8 @@ double RenderPipeline::PlanForDeadline(const FrameTask& task,
   JobsLog()->info(
       "[job {}] frame {}: the deadline is at risk ({:.1f} s of rendering for {} frames, {:.2f} s "
       "of them per-frame overhead, {:.1f} s left): {} decision(s) applied{}{}",
-      job.id, frame->frame, plan.predicted_seconds, frames_left, overhead, plan.budget_seconds,
-      plan.applied.size(), names.empty() ? "" : ": ", names);
+      job.id, frame->frame, plan.predicted_seconds, frames_left, overhead.fixed,
+      plan.budget_seconds, plan.applied.size(), names.empty() ? "" : ": ", names);
   if (!plan.met) {
     JobsLog()->warn(
         "[job {}] frame {}: the deadline cannot be met even so ({:.1f} s of rendering predicted, "
@@ -480,8 +492,10 @@ db::FrameRecord RenderPipeline::Run(const FrameTask& task, FrameHost& host) {
                          memory_limit, task.cancel);
   Predict(task, &settings);
 
+  const double render_start = Now();
   absl::StatusOr<renderer::FrameResult> result = renderer_.RenderFrame(
       task.scene, frame.frame, settings, &progress, task.cancel, resume ? &*resume : nullptr);
+  const double render_seconds = Now() - render_start;
   resume.reset();
   frame.finished_at = Now();
   if (absl::IsAborted(result.status()) ||
@@ -520,7 +534,7 @@ db::FrameRecord RenderPipeline::Run(const FrameTask& task, FrameHost& host) {
     fs::remove(checkpoint, ec);
     Learn(task, settings, *result);
     // Everything the frame took, its writing and learning included, beyond its pixels' time.
-    LearnOverhead(job, Now() - frame.started_at,
+    LearnOverhead(job, Now() - frame.started_at, render_seconds,
                   result->performance.empty()
                       ? 0
                       : renderer::Summarize(result->performance[renderer::PiChannel::kTime]).sum,
