@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# Installs every build and run-time dependency of rendernode from Debian 12 packages.
+# Installs every build and run-time dependency of rendernode from Debian 12 packages, then the
+# Python client's from PyPI into ./.venv (deploy/install-python.sh) and, where Go is present,
+# grpcurl and grpc-health-probe into ./.tools/bin (deploy/install-go-tools.sh).
 # Idempotent: packages already installed are skipped; with nothing missing it touches nothing.
 # Usage: deploy/install-deps.sh        (as root, or with sudo available)
 set -euo pipefail
@@ -16,6 +18,7 @@ packages=(
   libtinyobjloader-dev libtinygltf-dev libzip-dev libtomlplusplus-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   prometheus-cpp-dev
+  python3 python3-venv
 )
 
 missing=()
@@ -27,7 +30,8 @@ done
 
 if [ ${#missing[@]} -eq 0 ]; then
   echo "install-deps: all ${#packages[@]} packages already installed"
-  exit 0
+  "$(dirname "$0")/install-go-tools.sh"
+  exec "$(dirname "$0")/install-python.sh"
 fi
 
 sudo_cmd=()
@@ -38,3 +42,5 @@ echo "install-deps: installing ${missing[*]}"
 "${sudo_cmd[@]}" apt-get update -qq
 DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
 echo "install-deps: done"
+"$(dirname "$0")/install-go-tools.sh"
+exec "$(dirname "$0")/install-python.sh"

@@ -28,7 +28,8 @@ rendernode_folder_library(server idle
     PUBLIC rendernode::server_jobs
     PRIVATE opencv_core opencv_quality TBB::tbb)
 rendernode_folder_library(server api
-    SOURCES api/auth.cc api/idle_service.cc api/metrics.cc api/render_node_service.cc
+    SOURCES api/auth.cc api/health_service.cc api/idle_service.cc api/metrics.cc
+            api/render_node_service.cc
     PUBLIC rendernode::server_idle rendernode::proto
     PRIVATE OpenSSL::Crypto prometheus-cpp::pull)
 rendernode_folder_library(server app

@@ -49,11 +49,11 @@ rendernode_add_test(server_tests
           server/idle_logic_test.cc server/deadline_test.cc
   LIBS rendernode::server GTest::gmock PkgConfig::LIBZIP)
 
-# Standard gRPC protocols the tests speak to the daemon (health, reflection).
+# The reflection protocol the tests speak to the daemon (health comes with rendernode::proto).
 set(test_proto_dir ${CMAKE_CURRENT_SOURCE_DIR}/proto)
 set(test_gen_dir ${CMAKE_CURRENT_BINARY_DIR}/gen)
 set(test_proto_srcs)
-foreach(proto grpc/health/v1/health grpc/reflection/v1alpha/reflection)
+foreach(proto grpc/reflection/v1alpha/reflection)
   get_filename_component(proto_subdir ${proto} DIRECTORY)
   file(MAKE_DIRECTORY ${test_gen_dir}/${proto_subdir})
   set(outputs ${test_gen_dir}/${proto}.pb.cc ${test_gen_dir}/${proto}.pb.h
@@ -68,7 +68,7 @@ foreach(proto grpc/health/v1/health grpc/reflection/v1alpha/reflection)
 endforeach()
 add_library(rendernode_test_protos ${test_proto_srcs})
 target_include_directories(rendernode_test_protos PUBLIC ${test_gen_dir})
-target_link_libraries(rendernode_test_protos PUBLIC protobuf::libprotobuf gRPC::grpc++)
+target_link_libraries(rendernode_test_protos PUBLIC rendernode::proto protobuf::libprotobuf gRPC::grpc++)
 
 rendernode_add_test(integration_tests
   SOURCES integration/daemon_process.cc integration/daemon_test.cc integration/cli_test.cc
@@ -107,3 +107,22 @@ add_test(NAME rpc_load_runs COMMAND rpc_load --quick)
 add_test(NAME bvh_reuse_runs COMMAND bvh_reuse --quick)
 add_test(NAME load_balance_runs COMMAND load_balance --quick)
 add_test(NAME shade_tree_bench_runs COMMAND shade_tree --quick)
+
+# The Python client against a real daemon (client/python/tests).
+if(RENDERNODE_PYTHON)
+  add_test(NAME python_client_test
+           COMMAND ${RENDERNODE_PYTHON} -m unittest discover -s
+                   ${PROJECT_SOURCE_DIR}/client/python/tests -v)
+  set_tests_properties(python_client_test PROPERTIES
+      ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python:${CMAKE_CURRENT_SOURCE_DIR}/python;RENDERNODE_DAEMON=$<TARGET_FILE:rendernoded>;RENDERNODE_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+      TIMEOUT 300)
+endif()
+# The node driven by grpcurl and grpc-health-probe (skipped, saying so, where they are absent).
+if(RENDERNODE_PYTHON)
+  add_test(NAME grpc_tools_test
+           COMMAND ${RENDERNODE_PYTHON} -m unittest -v test_grpc_tools)
+  set_tests_properties(grpc_tools_test PROPERTIES
+      WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python
+      ENVIRONMENT "PYTHONPATH=${CMAKE_CURRENT_SOURCE_DIR}/python;RENDERNODE_DAEMON=$<TARGET_FILE:rendernoded>;RENDERNODE_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+      TIMEOUT 300)
+endif()

@@ -9,7 +9,6 @@
 
 #include <absl/strings/str_cat.h>
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
-#include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/security/server_credentials.h>
 #include <grpcpp/server_builder.h>
 #include <prometheus/metric_family.h>
@@ -20,6 +19,7 @@
 #include "renderer/glraster/gl_raster_device.h"
 #include "renderer/io/resource_manager.h"
 #include "server/api/auth.h"
+#include "server/api/health_service.h"
 #include "server/api/metrics.h"
 #include "server/api/render_node_service.h"
 #include "server/idle/idle_tester.h"
@@ -39,6 +39,7 @@ struct Daemon::Impl {
   std::unique_ptr<Authenticator> auth;
   RpcMetrics rpc_metrics;
   std::unique_ptr<RenderNodeService> service;
+  std::unique_ptr<HealthService> health;
   std::unique_ptr<grpc::Server> server;
   std::unique_ptr<MetricsServer> metrics;  // declared after jobs: stopped before them
   int port = 0;
@@ -161,7 +162,8 @@ absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) 
   impl->service = std::make_unique<RenderNodeService>(*impl->jobs, *impl->idle, *impl->auth,
                                                       (state / "logs").string(), impl->rpc_metrics);
 
-  grpc::EnableDefaultHealthCheckService(true);
+  impl->health = std::make_unique<HealthService>(
+      [jobs = impl->jobs.get()] { return !jobs->Status().draining; });
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   // gRPC binds with SO_REUSEPORT by default: a second daemon on the same port would share it
@@ -169,6 +171,7 @@ absl::StatusOr<std::unique_ptr<Daemon>> Daemon::Start(const NodeConfig& config) 
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.AddListeningPort(impl->config.listen, credentials, &impl->port);
   builder.RegisterService(impl->service.get());
+  builder.RegisterService(impl->health.get());
   builder.SetMaxSendMessageSize(
       static_cast<int>(RenderNodeService::kMaxInlineExrBytes + (1 << 20)));
   impl->server = builder.BuildAndStart();
@@ -211,6 +214,7 @@ void Daemon::Shutdown() {
   }
   impl_->shut_down = true;
   ServerLog()->info("shutting down: the running frame stops at its next sample pass");
+  impl_->health->Shutdown();  // probes see NOT_SERVING from here on
   impl_->metrics.reset();
   impl_->idle->Shutdown();
   impl_->jobs->Shutdown();

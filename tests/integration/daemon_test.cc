@@ -6,6 +6,7 @@
 #include <set>
 
 #include <gmock/gmock.h>
+#include <google/protobuf/descriptor.pb.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 #include <sys/wait.h>
@@ -86,12 +87,54 @@ class DaemonTest : public ::testing::Test {
 };
 
 TEST_F(DaemonTest, ServesHealthAndReflection) {
+  using grpc::health::v1::HealthCheckResponse;
   auto channel = grpc::CreateChannel(daemon_->address(), grpc::InsecureChannelCredentials());
   auto health = grpc::health::v1::Health::NewStub(channel);
-  grpc::ClientContext context;
-  grpc::health::v1::HealthCheckResponse response;
-  ASSERT_TRUE(health->Check(&context, grpc::health::v1::HealthCheckRequest(), &response).ok());
-  EXPECT_EQ(response.status(), grpc::health::v1::HealthCheckResponse::SERVING);
+  const auto check = [&](const std::string& service, HealthCheckResponse::ServingStatus* status) {
+    grpc::ClientContext context;
+    grpc::health::v1::HealthCheckRequest request;
+    request.set_service(service);
+    HealthCheckResponse response;
+    const grpc::Status s = health->Check(&context, request, &response);
+    *status = response.status();
+    return s.error_code();
+  };
+  HealthCheckResponse::ServingStatus status{};
+  EXPECT_EQ(check("", &status), grpc::StatusCode::OK);
+  EXPECT_EQ(status, HealthCheckResponse::SERVING);
+  EXPECT_EQ(check("rendernode.v1.RenderNode", &status), grpc::StatusCode::OK);
+  EXPECT_EQ(status, HealthCheckResponse::SERVING);
+  EXPECT_EQ(check("no.such.Service", &status), grpc::StatusCode::NOT_FOUND);
+
+  // A watcher sees the drain as it happens; a drained node is NOT_SERVING, and SERVING again
+  // once it resumes.
+  grpc::ClientContext watch_context;
+  grpc::health::v1::HealthCheckRequest watch_request;
+  watch_request.set_service("rendernode.v1.RenderNode");
+  auto watch = health->Watch(&watch_context, watch_request);
+  HealthCheckResponse seen;
+  ASSERT_TRUE(watch->Read(&seen));
+  EXPECT_EQ(seen.status(), HealthCheckResponse::SERVING);
+  {
+    grpc::ClientContext context;
+    v1::DrainNodeRequest drain;
+    drain.set_mode(v1::DrainNodeRequest::MODE_LAZY);
+    v1::NodeReport report;
+    ASSERT_TRUE(stub_->DrainNode(&context, drain, &report).ok());
+  }
+  ASSERT_TRUE(watch->Read(&seen));
+  EXPECT_EQ(seen.status(), HealthCheckResponse::NOT_SERVING);
+  EXPECT_EQ(check("", &status), grpc::StatusCode::OK);
+  EXPECT_EQ(status, HealthCheckResponse::NOT_SERVING);
+  {
+    grpc::ClientContext context;
+    v1::NodeReport report;
+    ASSERT_TRUE(stub_->ResumeNode(&context, v1::ResumeNodeRequest(), &report).ok());
+  }
+  ASSERT_TRUE(watch->Read(&seen));
+  EXPECT_EQ(seen.status(), HealthCheckResponse::SERVING);
+  watch_context.TryCancel();
+  watch->Finish();
 
   auto reflection = grpc::reflection::v1alpha::ServerReflection::NewStub(channel);
   grpc::ClientContext rcontext;
@@ -99,7 +142,6 @@ TEST_F(DaemonTest, ServesHealthAndReflection) {
   grpc::reflection::v1alpha::ServerReflectionRequest request;
   request.set_list_services("");
   ASSERT_TRUE(stream->Write(request));
-  stream->WritesDone();
   grpc::reflection::v1alpha::ServerReflectionResponse reply;
   ASSERT_TRUE(stream->Read(&reply));
   std::set<std::string> names;
@@ -108,6 +150,17 @@ TEST_F(DaemonTest, ServesHealthAndReflection) {
   }
   EXPECT_TRUE(names.contains("rendernode.v1.RenderNode"));
   EXPECT_TRUE(names.contains("grpc.health.v1.Health"));
+  // Reflection describes the health service too, as grpcurl needs to call it.
+  grpc::reflection::v1alpha::ServerReflectionRequest describe;
+  describe.set_file_containing_symbol("grpc.health.v1.Health");
+  ASSERT_TRUE(stream->Write(describe));
+  ASSERT_TRUE(stream->Read(&reply));
+  EXPECT_FALSE(reply.has_error_response()) << reply.error_response().error_message();
+  ASSERT_GT(reply.file_descriptor_response().file_descriptor_proto_size(), 0);
+  google::protobuf::FileDescriptorProto file;
+  ASSERT_TRUE(file.ParseFromString(reply.file_descriptor_response().file_descriptor_proto(0)));
+  EXPECT_EQ(file.package(), "grpc.health.v1");
+  stream->WritesDone();
   stream->Finish();
 }
 

@@ -1,0 +1,1 @@
+"""Code generated from proto/ when the package is built (see setup.py)."""
