@@ -4,7 +4,7 @@
 add_library(rendernode_client
     bundle_upload.cc cli.cc local_render.cc
     commands/command.cc commands/constants.cc commands/estimate.cc commands/fetch.cc commands/idle.cc
-    commands/job.cc commands/jobs.cc commands/node_control.cc commands/performance_image.cc
+    commands/job.cc commands/jobs.cc commands/merge.cc commands/node_control.cc commands/performance_image.cc
     commands/render.cc commands/status.cc commands/upload.cc)
 add_library(rendernode::client ALIAS rendernode_client)
 target_include_directories(rendernode_client PUBLIC ${PROJECT_SOURCE_DIR})

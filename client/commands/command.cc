@@ -17,6 +17,7 @@ std::vector<std::unique_ptr<Command>> AllCommands() {
   commands.push_back(MakeConstantsCommand());
   commands.push_back(MakePerformanceImageCommand());
   commands.push_back(MakeIdleCommands());
+  commands.push_back(MakeMergeCommand());
   return commands;
 }
 

@@ -38,6 +38,7 @@ std::unique_ptr<Command> MakeEstimateCommand();
 std::unique_ptr<Command> MakeJobsCommand();
 std::unique_ptr<Command> MakeJobCommands();  // job, watch, cancel, logs
 std::unique_ptr<Command> MakeStatusCommand();
+std::unique_ptr<Command> MakeMergeCommand();
 std::unique_ptr<Command> MakeUploadCommand();
 std::unique_ptr<Command> MakeNodeControlCommands();  // report, drain, resume, lock, unlock
 std::unique_ptr<Command> MakeFetchCommand();

@@ -6,6 +6,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -45,6 +46,9 @@ struct FrameImages {
   // own technique, index 0, for the background and lights).
   std::vector<uint8_t> technique;
   std::vector<std::string> technique_names;
+  // Set when only a region was rendered: x0, y0, x1, y1 (half-open); pixels outside are black.
+  // The EXR outputs carry it (attribute rendernode:region) for `rendernode merge`.
+  std::optional<std::array<int, 4>> region;
 };
 
 // What one technique cost in a frame.

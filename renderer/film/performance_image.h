@@ -6,6 +6,7 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <string_view>
 #include <vector>
 
@@ -29,6 +30,7 @@ struct PerformanceImage {
   int width = 0;
   int height = 0;
   std::array<std::vector<float>, kPiChannelCount> channels;
+  std::optional<std::array<int, 4>> region;  // as FrameImages::region
 
   void Resize(int w, int h);
   std::vector<float>& operator[](PiChannel c) { return channels[static_cast<size_t>(c)]; }

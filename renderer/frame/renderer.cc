@@ -243,6 +243,11 @@ absl::StatusOr<FrameResult> Renderer::RenderFrame(const Scene& scene,
 
   ResolveBeauty(settings, &acc, &result);
   RecordTechniques(plan, &result);
+  if (settings.region) {
+    const TileRect& r = *settings.region;
+    result.images.region = std::array<int, 4>{r.x0, r.y0, r.x1, r.y1};
+    result.performance.region = result.images.region;
+  }
   technique->ReportCounters(&result.stats.technique_counters);
   result.stats.samples = totals.samples_total;
   result.stats.rays = acc.rays;

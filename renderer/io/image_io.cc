@@ -19,13 +19,21 @@ namespace rendernode::renderer {
 namespace fs = std::filesystem;
 namespace {
 
+void SetRegionAttribute(const std::optional<std::array<int, 4>>& region, OIIO::ImageSpec* spec) {
+  if (region) {
+    spec->attribute("rendernode:region", absl::StrJoin(*region, ","));
+  }
+}
+
 // Writes interleaved pixels to `path` via a temporary file and an atomic rename.
 absl::Status WriteAtomically(const std::string& path,
                              const OIIO::ImageSpec& spec,
                              const void* pixels,
                              OIIO::TypeDesc format) {
   std::error_code ec;
-  fs::create_directories(fs::path(path).parent_path(), ec);
+  if (const fs::path parent = fs::path(path).parent_path(); !parent.empty()) {
+    fs::create_directories(parent, ec);
+  }
   if (ec) {
     return absl::UnavailableError(
         absl::StrCat("cannot create output directory for ", path, ": ", ec.message()));
@@ -94,6 +102,7 @@ absl::Status WriteFrameOutputs(const FrameImages& images, const FrameOutputPaths
   }
   OIIO::ImageSpec beauty(images.width, images.height, 4, OIIO::TypeDesc::FLOAT);
   beauty.attribute("compression", "zip");
+  SetRegionAttribute(images.region, &beauty);
   RN_RETURN_IF_ERROR(WriteAtomically(paths.beauty_exr, beauty, rgba.data(), OIIO::TypeDesc::FLOAT));
 
   OIIO::ImageSpec png(images.width, images.height, 3, OIIO::TypeDesc::UINT8);
@@ -123,6 +132,7 @@ absl::Status WriteFrameOutputs(const FrameImages& images, const FrameOutputPaths
   // The technique channel holds indices into this list.
   aov_spec.attribute("rendernode:techniques", absl::StrJoin(images.technique_names, ","));
   aov_spec.attribute("compression", "zip");
+  SetRegionAttribute(images.region, &aov_spec);
   return WriteAtomically(paths.aov_exr, aov_spec, aov.data(), OIIO::TypeDesc::FLOAT);
 }
 
@@ -140,6 +150,7 @@ absl::Status WritePerformanceImage(const PerformanceImage& pi, const std::string
   }
   spec.attribute("compression", "zip");
   spec.attribute("rendernode:content", "performance image");
+  SetRegionAttribute(pi.region, &spec);
   return WriteAtomically(path, spec, interleaved.data(), OIIO::TypeDesc::FLOAT);
 }
 
@@ -162,6 +173,24 @@ absl::StatusOr<PerformanceImage> ReadPerformanceImage(const std::string& path) {
     }
   }
   return pi;
+}
+
+absl::Status WriteImage(const DecodedImage& image, const std::string& path) {
+  const int channels = static_cast<int>(image.channel_names.size());
+  if (channels == 0 || image.pixels.size() != static_cast<size_t>(image.width) *
+                                                  static_cast<size_t>(image.height) *
+                                                  static_cast<size_t>(channels)) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": the image's pixels do not match its ",
+                                                   image.width, "x", image.height, "x", channels,
+                                                   " size"));
+  }
+  OIIO::ImageSpec spec(image.width, image.height, channels, OIIO::TypeDesc::FLOAT);
+  spec.channelnames = image.channel_names;
+  spec.attribute("compression", "zip");
+  for (const auto& [name, value] : image.attributes) {
+    spec.attribute(name, value);
+  }
+  return WriteAtomically(path, spec, image.pixels.data(), OIIO::TypeDesc::FLOAT);
 }
 
 absl::StatusOr<DecodedImage> ReadImage(const std::string& path) {

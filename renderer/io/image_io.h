@@ -49,6 +49,9 @@ struct DecodedImage {
   std::vector<std::pair<std::string, std::string>> attributes;
 };
 absl::StatusOr<DecodedImage> ReadImage(const std::string& path);
+// Writes a float EXR (or any format OIIO writes, by extension) with the image's channels and
+// its rendernode: attributes, atomically.
+absl::Status WriteImage(const DecodedImage& image, const std::string& path);
 
 }  // namespace rendernode::renderer
 

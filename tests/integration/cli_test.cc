@@ -102,6 +102,75 @@ TEST_F(CliTest, RendersThroughTheDaemonAndPrintsOutputsAndStatistics) {
   EXPECT_THAT(out, HasSubstr("already ended"));
 }
 
+TEST_F(CliTest, RegionsOfAnEqualCostSplitMergeIntoTheWholeFrame) {
+  std::string out;
+  const std::string scene = SourcePath("scenes/cornell-box/scene.json");
+  const std::string common = " --spp 4 --resolution 40x30 --seed 5 ";
+  ASSERT_EQ(Cli("render " + scene + common + "--out " + dir_.File("whole"), &out), 0) << out;
+  ASSERT_EQ(Cli("estimate " + scene + " --resolution 40x30 --spp 4 --split 3", &out), 0) << out;
+  std::vector<std::string> regions;
+  const std::regex region_re("--region (\\d+,\\d+,\\d+,\\d+)");
+  for (auto it = std::sregex_iterator(out.begin(), out.end(), region_re);
+       it != std::sregex_iterator(); ++it) {
+    regions.push_back((*it)[1].str());
+  }
+  ASSERT_EQ(regions.size(), 3u) << out;
+  std::string beauty, aovs, pis;
+  for (size_t i = 0; i < regions.size(); ++i) {
+    const std::string dir = dir_.File("part" + std::to_string(i));
+    ASSERT_EQ(Cli("render " + scene + common + "--region " + regions[i] + " --out " + dir, &out), 0)
+        << out;
+    beauty += " " + dir + "/cornell-box.0001.exr";
+    aovs += " " + dir + "/cornell-box.0001.aovs.exr";
+    pis += " " + dir + "/cornell-box.0001.pi.exr";
+  }
+  ASSERT_EQ(Cli("merge " + dir_.File("merged.exr") + beauty, &out), 0) << out;
+  // Each region's time from the performance image beside it, and how balanced the split was.
+  EXPECT_THAT(out, HasSubstr("merged 3 regions"));
+  EXPECT_THAT(out, HasSubstr("render-thread s"));
+  EXPECT_THAT(out, HasSubstr("balance: the slowest region took"));
+  ASSERT_EQ(Cli("merge " + dir_.File("merged.aovs.exr") + aovs, &out), 0) << out;
+  ASSERT_EQ(Cli("merge " + dir_.File("merged.pi.exr") + pis, &out), 0) << out;
+  // A pixel's samples depend on the pixel, not on the tiles: the merged frame is the frame.
+  for (const auto& [merged, whole] :
+       {std::pair<std::string, std::string>{"merged.exr", "whole/cornell-box.0001.exr"},
+        {"merged.aovs.exr", "whole/cornell-box.0001.aovs.exr"}}) {
+    absl::StatusOr<renderer::DecodedImage> a = renderer::ReadImage(dir_.File(merged));
+    absl::StatusOr<renderer::DecodedImage> b = renderer::ReadImage(dir_.File(whole));
+    ASSERT_TRUE(a.ok() && b.ok()) << merged;
+    EXPECT_EQ(a->channel_names, b->channel_names);
+    EXPECT_EQ(a->pixels, b->pixels) << merged;
+  }
+  absl::StatusOr<renderer::DecodedImage> pi = renderer::ReadImage(dir_.File("merged.pi.exr"));
+  ASSERT_TRUE(pi.ok());
+  const size_t stride = pi->channel_names.size();
+  for (size_t i = 0; i < pi->pixels.size() / stride; ++i) {
+    ASSERT_GT(pi->pixels[i * stride + 2], 0) << "pixel " << i << " has no samples";  // samples
+  }
+
+  // Refused, changing nothing: an overlap, a gap, a file of another kind or size.
+  const std::string first = dir_.File("part0/cornell-box.0001.exr");
+  const std::string second = dir_.File("part1/cornell-box.0001.exr");
+  EXPECT_EQ(Cli("merge " + dir_.File("bad.exr") + " " + first + " " + first, &out), 2);
+  EXPECT_THAT(out, HasSubstr("overlap"));
+  EXPECT_EQ(Cli("merge " + dir_.File("bad.exr") + " " + first + " " + second, &out), 2);
+  EXPECT_THAT(out, HasSubstr("uncovered"));
+  EXPECT_EQ(Cli("merge " + dir_.File("bad.exr") + " " + first + aovs, &out), 2);
+  EXPECT_THAT(out, HasSubstr("channels"));
+  ASSERT_EQ(
+      Cli("render " + scene + " --spp 1 --resolution 20x20 --out " + dir_.File("small"), &out), 0);
+  EXPECT_EQ(Cli("merge " + dir_.File("bad.exr") + " " + first + " " +
+                    dir_.File("small/cornell-box.0001.exr") + "@0,0,20,20",
+                &out),
+            2);
+  EXPECT_THAT(out, HasSubstr("20x20"));
+  EXPECT_EQ(
+      Cli("merge " + dir_.File("bad.exr") + " " + dir_.File("whole/cornell-box.0001.exr"), &out),
+      2);
+  EXPECT_THAT(out, HasSubstr("rendernode:region"));
+  EXPECT_FALSE(std::filesystem::exists(dir_.File("bad.exr")));
+}
+
 TEST_F(CliTest, ExitCodesDistinguishUsageRejectionAndConnectionErrors) {
   std::string out;
   const std::string scene = SourcePath("scenes/cornell-box/scene.json");
