@@ -126,3 +126,13 @@ if(RENDERNODE_PYTHON)
       ENVIRONMENT "PYTHONPATH=${CMAKE_CURRENT_SOURCE_DIR}/python;RENDERNODE_DAEMON=$<TARGET_FILE:rendernoded>;RENDERNODE_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
       TIMEOUT 300)
 endif()
+# rendernode under OpenCue: the layers, the split and merge, and the real RQD
+# (integrations/opencue/tests).
+if(RENDERNODE_PYTHON)
+  add_test(NAME opencue_test
+           COMMAND ${RENDERNODE_PYTHON} -m unittest discover -v -s
+                   ${PROJECT_SOURCE_DIR}/integrations/opencue/tests)
+  set_tests_properties(opencue_test PROPERTIES
+      ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python:${CMAKE_CURRENT_SOURCE_DIR}/python:${PROJECT_SOURCE_DIR}/integrations/opencue;RENDERNODE_DAEMON=$<TARGET_FILE:rendernoded>;RENDERNODE_CLI=$<TARGET_FILE:rendernode>;RENDERNODE_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+      TIMEOUT 600 RUN_SERIAL ON)
+endif()
