@@ -19,6 +19,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   prometheus-cpp-dev
   python3 python3-venv
+  slurm-wlm munge
 )
 
 missing=()

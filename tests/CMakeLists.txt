@@ -136,3 +136,12 @@ if(RENDERNODE_PYTHON)
       ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python:${CMAKE_CURRENT_SOURCE_DIR}/python:${PROJECT_SOURCE_DIR}/integrations/opencue;RENDERNODE_DAEMON=$<TARGET_FILE:rendernoded>;RENDERNODE_CLI=$<TARGET_FILE:rendernode>;RENDERNODE_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
       TIMEOUT 600 RUN_SERIAL ON)
 endif()
+# The sbatch --array template on a single-host Slurm (skipped, saying why, without Slurm or root).
+if(RENDERNODE_PYTHON)
+  add_test(NAME slurm_test
+           COMMAND ${RENDERNODE_PYTHON} -m unittest discover -v -s
+                   ${PROJECT_SOURCE_DIR}/integrations/slurm/tests)
+  set_tests_properties(slurm_test PROPERTIES
+      ENVIRONMENT "PYTHONPATH=${CMAKE_CURRENT_SOURCE_DIR}/python;RENDERNODE_DAEMON=$<TARGET_FILE:rendernoded>;RENDERNODE_CLI=$<TARGET_FILE:rendernode>;RENDERNODE_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+      TIMEOUT 600 RUN_SERIAL ON)
+endif()
