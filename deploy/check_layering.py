@@ -45,6 +45,7 @@ RENDERER = [k for k in DEPENDS if k.startswith("renderer/")]
 # Files allowed one more dependency, with why.
 EXCEPTIONS = {
     "client/local_render.cc": ["renderer"],  # rendernode render --local
+    "client/commands/merge.cc": ["renderer"],  # rendernode merge reads and writes EXRs
 }
 FORBIDDEN_SYSTEM = {
     "renderer": [r"grpc", r"google/protobuf", r"sqlite3", r"rendernode/v1/"],
@@ -65,6 +66,8 @@ def closure(folder):
 
 
 def folder_of(path):
+    if path.startswith("grpc/health/v1/"):
+        return "proto"  # generated from proto/grpc/health/v1/health.proto
     parts = path.split("/")
     if parts[0] in ("renderer", "server") and len(parts) > 2:
         return "/".join(parts[:2])
