@@ -108,40 +108,20 @@ add_test(NAME bvh_reuse_runs COMMAND bvh_reuse --quick)
 add_test(NAME load_balance_runs COMMAND load_balance --quick)
 add_test(NAME shade_tree_bench_runs COMMAND shade_tree --quick)
 
-# The Python client against a real daemon (client/python/tests).
+# Python tests (unittest) against real daemons: the Python client, the standard gRPC tools,
+# OpenCue with the real RQD, and Slurm. Each finds tests/python's helpers and the built client
+# on its path. Tools a test needs and does not find make it skip, saying which.
 if(RENDERNODE_PYTHON)
-  add_test(NAME python_client_test
-           COMMAND ${RENDERNODE_PYTHON} -m unittest discover -s
-                   ${PROJECT_SOURCE_DIR}/client/python/tests -v)
-  set_tests_properties(python_client_test PROPERTIES
-      ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python:${CMAKE_CURRENT_SOURCE_DIR}/python;RENDERNODE_DAEMON=$<TARGET_FILE:rendernoded>;RENDERNODE_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
-      TIMEOUT 300)
-endif()
-# The node driven by grpcurl and grpc-health-probe (skipped, saying so, where they are absent).
-if(RENDERNODE_PYTHON)
-  add_test(NAME grpc_tools_test
-           COMMAND ${RENDERNODE_PYTHON} -m unittest -v test_grpc_tools)
-  set_tests_properties(grpc_tools_test PROPERTIES
-      WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python
-      ENVIRONMENT "PYTHONPATH=${CMAKE_CURRENT_SOURCE_DIR}/python;RENDERNODE_DAEMON=$<TARGET_FILE:rendernoded>;RENDERNODE_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
-      TIMEOUT 300)
-endif()
-# rendernode under OpenCue: the layers, the split and merge, and the real RQD
-# (integrations/opencue/tests).
-if(RENDERNODE_PYTHON)
-  add_test(NAME opencue_test
-           COMMAND ${RENDERNODE_PYTHON} -m unittest discover -v -s
-                   ${PROJECT_SOURCE_DIR}/integrations/opencue/tests)
-  set_tests_properties(opencue_test PROPERTIES
-      ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python:${CMAKE_CURRENT_SOURCE_DIR}/python:${PROJECT_SOURCE_DIR}/integrations/opencue;RENDERNODE_DAEMON=$<TARGET_FILE:rendernoded>;RENDERNODE_CLI=$<TARGET_FILE:rendernode>;RENDERNODE_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
-      TIMEOUT 600 RUN_SERIAL ON)
-endif()
-# The sbatch --array template on a single-host Slurm (skipped, saying why, without Slurm or root).
-if(RENDERNODE_PYTHON)
-  add_test(NAME slurm_test
-           COMMAND ${RENDERNODE_PYTHON} -m unittest discover -v -s
-                   ${PROJECT_SOURCE_DIR}/integrations/slurm/tests)
-  set_tests_properties(slurm_test PROPERTIES
-      ENVIRONMENT "PYTHONPATH=${CMAKE_CURRENT_SOURCE_DIR}/python;RENDERNODE_DAEMON=$<TARGET_FILE:rendernoded>;RENDERNODE_CLI=$<TARGET_FILE:rendernode>;RENDERNODE_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
-      TIMEOUT 600 RUN_SERIAL ON)
+  function(rendernode_python_test name tests_dir timeout)
+    add_test(NAME ${name} COMMAND ${RENDERNODE_PYTHON} -m unittest discover -v -s ${tests_dir})
+    set_tests_properties(${name} PROPERTIES TIMEOUT ${timeout} ${ARGN}
+        ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python:${CMAKE_CURRENT_SOURCE_DIR}/python:${PROJECT_SOURCE_DIR}/integrations/opencue;RENDERNODE_DAEMON=$<TARGET_FILE:rendernoded>;RENDERNODE_CLI=$<TARGET_FILE:rendernode>;RENDERNODE_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+  endfunction()
+  rendernode_python_test(python_client_test ${PROJECT_SOURCE_DIR}/client/python/tests 300)
+  rendernode_python_test(grpc_tools_test ${CMAKE_CURRENT_SOURCE_DIR}/python 300)
+  # RQD's and Slurm's ports come from their config files: these two do not run beside others.
+  rendernode_python_test(opencue_test ${PROJECT_SOURCE_DIR}/integrations/opencue/tests 600
+                         RUN_SERIAL ON)
+  rendernode_python_test(slurm_test ${PROJECT_SOURCE_DIR}/integrations/slurm/tests 600
+                         RUN_SERIAL ON)
 endif()
