@@ -18,13 +18,16 @@ DAEMON = os.environ.get("RENDERNODE_DAEMON", str(SOURCE / "build" / "server" / "
 
 
 class Daemon:
-    """rendernoded on 127.0.0.1:0 with a state directory of its own and, given one, a bearer
-    token; stop() ends it and removes its state."""
+    """rendernoded on 127.0.0.1:0 with a state directory of its own and, given them, a bearer
+    token and more [security] settings; stop() ends it and removes its state."""
 
-    def __init__(self, token=None):
+    def __init__(self, token=None, security=""):
         self.dir = pathlib.Path(tempfile.mkdtemp(prefix="rendernode-py-"))
         config = self.dir / "node.toml"
-        config.write_text('[security]\ntokens = ["%s"]\n' % token if token else "")
+        lines = ['tokens = ["%s"]' % token] if token else []
+        if security:
+            lines.append(security)  # more [security] keys (TLS)
+        config.write_text("[security]\n" + "\n".join(lines) + "\n" if lines else "")
         self.process = subprocess.Popen(
             [DAEMON, "--listen", "127.0.0.1:0", "--state-dir", str(self.dir / "state"),
              "--threads", "2", "--config", str(config)],
