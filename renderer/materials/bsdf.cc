@@ -172,7 +172,7 @@ std::optional<BsdfSample> DielectricBsdf::SampleSmooth(const Vec3& wo, float u_l
     return std::nullopt;
   }
   const Vec3 f = tint_ * (t / AbsCosTheta(wi) / (etap * etap));
-  return BsdfSample{wi, f, t, true};
+  return BsdfSample{wi, f, t, true, etap};
 }
 
 // Generalised half vector of a reflection or refraction pair, facing +z; false if degenerate or
@@ -247,13 +247,13 @@ std::optional<BsdfSample> DielectricBsdf::Sample(const Vec3& wo,
   const Vec3 wm = distribution_.SampleVisibleNormal(wo, u);
   const float r = FresnelDielectric(Dot(wo, wm), eta_);
   Vec3 wi;
+  float etap = 1;
   if (u_lobe < r) {
     wi = Reflect(wo, wm);
     if (!SameHemisphere(wo, wi)) {
       return std::nullopt;
     }
   } else {
-    float etap;
     if (!Refract(wo, wm, eta_, &etap, &wi) || SameHemisphere(wo, wi) || wi.z == 0) {
       return std::nullopt;
     }
@@ -262,7 +262,7 @@ std::optional<BsdfSample> DielectricBsdf::Sample(const Vec3& wo,
   if (pdf == 0) {
     return std::nullopt;
   }
-  return BsdfSample{wi, Eval(wo, wi), pdf, false};
+  return BsdfSample{wi, Eval(wo, wi), pdf, false, etap};
 }
 
 // --- Mixture ---------------------------------------------------------------------------------

@@ -21,6 +21,9 @@ struct BsdfSample {
   Vec3 f;         // f(wo, wi); for delta lobes the delta's weight
   float pdf = 0;  // solid-angle pdf, or the discrete lobe probability for delta lobes
   bool delta = false;
+  // The relative index of refraction crossed (eta_t / eta_i) for a transmitted direction, 1
+  // otherwise: `f` carries the 1/eta^2 of radiance crossing it, which Russian roulette takes out.
+  float eta = 1;
 };
 
 class Bsdf {

@@ -711,9 +711,19 @@ TEST(FogTest, VirtualRayLightsMatchVolumetricPathTracing) {
   RenderSettings v = Small(*scene, 24, 32, "vrl");
   v.tile_size = 8;
   v.vpl_paths = 128;
-  const FrameResult vrl = RenderFrameWith(renderer, *scene, 1, v);
-  EXPECT_GT(Counter(vrl, "vrl.lights"), 128);
-  const std::vector<double> a = RegionMeans(path.images, 2), b = RegionMeans(vrl.images, 2);
+  // Every pixel of a sample pass shares its set of light paths, so one render's mean moves
+  // with that set (about 2% from seed to seed here): the mean of three seeds.
+  const std::vector<double> a = RegionMeans(path.images, 2);
+  std::vector<double> b(a.size(), 0);
+  for (const uint64_t seed : {1, 2, 3}) {
+    v.seed = seed;
+    const FrameResult vrl = RenderFrameWith(renderer, *scene, 1, v);
+    EXPECT_GT(Counter(vrl, "vrl.lights"), 128);
+    const std::vector<double> m = RegionMeans(vrl.images, 2);
+    for (size_t i = 0; i < b.size(); ++i) {
+      b[i] += m[i] / 3;
+    }
+  }
   for (size_t i = 0; i < a.size(); ++i) {
     EXPECT_NEAR(b[i] / a[i], 1.0, 0.08) << "region " << i;
   }

@@ -14,15 +14,22 @@ namespace {
 constexpr float kInfinity = std::numeric_limits<float>::infinity();
 
 // Russian roulette past `rr_start_depth`: false when the path ends, else `beta` reweighted.
-bool Survives(int next_bounce, int rr_start_depth, Vec3* beta, Pcg32& rng) {
+// It plays on the throughput with the 1/eta^2 of refractions taken out (`eta_scale`, the product
+// of the eta^2 crossed): radiance entering glass is compressed, not absorbed, and a path inside a
+// glass ball carrying it is no weaker than one outside. Paths at or above unit throughput always
+// go on (max_depth bounds them).
+bool Survives(int next_bounce, int rr_start_depth, float eta_scale, Vec3* beta, Pcg32& rng) {
   if (next_bounce < rr_start_depth) {
     return true;
   }
-  const float q = std::max(0.05f, 1 - MaxComponent(*beta));
-  if (rng.NextFloat() < q) {
+  const float survival = MaxComponent(*beta) * eta_scale;
+  if (survival >= 1) {
+    return true;
+  }
+  if (!(survival > 0) || rng.NextFloat() >= survival) {
     return false;
   }
-  *beta *= 1 / (1 - q);
+  *beta *= 1 / survival;
   return true;
 }
 
@@ -140,6 +147,7 @@ Vec3 PathTracer::Trace(const Vec3& origin,
   // next-event estimation at the previous vertex would have produced the same direction.
   // 0 while at the first vertex when its emission (and the sky behind it) is not wanted.
   float emission_scale = first_emission ? 1.0f : 0.0f;
+  float eta_scale = 1;  // the eta^2 of the refractions crossed (Survives)
   auto hit_weight = [&](float light_pdf) {
     if (specular || mode == LightSampling::kBsdfOnly) {
       return emission_scale;
@@ -172,7 +180,7 @@ Vec3 PathTracer::Trace(const Vec3& origin,
         d = SampleHenyeyGreenstein(d, fog.medium.g, rng.Next2D());
         specular = false;
         emission_scale = 0;  // what this direction reaches directly, InScatter has counted
-        if (!Survives(bounces + 1, settings_.rr_start_depth, &beta, rng)) {
+        if (!Survives(bounces + 1, settings_.rr_start_depth, eta_scale, &beta, rng)) {
           break;
         }
         continue;
@@ -247,10 +255,11 @@ Vec3 PathTracer::Trace(const Vec3& origin,
       break;  // the shading normal would let light leak through the geometric surface
     }
     beta *= sample->f * (std::abs(sample->wi.z) / sample->pdf);
+    eta_scale *= sample->eta * sample->eta;
     specular = sample->delta;
     prev_pdf = sample->pdf;
     prev_p = hit.p;
-    if (!Survives(bounces + 1, settings_.rr_start_depth, &beta, rng)) {
+    if (!Survives(bounces + 1, settings_.rr_start_depth, eta_scale, &beta, rng)) {
       break;
     }
     stack = media_.After(stack, hit, d, wi);

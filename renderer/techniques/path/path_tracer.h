@@ -4,7 +4,8 @@
 // surface the direct light is estimated by next-event estimation (one light, chosen
 // uniformly) combined with BSDF sampling by multiple importance sampling (power heuristic),
 // and the path continues by sampling the BSDF. Russian roulette ends paths after
-// `rr_start_depth` bounces (survival max(0.05, 1 - max(beta))), unbiased by reweighting;
+// `rr_start_depth` bounces with survival min(1, max(beta) x eta_scale), where eta_scale takes
+// the 1/eta^2 of every refraction back out of the throughput, unbiased by reweighting;
 // `max_depth` bounds the path length, which is the estimator's only truncation. Settings used:
 // max_depth, rr_start_depth, light_sampling (kMultipleImportance; kBsdfOnly and kLightOnly are
 // the two single-strategy estimators, kept to verify the combination).
