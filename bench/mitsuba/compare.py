@@ -10,7 +10,8 @@ libllvm19`, `dpkg -x` it, and point DRJIT_LIBLLVM_PATH at usr/lib/x86_64-linux-g
 
 For every sample count it prints, per renderer, the whole process's wall time (the median of
 --runs, Mitsuba's JIT cache warm after a first run), camera samples per second, the MSE against
-the renderer's own high-sample reference (each measures its own noise), the efficiency
+the renderer's own high-sample reference (each measures its own noise; the mean over the runs,
+each with a seed of its own), the efficiency
 1/(MSE x time), and the ratios. The mean RGB of the two references shows the scenes agree.
 Path length: rendernode's --max-depth N counts bounces; Mitsuba's max_depth counts the emitter
 hit too, so it gets N + 1. Both use a box pixel filter.
@@ -148,7 +149,7 @@ def main():
     p.add_argument("--spp", default="64,512")
     p.add_argument("--depth", type=int, default=8)
     p.add_argument("--reference-spp", type=int, default=8192)
-    p.add_argument("--runs", type=int, default=3)
+    p.add_argument("--runs", type=int, default=5)
     p.add_argument("--variant", default="llvm_ad_rgb")
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--child-spp", type=int, default=0, help=argparse.SUPPRESS)
@@ -175,16 +176,21 @@ def main():
     for spp in [int(s) for s in args.spp.split(",")]:
         rows = {}
         for name in ("rendernode", "mitsuba"):
-            seconds = []
+            # One image's MSE moves by +-20% from seed to seed here (a few bright paths weigh
+            # much): every run has a seed of its own, and the MSE is their mean.
+            seconds, errors = [], []
+            reference = rn_ref if name == "rendernode" else mi_ref
             for run in range(args.runs):
                 if name == "rendernode":
-                    seconds.append(rendernode(args, spp, work / ("rn_%d" % spp)))
+                    out = work / ("rn_%d_%d" % (spp, run))
+                    seconds.append(rendernode(args, spp, out, seed=run + 1))
+                    image = load_rendernode(out)
                 else:
-                    seconds.append(mitsuba(args, spp, work / ("mi_%d.npy" % spp)))
-            image = (load_rendernode(work / ("rn_%d" % spp)) if name == "rendernode" else
-                     np.load(work / ("mi_%d.npy" % spp))[..., :3])
-            reference = rn_ref if name == "rendernode" else mi_ref
-            mse = float(np.mean((image - reference) ** 2))
+                    out = work / ("mi_%d_%d.npy" % (spp, run))
+                    seconds.append(mitsuba(args, spp, out, seed=run + 1))
+                    image = np.load(out)[..., :3]
+                errors.append(float(np.mean((image - reference) ** 2)))
+            mse = statistics.mean(errors)
             s = statistics.median(seconds)
             rows[name] = (s, mse)
             print("| %d | %s | %.2f | %.2f | %.3g | %.3g |" %
