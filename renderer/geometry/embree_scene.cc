@@ -358,6 +358,19 @@ absl::StatusOr<std::unique_ptr<EmbreeScene>> EmbreeScene::Build(
                       m[2] * (m[4] * m[9] - m[5] * m[8]);
     result->mirrored_.push_back(det < 0);
   }
+  if (geometry->parts_.size() == 1 && geometry->parts_[0].object < 0) {
+    // Nothing moves: the world-space part is the scene. A top level over one identity instance
+    // would only add a traversal step and a ray transform to every ray.
+    const SceneGeometry::Part& part = geometry->parts_[0];
+    rtcRetainScene(part.scene);
+    result->scene_ = part.scene;
+    result->direct_ = true;
+    if (part.lo.x <= part.hi.x) {
+      result->extent_ = std::max(1e-3f, Length(part.hi - part.lo));
+    }
+    RN_RETURN_IF_ERROR(device.TakeError());
+    return result;
+  }
   result->scene_ = rtcNewScene(device.get());
   Vec3 lo(std::numeric_limits<float>::max());
   Vec3 hi(-std::numeric_limits<float>::max());
@@ -420,10 +433,11 @@ bool EmbreeScene::Intersect(
   rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
   rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
   rtcIntersect1(scene_, &context, &rh);
-  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID || rh.hit.instID[0] == RTC_INVALID_GEOMETRY_ID) {
+  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID ||
+      (!direct_ && rh.hit.instID[0] == RTC_INVALID_GEOMETRY_ID)) {
     return false;
   }
-  const SceneGeometry::Part& part = geometry_->parts_[rh.hit.instID[0]];
+  const SceneGeometry::Part& part = geometry_->parts_[direct_ ? 0 : rh.hit.instID[0]];
   const SceneGeometry::Shape& g = part.shapes[rh.hit.geomID];
   const auto& tri = g.triangles[rh.hit.primID];
   const float b1 = rh.hit.u;

@@ -207,6 +207,9 @@ class EmbreeScene {
   EmbreeScene() = default;
 
   RTCSceneTy* scene_ = nullptr;  // the top level: one instance per part
+  // Everything is static (one world-space part): scene_ is that part's own BVH, traced without
+  // an instance level (hits carry no instance id).
+  bool direct_ = false;
   std::shared_ptr<const SceneGeometry> geometry_;
   std::vector<Transform> transforms_;
   std::vector<Transform> inverses_;  // of transforms_, for normals
