@@ -72,8 +72,6 @@ def split_obj(directory):
 
 
 def mitsuba_scene(mi, objs, size, depth, glass=False):
-    import drjit as dr
-
     scene = {
         "type": "scene",
         "integrator": {"type": "path", "max_depth": depth + 1},
@@ -110,7 +108,6 @@ def mitsuba_scene(mi, objs, size, depth, glass=False):
     scene["light"] = {"type": "rectangle", "to_world": mi.ScalarTransform4f(m.tolist()),
                       "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": 0}},
                       "emitter": {"type": "area", "radiance": {"type": "rgb", "value": RADIANCE}}}
-    del dr
     return scene
 
 
@@ -162,10 +159,9 @@ def rendernode_scene(args, work):
 
 
 def rendernode(args, spp, directory, seed=0):
-    seconds = timed([str(CLI), "render", "--local", str(args.scene_path), "--spp", str(spp), "--resolution",
+    return timed([str(CLI), "render", "--local", str(args.scene_path), "--spp", str(spp), "--resolution",
                      "%dx%d" % (args.size, args.size), "--max-depth", str(args.depth), "--seed",
                      str(seed), "--out", str(directory)])
-    return seconds
 
 
 def load_rendernode(directory):

@@ -86,19 +86,7 @@ class MergeCommand final : public Command {
       if (!image.ok()) {
         continue;
       }
-      const auto time = std::find(image->channel_names.begin(), image->channel_names.end(), "time");
-      if (time == image->channel_names.end()) {
-        continue;
-      }
-      const size_t stride = image->channel_names.size();
-      const size_t c = static_cast<size_t>(time - image->channel_names.begin());
-      double seconds = 0;
-      for (int y = r.region[1]; y < std::min(r.region[3], image->height); ++y) {
-        for (int x = r.region[0]; x < std::min(r.region[2], image->width); ++x) {
-          seconds += image->pixels[(static_cast<size_t>(y) * image->width + x) * stride + c];
-        }
-      }
-      r.seconds = seconds;
+      r.seconds = renderer::RegionSeconds(*image, r.region);
     }
   }
 

@@ -69,6 +69,22 @@ std::vector<std::string> Techniques(const DecodedImage& image) {
 
 }  // namespace
 
+std::optional<double> RegionSeconds(const DecodedImage& image, const std::array<int, 4>& region) {
+  const auto time = std::find(image.channel_names.begin(), image.channel_names.end(), "time");
+  if (time == image.channel_names.end()) {
+    return std::nullopt;
+  }
+  const size_t stride = image.channel_names.size();
+  const size_t c = static_cast<size_t>(time - image.channel_names.begin());
+  double seconds = 0;
+  for (int y = std::max(0, region[1]); y < std::min(region[3], image.height); ++y) {
+    for (int x = std::max(0, region[0]); x < std::min(region[2], image.width); ++x) {
+      seconds += image.pixels[(static_cast<size_t>(y) * image.width + x) * stride + c];
+    }
+  }
+  return seconds;
+}
+
 std::optional<std::array<int, 4>> ParseRegion(const std::string& text) {
   std::smatch m;
   if (!std::regex_match(text, m, std::regex(R"((\d{1,9}),(\d{1,9}),(\d{1,9}),(\d{1,9}))"))) {
@@ -122,14 +138,15 @@ absl::StatusOr<MergeResult> MergeRegions(const std::vector<RegionInput>& inputs)
     covered += r.pixels;
   }
   const size_t channels = first.channel_names.size();
-  std::vector<uint8_t> mask(static_cast<size_t>(frame_pixels), 0);
-  for (const MergedRegion& r : out.regions) {
-    for (int y = r.region[1]; y < r.region[3]; ++y) {
-      std::fill_n(mask.begin() + static_cast<ptrdiff_t>(y) * first.width + r.region[0],
-                  r.region[2] - r.region[0], 1);
-    }
-  }
   if (covered != frame_pixels) {
+    // No region overlaps another, so the area says whether there is a gap; the mask says where.
+    std::vector<uint8_t> mask(static_cast<size_t>(frame_pixels), 0);
+    for (const MergedRegion& r : out.regions) {
+      for (int y = r.region[1]; y < r.region[3]; ++y) {
+        std::fill_n(mask.begin() + static_cast<ptrdiff_t>(y) * first.width + r.region[0],
+                    r.region[2] - r.region[0], 1);
+      }
+    }
     std::array<int, 4> gap = {first.width, first.height, 0, 0};
     for (int y = 0; y < first.height; ++y) {
       for (int x = 0; x < first.width; ++x) {
@@ -154,7 +171,6 @@ absl::StatusOr<MergeResult> MergeRegions(const std::vector<RegionInput>& inputs)
       out.image.attributes.emplace_back(key, value);
     }
   }
-  const auto time = std::find(first.channel_names.begin(), first.channel_names.end(), "time");
   for (size_t k = 0; k < images.size(); ++k) {
     const DecodedImage& in = images[k];
     MergedRegion& r = out.regions[k];
@@ -166,7 +182,6 @@ absl::StatusOr<MergeResult> MergeRegions(const std::vector<RegionInput>& inputs)
       }
       remap.push_back(static_cast<float>(it - names.begin()));
     }
-    double seconds = 0;
     for (int y = r.region[1]; y < r.region[3]; ++y) {
       for (int x = r.region[0]; x < r.region[2]; ++x) {
         const size_t at = (static_cast<size_t>(y) * first.width + x) * channels;
@@ -177,14 +192,9 @@ absl::StatusOr<MergeResult> MergeRegions(const std::vector<RegionInput>& inputs)
           const size_t index = static_cast<size_t>(std::max(0.0f, in.pixels[c]));
           out.image.pixels[c] = index < remap.size() ? remap[index] : in.pixels[c];
         }
-        if (time != first.channel_names.end()) {
-          seconds += in.pixels[at + static_cast<size_t>(time - first.channel_names.begin())];
-        }
       }
     }
-    if (time != first.channel_names.end()) {
-      r.seconds = seconds;
-    }
+    r.seconds = RegionSeconds(in, r.region);
   }
   if (!names.empty()) {
     out.image.attributes.emplace_back(kTechniquesAttribute, absl::StrJoin(names, ","));

@@ -41,6 +41,10 @@ struct MergeResult {
 // technique lists (rendernode:techniques) differ.
 absl::StatusOr<MergeResult> MergeRegions(const std::vector<RegionInput>& inputs);
 
+// The sum of the image's "time" channel (a performance image's render-thread seconds) inside
+// `region`, clipped to the image; nullopt when it has no such channel.
+std::optional<double> RegionSeconds(const DecodedImage& image, const std::array<int, 4>& region);
+
 // "x0,y0,x1,y1" as a region; nullopt if it is not four non-negative integers.
 std::optional<std::array<int, 4>> ParseRegion(const std::string& text);
 

@@ -138,12 +138,6 @@ double Excess(double with, double without) {
 
 // A render that a pre-emption may stop: the state after its last finished sample pass, and
 // the render seconds up to that pass, for the settings it is of.
-struct Resumable {
-  std::string key;  // SettingsKey of the render the state belongs to
-  std::optional<renderer::Accumulation> state;
-  double seconds = 0;
-};
-
 // What tells two trial renders of a frame apart.
 std::string SettingsKey(const renderer::RenderSettings& s) {
   std::string key = absl::StrCat(s.samples_per_pixel, "|", s.seed);
@@ -152,6 +146,19 @@ std::string SettingsKey(const renderer::RenderSettings& s) {
   }
   return key;
 }
+
+struct Resumable {
+  std::string key;  // SettingsKey of the render the state belongs to
+  std::optional<renderer::Accumulation> state;
+  double seconds = 0;
+
+  // Nothing rendered yet of the render `s` describes.
+  static Resumable For(const renderer::RenderSettings& s) {
+    Resumable r;
+    r.key = SettingsKey(s);
+    return r;
+  }
+};
 
 // Keeps the state of every finished sample pass with the seconds it took, and the share of
 // samples done.
@@ -773,8 +780,7 @@ absl::Status IdleTester::RunTrial(Worker& worker, Planned& trial) {
     Resumable scratch;
     Resumable* r = resume != nullptr ? resume : &scratch;
     if (r->key != SettingsKey(s) || (r->state && r->state->samples_done >= s.samples_per_pixel)) {
-      *r = Resumable{};
-      r->key = SettingsKey(s);
+      *r = Resumable::For(s);
     }
     const renderer::Accumulation* from = r->state ? &*r->state : nullptr;
     double base = from != nullptr ? r->seconds : 0;
@@ -783,8 +789,7 @@ absl::Status IdleTester::RunTrial(Worker& worker, Planned& trial) {
     absl::StatusOr<renderer::FrameResult> result =
         worker.renderer->RenderFrame(scene, frame, s, &*sink, worker.cancel.get(), from);
     if (!result.ok() && absl::IsInvalidArgument(result.status()) && from != nullptr) {
-      *r = Resumable{};  // a state that does not fit: start over
-      r->key = SettingsKey(s);
+      *r = Resumable::For(s);  // a state that does not fit: start over
       base = 0;
       start = std::chrono::steady_clock::now();
       sink.emplace(r, base, &worker.progress);
@@ -792,7 +797,7 @@ absl::Status IdleTester::RunTrial(Worker& worker, Planned& trial) {
     }
     if (result.ok()) {
       *seconds = base + Seconds(start);
-      *r = Resumable{};
+      *r = Resumable{};  // done: nothing to resume
     }
     return result;
   };
