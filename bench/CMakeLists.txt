@@ -35,3 +35,7 @@ add_executable(cold_probe cold_probe.cc)
 target_compile_definitions(cold_probe PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(cold_probe PRIVATE rendernode::server_prediction rendernode::renderer_glraster
                                          rendernode::warnings)
+
+add_executable(adaptive adaptive.cc)
+target_compile_definitions(adaptive PRIVATE RENDERNODE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(adaptive PRIVATE rendernode::renderer rendernode::warnings)

@@ -1,8 +1,10 @@
 // Verifies the Cornell box by independent means: the same image estimated with multiple
 // importance sampling, with BSDF sampling only and with next-event estimation only. Unbiased
 // estimators of one integral must agree up to noise; prints per-region means and ratios.
-// Usage: estimator_agreement [size] [spp for MIS]   (BSDF-only uses 16x the samples)
-// Each estimator gets its own seed, so their noise is independent.
+// Usage: estimator_agreement [size] [spp for MIS] [noise threshold]
+// BSDF-only uses 16x the samples. Each estimator gets its own seed, so their noise is
+// independent. With a noise threshold, all three sample adaptively (spp is then the most a
+// pixel takes): where the threshold is reached, the means must still agree.
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -50,6 +52,7 @@ void Mean(const FrameImages& img, const Region& r, double out[3]) {
 int main(int argc, char** argv) {
   const int size = argc > 1 ? std::atoi(argv[1]) : 128;
   const int spp = argc > 2 ? std::atoi(argv[2]) : 256;
+  const float noise_threshold = argc > 3 ? std::strtof(argv[3], nullptr) : 0.0f;
   rendernode::renderer::ResourceManager resources;
   auto scene = rendernode::renderer::LoadScene(
       std::string(RENDERNODE_SOURCE_DIR) + "/scenes/cornell-box/scene.json", resources);
@@ -60,7 +63,9 @@ int main(int argc, char** argv) {
   rendernode::renderer::Renderer renderer;
   rendernode::renderer::RenderSettings s = scene->settings;
   s.width = s.height = size;
+  s.noise_threshold = noise_threshold;
   FrameImages images[3];
+  double mean_spp[3];
   const LightSampling modes[3] = {LightSampling::kMultipleImportance, LightSampling::kBsdfOnly,
                                   LightSampling::kLightOnly};
   const int spps[3] = {spp, 16 * spp, spp};
@@ -73,10 +78,17 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "%s\n", result.status().ToString().c_str());
       return 1;
     }
+    mean_spp[m] = static_cast<double>(result->stats.samples) / (size * size);
     images[m] = std::move(result->images);
   }
   std::printf("Cornell box %dx%d: MIS %d spp, BSDF-only %d spp, NEE-only %d spp (linear RGB)\n",
               size, size, spps[0], spps[1], spps[2]);
+  if (noise_threshold > 0) {
+    std::printf(
+        "adaptive sampling, noise threshold %g: mean spp MIS %.1f, BSDF-only %.1f, "
+        "NEE-only %.1f\n",
+        noise_threshold, mean_spp[0], mean_spp[1], mean_spp[2]);
+  }
   std::printf("%-12s %-26s %-26s %-26s %8s %8s\n", "region", "MIS", "BSDF only", "NEE only",
               "BSDF/MIS", "NEE/MIS");
   for (const Region& r : kRegions) {

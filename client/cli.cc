@@ -10,6 +10,7 @@
 #include <sstream>
 #include <tuple>
 
+#include <absl/strings/str_cat.h>
 #include <absl/strings/str_format.h>
 #include <google/protobuf/util/json_util.h>
 
@@ -258,6 +259,10 @@ void PrintJob(const v1::Job& job, bool verbose) {
     std::printf("  %s=%s", o.object().c_str(), o.technique().c_str());
   }
   std::printf("\n");
+  if (s.noise_threshold() > 0) {
+    std::printf("  adaptive sampling: noise threshold %.3g, min spp %s\n", s.noise_threshold(),
+                s.min_spp() > 0 ? absl::StrCat(s.min_spp()).c_str() : "automatic");
+  }
   if (s.deadline() > 0 || s.allow_idle_tests()) {
     std::printf(
         "  %s%s%s\n",

@@ -81,6 +81,10 @@ int RenderLocally(const RenderOptions& o) {
     s.max_depth = o.max_depth;
   if (o.seed)
     s.seed = *o.seed;
+  if (o.noise_threshold)
+    s.noise_threshold = static_cast<float>(*o.noise_threshold);
+  if (o.min_spp > 0)
+    s.min_spp = o.min_spp;
   if (o.filter == "gaussian")
     s.filter = renderer::PixelFilter::kGaussian;
   if (o.filter == "box")
@@ -125,6 +129,13 @@ int RenderLocally(const RenderOptions& o) {
         frame, st.render_seconds, static_cast<long long>(st.samples),
         static_cast<long long>(st.rays), st.rays / st.render_seconds / 1e6, st.mean_rgb.x,
         st.mean_rgb.y, st.mean_rgb.z);
+    if (s.noise_threshold > 0) {
+      const double pixels = s.region ? static_cast<double>(s.region->area())
+                                     : static_cast<double>(s.width) * s.height;
+      const double mean_spp = static_cast<double>(st.samples) / pixels;
+      std::printf("    adaptive sampling: %.1f spp on average, %.0f%% of %d\n", mean_spp,
+                  100 * mean_spp / s.samples_per_pixel, s.samples_per_pixel);
+    }
     std::printf("    beauty %s\n    png    %s\n    aovs   %s\n    pi     %s\n",
                 paths.beauty_exr.c_str(), paths.beauty_png.c_str(), paths.aov_exr.c_str(),
                 paths.pi_exr.c_str());

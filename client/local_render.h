@@ -32,6 +32,8 @@ struct RenderOptions {
   std::vector<std::pair<std::string, std::string>> technique_overrides;  // (object, technique)
   bool allow_idle_tests = false;  // the node may test cheaper choices on the frames when idle
   double max_error = 0;  // with a deadline: the error a decision applied to meet it may add
+  std::optional<double> noise_threshold;  // adaptive sampling; unset: the scene's (0 = off)
+  int min_spp = 0;                        // 0: the scene's
 };
 
 // Returns a process exit code (see cli.h).

@@ -231,6 +231,11 @@ ALTER TABLE frames ADD COLUMN decisions TEXT NOT NULL DEFAULT '';
 ALTER TABLE trials ADD COLUMN frame_seconds REAL NOT NULL DEFAULT 0;
 ALTER TABLE decisions ADD COLUMN saved_fraction REAL NOT NULL DEFAULT 0;
 )sql"},
+      {15, "adaptive sampling: a job's noise threshold and minimum samples per pixel",
+       R"sql(
+ALTER TABLE jobs ADD COLUMN noise_threshold REAL NOT NULL DEFAULT 0;
+ALTER TABLE jobs ADD COLUMN min_spp INTEGER NOT NULL DEFAULT 0;
+)sql"},
   };
   return kMigrations;
 }

@@ -49,6 +49,10 @@ struct JobRecord {
   // With a deadline: the most error a decision applied to meet it may add (rel_rmse); 0: each
   // decision's own threshold.
   double max_error = 0;
+  // Adaptive sampling: the noise threshold a pixel stops at (0: off), and the fewest samples a
+  // pixel takes (0: chosen from samples_per_pixel).
+  double noise_threshold = 0;
+  int min_spp = 0;
   // Region of each frame to render, half-open; all zero means the whole frame.
   int region_x0 = 0, region_y0 = 0, region_x1 = 0, region_y1 = 0;
   double created_at = 0;

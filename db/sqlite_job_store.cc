@@ -14,12 +14,13 @@ namespace {
 constexpr int64_t kMaxFramesPerJob = 1000000;
 
 // Columns of kJobColumns (ReadJob reads them in order).
-constexpr int kJobColumnCount = 30;
+constexpr int kJobColumnCount = 32;
 constexpr const char* kJobColumns =
     "id, state, name, scene_path, scene_hash, frame_start, frame_end, width, height, "
     "samples_per_pixel, max_depth, seed, filter, output_dir, created_at, started_at, "
     "finished_at, error, subdivision, region_x0, region_y0, region_x1, region_y1, priority, "
-    "deadline, memory_limit_bytes, technique, technique_overrides, allow_idle_tests, max_error";
+    "deadline, memory_limit_bytes, technique, technique_overrides, allow_idle_tests, max_error, "
+    "noise_threshold, min_spp";
 
 constexpr const char* kFrameColumns =
     "job_id, frame, state, started_at, finished_at, render_seconds, samples, rays, beauty_exr, "
@@ -57,6 +58,8 @@ JobRecord ReadJob(const Statement& s) {
   j.technique_overrides = s.Text(27);
   j.allow_idle_tests = s.Int(28) != 0;
   j.max_error = s.Double(29);
+  j.noise_threshold = s.Double(30);
+  j.min_spp = static_cast<int>(s.Int(31));
   return j;
 }
 
@@ -141,9 +144,10 @@ absl::Status SqliteJobStore::InsertJob(const JobRecord& j) {
   Transaction tx(*conn_);
   RN_RETURN_IF_ERROR(tx.begin_status());
   RN_ASSIGN_OR_RETURN(
-      Statement s, conn_->Prepare(absl::StrCat(
-                       "INSERT INTO jobs (", kJobColumns,
-                       ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")));
+      Statement s,
+      conn_->Prepare(absl::StrCat(
+          "INSERT INTO jobs (", kJobColumns,
+          ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")));
   s.Bind(1, j.id).Bind(2, ToString(j.state)).Bind(3, j.name).Bind(4, j.scene_path);
   s.Bind(5, j.scene_hash).BindInt(6, j.frame_start).BindInt(7, j.frame_end).BindInt(8, j.width);
   s.BindInt(9, j.height).BindInt(10, j.samples_per_pixel).BindInt(11, j.max_depth);
@@ -153,6 +157,7 @@ absl::Status SqliteJobStore::InsertJob(const JobRecord& j) {
   s.BindInt(22, j.region_x1).BindInt(23, j.region_y1).BindInt(24, j.priority).Bind(25, j.deadline);
   s.Bind(26, j.memory_limit_bytes).Bind(27, j.technique).Bind(28, j.technique_overrides);
   s.BindInt(29, j.allow_idle_tests ? 1 : 0).Bind(30, j.max_error);
+  s.Bind(31, j.noise_threshold).BindInt(32, j.min_spp);
   RN_RETURN_IF_ERROR(s.Run());
   RN_ASSIGN_OR_RETURN(Statement row, conn_->Prepare("INSERT INTO frames (job_id, frame, state) "
                                                     "VALUES (?, ?, 'pending')"));

@@ -72,6 +72,11 @@ v1::SubmitJobRequest SubmitRequest(const RenderOptions& o) {
   }
   request.set_allow_idle_tests(o.allow_idle_tests);
   request.set_max_error(o.max_error);
+  if (o.noise_threshold) {
+    request.set_has_noise_threshold(true);
+    request.set_noise_threshold(*o.noise_threshold);
+  }
+  request.set_min_spp(o.min_spp);
   return request;
 }
 
@@ -111,6 +116,15 @@ class RenderCommand final : public Command {
         ->excludes(scene);
     cmd_->add_option("--frames", frames_, "Frame range A-B, or one frame N (default: the scene's)");
     cmd_->add_option("--spp", o_.spp, "Samples per pixel (default: the scene's)")
+        ->check(CLI::Range(1, 1 << 24));
+    cmd_->add_option("--noise-threshold", o_.noise_threshold,
+                     "Adaptive sampling: a pixel stops once its relative noise is below this "
+                     "(0.01 clean, 0.05 draft, 0.1 preview; 0 = off; default: the scene's); "
+                     "--spp is then the most a pixel takes")
+        ->check(CLI::Range(0.0, 1.0));
+    cmd_->add_option("--min-spp", o_.min_spp,
+                     "Adaptive sampling: no pixel stops before this many samples "
+                     "(default: the scene's, else spp/16 within 16-64)")
         ->check(CLI::Range(1, 1 << 24));
     cmd_->add_option("--resolution", resolution_, "Image size WxH (default: the scene's)");
     cmd_->add_option("--max-depth", o_.max_depth,

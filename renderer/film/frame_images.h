@@ -25,7 +25,13 @@ struct Accumulation {
   int samples_done = 0;
   std::vector<Vec3> radiance_sum;   // sum of the pixel's samples so far
   std::vector<uint64_t> rng_state;  // where each pixel's random stream stands
-  PerformanceImage performance;     // work so far (empty unless captured)
+  // Adaptive sampling only (empty otherwise; frame/adaptive_sampling.h): the sum of each
+  // pixel's odd-numbered samples, how many samples it has taken, and whether it still samples.
+  // An active pixel has samples_done samples; one that stopped keeps the count it stopped at.
+  std::vector<Vec3> odd_sum;
+  std::vector<int32_t> pixel_samples;
+  std::vector<uint8_t> active;
+  PerformanceImage performance;  // work so far (empty unless captured)
   int64_t rays = 0;
   int64_t nonfinite_samples = 0;
   double render_seconds = 0;  // time spent in earlier passes

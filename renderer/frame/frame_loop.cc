@@ -12,6 +12,7 @@
 
 #include "renderer/core/sampling.h"
 #include "renderer/film/pixel_filter.h"
+#include "renderer/frame/adaptive_sampling.h"
 
 namespace rendernode::renderer {
 namespace {
@@ -25,6 +26,7 @@ int64_t ThreadCpuNanoseconds() {
 }
 
 struct TileCounters {
+  int64_t samples = 0;  // camera samples taken
   int64_t rays = 0;
   int64_t nonfinite = 0;
 };
@@ -43,8 +45,9 @@ void RecordWork(
   (*pi)[PiChannel::kMisses][index] += static_cast<float>(work.misses);
 }
 
-// Renders samples [first, last) of pixel (x, y) into the accumulation. The final pass also
-// traces the pixel-centre ray of the AOVs.
+// Renders samples [first, last) of pixel (x, y) into the accumulation; with adaptive sampling,
+// a pixel that stopped renders none, and one that starts again catches up from its own count.
+// The final pass also traces the pixel-centre ray of the AOVs.
 void RenderPixel(const FrameLoopInputs& in,
                  int x,
                  int y,
@@ -58,11 +61,16 @@ void RenderPixel(const FrameLoopInputs& in,
   const RenderSettings& s = in.settings;
   const size_t index =
       static_cast<size_t>(y) * static_cast<size_t>(images->width) + static_cast<size_t>(x);
+  const bool adaptive = !acc->active.empty();
+  if (adaptive) {
+    first = acc->active[index] != 0 ? acc->pixel_samples[index] : last;
+  }
   Pcg32 rng = PixelRng(s.seed, in.frame, x, y);
   if (first > 0) {
     rng.set_state(acc->rng_state[index]);
   }
   Vec3 sum = acc->radiance_sum[index];
+  Vec3 odd_sum = adaptive ? acc->odd_sum[index] : Vec3(0);
   WorkCounters work;
   const float exposure = in.scene.camera.exposure;
   for (int i = first; i < last; ++i) {
@@ -80,16 +88,29 @@ void RenderPixel(const FrameLoopInputs& in,
       ++counters->nonfinite;
       li = Vec3(0);
     }
-    sum += exposure == 1 ? li : li * exposure;
+    li = exposure == 1 ? li : li * exposure;
+    sum += li;
+    if ((i & 1) != 0) {
+      odd_sum += li;
+    }
   }
-  acc->radiance_sum[index] = sum;
-  acc->rng_state[index] = rng.state();
+  if (first < last) {
+    acc->radiance_sum[index] = sum;
+    acc->rng_state[index] = rng.state();
+    if (adaptive) {
+      acc->odd_sum[index] = odd_sum;
+      acc->pixel_samples[index] = last;
+    }
+    counters->samples += last - first;
+  } else if (!final_pass) {
+    return;  // a pixel that stopped sampling: nothing to record
+  }
   if (final_pass) {
     in.aovs.TracePixel(x, y, images, &work);
   }
   counters->rays += work.rays;
   if (s.capture_performance) {
-    RecordWork(index, work, last - first, SecondsSince(start), &acc->performance);
+    RecordWork(index, work, std::max(0, last - first), SecondsSince(start), &acc->performance);
   }
 }
 
@@ -134,11 +155,48 @@ void RenderTile(const FrameLoopInputs& in,
                  tile,
                  ++*pass->tiles_done,
                  pass->tiles_total,
-                 *pass->samples_done += tile.area() * (pass->last - pass->first),
+                 *pass->samples_done += counters.samples,
                  pass->samples_total};
   if (in.progress != nullptr) {
     in.progress->OnTileDone(p);
   }
+}
+
+// The rectangle the tiles cover (the frame, or its region).
+TileRect Bounds(const std::vector<TileRect>& tiles) {
+  if (tiles.empty()) {
+    return {};
+  }
+  TileRect r = tiles[0];
+  for (const TileRect& t : tiles) {
+    r = {std::min(r.x0, t.x0), std::min(r.y0, t.y0), std::max(r.x1, t.x1), std::max(r.y1, t.y1)};
+  }
+  return r;
+}
+
+template <typename F>
+void ForEachPixel(const TileRect& area, int width, F&& f) {
+  for (int y = area.y0; y < area.y1; ++y) {
+    for (int x = area.x0; x < area.x1; ++x) {
+      f(static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x));
+    }
+  }
+}
+
+// Camera samples the accumulation holds over `area`.
+int64_t SamplesTaken(const Accumulation& acc, const TileRect& area) {
+  if (acc.pixel_samples.empty()) {
+    return area.area() * acc.samples_done;
+  }
+  int64_t n = 0;
+  ForEachPixel(area, acc.width, [&](size_t i) { n += acc.pixel_samples[i]; });
+  return n;
+}
+
+int64_t CountActive(const Accumulation& acc, const TileRect& area) {
+  int64_t n = 0;
+  ForEachPixel(area, acc.width, [&](size_t i) { n += acc.active[i]; });
+  return n;
 }
 
 // A dynamic queue: each thread takes the next tile in plan order, so the order (scan or
@@ -165,28 +223,36 @@ absl::Status RunSamplePasses(const FrameLoopInputs& in,
                              FrameImages* images,
                              FrameLoopTotals* totals) {
   const RenderSettings& settings = in.settings;
-  int64_t region_pixels = 0;
-  for (const TileRect& t : in.tiles) {
-    region_pixels += t.area();
-  }
+  const TileRect area = Bounds(in.tiles);
+  const int64_t region_pixels = area.area();
   const int spp = settings.aovs_only ? 0 : settings.samples_per_pixel;
   const int per_pass = settings.samples_per_pass > 0 ? settings.samples_per_pass : std::max(1, spp);
-  const int first_pass_start = acc->samples_done;
-  const int passes_left = std::max(1, (spp - first_pass_start + per_pass - 1) / per_pass);
-  const int tiles_total = static_cast<int>(in.tiles.size()) * passes_left;
-  totals->samples_total = region_pixels * spp;
-  if (in.progress != nullptr) {
-    in.progress->OnFrameStarted(in.frame, tiles_total, totals->samples_total);
+  // Passes end every per_pass samples and wherever adaptive sampling checks its pixels, so the
+  // checks (and the image) do not depend on the pass size.
+  const AdaptivePlan plan = AdaptivePlanFor(settings);
+  const auto pass_end = [&](int done) {
+    return std::min({done + per_pass, plan.NextCheckAfter(done), spp});
+  };
+  int passes_left = 0;  // at most: adaptive sampling may finish early
+  for (int done = acc->samples_done; done < spp; done = pass_end(done)) {
+    ++passes_left;
   }
+  const int tiles_total = static_cast<int>(in.tiles.size()) * std::max(1, passes_left);
+  const int64_t samples_planned = region_pixels * spp;
+  if (in.progress != nullptr) {
+    in.progress->OnFrameStarted(in.frame, tiles_total, samples_planned);
+  }
+  int64_t active = plan.enabled() ? CountActive(*acc, area) : region_pixels;
   std::atomic<int> tiles_done{0};
-  std::atomic<int64_t> samples_done{region_pixels * first_pass_start};
-  for (int p = 0; p < passes_left; ++p) {
+  std::atomic<int64_t> samples_done{SamplesTaken(*acc, area)};
+  for (;;) {
     PassState pass;
-    pass.first = first_pass_start + p * per_pass;
-    pass.last = std::min(spp, pass.first + per_pass);
-    pass.final_pass = p == passes_left - 1;
+    pass.first = acc->samples_done;
+    // Once every pixel has stopped, one last pass traces the AOVs alone.
+    pass.last = active > 0 ? pass_end(pass.first) : pass.first;
+    pass.final_pass = pass.last >= spp || active == 0;
     pass.tiles_total = tiles_total;
-    pass.samples_total = totals->samples_total;
+    pass.samples_total = samples_planned;
     pass.tiles_done = &tiles_done;
     pass.samples_done = &samples_done;
     const auto pass_start = Clock::now();
@@ -199,11 +265,18 @@ absl::Status RunSamplePasses(const FrameLoopInputs& in,
     acc->rays += pass.rays;
     acc->nonfinite_samples += pass.nonfinite;
     acc->render_seconds += SecondsSince(pass_start);
-    if (!pass.final_pass && in.progress != nullptr && !in.progress->OnPassDone(*acc)) {
+    if (pass.final_pass) {
+      break;
+    }
+    if (plan.ChecksAt(pass.last)) {
+      active = UpdateActivePixels(plan, area, acc);
+    }
+    if (in.progress != nullptr && !in.progress->OnPassDone(*acc)) {
       return absl::AbortedError(absl::StrCat("frame ", in.frame, " stopped after ", pass.last,
                                              " of ", spp, " samples per pixel"));
     }
   }
+  totals->samples_total = SamplesTaken(*acc, area);
   return absl::OkStatus();
 }
 

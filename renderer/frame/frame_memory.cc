@@ -41,6 +41,9 @@ int64_t EstimateFrameMemory(const Scene& scene, const RenderSettings& settings) 
   // beauty 12, depth 4, normal 12, albedo 12, id 4, velocity 8, radiance sums 12, rng 8,
   // technique 1.
   int64_t per_pixel = 73;
+  if (settings.noise_threshold > 0) {
+    per_pixel += 12 + 4 + 1;  // adaptive sampling: odd-sample sums, sample counts, active flags
+  }
   if (settings.capture_performance) {
     per_pixel += kPiChannelCount * static_cast<int64_t>(sizeof(float));
   }

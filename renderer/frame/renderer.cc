@@ -10,6 +10,7 @@
 
 #include "common/status_macros.h"
 #include "renderer/camera/camera.h"
+#include "renderer/frame/adaptive_sampling.h"
 #include "renderer/frame/aov.h"
 #include "renderer/frame/frame_loop.h"
 #include "renderer/frame/frame_session.h"
@@ -34,6 +35,14 @@ absl::Status ValidateSettings(const Scene& scene, const RenderSettings& s) {
   if (s.max_depth < 1) {
     return absl::InvalidArgumentError(
         absl::StrCat("max depth must be at least 1, got ", s.max_depth));
+  }
+  if (!(s.noise_threshold >= 0 && s.noise_threshold <= 1)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("noise threshold must be in [0, 1], got ", s.noise_threshold));
+  }
+  if (s.min_spp < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("min spp must not be negative, got ", s.min_spp));
   }
   if (s.tile_size < 1) {
     return absl::InvalidArgumentError(
@@ -98,6 +107,15 @@ void RecordTechniques(const TechniquePlan& plan, FrameResult* result) {
   }
 }
 
+// Whether a state to resume has the adaptive buffers exactly when the settings sample adaptively.
+bool AdaptiveBuffersFit(const RenderSettings& settings, const Accumulation& acc, size_t pixels) {
+  if (!AdaptivePlanFor(settings).enabled()) {
+    return acc.odd_sum.empty() && acc.pixel_samples.empty() && acc.active.empty();
+  }
+  return acc.odd_sum.size() == pixels && acc.pixel_samples.size() == pixels &&
+         acc.active.size() == pixels;
+}
+
 // The accumulation to start from: `resume` after checking it fits, else an empty one.
 absl::StatusOr<Accumulation> StartingAccumulation(const RenderSettings& settings,
                                                   int frame,
@@ -108,6 +126,7 @@ absl::StatusOr<Accumulation> StartingAccumulation(const RenderSettings& settings
         resume->frame != frame || resume->samples_done < 0 ||
         resume->samples_done >= settings.samples_per_pixel ||
         resume->radiance_sum.size() != pixels || resume->rng_state.size() != pixels ||
+        !AdaptiveBuffersFit(settings, *resume, pixels) ||
         (settings.capture_performance && (resume->performance.width != settings.width ||
                                           resume->performance.height != settings.height))) {
       return absl::InvalidArgumentError(absl::StrCat(
@@ -123,6 +142,9 @@ absl::StatusOr<Accumulation> StartingAccumulation(const RenderSettings& settings
   acc.frame = frame;
   acc.radiance_sum.assign(pixels, Vec3(0));
   acc.rng_state.assign(pixels, 0);
+  if (AdaptivePlanFor(settings).enabled()) {
+    StartAdaptive(pixels, &acc);
+  }
   if (settings.capture_performance) {
     acc.performance.Resize(settings.width, settings.height);
   }
@@ -145,8 +167,15 @@ void SizeImages(const RenderSettings& settings, FrameImages* images) {
 void ResolveBeauty(const RenderSettings& settings, Accumulation* acc, FrameResult* result) {
   FrameImages& images = result->images;
   images.beauty = std::move(acc->radiance_sum);
-  for (Vec3& c : images.beauty) {
-    c = c / static_cast<float>(settings.samples_per_pixel);
+  if (acc->pixel_samples.empty()) {
+    for (Vec3& c : images.beauty) {
+      c = c / static_cast<float>(settings.samples_per_pixel);
+    }
+  } else {
+    for (size_t i = 0; i < images.beauty.size(); ++i) {
+      const int n = acc->pixel_samples[i];
+      images.beauty[i] = n > 0 ? images.beauty[i] / static_cast<float>(n) : Vec3(0);
+    }
   }
   result->performance = std::move(acc->performance);
   double sum[3] = {0, 0, 0};

@@ -18,7 +18,9 @@ namespace rendernode::renderer {
 namespace fs = std::filesystem;
 namespace {
 
-constexpr char kMagic[8] = {'R', 'N', 'C', 'K', 'P', 'T', '0', '1'};
+// Version 02 added the adaptive-sampling buffers; version 01 files (without them) still read.
+constexpr char kMagic[8] = {'R', 'N', 'C', 'K', 'P', 'T', '0', '2'};
+constexpr char kMagicV1[8] = {'R', 'N', 'C', 'K', 'P', 'T', '0', '1'};
 
 class Writer {
  public:
@@ -95,7 +97,10 @@ absl::Status WriteCheckpoint(const std::string& path,
                              const std::string& key,
                              const Accumulation& state) {
   const size_t pixels = static_cast<size_t>(state.width) * static_cast<size_t>(state.height);
-  if (state.radiance_sum.size() != pixels || state.rng_state.size() != pixels) {
+  const bool adaptive = !state.active.empty();
+  if (state.radiance_sum.size() != pixels || state.rng_state.size() != pixels ||
+      (adaptive && (state.active.size() != pixels || state.odd_sum.size() != pixels ||
+                    state.pixel_samples.size() != pixels))) {
     return absl::InvalidArgumentError(
         absl::StrCat("checkpoint ", path, ": the state's buffers do not match its size"));
   }
@@ -109,11 +114,17 @@ absl::Status WriteCheckpoint(const std::string& path,
   w.Put(static_cast<int32_t>(state.samples_done));
   const bool has_pi = !state.performance.empty();
   w.Put(static_cast<uint8_t>(has_pi ? 1 : 0));
+  w.Put(static_cast<uint8_t>(adaptive ? 1 : 0));
   w.Put(static_cast<int64_t>(state.rays));
   w.Put(static_cast<int64_t>(state.nonfinite_samples));
   w.Put(state.render_seconds);
   w.PutArray(state.radiance_sum);
   w.PutArray(state.rng_state);
+  if (adaptive) {
+    w.PutArray(state.odd_sum);
+    w.PutArray(state.pixel_samples);
+    w.PutArray(state.active);
+  }
   if (has_pi) {
     for (const auto& channel : state.performance.channels) {
       if (channel.size() != pixels) {
@@ -176,9 +187,11 @@ absl::StatusOr<Accumulation> ReadCheckpoint(const std::string& path, const std::
     return absl::DataLossError(absl::StrCat("checkpoint ", path, " is corrupt: ", what));
   };
   if (bytes.size() < sizeof(kMagic) + sizeof(uint32_t) ||
-      std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0) {
+      (std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0 &&
+       std::memcmp(bytes.data(), kMagicV1, sizeof(kMagicV1)) != 0)) {
     return corrupt("not a rendernode checkpoint (bad magic)");
   }
+  const bool v1 = std::memcmp(bytes.data(), kMagicV1, sizeof(kMagicV1)) == 0;
   const std::string_view body(bytes.data(), bytes.size() - sizeof(uint32_t));
   uint32_t stored_crc = 0;
   std::memcpy(&stored_crc, bytes.data() + body.size(), sizeof(stored_crc));
@@ -200,11 +213,11 @@ absl::StatusOr<Accumulation> ReadCheckpoint(const std::string& path, const std::
   }
   Accumulation state;
   int32_t width = 0, height = 0, frame = 0, samples_done = 0;
-  uint8_t has_pi = 0;
+  uint8_t has_pi = 0, adaptive = 0;
   int64_t rays = 0, nonfinite = 0;
   if (!r.Get(&width) || !r.Get(&height) || !r.Get(&frame) || !r.Get(&samples_done) ||
-      !r.Get(&has_pi) || !r.Get(&rays) || !r.Get(&nonfinite) || !r.Get(&state.render_seconds) ||
-      width < 1 || height < 1 || samples_done < 0) {
+      !r.Get(&has_pi) || (!v1 && !r.Get(&adaptive)) || !r.Get(&rays) || !r.Get(&nonfinite) ||
+      !r.Get(&state.render_seconds) || width < 1 || height < 1 || samples_done < 0) {
     return corrupt("bad header");
   }
   state.width = width;
@@ -216,6 +229,18 @@ absl::StatusOr<Accumulation> ReadCheckpoint(const std::string& path, const std::
   const size_t pixels = static_cast<size_t>(width) * static_cast<size_t>(height);
   if (!r.GetArray(&state.radiance_sum, pixels) || !r.GetArray(&state.rng_state, pixels)) {
     return corrupt("truncated pixel data");
+  }
+  if (adaptive != 0) {
+    if (!r.GetArray(&state.odd_sum, pixels) || !r.GetArray(&state.pixel_samples, pixels) ||
+        !r.GetArray(&state.active, pixels)) {
+      return corrupt("truncated adaptive-sampling data");
+    }
+    for (size_t i = 0; i < pixels; ++i) {
+      if (state.pixel_samples[i] < 0 || state.pixel_samples[i] > samples_done ||
+          state.active[i] > 1) {
+        return corrupt("adaptive-sampling data out of range");
+      }
+    }
   }
   if (has_pi != 0) {
     state.performance.width = width;

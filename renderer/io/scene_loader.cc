@@ -284,6 +284,10 @@ class SceneParser {
     }
     RN_ASSIGN_OR_RETURN(s.samples_per_pixel, r.Integer("spp", s.samples_per_pixel, 1, 1 << 20));
     RN_ASSIGN_OR_RETURN(s.max_depth, r.Integer("max_depth", s.max_depth, 1, 1024));
+    RN_ASSIGN_OR_RETURN(const double noise_threshold,
+                        r.Number("noise_threshold", s.noise_threshold, 0.0, 1.0));
+    s.noise_threshold = static_cast<float>(noise_threshold);
+    RN_ASSIGN_OR_RETURN(s.min_spp, r.Integer("min_spp", s.min_spp, 0, 1 << 20));
     RN_ASSIGN_OR_RETURN(const int64_t seed, r.Integer("seed", 0, 0, INT64_MAX));
     s.seed = static_cast<uint64_t>(seed);
     RN_ASSIGN_OR_RETURN(s.tile_size, r.Integer("tile_size", s.tile_size, 4, 1024));

@@ -79,6 +79,11 @@ struct RenderSettings {
   int width = 512;
   int height = 512;
   int samples_per_pixel = 64;
+  // Adaptive sampling (frame/adaptive_sampling.h): a pixel stops before samples_per_pixel once
+  // its relative noise estimate is below noise_threshold (0: off; 0.01 is clean, 0.1 a preview)
+  // and it has at least min_spp samples (0: chosen from samples_per_pixel).
+  float noise_threshold = 0;
+  int min_spp = 0;
   int max_depth = 16;  // bounces; 1 = direct lighting only
   uint64_t seed = 0;
   PixelFilter filter = PixelFilter::kBox;

@@ -172,6 +172,8 @@ void ToProto(const JobSnapshot& snap, v1::Job* job) {
   s->set_technique(r.technique);
   s->set_allow_idle_tests(r.allow_idle_tests);
   s->set_max_error(r.max_error);
+  s->set_noise_threshold(r.noise_threshold);
+  s->set_min_spp(r.min_spp);
   for (const auto& [object, technique] : DecodeTechniqueOverrides(r.technique_overrides)) {
     v1::TechniqueOverride* o = s->add_technique_overrides();
     o->set_object(object);
@@ -330,6 +332,10 @@ grpc::Status RenderNodeService::SubmitJob(grpc::ServerContext* context,
     }
     r.allow_idle_tests = request->allow_idle_tests();
     r.max_error = request->max_error();
+    if (request->has_noise_threshold()) {
+      r.noise_threshold = request->noise_threshold();
+    }
+    r.min_spp = request->min_spp();
     absl::StatusOr<JobSnapshot> snap =
         jobs_.Submit(r, [context] { return context->IsCancelled(); });
     if (!snap.ok()) {

@@ -336,16 +336,27 @@ void RenderPipeline::Learn(const FrameTask& task,
   const std::string& job_id = task.job.id;
   const int frame = task.frame.frame;
   RecordPerformance(job_id, frame, result.performance);
-  if (absl::Status s =
-          TechniqueCosts(store_).Learn(result.stats.techniques, settings.samples_per_pixel);
-      !s.ok()) {
+  const renderer::TileRect whole{0, 0, settings.width, settings.height};
+  const double pixels = static_cast<double>(settings.region.value_or(whole).area());
+  const double mean_spp = static_cast<double>(result.stats.samples) / std::max(1.0, pixels);
+  if (absl::Status s = TechniqueCosts(store_).Learn(result.stats.techniques, mean_spp); !s.ok()) {
     JobsLog()->warn("[job {}] frame {}: technique costs not updated: {}", job_id, frame,
                     s.ToString());
   }
   if (settings.region) {
     return;  // part of a frame says little about the whole
   }
-  const std::vector<float>& time = result.performance[renderer::PiChannel::kTime];
+  // The cost model predicts a pixel's time at the frame's samples per pixel: a pixel that
+  // stopped early (adaptive sampling) is counted at the time it would have taken.
+  std::vector<float> time = result.performance[renderer::PiChannel::kTime];
+  if (settings.noise_threshold > 0) {
+    const std::vector<float>& samples = result.performance[renderer::PiChannel::kSamples];
+    for (size_t i = 0; i < time.size(); ++i) {
+      if (samples[i] > 0) {
+        time[i] *= static_cast<float>(settings.samples_per_pixel) / samples[i];
+      }
+    }
+  }
   if (absl::Status s =
           estimator_.MeasureReuse(task.scene, frame, settings, result.images, time, job_id);
       !s.ok()) {
@@ -579,6 +590,8 @@ renderer::RenderSettings SettingsFor(const db::JobRecord& job,
   s.height = job.height;
   s.samples_per_pixel = job.samples_per_pixel;
   s.max_depth = job.max_depth;
+  s.noise_threshold = static_cast<float>(job.noise_threshold);
+  s.min_spp = job.min_spp;
   s.seed = job.seed;
   s.filter =
       job.filter == "gaussian" ? renderer::PixelFilter::kGaussian : renderer::PixelFilter::kBox;

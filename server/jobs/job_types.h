@@ -40,6 +40,8 @@ struct JobRequest {
   // The node may test cheaper choices on the job's frames in idle time (server/idle).
   bool allow_idle_tests = false;
   double max_error = 0;  // with a deadline: the error a decision applied to meet it may add
+  std::optional<double> noise_threshold;  // adaptive sampling; unset: the scene's (0 = off)
+  int min_spp = 0;                        // 0: the scene's
 };
 
 // A job's technique overrides as stored ("OBJECT=NAME" lines) and back. Technique names hold

@@ -273,6 +273,17 @@ absl::Status JobValidator::Validate(const JobRequest& r, db::JobRecord* job) con
         absl::StrCat("max_error must be in [0, 10) (a rel_rmse), got ", r.max_error));
   }
   job->max_error = r.max_error;
+  job->noise_threshold = r.noise_threshold.value_or(d.noise_threshold);
+  if (!(job->noise_threshold >= 0 && job->noise_threshold <= 1)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "noise_threshold must be in [0, 1] (0: no adaptive sampling), got ", job->noise_threshold));
+  }
+  if (r.min_spp < 0 || r.min_spp > job->samples_per_pixel) {
+    return absl::InvalidArgumentError(absl::StrCat("min_spp must be in [0, samples_per_pixel = ",
+                                                   job->samples_per_pixel, "], got ", r.min_spp));
+  }
+  // The scene's minimum is capped at the job's samples per pixel (adaptive_sampling.h).
+  job->min_spp = r.min_spp != 0 ? r.min_spp : d.min_spp;
   RN_RETURN_IF_ERROR(CheckTechniques(r, scene, job));
   RN_RETURN_IF_ERROR(CheckMemory(r, scene, job));
   RN_RETURN_IF_ERROR(CheckRegion(r, job));

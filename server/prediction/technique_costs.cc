@@ -28,9 +28,9 @@ std::optional<std::pair<double, double>> Parse(const std::optional<std::string>&
 }  // namespace
 
 absl::Status TechniqueCosts::Learn(const std::vector<renderer::TechniqueShare>& shares,
-                                   int samples_per_pixel) {
+                                   double samples_per_pixel) {
   for (const renderer::TechniqueShare& share : shares) {
-    if (share.pixels <= 0 || !(share.seconds > 0) || samples_per_pixel < 1) {
+    if (share.pixels <= 0 || !(share.seconds > 0) || !(samples_per_pixel >= 1)) {
       continue;
     }
     const double measured = share.seconds / (static_cast<double>(share.pixels) * samples_per_pixel);

@@ -20,8 +20,9 @@ class TechniqueCosts {
  public:
   explicit TechniqueCosts(db::NodeSettingsRepository& store) : store_(store) {}
 
-  // Folds a frame's per-technique times in (frames rendered with `samples_per_pixel`).
-  absl::Status Learn(const std::vector<renderer::TechniqueShare>& shares, int samples_per_pixel);
+  // Folds a frame's per-technique times in (frames whose pixels took `samples_per_pixel` on
+  // average: fewer than the frame's count with adaptive sampling).
+  absl::Status Learn(const std::vector<renderer::TechniqueShare>& shares, double samples_per_pixel);
   // Seconds per sample per pixel learned for `technique`; empty before its first frame.
   std::optional<double> SecondsPerSample(const std::string& technique);
 

@@ -386,8 +386,12 @@ TEST(DecisionRepositoryTest, StoresTrialsDecisionsAndIdlePermissions) {
   // A job remembers whether its submitter allows idle tests.
   JobRecord j = MakeJob("j1", 1);
   j.allow_idle_tests = true;
+  j.noise_threshold = 0.025;  // and its adaptive sampling
+  j.min_spp = 24;
   ASSERT_TRUE(s.InsertJob(j).ok());
   EXPECT_TRUE(s.GetJob("j1")->allow_idle_tests);
+  EXPECT_EQ(s.GetJob("j1")->noise_threshold, 0.025);
+  EXPECT_EQ(s.GetJob("j1")->min_spp, 24);
   EXPECT_FALSE(*s.GetIdlePermission("/shows/a/scene.json"));
   ASSERT_TRUE(s.SetIdlePermission("/shows/a/scene.json", false).ok());
   EXPECT_EQ(*s.GetIdlePermission("/shows/a/scene.json"), std::optional<bool>(false));

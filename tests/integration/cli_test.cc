@@ -171,6 +171,55 @@ TEST_F(CliTest, RegionsOfAnEqualCostSplitMergeIntoTheWholeFrame) {
   EXPECT_FALSE(std::filesystem::exists(dir_.File("bad.exr")));
 }
 
+TEST_F(CliTest, AdaptiveSamplingThroughTheDaemonIsTheLocalImage) {
+  std::string out;
+  const std::string scene = SourcePath("scenes/cornell-box/scene.json");
+  const std::string common =
+      " --spp 64 --resolution 32x32 --seed 2 --noise-threshold 0.1 --min-spp 8 ";
+  // The daemon renders in checkpointed passes of 16 samples; --local in one.
+  ASSERT_EQ(Cli("render " + scene + common + "--out " + dir_.File("node"), &out), 0) << out;
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(out, m, std::regex("submitted job ([0-9a-f]+)")));
+  const std::string id = m[1].str();
+  ASSERT_EQ(RunCommand(std::string(RENDERNODE_CLI_PATH) + " render " + scene + common +
+                           "--local --out " + dir_.File("local"),
+                       &out),
+            0)
+      << out;
+  EXPECT_THAT(out, HasSubstr("adaptive sampling: "));
+  for (const char* file : {"cornell-box.0001.exr", "cornell-box.0001.aovs.exr"}) {
+    absl::StatusOr<renderer::DecodedImage> a =
+        renderer::ReadImage(dir_.File(std::string("node/") + file));
+    absl::StatusOr<renderer::DecodedImage> b =
+        renderer::ReadImage(dir_.File(std::string("local/") + file));
+    ASSERT_TRUE(a.ok() && b.ok()) << file;
+    EXPECT_EQ(a->pixels, b->pixels) << file;
+  }
+  // The samples channel of the PI shows pixels that stopped between 8 and 64 samples.
+  absl::StatusOr<renderer::DecodedImage> pi =
+      renderer::ReadImage(dir_.File("node/cornell-box.0001.pi.exr"));
+  ASSERT_TRUE(pi.ok());
+  const size_t stride = pi->channel_names.size();
+  const auto samples = std::find(pi->channel_names.begin(), pi->channel_names.end(), "samples");
+  ASSERT_NE(samples, pi->channel_names.end());
+  const size_t channel = static_cast<size_t>(samples - pi->channel_names.begin());
+  float fewest = 1e9f, most = 0;
+  for (size_t i = 0; i < pi->pixels.size() / stride; ++i) {
+    fewest = std::min(fewest, pi->pixels[i * stride + channel]);
+    most = std::max(most, pi->pixels[i * stride + channel]);
+  }
+  EXPECT_GE(fewest, 8);
+  EXPECT_LT(fewest, 64);
+  EXPECT_EQ(most, 64);
+  ASSERT_EQ(Cli("job " + id, &out), 0);
+  EXPECT_THAT(out, HasSubstr("adaptive sampling: noise threshold 0.1, min spp 8"));
+
+  // Refused by the CLI (out of range) and by the node (min spp above spp), rendering nothing.
+  EXPECT_EQ(Cli("render " + scene + " --noise-threshold 2", &out), 2);
+  EXPECT_EQ(Cli("render " + scene + " --spp 8 --noise-threshold 0.1 --min-spp 9", &out), 2);
+  EXPECT_THAT(out, HasSubstr("min_spp must be in [0, samples_per_pixel = 8], got 9"));
+}
+
 TEST_F(CliTest, ExitCodesDistinguishUsageRejectionAndConnectionErrors) {
   std::string out;
   const std::string scene = SourcePath("scenes/cornell-box/scene.json");

@@ -1,6 +1,8 @@
 // Checkpoint files: round trip, torn and foreign files.
 #include "renderer/io/checkpoint.h"
 
+#include <zlib.h>
+
 #include <filesystem>
 #include <fstream>
 
@@ -58,6 +60,78 @@ TEST(CheckpointTest, RoundTripsEveryField) {
     ++files;
   }
   EXPECT_EQ(files, 1);
+}
+
+std::string ReadBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+void WriteWithCrc(const std::string& path, std::string body) {
+  const uint32_t crc = static_cast<uint32_t>(
+      crc32(crc32(0L, Z_NULL, 0), reinterpret_cast<const Bytef*>(body.data()), body.size()));
+  body.append(reinterpret_cast<const char*>(&crc), sizeof(crc));
+  std::ofstream(path, std::ios::binary | std::ios::trunc) << body;
+}
+
+TEST(CheckpointTest, RoundTripsTheAdaptiveSamplingBuffers) {
+  const testing::TempDir tmp;
+  const std::string path = (tmp.path() / "a.ckpt").string();
+  Accumulation s = SomeState();
+  for (int i = 0; i < 15; ++i) {
+    s.odd_sum.emplace_back(0.25f * i, 2.0f / (i + 1), 0.0f);
+    s.pixel_samples.push_back(i % 13);
+    s.active.push_back(static_cast<uint8_t>(i % 2));
+  }
+  ASSERT_TRUE(WriteCheckpoint(path, "k", s).ok());
+  absl::StatusOr<Accumulation> back = ReadCheckpoint(path, "k");
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->pixel_samples, s.pixel_samples);
+  EXPECT_EQ(back->active, s.active);
+  ASSERT_EQ(back->odd_sum.size(), s.odd_sum.size());
+  for (size_t i = 0; i < s.odd_sum.size(); ++i) {
+    EXPECT_EQ(back->odd_sum[i].x, s.odd_sum[i].x);
+    EXPECT_EQ(back->odd_sum[i].y, s.odd_sum[i].y);
+  }
+  EXPECT_EQ(back->performance.channels, s.performance.channels);
+
+  // A pixel claiming more samples than the frame has taken is refused, even with a valid CRC.
+  std::string bytes = ReadBytes(path);
+  bytes.resize(bytes.size() - sizeof(uint32_t));
+  const size_t counts = bytes.find(std::string(reinterpret_cast<const char*>(&s.pixel_samples[0]),
+                                               s.pixel_samples.size() * sizeof(int32_t)));
+  ASSERT_NE(counts, std::string::npos);
+  const int32_t too_many = 99;
+  bytes.replace(counts + sizeof(int32_t), sizeof(int32_t), reinterpret_cast<const char*>(&too_many),
+                sizeof(too_many));
+  WriteWithCrc(path, bytes);
+  const absl::Status refused = ReadCheckpoint(path, "k").status();
+  EXPECT_TRUE(absl::IsDataLoss(refused)) << refused;
+  EXPECT_NE(refused.message().find("out of range"), std::string::npos) << refused;
+
+  // Inconsistent adaptive buffers are refused before anything is written.
+  s.pixel_samples.pop_back();
+  EXPECT_TRUE(absl::IsInvalidArgument(WriteCheckpoint(path, "k", s)));
+}
+
+TEST(CheckpointTest, ReadsTheFormerFormatWithoutAdaptiveBuffers) {
+  const testing::TempDir tmp;
+  const std::string path = (tmp.path() / "v1.ckpt").string();
+  ASSERT_TRUE(WriteCheckpoint(path, "k", SomeState()).ok());
+  // Version 01: magic ...01 and no adaptive flag after the performance-image flag.
+  std::string bytes = ReadBytes(path);
+  bytes.resize(bytes.size() - sizeof(uint32_t));
+  bytes[7] = '1';
+  const size_t flags = 8 + 4 + 1 + 4 * 4;  // magic, key length, key "k", four int32
+  ASSERT_EQ(bytes[flags], 1);              // has a performance image
+  ASSERT_EQ(bytes[flags + 1], 0);          // not adaptive
+  bytes.erase(flags + 1, 1);
+  WriteWithCrc(path, bytes);
+  absl::StatusOr<Accumulation> back = ReadCheckpoint(path, "k");
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->rng_state, SomeState().rng_state);
+  EXPECT_TRUE(back->active.empty());
+  EXPECT_EQ(back->performance.channels, SomeState().performance.channels);
 }
 
 TEST(CheckpointTest, RefusesMissingTornCorruptAndForeignFiles) {

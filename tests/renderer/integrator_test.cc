@@ -463,6 +463,119 @@ TEST(RendererTest, AFrameStoppedBetweenPassesContinuesToTheSameImage) {
       renderer.RenderFrame(*scene, 1, s, nullptr, nullptr, &stop.saved_).status()));
 }
 
+// Adaptive sampling on the Cornell box: the settings of the tests below.
+RenderSettings AdaptiveCornell(const Scene& scene) {
+  RenderSettings s = scene.settings;
+  s.width = 40;
+  s.height = 40;
+  s.samples_per_pixel = 128;
+  s.noise_threshold = 0.1f;
+  s.min_spp = 16;
+  s.tile_size = 8;
+  return s;
+}
+
+TEST(RendererTest, AdaptiveSamplingStopsConvergedPixelsAndKeepsTheMean) {
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene =
+      LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  RenderSettings s = AdaptiveCornell(*scene);
+  const FrameResult adaptive = MustRender(*scene, s, 2);
+  const std::vector<float>& samples = adaptive.performance[PiChannel::kSamples];
+  int64_t total = 0, stopped = 0;
+  float fewest = 1e9f, most = 0;
+  for (const float n : samples) {
+    total += static_cast<int64_t>(n);
+    stopped += n < 128 ? 1 : 0;
+    fewest = std::min(fewest, n);
+    most = std::max(most, n);
+  }
+  EXPECT_EQ(adaptive.stats.samples, total);  // the PI shows where every sample went
+  EXPECT_GE(fewest, 16);                     // none below the minimum
+  EXPECT_EQ(most, 128);                      // the noisiest pixels ran to the end
+  EXPECT_GT(stopped, 40 * 40 / 4);
+  EXPECT_LT(total, 40 * 40 * 128 * 3 / 4);
+
+  // Against a uniform render of twice the samples: the same image up to noise. Per wall, the
+  // means of independent seeds differ by a few per cent at most at these sample counts.
+  s.noise_threshold = 0;
+  s.samples_per_pixel = 256;
+  s.seed = 17;
+  const FrameResult uniform = MustRender(*scene, s, 2);
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_NEAR(adaptive.stats.mean_rgb[c] / uniform.stats.mean_rgb[c], 1.0, 0.02) << c;
+  }
+  // The AOVs come from pixel centres: identical whatever the sampling.
+  EXPECT_EQ(adaptive.images.depth, uniform.images.depth);
+  EXPECT_EQ(adaptive.images.object_id, uniform.images.object_id);
+}
+
+TEST(RendererTest, AnAdaptiveFrameIsTheSameImageWhateverItsPassesAndResumes) {
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene =
+      LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  RenderSettings s = AdaptiveCornell(*scene);
+  s.width = 24;
+  s.height = 24;
+  s.samples_per_pixel = 48;
+  s.min_spp = 8;  // checks at 8, 12, 16, ...
+  const FrameResult whole = MustRender(*scene, s, 2);
+  ASSERT_LT(whole.stats.samples, 24 * 24 * 48);  // some pixels did stop
+
+  s.samples_per_pass = 5;  // passes end at 5, 8, 12, 16, 20, ... (5 at most, and every check)
+  Renderer renderer(RendererOptions{2});
+  StopAfterPass stop(4);
+  absl::StatusOr<FrameResult> stopped = renderer.RenderFrame(*scene, 1, s, &stop, nullptr);
+  ASSERT_TRUE(absl::IsAborted(stopped.status())) << stopped.status();
+  EXPECT_EQ(stop.samples_seen_, (std::vector<int>{5, 8, 12, 16}));
+  s.samples_per_pass = 7;
+  StopAfterPass never(99);
+  absl::StatusOr<FrameResult> resumed =
+      renderer.RenderFrame(*scene, 1, s, &never, nullptr, &stop.saved_);
+  ASSERT_TRUE(resumed.ok()) << resumed.status();
+  ExpectSameImages(whole, *resumed);
+  EXPECT_EQ(resumed->stats.samples, whole.stats.samples);
+
+  // A non-adaptive state cannot continue an adaptive frame, nor the reverse.
+  Accumulation plain = stop.saved_;
+  plain.active.clear();
+  plain.odd_sum.clear();
+  plain.pixel_samples.clear();
+  EXPECT_TRUE(absl::IsInvalidArgument(
+      renderer.RenderFrame(*scene, 1, s, nullptr, nullptr, &plain).status()));
+  s.noise_threshold = 0;
+  EXPECT_TRUE(absl::IsInvalidArgument(
+      renderer.RenderFrame(*scene, 1, s, nullptr, nullptr, &stop.saved_).status()));
+}
+
+TEST(RendererTest, AFrameWhosePixelsAllStopTracesItsAovsAndEndsEarly) {
+  // Uniform sky, white furnace: every sample of a pixel is the same, so every pixel converges
+  // at the first check.
+  ResourceManager resources;
+  const Scene scene = MustParse(
+      FurnaceScene(R"({"name": "m", "type": "diffuse", "base_color": [1, 1, 1]})"), resources);
+  RenderSettings s;
+  s.width = s.height = 16;
+  s.samples_per_pixel = 64;
+  s.max_depth = 1;  // one bounce off a white ball under a uniform sky: constant per pixel?
+  s.noise_threshold = 0.5f;
+  s.min_spp = 4;
+  s.samples_per_pass = 2;
+  StopAfterPass never(99);
+  Renderer renderer(RendererOptions{2});
+  absl::StatusOr<FrameResult> r = renderer.RenderFrame(scene, 1, s, &never, nullptr);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->stats.samples, 16 * 16 * 4);
+  EXPECT_EQ(never.samples_seen_, (std::vector<int>{2, 4}));
+  s.noise_threshold = 0;
+  const FrameResult uniform = MustRender(scene, s);
+  EXPECT_EQ(r->images.depth, uniform.images.depth);
+  EXPECT_EQ(r->images.normal.size(), uniform.images.normal.size());
+  EXPECT_NEAR(r->stats.mean_rgb.y, 0.5, 0.01);
+}
+
 TEST(RendererTest, ReusedGeometryGivesTheImageOfAFreshBuildAndIsOnlyBuiltOnce) {
   // A static floor, a moving stretched box and a spinning sphere: instances with translation,
   // rotation and non-uniform scale against everything baked into world space.

@@ -1,0 +1,53 @@
+// Per-pixel adaptive sampling: a pixel stops taking samples once its noise estimate falls below
+// a threshold. The estimate compares the mean of all the pixel's samples with the mean of its
+// odd-numbered ones (a "half buffer": their difference is of the order of the full mean's
+// standard error), relative to the pixel's brightness. Pixels next to one that has not converged
+// keep sampling (a 3x3 dilation), so no converged island stands in a noisy area and edges keep
+// their neighbours.
+//
+// Decisions are made at fixed sample counts and from the accumulation alone: a frame resumed
+// from a checkpoint, or rendered in passes of another size, is the same image bit for bit.
+#ifndef RENDERNODE_RENDERER_FRAME_ADAPTIVE_SAMPLING_H_
+#define RENDERNODE_RENDERER_FRAME_ADAPTIVE_SAMPLING_H_
+
+#include <cstdint>
+
+#include "renderer/core/math.h"
+#include "renderer/core/tile.h"
+#include "renderer/film/frame_images.h"
+#include "renderer/scene/render_settings.h"
+
+namespace rendernode::renderer {
+
+struct AdaptivePlan {
+  float threshold = 0;  // 0: adaptive sampling is off
+  int max_samples = 0;  // the frame's samples per pixel
+  int min_samples = 0;  // no pixel stops before this many
+  int step = 0;         // pixels are checked at min_samples, min_samples + step, ...
+
+  bool enabled() const { return threshold > 0; }
+  // The first sample count after `samples` at which pixels are checked; max_samples when none.
+  int NextCheckAfter(int samples) const;
+  bool ChecksAt(int samples) const;
+};
+
+// The plan of a frame: min_spp 0 chooses spp/16 clamped to [16, 64] (never above spp); checks
+// every quarter of the minimum, at least every 4 samples.
+AdaptivePlan AdaptivePlanFor(const RenderSettings& settings);
+
+// The relative noise of a pixel from the sum of its samples and the sum of its odd-numbered
+// samples (0-based): the summed |difference| of the two means over RGB, divided by the
+// brightness (the sum of the mean's RGB, its square root below 1, so dark pixels are judged
+// less strictly). +inf with fewer than two samples.
+float PixelNoise(const Vec3& sum, const Vec3& odd_sum, int samples);
+
+// Adds the adaptive buffers to an accumulation of `pixels` pixels: every pixel active.
+void StartAdaptive(size_t pixels, Accumulation* acc);
+
+// Decides which pixels of `area` keep sampling: the unconverged ones (fewer than min_samples, or
+// noise at or above the threshold) and their 8 neighbours inside `area`. Returns how many.
+int64_t UpdateActivePixels(const AdaptivePlan& plan, const TileRect& area, Accumulation* acc);
+
+}  // namespace rendernode::renderer
+
+#endif  // RENDERNODE_RENDERER_FRAME_ADAPTIVE_SAMPLING_H_
