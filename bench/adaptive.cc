@@ -56,7 +56,7 @@ Error ErrorOf(const FrameImages& image, const FrameImages& ref) {
   return {e.mse / n, e.rel_mse / n};
 }
 
-double Luminance(const Vec3& c) {
+double LuminanceUnused(const Vec3& c) {
   return 0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z;
 }
 
@@ -121,6 +121,12 @@ int main(int argc, char** argv) {
               "relMSE", "threshold", "mean spp", "adapt s", "MSE", "speed-up", "relMSE x",
               "mean/ref");
   int reached = 0, rendered = 0;
+  struct Diagnostic {
+    std::string scene;
+    double stopped_share;  // of the adaptive squared error, in pixels that stopped early
+    double stopped_ratio;  // adaptive / uniform squared error over those pixels
+  };
+  std::vector<Diagnostic> diagnostics;
   for (const std::string& name : o.scenes) {
     const std::string path = std::string(RENDERNODE_SOURCE_DIR) + "/scenes/" + name + "/scene.json";
     absl::StatusOr<Scene> scene = rendernode::renderer::LoadScene(path, resources);
@@ -147,7 +153,7 @@ int main(int argc, char** argv) {
     s.samples_per_pixel = o.spp * o.max_factor;
     Timed adaptive;
     Error got;
-    float threshold = 0.2f;
+    float threshold = 0.6f;
     bool ok = false;
     for (; threshold > 0.002f; threshold *= 0.8f) {
       s.noise_threshold = threshold;
@@ -162,6 +168,27 @@ int main(int argc, char** argv) {
       Render(renderer, *scene, s, 1, &adaptive);  // a second run: the best of two
       ++reached;
     }
+    // Where the adaptive error is: the pixels that stopped before the most samples, against the
+    // uniform render's error on the same pixels.
+    double stopped_adaptive = 0, stopped_uniform = 0, all_adaptive = 0;
+    const std::vector<float>& taken =
+        adaptive.result.performance[rendernode::renderer::PiChannel::kSamples];
+    for (size_t i = 0; i < taken.size(); ++i) {
+      double ea = 0, eu = 0;
+      for (int c = 0; c < 3; ++c) {
+        const double da = adaptive.result.images.beauty[i][c] - ref.result.images.beauty[i][c];
+        const double du = uniform.result.images.beauty[i][c] - ref.result.images.beauty[i][c];
+        ea += da * da;
+        eu += du * du;
+      }
+      all_adaptive += ea;
+      if (taken[i] < static_cast<float>(s.samples_per_pixel)) {
+        stopped_adaptive += ea;
+        stopped_uniform += eu;
+      }
+    }
+    diagnostics.push_back({name, all_adaptive > 0 ? stopped_adaptive / all_adaptive : 0,
+                           stopped_uniform > 0 ? stopped_adaptive / stopped_uniform : 0});
     const Vec3 a = adaptive.result.stats.mean_rgb, r = ref.result.stats.mean_rgb;
     const double pixels = static_cast<double>(s.width) * s.height;
     std::printf("%-12s %9.3f %9.3g %10.3g | %9.4f %8.1f %8.3f %10.3g | %7.2fx %8.2f %8.4f%s\n",
@@ -171,6 +198,11 @@ int main(int argc, char** argv) {
                 rendernode::renderer::Luminance(a) / rendernode::renderer::Luminance(r),
                 ok ? "" : "  (target not reached)");
     std::fflush(stdout);
+  }
+  std::printf("\n%-12s %22s %22s\n", "scene", "error in stopped px", "stopped px vs uniform");
+  for (const Diagnostic& d : diagnostics) {
+    std::printf("%-12s %21.1f%% %21.2fx\n", d.scene.c_str(), 100 * d.stopped_share,
+                d.stopped_ratio);
   }
   std::printf(
       "%d of %d scenes reached the uniform render's MSE; %d px wide frames, uniform %d spp, "

@@ -12,17 +12,16 @@ int AdaptivePlan::NextCheckAfter(int samples) const {
   if (!enabled()) {
     return max_samples;
   }
-  if (samples < min_samples) {
-    return std::min(min_samples, max_samples);
+  int64_t check = min_samples;
+  while (check <= samples && check < max_samples) {
+    check += std::max<int64_t>(step, check / 4);
   }
-  const int64_t next = static_cast<int64_t>(min_samples) +
-                       (static_cast<int64_t>(samples - min_samples) / step + 1) * step;
-  return static_cast<int>(std::min<int64_t>(next, max_samples));
+  return static_cast<int>(std::min<int64_t>(check, max_samples));
 }
 
 bool AdaptivePlan::ChecksAt(int samples) const {
   return enabled() && samples >= min_samples && samples < max_samples &&
-         (samples - min_samples) % step == 0;
+         (samples == min_samples || NextCheckAfter(samples - 1) == samples);
 }
 
 AdaptivePlan AdaptivePlanFor(const RenderSettings& settings) {
@@ -35,7 +34,7 @@ AdaptivePlan AdaptivePlanFor(const RenderSettings& settings) {
   const int automatic = std::clamp(settings.samples_per_pixel / 16, 16, 64);
   plan.min_samples = std::clamp(settings.min_spp > 0 ? settings.min_spp : automatic, 2,
                                 settings.samples_per_pixel);
-  plan.step = std::max(4, plan.min_samples / 4);
+  plan.step = 4;
   return plan;
 }
 

@@ -23,7 +23,7 @@ struct AdaptivePlan {
   float threshold = 0;  // 0: adaptive sampling is off
   int max_samples = 0;  // the frame's samples per pixel
   int min_samples = 0;  // no pixel stops before this many
-  int step = 0;         // pixels are checked at min_samples, min_samples + step, ...
+  int step = 0;         // the least number of samples between two checks
 
   bool enabled() const { return threshold > 0; }
   // The first sample count after `samples` at which pixels are checked; max_samples when none.
@@ -31,8 +31,10 @@ struct AdaptivePlan {
   bool ChecksAt(int samples) const;
 };
 
-// The plan of a frame: min_spp 0 chooses spp/16 clamped to [16, 64] (never above spp); checks
-// every quarter of the minimum, at least every 4 samples.
+// The plan of a frame: min_spp 0 chooses spp/16 clamped to [16, 64] (never above spp). Pixels
+// are checked at min_samples, then each time the count has grown by a quarter (at least
+// `step` = 4 samples): 16, 20, 25, 31, 38, ... so a frame of any length has a few dozen checks
+// at most, and a pixel overshoots its convergence by at most a quarter of its samples.
 AdaptivePlan AdaptivePlanFor(const RenderSettings& settings);
 
 // The relative noise of a pixel from the sum of its samples and the sum of its odd-numbered

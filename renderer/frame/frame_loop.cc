@@ -117,6 +117,7 @@ void RenderPixel(const FrameLoopInputs& in,
 // Shared by the render threads of one pass.
 struct PassState {
   int first = 0, last = 0;
+  const std::vector<size_t>* order = nullptr;  // tiles in the order to hand out; null: planned
   bool final_pass = false;
   int tiles_total = 0;
   int64_t samples_total = 0;
@@ -199,6 +200,22 @@ int64_t CountActive(const Accumulation& acc, const TileRect& area) {
   return n;
 }
 
+// Once pixels stop, the work of a pass gathers in a few tiles: they are handed out first, most
+// active pixels first (longest processing time first), so no thread is left with one at the end.
+std::vector<size_t> ByActivePixels(const std::vector<TileRect>& tiles, const Accumulation& acc) {
+  std::vector<int64_t> active(tiles.size());
+  for (size_t t = 0; t < tiles.size(); ++t) {
+    active[t] = CountActive(acc, tiles[t]);
+  }
+  std::vector<size_t> order(tiles.size());
+  for (size_t t = 0; t < order.size(); ++t) {
+    order[t] = t;
+  }
+  std::stable_sort(order.begin(), order.end(),
+                   [&](size_t a, size_t b) { return active[a] > active[b]; });
+  return order;
+}
+
 // A dynamic queue: each thread takes the next tile in plan order, so the order (scan or
 // most-expensive-first) is exactly the order work starts in.
 void RunPass(const FrameLoopInputs& in, PassState* pass, Accumulation* acc, FrameImages* images) {
@@ -210,7 +227,7 @@ void RunPass(const FrameLoopInputs& in, PassState* pass, Accumulation* acc, Fram
   arena.execute([&] {
     tbb::parallel_for(0, threads, [&](int) {
       for (size_t t = pass->next_tile++; t < in.tiles.size(); t = pass->next_tile++) {
-        RenderTile(in, in.tiles[t], pass, acc, images);
+        RenderTile(in, in.tiles[pass->order != nullptr ? (*pass->order)[t] : t], pass, acc, images);
       }
     });
   });
@@ -243,6 +260,7 @@ absl::Status RunSamplePasses(const FrameLoopInputs& in,
     in.progress->OnFrameStarted(in.frame, tiles_total, samples_planned);
   }
   int64_t active = plan.enabled() ? CountActive(*acc, area) : region_pixels;
+  std::vector<size_t> order;  // after the first check: tiles by their active pixels
   std::atomic<int> tiles_done{0};
   std::atomic<int64_t> samples_done{SamplesTaken(*acc, area)};
   for (;;) {
@@ -251,6 +269,7 @@ absl::Status RunSamplePasses(const FrameLoopInputs& in,
     // Once every pixel has stopped, one last pass traces the AOVs alone.
     pass.last = active > 0 ? pass_end(pass.first) : pass.first;
     pass.final_pass = pass.last >= spp || active == 0;
+    pass.order = order.empty() ? nullptr : &order;
     pass.tiles_total = tiles_total;
     pass.samples_total = samples_planned;
     pass.tiles_done = &tiles_done;
@@ -270,6 +289,7 @@ absl::Status RunSamplePasses(const FrameLoopInputs& in,
     }
     if (plan.ChecksAt(pass.last)) {
       active = UpdateActivePixels(plan, area, acc);
+      order = ByActivePixels(in.tiles, *acc);
     }
     if (in.progress != nullptr && !in.progress->OnPassDone(*acc)) {
       return absl::AbortedError(absl::StrCat("frame ", in.frame, " stopped after ", pass.last,

@@ -31,18 +31,25 @@ TEST(AdaptiveSamplingTest, ThePlanChecksAtFixedSampleCounts) {
   s.noise_threshold = 0.01f;
   AdaptivePlan plan = AdaptivePlanFor(s);
   EXPECT_EQ(plan.min_samples, 64);  // 1024 / 16
-  EXPECT_EQ(plan.step, 16);
+  // Checks at 64, then each time the count grew by a quarter: 80, 100, 125, 156, ...
   EXPECT_EQ(plan.NextCheckAfter(0), 64);
   EXPECT_EQ(plan.NextCheckAfter(63), 64);
   EXPECT_EQ(plan.NextCheckAfter(64), 80);
+  EXPECT_EQ(plan.NextCheckAfter(80), 100);
+  EXPECT_EQ(plan.NextCheckAfter(101), 125);
   EXPECT_EQ(plan.NextCheckAfter(1010), 1024);
   EXPECT_TRUE(plan.ChecksAt(64));
-  EXPECT_TRUE(plan.ChecksAt(96));
-  EXPECT_FALSE(plan.ChecksAt(90));
+  EXPECT_TRUE(plan.ChecksAt(100));
+  EXPECT_FALSE(plan.ChecksAt(96));
   EXPECT_FALSE(plan.ChecksAt(1024));  // the last sample: nothing left to decide
+  int checks = 0;
+  for (int n = 0; n < 1024; n = plan.NextCheckAfter(n)) {
+    checks += plan.ChecksAt(n) ? 1 : 0;
+  }
+  EXPECT_EQ(checks, 13);  // a few dozen at most, whatever the length
   s.samples_per_pixel = 64;
-  EXPECT_EQ(AdaptivePlanFor(s).min_samples, 16);  // never below 16 unless asked
-  EXPECT_EQ(AdaptivePlanFor(s).step, 4);
+  EXPECT_EQ(AdaptivePlanFor(s).min_samples, 16);         // never below 16 unless asked
+  EXPECT_EQ(AdaptivePlanFor(s).NextCheckAfter(16), 20);  // at least 4 samples apart
   s.samples_per_pixel = 8;
   EXPECT_EQ(AdaptivePlanFor(s).min_samples, 8);  // never above spp
   s.min_spp = 1;
