@@ -1,5 +1,7 @@
 #include "renderer/materials/bsdf.h"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <memory>
 #include <string>
@@ -136,6 +138,33 @@ TEST(BsdfTest, ChiSquareRejectsAWrongPdf) {
       [](Pcg32& rng) -> std::optional<Vec3> { return SampleCosineHemisphere(rng.Next2D()); },
       [](const Vec3& w) { return w.z > 0 ? 1 / (2 * kPi) : 0.0; }, 40, 80, 200000);
   EXPECT_LT(result.p_value, 1e-6);
+}
+
+TEST(SamplingTest, CosineHemisphereMatchesItsPdfAndTheConcentricMap) {
+  // Cosine-weighted directions pass chi-square against cos(theta)/pi.
+  const auto result = Chi2Test(
+      [](Pcg32& rng) -> std::optional<Vec3> { return SampleCosineHemisphere(rng.Next2D()); },
+      [](const Vec3& w) { return w.z > 0 ? w.z / kPi : 0.0; }, 40, 80, 200000);
+  EXPECT_GT(result.p_value, 1e-3);
+  // The disk map is Shirley and Chiu's concentric map (any faster cos/sin must keep to it).
+  double worst = 0;
+  for (int i = 0; i <= 200; ++i) {
+    for (int j = 0; j <= 200; ++j) {
+      const std::array<float, 2> u{i / 200.0f, j / 200.0f};
+      const auto d = SampleUniformDisk(u);
+      const double ox = 2.0 * u[0] - 1, oy = 2.0 * u[1] - 1;
+      if (ox == 0 && oy == 0) {
+        continue;
+      }
+      const bool x_major = std::abs(ox) > std::abs(oy);
+      const double r = x_major ? ox : oy;
+      const double theta = x_major ? kPi / 4 * (oy / ox) : kPi / 2 - kPi / 4 * (ox / oy);
+      worst = std::max(
+          {worst, std::abs(d[0] - r * std::cos(theta)), std::abs(d[1] - r * std::sin(theta))});
+      ASSERT_LE(d[0] * d[0] + d[1] * d[1], 1.0f + 1e-6f);
+    }
+  }
+  EXPECT_LT(worst, 1e-6);
 }
 
 TEST(BsdfTest, LambertIsReciprocalAndIntegratesToAlbedo) {
