@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
-# Renders every bundled scene with two builds of rendernode and compares the images byte for
-# byte: the check that a change meant to keep behaviour (a refactoring) really does.
+# Renders every bundled scene with two builds of rendernode and compares the images: the check
+# that a change meant to keep behaviour (a refactoring) really does.
 #
 #   bench/compare_builds.sh OLD_BUILD_DIR NEW_BUILD_DIR [SPP] [WxH]
 #
 # Each scene renders frames 1-2 locally (--local, 2 threads, fixed seed) at SPP samples (4) and
-# WxH (96x72). Beauty EXR, PNG and AOV EXR must be identical byte for byte, except for the
-# EXR header's capture date; the performance image holds measured times and is skipped.
+# WxH (96x72). Beauty EXR, PNG and AOV EXR must be identical byte for byte (except for the
+# EXR header's capture date), or else hold the same pixels bit for bit and the same rendernode:
+# attributes (files of builds with other image writers); the performance image holds measured
+# times and is skipped.
 # Exit status 1 on any difference.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,6 +26,11 @@ date = re.compile(rb"\d{4}:\d\d:\d\d \d\d:\d\d:\d\d")
 a, b = (date.sub(b"-" * 19, open(p, "rb").read()) for p in sys.argv[1:3])
 sys.exit(0 if a == b else 1)
 PY
+}
+# The same pixels, exactly, and the same rendernode: attributes (openimageio-tools).
+same_pixels() {
+  idiff -q -fail 0 -failpercent 0 -warn 0 "$1" "$2" >/dev/null 2>&1 &&
+    [[ "$(iinfo -v "$1" | grep 'rendernode:' || true)" == "$(iinfo -v "$2" | grep 'rendernode:' || true)" ]]
 }
 trap 'rm -rf "$work"' EXIT
 
@@ -51,6 +58,8 @@ for scene in scenes/*/scene.json; do
       result="skipped (measured times)"
     elif same_bytes "$work/old/$name/$file" "$work/new/$name/$file"; then
       result="identical"
+    elif same_pixels "$work/old/$name/$file" "$work/new/$name/$file"; then
+      result="same pixels and attributes"
     else
       result="DIFFERENT"
       differ=1

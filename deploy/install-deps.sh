@@ -10,7 +10,7 @@ packages=(
   build-essential cmake ninja-build pkg-config clang-format openssl
   clang libclang-rt-14-dev
   libembree-dev libtbb-dev
-  libopenimageio-dev openimageio-tools
+  libopenimageio-dev openimageio-tools libopenexr-dev libpng-dev
   libopencv-dev libopencv-contrib-dev libosmesa6-dev
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
   libsqlite3-dev libabsl-dev libssl-dev zlib1g-dev

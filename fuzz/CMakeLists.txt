@@ -57,6 +57,7 @@ rendernode_fuzz_library(fuzz_assets
           ${r}/io/resource_manager.cc ${r}/scene/scene.cc ${r}/camera/camera.cc
           ${r}/camera/realistic_lens.cc ${r}/core/content_hash.cc ${r}/core/transform.cc
           ${r}/core/optics.cc ${r}/core/sampling.cc ${r}/scene/mip_texture.cc
+          ${r}/io/oiio_module.cc ${r}/io/oiio_module_loader.cc
   LIBS OpenImageIO::OpenImageIO tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json
        TBB::tbb OpenSSL::Crypto absl::status absl::statusor absl::strings absl::str_format)
 # The shade-tree compiler.

@@ -4,6 +4,7 @@ machine, one process each, in the same run.
     .venv/bin/pip install -r bench/mitsuba/requirements.txt
     DRJIT_LIBLLVM_PATH=/path/to/libLLVM-19.so .venv/bin/python bench/mitsuba/compare.py \
         [--size 256] [--spp 64,512] [--depth 8] [--reference-spp 8192] [--runs 3]
+        [--scene cornell|glass|heavy]
 
 Mitsuba's LLVM backend needs libLLVM 19 (Debian 12 has it as libllvm19: `apt-get download
 libllvm19`, `dpkg -x` it, and point DRJIT_LIBLLVM_PATH at usr/lib/x86_64-linux-gnu/libLLVM-19.so.1).
@@ -13,11 +14,18 @@ For every sample count it prints, per renderer, the whole process's wall time (t
 the renderer's own high-sample reference (each measures its own noise; the mean over the runs,
 each with a seed of its own), the efficiency
 1/(MSE x time), and the ratios. The mean RGB of the two references shows the scenes agree.
+--scene heavy adds, to the box, a bumpy rough-gold ball of 1,048,576 triangles, a smooth glass
+ball (a mesh of 32,768) and a checker-textured floor (a 1024x1024 PNG), written once as OBJ and
+PNG files that both renderers load; the peak RSS of each process is printed too. Its conductor
+differs at grazing angles: rendernode uses Schlick's Fresnel on base_color, Mitsuba's
+roughconductor a perfect reflector tinted by it (each measures against its own reference).
 Path length: rendernode's --max-depth N counts bounces; Mitsuba's max_depth counts the emitter
 hit too, so it gets N + 1. Both use a box pixel filter.
 """
 
 import argparse
+import json
+import math
 import os
 import pathlib
 import statistics
@@ -46,6 +54,74 @@ GLASS = [("glass_cube", [185.0, 82.5, 169.0], 165.0, 0.0),
          ("frosted_cube", [368.0, 82.5, 351.0], 165.0, 0.3)]
 
 
+# --scene heavy: (name, OBJ file, rendernode material, Mitsuba bsdf)
+HEAVY_MATERIALS = [
+    {"name": "gold", "type": "conductor", "base_color": [1.0, 0.78, 0.34], "roughness": 0.3},
+    {"name": "glass", "type": "dielectric", "ior": 1.5},
+    {"name": "checker", "type": "diffuse", "base_color_texture": "checker.png"},
+]
+
+
+def sphere_obj(path, center, radius, rings, segments, bump):
+    """A UV sphere with smooth vertex normals; `bump` displaces it with a few lobes. Faces are
+    wound outward (counter-clockwise seen from outside)."""
+    lines = []
+    normals = []
+    for i in range(rings + 1):
+        theta = math.pi * i / rings
+        for j in range(segments):
+            phi = 2 * math.pi * j / segments
+            d = (math.sin(theta) * math.cos(phi), math.cos(theta), math.sin(theta) * math.sin(phi))
+            r = radius * (1 + bump * math.sin(7 * theta) * math.sin(5 * phi))
+            lines.append("v %.5f %.5f %.5f\n" % tuple(c + r * x for c, x in zip(center, d)))
+            normals.append(d)
+    lines += ["vn %.5f %.5f %.5f\n" % n for n in normals]
+    for i in range(rings):
+        for j in range(segments):
+            a = i * segments + j + 1
+            b = i * segments + (j + 1) % segments + 1
+            c, e = a + segments, b + segments
+            lines.append("f %d//%d %d//%d %d//%d\n" % (a, a, b, b, e, e))
+            lines.append("f %d//%d %d//%d %d//%d\n" % (a, a, e, e, c, c))
+    path.write_text("".join(lines))
+    return 2 * rings * segments
+
+
+def heavy_assets(directory):
+    """The heavy scene's meshes and texture (written once per run)."""
+    directory.mkdir(exist_ok=True)
+    triangles = sphere_obj(directory / "bumpy.obj", [370, 110, 350], 100, 512, 1024, 0.06)
+    triangles += sphere_obj(directory / "glass_ball.obj", [180, 90, 200], 90, 128, 128, 0.0)
+    # The floor, just above the box's, with uvs repeating the checker 6 times.
+    (directory / "floor.obj").write_text(
+        "v 0 0.5 0\nv 556 0.5 0\nv 556 0.5 560\nv 0 0.5 560\n"
+        "vt 0 0\nvt 6 0\nvt 6 6\nvt 0 6\nvn 0 1 0\n"
+        "f 1/1/1 4/4/1 3/3/1\nf 1/1/1 3/3/1 2/2/1\n")
+    triangles += 2
+    import mitsuba as mi
+
+    mi.set_variant("scalar_rgb")
+    cells = (np.add.outer(np.arange(1024) // 128, np.arange(1024) // 128) % 2).astype(np.uint8)
+    rgb = np.stack([cells * 200 + 30, cells * 180 + 40, cells * 120 + 60], axis=-1).astype(np.uint8)
+    mi.Bitmap(rgb, pixel_format=mi.Bitmap.PixelFormat.RGB).write(str(directory / "checker.png"))
+    return triangles
+
+
+HEAVY_OBJECTS = [("bumpy", "bumpy.obj", "gold"), ("glass_ball", "glass_ball.obj", "glass"),
+                 ("checker_floor", "floor.obj", "checker")]
+
+
+def heavy_bsdf(material, directory):
+    if material == "gold":
+        return {"type": "roughconductor", "material": "none", "distribution": "ggx",
+                "alpha": 0.3 ** 2, "specular_reflectance": {"type": "rgb",
+                                                            "value": [1.0, 0.78, 0.34]}}
+    if material == "glass":
+        return {"type": "dielectric", "int_ior": 1.5, "ext_ior": 1.0}
+    return {"type": "diffuse", "reflectance": {"type": "bitmap",
+                                               "filename": str(directory / "checker.png")}}
+
+
 def split_obj(directory):
     """One OBJ per group (Mitsuba loads a file as one mesh)."""
     vertices, groups, current = [], {}, None
@@ -71,7 +147,7 @@ def split_obj(directory):
     return paths
 
 
-def mitsuba_scene(mi, objs, size, depth, glass=False):
+def mitsuba_scene(mi, objs, size, depth, glass=False, heavy=None):
     scene = {
         "type": "scene",
         "integrator": {"type": "path", "max_depth": depth + 1},
@@ -96,6 +172,9 @@ def mitsuba_scene(mi, objs, size, depth, glass=False):
                  "int_ior": 1.5, "ext_ior": 1.0})
         scene[name] = {"type": "cube", "bsdf": bsdf,
                        "to_world": mi.ScalarTransform4f().translate(center).scale(edge / 2)}
+    for name, obj, material in (HEAVY_OBJECTS if heavy else []):
+        scene[name] = {"type": "obj", "filename": str(heavy / obj),
+                       "bsdf": heavy_bsdf(material, heavy)}
     # The quad light as a rectangle: Mitsuba's spans [-1, 1]^2 in xy, facing +z.
     c = np.array(LIGHT_CORNER) + 0.5 * (np.array(LIGHT_U) + np.array(LIGHT_V))
     u, v = 0.5 * np.array(LIGHT_U), 0.5 * np.array(LIGHT_V)
@@ -117,34 +196,54 @@ def run_mitsuba_child(args):
 
     mi.set_variant(args.variant)
     with tempfile.TemporaryDirectory() as tmp:
+        heavy = pathlib.Path(args.heavy_dir) if args.scene == "heavy" else None
         scene = mi.load_dict(mitsuba_scene(mi, split_obj(pathlib.Path(tmp)), args.size,
-                                           args.depth, args.scene == "glass"))
+                                           args.depth, args.scene == "glass", heavy))
         image = mi.render(scene, spp=args.child_spp, seed=args.seed)
         np.save(args.output, np.array(image))
 
 
-def timed(command, env=None):
+PEAK_RSS = {}  # renderer -> the largest peak RSS of its processes, MiB
+
+
+def timed(command, who):
+    """Wall seconds of one whole process; its peak RSS goes into PEAK_RSS[who]."""
     start = time.perf_counter()
-    subprocess.run(command, check=True, env=env, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL)
-    return time.perf_counter() - start
+    child = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _, status, usage = os.wait4(child.pid, 0)
+    seconds = time.perf_counter() - start
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit("%s failed: %s" % (who, " ".join(command)))
+    PEAK_RSS[who] = max(PEAK_RSS.get(who, 0), usage.ru_maxrss / 1024)
+    return seconds
 
 
 def mitsuba(args, spp, output, seed=0):
     return timed([sys.executable, __file__, "--child", "--child-spp", str(spp), "--seed", str(seed),
                   "--size", str(args.size), "--depth", str(args.depth), "--variant", args.variant,
-                  "--scene", args.scene, "--output", str(output)])
+                  "--scene", args.scene, "--heavy-dir", str(args.heavy_dir),
+                  "--output", str(output)], "mitsuba")
 
 
 def rendernode_scene(args, work):
-    """The bundled scene, or (--scene glass) a copy with the two glass cubes added."""
-    if args.scene != "glass":
+    """The bundled scene, or (--scene glass) a copy with the two glass cubes added, or (--scene
+    heavy) one with the heavy scene's objects."""
+    if args.scene == "cornell":
         return SCENE
-    import json
-
     scene = json.loads(SCENE.read_text())
     for o in scene["objects"]:
         o["mesh"] = str(OBJ)
+    if args.scene == "heavy":
+        scene["materials"] += [dict(m) for m in HEAVY_MATERIALS]
+        for m in scene["materials"]:
+            if "base_color_texture" in m:
+                m["base_color_texture"] = str(args.heavy_dir / m["base_color_texture"])
+        for name, obj, material in HEAVY_OBJECTS:
+            scene["objects"].append({"name": name, "mesh": str(args.heavy_dir / obj),
+                                     "material": material})
+        path = args.heavy_dir / "scene.json"
+        path.write_text(json.dumps(scene))
+        return path
     scene["materials"] += [
         {"name": "glass", "type": "dielectric", "ior": 1.5},
         {"name": "frosted", "type": "dielectric", "ior": 1.5, "roughness": 0.3}]
@@ -161,7 +260,7 @@ def rendernode_scene(args, work):
 def rendernode(args, spp, directory, seed=0):
     return timed([str(CLI), "render", "--local", str(args.scene_path), "--spp", str(spp), "--resolution",
                      "%dx%d" % (args.size, args.size), "--max-depth", str(args.depth), "--seed",
-                     str(seed), "--out", str(directory)])
+                     str(seed), "--out", str(directory)], "rendernode")
 
 
 def load_rendernode(directory):
@@ -188,7 +287,8 @@ def main():
     p.add_argument("--reference-spp", type=int, default=8192)
     p.add_argument("--runs", type=int, default=5)
     p.add_argument("--variant", default="llvm_ad_rgb")
-    p.add_argument("--scene", choices=["cornell", "glass"], default="cornell")
+    p.add_argument("--scene", choices=["cornell", "glass", "heavy"], default="cornell")
+    p.add_argument("--heavy-dir", default="", help=argparse.SUPPRESS)
     p.add_argument("--regions", type=int, default=4, help="per-region MSE ratios on an NxN grid")
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--child-spp", type=int, default=0, help=argparse.SUPPRESS)
@@ -198,6 +298,8 @@ def main():
     if args.child:
         return run_mitsuba_child(args)
     work = pathlib.Path(tempfile.mkdtemp(prefix="rendernode-vs-mitsuba-"))
+    args.heavy_dir = work / "heavy"
+    triangles = heavy_assets(args.heavy_dir) if args.scene == "heavy" else 0
     args.scene_path = rendernode_scene(args, work)
     # References, with seeds of their own; and one Mitsuba run to warm its JIT cache.
     mitsuba(args, 4, work / "warm.npy")
@@ -205,9 +307,11 @@ def main():
     rendernode(args, args.reference_spp, work / "rn_ref", seed=12345)
     mi_ref = np.load(work / "mi_ref.npy")[..., :3]
     rn_ref = load_rendernode(work / "rn_ref")
+    what = {"cornell": "", "glass": " with a smooth and a rough glass cube",
+            "heavy": " with %d triangles more (rough gold, glass, a textured floor)" % triangles}
     print("Cornell box%s %dx%d, max depth %d (Mitsuba max_depth %d), references at %d spp" %
-          (" with a smooth and a rough glass cube" if args.scene == "glass" else "", args.size,
-           args.size, args.depth, args.depth + 1, args.reference_spp))
+          (what[args.scene], args.size, args.size, args.depth, args.depth + 1,
+           args.reference_spp))
     print("mean RGB of the references: rendernode %s, Mitsuba %s" %
           (np.round(rn_ref.mean(axis=(0, 1)), 4), np.round(mi_ref.mean(axis=(0, 1)), 4)))
     print()
@@ -242,6 +346,8 @@ def main():
         print("| %d | rendernode / Mitsuba | %.2fx time | %.2fx throughput | %.2fx MSE | "
               "%.2fx efficiency |" % (spp, rs / ms, ms / rs, rm / mm, (mm * ms) / (rm * rs)))
         ratios.append((spp, rr / mr))
+    print("\npeak RSS of one process: rendernode %.0f MiB, Mitsuba %.0f MiB" %
+          (PEAK_RSS.get("rendernode", 0), PEAK_RSS.get("mitsuba", 0)))
     for spp, ratio in ratios:
         print("\nMSE ratio rendernode / Mitsuba per region at %d spp (%dx%d grid, top row first):" %
               (spp, args.regions, args.regions))

@@ -1,35 +1,47 @@
 #include "renderer/io/image_io.h"
 
+#include <png.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
+#include <exception>
 #include <filesystem>
+#include <fstream>
+#include <tuple>
 
-#include <OpenImageIO/imageio.h>
+#include <OpenEXR/ImfChannelList.h>
+#include <OpenEXR/ImfFrameBuffer.h>
+#include <OpenEXR/ImfHeader.h>
+#include <OpenEXR/ImfInputFile.h>
+#include <OpenEXR/ImfOutputFile.h>
+#include <OpenEXR/ImfStringAttribute.h>
 #include <absl/strings/str_cat.h>
 #include <absl/strings/str_format.h>
 #include <absl/strings/str_join.h>
 
 #include "common/status_macros.h"
 #include "common/temp_file.h"
+#include "renderer/io/oiio_module.h"
 
 namespace rendernode::renderer {
 namespace fs = std::filesystem;
 namespace {
 
-void SetRegionAttribute(const std::optional<std::array<int, 4>>& region, OIIO::ImageSpec* spec) {
+// Frame outputs are written with OpenEXR and libpng directly: OpenImageIO (and its hundreds of
+// libraries) is loaded only when a texture or another format needs it (oiio_module.h).
+
+using Attributes = std::vector<std::pair<std::string, std::string>>;
+
+void AddRegionAttribute(const std::optional<std::array<int, 4>>& region, Attributes* attributes) {
   if (region) {
-    spec->attribute("rendernode:region", absl::StrJoin(*region, ","));
+    attributes->emplace_back("rendernode:region", absl::StrJoin(*region, ","));
   }
 }
 
-// Writes interleaved pixels to `path` via a temporary file and an atomic rename.
-absl::Status WriteAtomically(const std::string& path,
-                             const OIIO::ImageSpec& spec,
-                             const void* pixels,
-                             OIIO::TypeDesc format) {
+absl::Status CreateParent(const std::string& path) {
   std::error_code ec;
   if (const fs::path parent = fs::path(path).parent_path(); !parent.empty()) {
     fs::create_directories(parent, ec);
@@ -38,28 +50,150 @@ absl::Status WriteAtomically(const std::string& path,
     return absl::UnavailableError(
         absl::StrCat("cannot create output directory for ", path, ": ", ec.message()));
   }
-  const fs::path target(path);
-  const std::string tmp = TemporaryPathFor(path);  // same extension: OIIO picks the writer by it
-  auto out = OIIO::ImageOutput::create(tmp);
-  if (!out) {
-    return absl::UnavailableError(
-        absl::StrCat("no image writer for ", path, ": ", OIIO::geterror()));
-  }
-  if (!out->open(tmp, spec) || !out->write_image(format, pixels) || !out->close()) {
-    const std::string err = out->geterror();
-    fs::remove(tmp, ec);
-    // OIIO does not report errno: tell a full disk apart by the space left.
-    const fs::space_info space = fs::space(target.parent_path(), ec);
-    const uint64_t needed = spec.image_bytes();
-    if (!ec && space.available < needed + (1u << 20)) {
-      return absl::ResourceExhaustedError(absl::StrCat("cannot write ", path,
-                                                       ": the disk is full (", space.available,
-                                                       " bytes free, about ", needed, " needed)"));
-    }
-    return absl::UnavailableError(absl::StrCat("cannot write ", path, ": ", err));
-  }
-  RN_RETURN_IF_ERROR(CommitTemporary(tmp, path));
   return absl::OkStatus();
+}
+
+// A failed write: RESOURCE_EXHAUSTED when the disk is full (the libraries do not report errno:
+// told apart by the space left), else UNAVAILABLE.
+absl::Status WriteFailure(const std::string& path, const std::string& why, uint64_t needed) {
+  std::error_code ec;
+  const fs::space_info space = fs::space(fs::path(path).parent_path(), ec);
+  if (!ec && space.available < needed + (1u << 20)) {
+    return absl::ResourceExhaustedError(absl::StrCat("cannot write ", path, ": the disk is full (",
+                                                     space.available, " bytes free, about ", needed,
+                                                     " needed)"));
+  }
+  return absl::UnavailableError(absl::StrCat("cannot write ", path, ": ", why));
+}
+
+// Writes interleaved float channels as a ZIP-compressed scanline EXR, via a temporary file and
+// an atomic rename.
+absl::Status WriteExr(const std::string& path,
+                      int width,
+                      int height,
+                      const std::vector<std::string>& channels,
+                      const float* pixels,
+                      const Attributes& attributes) {
+  RN_RETURN_IF_ERROR(CreateParent(path));
+  const std::string tmp = TemporaryPathFor(path);
+  const size_t stride = channels.size() * sizeof(float);
+  try {
+    Imf::Header header(width, height);
+    header.compression() = Imf::ZIP_COMPRESSION;
+    Imf::FrameBuffer frame;
+    for (size_t c = 0; c < channels.size(); ++c) {
+      header.channels().insert(channels[c], Imf::Channel(Imf::FLOAT));
+      frame.insert(channels[c],
+                   Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(const_cast<float*>(pixels + c)),
+                              stride, stride * static_cast<size_t>(width)));
+    }
+    for (const auto& [name, value] : attributes) {
+      header.insert(name, Imf::StringAttribute(value));
+    }
+    Imf::OutputFile file(tmp.c_str(), header);
+    file.setFrameBuffer(frame);
+    file.writePixels(height);
+  } catch (const std::exception& e) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    return WriteFailure(path, e.what(),
+                        static_cast<uint64_t>(width) * static_cast<uint64_t>(height) * stride);
+  }
+  return CommitTemporary(tmp, path);
+}
+
+// Writes 8-bit RGB as a PNG, via a temporary file and an atomic rename.
+absl::Status WritePng(const std::string& path, int width, int height, const unsigned char* rgb) {
+  RN_RETURN_IF_ERROR(CreateParent(path));
+  const std::string tmp = TemporaryPathFor(path);
+  png_image image;
+  std::memset(&image, 0, sizeof(image));
+  image.version = PNG_IMAGE_VERSION;
+  image.width = static_cast<png_uint_32>(width);
+  image.height = static_cast<png_uint_32>(height);
+  image.format = PNG_FORMAT_RGB;
+  if (png_image_write_to_file(&image, tmp.c_str(), 0, rgb, 3 * width, nullptr) == 0) {
+    const std::string why = image.message;
+    png_image_free(&image);
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    return WriteFailure(path, why, static_cast<uint64_t>(width) * height * 3);
+  }
+  return CommitTemporary(tmp, path);
+}
+
+bool IsExr(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  unsigned char magic[4] = {0, 0, 0, 0};
+  in.read(reinterpret_cast<char*>(magic), 4);
+  return in && magic[0] == 0x76 && magic[1] == 0x2f && magic[2] == 0x31 && magic[3] == 0x01;
+}
+
+// The order channels are listed in: unlayered ones first, then by layer; within a layer R, G,
+// B, A, then the rest by name (OpenEXR stores them by name alone).
+std::tuple<std::string, int, std::string> ChannelOrder(const std::string& name) {
+  const size_t dot = name.rfind('.');
+  const std::string layer = dot == std::string::npos ? "" : name.substr(0, dot);
+  const std::string suffix = dot == std::string::npos ? name : name.substr(dot + 1);
+  static constexpr const char* kColour[] = {"R", "G", "B", "A"};
+  int rank = 4;
+  for (int i = 0; i < 4; ++i) {
+    if (suffix == kColour[i]) {
+      rank = i;
+    }
+  }
+  return {layer, rank, suffix};
+}
+
+absl::StatusOr<DecodedImage> ReadExr(const std::string& path) {
+  DecodedImage image;
+  try {
+    Imf::InputFile file(path.c_str());
+    const Imf::Header& header = file.header();
+    const Imath::Box2i window = header.dataWindow();
+    image.width = window.max.x - window.min.x + 1;
+    image.height = window.max.y - window.min.y + 1;
+    for (auto it = header.channels().begin(); it != header.channels().end(); ++it) {
+      image.channel_names.emplace_back(it.name());
+    }
+    std::stable_sort(image.channel_names.begin(), image.channel_names.end(),
+                     [](const std::string& a, const std::string& b) {
+                       return ChannelOrder(a) < ChannelOrder(b);
+                     });
+    for (auto it = header.begin(); it != header.end(); ++it) {
+      const std::string name = it.name();
+      if (name.rfind("rendernode:", 0) == 0) {
+        if (const auto* text = dynamic_cast<const Imf::StringAttribute*>(&it.attribute())) {
+          image.attributes.emplace_back(name, text->value());
+        }
+      }
+    }
+    const size_t n = image.channel_names.size();
+    // A header can claim any size: refuse what no frame of this node is (2^31 values).
+    if (image.width < 1 || image.height < 1 || n == 0 ||
+        static_cast<double>(image.width) * image.height * static_cast<double>(n) > 2147483648.0) {
+      return absl::InvalidArgumentError(absl::StrCat(path, ": an image of ", image.width, "x",
+                                                     image.height, "x", n, " is not read"));
+    }
+    image.pixels.resize(static_cast<size_t>(image.width) * static_cast<size_t>(image.height) * n);
+    const size_t stride = n * sizeof(float);
+    // The slices' origin is the data window's: OpenEXR addresses pixels in absolute coordinates.
+    char* origin =
+        reinterpret_cast<char*>(image.pixels.data()) -
+        static_cast<ptrdiff_t>(window.min.x) * static_cast<ptrdiff_t>(stride) -
+        static_cast<ptrdiff_t>(window.min.y) * static_cast<ptrdiff_t>(stride) * image.width;
+    Imf::FrameBuffer frame;
+    for (size_t c = 0; c < n; ++c) {
+      frame.insert(image.channel_names[c],
+                   Imf::Slice(Imf::FLOAT, origin + c * sizeof(float), stride,
+                              stride * static_cast<size_t>(image.width)));
+    }
+    file.setFrameBuffer(frame);
+    file.readPixels(window.min.y, window.max.y);
+  } catch (const std::exception& e) {
+    return absl::DataLossError(absl::StrCat("cannot decode image ", path, ": ", e.what()));
+  }
+  return image;
 }
 
 }  // namespace
@@ -100,14 +234,11 @@ absl::Status WriteFrameOutputs(const FrameImages& images, const FrameOutputPaths
       srgb[3 * i + k] = static_cast<unsigned char>(std::lround(LinearToSrgb(c[k]) * 255.0f));
     }
   }
-  OIIO::ImageSpec beauty(images.width, images.height, 4, OIIO::TypeDesc::FLOAT);
-  beauty.attribute("compression", "zip");
-  SetRegionAttribute(images.region, &beauty);
-  RN_RETURN_IF_ERROR(WriteAtomically(paths.beauty_exr, beauty, rgba.data(), OIIO::TypeDesc::FLOAT));
-
-  OIIO::ImageSpec png(images.width, images.height, 3, OIIO::TypeDesc::UINT8);
-  png.attribute("oiio:ColorSpace", "sRGB");
-  RN_RETURN_IF_ERROR(WriteAtomically(paths.beauty_png, png, srgb.data(), OIIO::TypeDesc::UINT8));
+  Attributes region;
+  AddRegionAttribute(images.region, &region);
+  RN_RETURN_IF_ERROR(WriteExr(paths.beauty_exr, images.width, images.height, {"R", "G", "B", "A"},
+                              rgba.data(), region));
+  RN_RETURN_IF_ERROR(WritePng(paths.beauty_png, images.width, images.height, srgb.data()));
 
   constexpr int kAovChannels = 11;
   std::vector<float> aov(n * kAovChannels);
@@ -125,33 +256,29 @@ absl::Status WriteFrameOutputs(const FrameImages& images, const FrameOutputPaths
     p[9] = images.velocity[i][1];
     p[10] = images.technique.empty() ? 0.0f : static_cast<float>(images.technique[i]);
   }
-  OIIO::ImageSpec aov_spec(images.width, images.height, kAovChannels, OIIO::TypeDesc::FLOAT);
-  aov_spec.channelnames = {"Z",        "N.x", "N.y",        "N.z",        "albedo.R", "albedo.G",
-                           "albedo.B", "id",  "velocity.x", "velocity.y", "technique"};
-  aov_spec.z_channel = 0;
   // The technique channel holds indices into this list.
-  aov_spec.attribute("rendernode:techniques", absl::StrJoin(images.technique_names, ","));
-  aov_spec.attribute("compression", "zip");
-  SetRegionAttribute(images.region, &aov_spec);
-  return WriteAtomically(paths.aov_exr, aov_spec, aov.data(), OIIO::TypeDesc::FLOAT);
+  Attributes attributes = {{"rendernode:techniques", absl::StrJoin(images.technique_names, ",")}};
+  AddRegionAttribute(images.region, &attributes);
+  return WriteExr(paths.aov_exr, images.width, images.height,
+                  {"Z", "N.x", "N.y", "N.z", "albedo.R", "albedo.G", "albedo.B", "id", "velocity.x",
+                   "velocity.y", "technique"},
+                  aov.data(), attributes);
 }
 
 absl::Status WritePerformanceImage(const PerformanceImage& pi, const std::string& path) {
   const size_t n = static_cast<size_t>(pi.width) * static_cast<size_t>(pi.height);
   std::vector<float> interleaved(n * kPiChannelCount);
-  OIIO::ImageSpec spec(pi.width, pi.height, kPiChannelCount, OIIO::TypeDesc::FLOAT);
-  spec.channelnames.clear();
+  std::vector<std::string> names;
   for (int c = 0; c < kPiChannelCount; ++c) {
-    spec.channelnames.emplace_back(PiChannelName(static_cast<PiChannel>(c)));
+    names.emplace_back(PiChannelName(static_cast<PiChannel>(c)));
     const std::vector<float>& channel = pi.channels[static_cast<size_t>(c)];
     for (size_t i = 0; i < n; ++i) {
       interleaved[i * kPiChannelCount + static_cast<size_t>(c)] = channel[i];
     }
   }
-  spec.attribute("compression", "zip");
-  spec.attribute("rendernode:content", "performance image");
-  SetRegionAttribute(pi.region, &spec);
-  return WriteAtomically(path, spec, interleaved.data(), OIIO::TypeDesc::FLOAT);
+  Attributes attributes = {{"rendernode:content", "performance image"}};
+  AddRegionAttribute(pi.region, &attributes);
+  return WriteExr(path, pi.width, pi.height, names, interleaved.data(), attributes);
 }
 
 absl::StatusOr<PerformanceImage> ReadPerformanceImage(const std::string& path) {
@@ -184,35 +311,31 @@ absl::Status WriteImage(const DecodedImage& image, const std::string& path) {
                                                    image.width, "x", image.height, "x", channels,
                                                    " size"));
   }
-  OIIO::ImageSpec spec(image.width, image.height, channels, OIIO::TypeDesc::FLOAT);
-  spec.channelnames = image.channel_names;
-  spec.attribute("compression", "zip");
-  for (const auto& [name, value] : image.attributes) {
-    spec.attribute(name, value);
+  if (fs::path(path).extension() != ".exr") {
+    RN_ASSIGN_OR_RETURN(OiioModule * oiio, LoadOiioModule());
+    RN_RETURN_IF_ERROR(CreateParent(path));
+    const std::string tmp = TemporaryPathFor(path);  // same extension: it picks the writer
+    if (absl::Status s = oiio->WriteImage(image, tmp); !s.ok()) {
+      std::error_code ec;
+      fs::remove(tmp, ec);
+      return s;
+    }
+    return CommitTemporary(tmp, path);
   }
-  return WriteAtomically(path, spec, image.pixels.data(), OIIO::TypeDesc::FLOAT);
+  return WriteExr(path, image.width, image.height, image.channel_names, image.pixels.data(),
+                  image.attributes);
 }
 
 absl::StatusOr<DecodedImage> ReadImage(const std::string& path) {
-  auto in = OIIO::ImageInput::open(path);
-  if (!in) {
-    return absl::NotFoundError(absl::StrCat("cannot open image ", path, ": ", OIIO::geterror()));
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) {
+    return absl::NotFoundError(absl::StrCat("cannot open image ", path, ": no such file"));
   }
-  const OIIO::ImageSpec& spec = in->spec();
-  DecodedImage image;
-  image.width = spec.width;
-  image.height = spec.height;
-  image.channel_names = spec.channelnames;
-  for (const OIIO::ParamValue& p : spec.extra_attribs) {
-    if (p.type() == OIIO::TypeDesc::STRING && p.name().string().rfind("rendernode:", 0) == 0) {
-      image.attributes.emplace_back(p.name().string(), p.get_string());
-    }
+  if (IsExr(path)) {
+    return ReadExr(path);
   }
-  image.pixels.resize(static_cast<size_t>(spec.width) * spec.height * spec.nchannels);
-  if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, image.pixels.data())) {
-    return absl::DataLossError(absl::StrCat("cannot decode image ", path, ": ", in->geterror()));
-  }
-  return image;
+  RN_ASSIGN_OR_RETURN(OiioModule * oiio, LoadOiioModule());
+  return oiio->ReadImage(path);
 }
 
 }  // namespace rendernode::renderer

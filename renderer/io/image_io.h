@@ -1,4 +1,5 @@
-// Writes frame images through OpenImageIO. Every file is written to a temporary name in the
+// Writes frame images: EXR through OpenEXR, PNG through libpng (OpenImageIO only for other
+// formats, in the module oiio_module.h opens). Every file is written to a temporary name in the
 // same directory and renamed into place, so a crash never leaves a truncated output.
 #ifndef RENDERNODE_RENDERER_IO_IMAGE_IO_H_
 #define RENDERNODE_RENDERER_IO_IMAGE_IO_H_
@@ -48,9 +49,11 @@ struct DecodedImage {
   // The file's string attributes named "rendernode:..." (e.g. the AOVs' technique names).
   std::vector<std::pair<std::string, std::string>> attributes;
 };
+// Reads an EXR with OpenEXR (channels unlayered first, then by layer; R, G, B, A before the
+// rest of a layer, as OpenImageIO lists them), any other format through the OpenImageIO module.
+// Writes a float EXR (or any format OpenImageIO writes, by extension) with the image's channels
+// and its rendernode: attributes, atomically.
 absl::StatusOr<DecodedImage> ReadImage(const std::string& path);
-// Writes a float EXR (or any format OIIO writes, by extension) with the image's channels and
-// its rendernode: attributes, atomically.
 absl::Status WriteImage(const DecodedImage& image, const std::string& path);
 
 }  // namespace rendernode::renderer

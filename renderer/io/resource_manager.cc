@@ -9,17 +9,13 @@
 #include <fstream>
 #include <sstream>
 
-#include <OpenImageIO/filesystem.h>
-#include <OpenImageIO/imagebuf.h>
-#include <OpenImageIO/imagebufalgo.h>
-#include <OpenImageIO/imageio.h>
-#include <OpenImageIO/texture.h>
 #include <absl/strings/str_cat.h>
 
 #include "common/json_text.h"
 #include "common/status_macros.h"
 #include "common/temp_file.h"
 #include "renderer/core/content_hash.h"
+#include "renderer/io/oiio_module.h"
 
 namespace rendernode::renderer {
 namespace fs = std::filesystem;
@@ -369,29 +365,21 @@ absl::StatusOr<std::shared_ptr<const Texture>> ResourceManager::LoadTexture(cons
   // its header's dimensions fit the job's budget: a small file can claim a huge image.
   RN_ASSIGN_OR_RETURN(std::string bytes, gate.Read(key.path));
   RN_RETURN_IF_ERROR(CheckPngChunks(bytes, path));
-  OIIO::Filesystem::IOMemReader memory(bytes.data(), bytes.size());
-  auto input = OIIO::ImageInput::open(key.path, nullptr, &memory);
-  if (!input) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(path, ": cannot read image: ", Snippet(OIIO::geterror(), 200)));
-  }
-  const OIIO::ImageSpec& spec = input->spec();
-  const int channels = spec.nchannels;
-  RN_RETURN_IF_ERROR(CheckImageSize(path, spec.width, spec.height, channels, gate.budget()));
-  std::vector<float> pixels(static_cast<size_t>(spec.width) * spec.height * channels);
-  if (!input->read_image(0, 0, 0, channels, OIIO::TypeDesc::FLOAT, pixels.data())) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(path, ": cannot decode image: ", input->geterror()));
-  }
-  const std::string colorspace = spec.get_string_attribute("oiio:ColorSpace");
-  const bool srgb = color == TextureColorSpace::kSrgb ||
-                    (color == TextureColorSpace::kAuto &&
-                     (colorspace == "sRGB" ||
-                      (colorspace.empty() && spec.format.basetype == OIIO::TypeDesc::UINT8)));
+  RN_ASSIGN_OR_RETURN(OiioModule * oiio, LoadOiioModule());
+  RN_ASSIGN_OR_RETURN(const DecodedTexels decoded,
+                      oiio->Decode(key.path, bytes, [&](int width, int height, int channels) {
+                        return CheckImageSize(path, width, height, channels, gate.budget());
+                      }));
+  const int channels = decoded.channels;
+  const std::vector<float>& pixels = decoded.pixels;
+  const bool srgb =
+      color == TextureColorSpace::kSrgb ||
+      (color == TextureColorSpace::kAuto &&
+       (decoded.colorspace == "sRGB" || (decoded.colorspace.empty() && decoded.eight_bit)));
   auto texture = std::make_shared<Texture>();
-  texture->width = spec.width;
-  texture->height = spec.height;
-  texture->texels.resize(static_cast<size_t>(spec.width) * spec.height);
+  texture->width = decoded.width;
+  texture->height = decoded.height;
+  texture->texels.resize(static_cast<size_t>(decoded.width) * decoded.height);
   for (size_t i = 0; i < texture->texels.size(); ++i) {
     const float* p = &pixels[i * channels];
     Vec3 c = channels >= 3 ? Vec3(p[0], p[1], p[2]) : Vec3(p[0]);
@@ -429,23 +417,14 @@ absl::StatusOr<std::shared_ptr<const MipTexture>> ResourceManager::LoadMipTextur
       return absl::UnavailableError(
           absl::StrCat("cannot create the texture cache ", dir.string(), ": ", ec.message()));
     }
-    OIIO::ImageSpec spec(image->width, image->height, 3, OIIO::TypeDesc::FLOAT);
-    OIIO::ImageBuf source(spec, const_cast<Vec3*>(image->texels.data()));
-    OIIO::ImageSpec config;
-    config.tile_width = config.tile_height = 64;
-    config.format = OIIO::TypeDesc::HALF;
-    config.attribute("compression", "zip");
-    config.attribute("maketx:filtername", "box");
-    config.attribute("maketx:fixnan", "box3");
+    RN_ASSIGN_OR_RETURN(OiioModule * oiio, LoadOiioModule());
     // Written beside its final name and renamed, so a crash leaves no half-written texture.
     const fs::path temp = TemporaryPathFor(file.string());
-    std::stringstream log;
-    if (!OIIO::ImageBufAlgo::make_texture(OIIO::ImageBufAlgo::MakeTxTexture, source, temp.string(),
-                                          config, &log)) {
+    if (absl::Status s =
+            oiio->MakeTexture(image->texels, image->width, image->height, temp.string());
+        !s.ok()) {
       fs::remove(temp, ec);
-      return absl::ResourceExhaustedError(
-          absl::StrCat(path, ": cannot write its MIP-mapped texture ", temp.string(), ": ",
-                       OIIO::geterror(), log.str()));
+      return absl::ResourceExhaustedError(absl::StrCat(path, ": ", s.message()));
     }
     fs::rename(temp, file, ec);
     if (ec) {
@@ -454,36 +433,21 @@ absl::StatusOr<std::shared_ptr<const MipTexture>> ResourceManager::LoadMipTextur
           absl::StrCat("cannot store ", file.string(), ": ", ec.message()));
     }
   }
-  std::lock_guard lock(mu_);
-  if (texture_system_ == nullptr) {
-    // The process-wide TextureSystem (files are named by content, so managers can share it).
-    // It is never destroyed: OIIO 2.4's TextureSystem::destroy deletes through the base class
-    // (AddressSanitizer reports a new/delete type mismatch), and the shared one lives until exit.
-    OIIO::TextureSystem* ts = OIIO::TextureSystem::create(/*shared=*/true);
-    ts->attribute("max_memory_MB", 1024.0f);
-    texture_system_ = std::shared_ptr<void>(ts, [](void*) {});
+  RN_ASSIGN_OR_RETURN(OiioModule * oiio, LoadOiioModule());
+  absl::StatusOr<OpenedTexture> opened = oiio->OpenTexture(file.string());
+  if (!opened.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": ", opened.status().message()));
   }
-  auto* ts = static_cast<OIIO::TextureSystem*>(texture_system_.get());
-  auto* handle = ts->get_texture_handle(OIIO::ustring(file.string()));
-  int resolution[2] = {0, 0};
   int levels = 1;
-  if (handle == nullptr ||
-      !ts->get_texture_info(handle, nullptr, 0, OIIO::ustring("resolution"),
-                            OIIO::TypeDesc(OIIO::TypeDesc::INT, 2), resolution)) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": the TextureSystem cannot open ",
-                                                   file.string(), ": ", ts->geterror()));
-  }
-  OIIO::ImageSpec spec;
-  ts->get_imagespec(handle, nullptr, 0, spec);
-  for (int w = std::max(resolution[0], resolution[1]); w > 1; w = (w + 1) / 2) {
+  for (int w = std::max(opened->width, opened->height); w > 1; w = (w + 1) / 2) {
     ++levels;
   }
+  std::lock_guard lock(mu_);
   auto texture = std::make_shared<MipTexture>();
-  texture->system_owner_ = texture_system_;
-  texture->system_ = ts;
-  texture->handle_ = handle;
-  texture->width_ = resolution[0];
-  texture->height_ = resolution[1];
+  texture->sampler_ = oiio;
+  texture->handle_ = opened->handle;
+  texture->width_ = opened->width;
+  texture->height_ = opened->height;
   texture->levels_ = levels;
   texture->cache_file_ = file.string();
   ++disk_loads_;

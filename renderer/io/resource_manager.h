@@ -91,7 +91,6 @@ class ResourceManager {
   std::map<std::pair<Key, TextureColorSpace>, std::shared_ptr<const Texture>> textures_;
   std::map<std::pair<Key, TextureColorSpace>, std::shared_ptr<const MipTexture>> mip_textures_;
   std::string cache_dir_;
-  std::shared_ptr<void> texture_system_;  // OIIO::TextureSystem, created on first use
   std::map<Key, std::string> hashes_;
   int64_t disk_loads_ = 0;
 };

@@ -2,4 +2,4 @@
 rendernode_folder_library(renderer scene
     SOURCES mip_texture.cc primitives.cc scene.cc
     PUBLIC rendernode::renderer_camera rendernode::renderer_core
-    PRIVATE OpenImageIO::OpenImageIO TBB::tbb)
+    PRIVATE TBB::tbb)

@@ -1,7 +1,7 @@
-// A texture looked up through OpenImageIO's TextureSystem: tiled, MIP-mapped, cached, filtered
-// over the lookup's footprint. The ResourceManager converts each source image once (linear RGB,
-// half float, 64x64 tiles, box-filtered MIP levels) into its texture cache, keyed by the
-// source's content, and hands out MipTextures that read from there.
+// A texture looked up through OpenImageIO's TextureSystem (in the module io/oiio_module.h opens):
+// tiled, MIP-mapped, cached, filtered over the lookup's footprint. The ResourceManager converts
+// each source image once (linear RGB, half float, 64x64 tiles, box-filtered MIP levels) into its
+// texture cache, keyed by the source's content, and hands out MipTextures that read from there.
 #ifndef RENDERNODE_RENDERER_SCENE_MIP_TEXTURE_H_
 #define RENDERNODE_RENDERER_SCENE_MIP_TEXTURE_H_
 
@@ -12,6 +12,17 @@
 #include "renderer/core/math.h"
 
 namespace rendernode::renderer {
+
+// Filtered lookups in opened texture files: linear RGB at (u, v), v up, repeat wrap, over a
+// footprint `width` uv units across. False (and black) when a lookup fails. Implemented by the
+// OpenImageIO module (io/oiio_module.h).
+class TextureSampler {
+ public:
+  virtual bool Sample(void* handle, float u, float v, float width, float rgb[3]) const = 0;
+
+ protected:
+  ~TextureSampler() = default;
+};
 
 enum class TextureColorSpace : uint8_t {
   kAuto,    // sRGB if the file says so or has 8-bit channels, else linear
@@ -34,9 +45,8 @@ class MipTexture {
 
  private:
   friend class ResourceManager;
-  std::shared_ptr<void> system_owner_;  // keeps the TextureSystem alive
-  void* system_ = nullptr;              // OIIO::TextureSystem*
-  void* handle_ = nullptr;              // OIIO::TextureSystem::TextureHandle*
+  const TextureSampler* sampler_ = nullptr;  // loaded until exit
+  void* handle_ = nullptr;                   // the sampler's handle of the texture file
   int width_ = 0, height_ = 0, levels_ = 1;
   std::string cache_file_;
 };

@@ -422,6 +422,42 @@ TEST(CliRootsTest, ScenesOutsideTheRootsAreRefused) {
       << out;
 }
 
+// Everything the dynamic loader loaded for one command, from its LD_DEBUG=libs log.
+std::string LoadedLibraries(const std::string& args, const TempDir& dir, const std::string& tag) {
+  const std::string log = dir.File("ld-" + tag);
+  std::string out;
+  EXPECT_EQ(RunCommand("LD_DEBUG=libs LD_DEBUG_OUTPUT=" + log + " " +
+                           std::string(RENDERNODE_CLI_PATH) + " " + args,
+                       &out),
+            0)
+      << out;
+  std::string loaded;
+  for (const auto& entry : std::filesystem::directory_iterator(dir.path())) {
+    if (entry.path().filename().string().rfind("ld-" + tag + ".", 0) == 0) {
+      std::ifstream in(entry.path());
+      loaded.append(std::istreambuf_iterator<char>(in), {});
+    }
+  }
+  return loaded;
+}
+
+TEST(CliLocalTest, OpenImageIOIsLoadedOnlyWhenATextureNeedsIt) {
+  TempDir dir;
+  const std::string common = " --local --spp 1 --resolution 16x16 --out " + dir.File("out");
+  // An untextured scene: EXR and PNG outputs are written without OpenImageIO.
+  const std::string plain =
+      LoadedLibraries("render " + SourcePath("scenes/cornell-box/scene.json") + common, dir, "a");
+  ASSERT_THAT(plain, HasSubstr("libembree3"));  // the log is there
+  EXPECT_EQ(plain.find("libOpenImageIO"), std::string::npos);
+  EXPECT_EQ(plain.find("librendernode_oiio"), std::string::npos);
+  EXPECT_TRUE(std::filesystem::exists(dir.File("out/cornell-box.0001.png")));
+  // A textured one opens the module, and through it OpenImageIO.
+  const std::string textured =
+      LoadedLibraries("render " + SourcePath("scenes/materials/scene.json") + common, dir, "b");
+  EXPECT_THAT(textured, HasSubstr("librendernode_oiio.so"));
+  EXPECT_THAT(textured, HasSubstr("libOpenImageIO"));
+}
+
 TEST(CliLocalTest, RendersInProcessWithoutADaemon) {
   TempDir dir;
   std::string out;

@@ -64,8 +64,10 @@ TEST_F(IdleTest, FinishedFramesAreTestedInIdleTimeAndJobsPreemptTheTrials) {
       Cli("render " + scene + " --spp 4 --resolution 32x32 --frames 1-2 --allow-idle-tests", &out),
       0)
       << out;
-  ASSERT_TRUE(WaitFor("trials", R"(technique +floor +path -> irradiance_cache)", 120));
-  ASSERT_TRUE(WaitFor("trials", R"(samples +frame 1 +4 -> [0-9]+ \(walk\))", 120));
+  // Trials run at SCHED_IDLE: on a machine busy with anything else they barely run, so the
+  // waits are generous (they end as soon as the trials are there).
+  ASSERT_TRUE(WaitFor("trials", R"(technique +floor +path -> irradiance_cache)", 300));
+  ASSERT_TRUE(WaitFor("trials", R"(samples +frame 1 +4 -> [0-9]+ \(walk\))", 300));
   EXPECT_THAT(daemon_->log(), HasSubstr("reference for cornell-box frame"));
   ASSERT_EQ(Cli("trials", &out), 0) << out;
   EXPECT_THAT(out, HasSubstr("(closed_form)"));
