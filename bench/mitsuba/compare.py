@@ -14,7 +14,7 @@ For every sample count it prints, per renderer, the whole process's wall time (t
 the renderer's own high-sample reference (each measures its own noise; the mean over the runs,
 each with a seed of its own), the efficiency
 1/(MSE x time), and the ratios. The mean RGB of the two references shows the scenes agree.
---scene heavy adds, to the box, a bumpy rough-gold ball of 1,048,576 triangles, a smooth glass
+--scene heavy replaces the box's two blocks by a bumpy rough-gold ball of 1,048,576 triangles, a smooth glass
 ball (a mesh of 32,768) and a checker-textured floor (a 1024x1024 PNG), written once as OBJ and
 PNG files that both renderers load; the peak RSS of each process is printed too. Its conductor
 differs at grazing angles: rendernode uses Schlick's Fresnel on base_color, Mitsuba's
@@ -90,8 +90,9 @@ def sphere_obj(path, center, radius, rings, segments, bump):
 def heavy_assets(directory):
     """The heavy scene's meshes and texture (written once per run)."""
     directory.mkdir(exist_ok=True)
-    triangles = sphere_obj(directory / "bumpy.obj", [370, 110, 350], 100, 512, 1024, 0.06)
-    triangles += sphere_obj(directory / "glass_ball.obj", [180, 90, 200], 90, 128, 128, 0.0)
+    # Where the two blocks stood (the heavy scene has none).
+    triangles = sphere_obj(directory / "bumpy.obj", [370, 130, 360], 120, 512, 1024, 0.06)
+    triangles += sphere_obj(directory / "glass_ball.obj", [175, 100, 170], 100, 128, 128, 0.0)
     # The floor, just above the box's, with uvs repeating the checker 6 times.
     (directory / "floor.obj").write_text(
         "v 0 0.5 0\nv 556 0.5 0\nv 556 0.5 560\nv 0 0.5 560\n"
@@ -161,7 +162,7 @@ def mitsuba_scene(mi, objs, size, depth, glass=False, heavy=None):
         },
     }
     for name, path in objs.items():
-        if name not in GROUPS:
+        if name not in GROUPS or (heavy and name.endswith("_block")):
             continue  # the OBJ's light group: the scene lights with the quad below instead
         scene[name] = {"type": "obj", "filename": str(path), "face_normals": True,
                        "bsdf": {"type": "diffuse",
@@ -234,6 +235,7 @@ def rendernode_scene(args, work):
     for o in scene["objects"]:
         o["mesh"] = str(OBJ)
     if args.scene == "heavy":
+        scene["objects"] = [o for o in scene["objects"] if not o["name"].endswith("_block")]
         scene["materials"] += [dict(m) for m in HEAVY_MATERIALS]
         for m in scene["materials"]:
             if "base_color_texture" in m:
@@ -308,7 +310,8 @@ def main():
     mi_ref = np.load(work / "mi_ref.npy")[..., :3]
     rn_ref = load_rendernode(work / "rn_ref")
     what = {"cornell": "", "glass": " with a smooth and a rough glass cube",
-            "heavy": " with %d triangles more (rough gold, glass, a textured floor)" % triangles}
+            "heavy": " with %d triangles more in place of the blocks (rough gold, glass, a "
+                     "textured floor)" % triangles}
     print("Cornell box%s %dx%d, max depth %d (Mitsuba max_depth %d), references at %d spp" %
           (what[args.scene], args.size, args.size, args.depth, args.depth + 1,
            args.reference_spp))
