@@ -83,7 +83,10 @@ class Oiio final : public OiioModule {
     return OpenedTexture{handle, resolution[0], resolution[1]};
   }
 
-  bool Sample(void* handle, float u, float v, float width, float rgb[3]) const override {
+  void* ThreadState() const override { return system_->get_perthread_info(); }
+
+  bool Sample(void* handle, void* thread_state, float u, float v, float width, float rgb[3])
+      const override {
     OIIO::TextureSystem* system = system_;
     OIIO::TextureOpt options;
     options.swrap = OIIO::TextureOpt::WrapPeriodic;
@@ -92,8 +95,7 @@ class Oiio final : public OiioModule {
     // trilinear between levels.
     options.interpmode = OIIO::TextureOpt::InterpBilinear;
     options.mipmode = OIIO::TextureOpt::MipModeTrilinear;
-    // The per-thread state of the (process-wide) TextureSystem, looked up once per thread.
-    thread_local OIIO::TextureSystem::Perthread* const perthread = system->get_perthread_info();
+    auto* perthread = static_cast<OIIO::TextureSystem::Perthread*>(thread_state);
     // OIIO's t runs down the image; ours up. An isotropic footprint.
     if (!system->texture(static_cast<OIIO::TextureSystem::TextureHandle*>(handle), perthread,
                          options, u, 1 - v, width, 0, 0, width, 3, rgb)) {

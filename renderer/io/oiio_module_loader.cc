@@ -58,7 +58,7 @@ absl::StatusOr<OiioModule*> Open() {
       continue;
     }
     // Local: OpenImageIO's libraries stay out of the process's global symbol scope.
-    void* library = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);
+    void* library = dlopen(path.c_str(), RTLD_LAZY | RTLD_LOCAL);
     if (library == nullptr) {
       tried.push_back(absl::StrCat(path, " (", dlerror(), ")"));
       continue;

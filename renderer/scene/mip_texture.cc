@@ -16,7 +16,9 @@ const char* ColorSpaceName(TextureColorSpace c) {
 
 Vec3 MipTexture::Sample(float u, float v, float width) const {
   float rgb[3] = {0, 0, 0};
-  if (!sampler_->Sample(handle_, u, v, width, rgb)) {
+  // One texture system serves the process: one state per thread for all textures.
+  thread_local void* const thread_state = sampler_->ThreadState();
+  if (!sampler_->Sample(handle_, thread_state, u, v, width, rgb)) {
     return Vec3(0);
   }
   return Vec3(rgb[0], rgb[1], rgb[2]);

@@ -16,9 +16,13 @@ namespace rendernode::renderer {
 // Filtered lookups in opened texture files: linear RGB at (u, v), v up, repeat wrap, over a
 // footprint `width` uv units across. False (and black) when a lookup fails. Implemented by the
 // OpenImageIO module (io/oiio_module.h).
+// `thread_state` is what ThreadState() returned on the calling thread (the lookup's per-thread
+// caches; MipTexture keeps it in its own thread_local, cheaper to reach than one in a module).
 class TextureSampler {
  public:
-  virtual bool Sample(void* handle, float u, float v, float width, float rgb[3]) const = 0;
+  virtual void* ThreadState() const = 0;
+  virtual bool Sample(
+      void* handle, void* thread_state, float u, float v, float width, float rgb[3]) const = 0;
 
  protected:
   ~TextureSampler() = default;
