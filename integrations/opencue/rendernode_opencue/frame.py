@@ -2,6 +2,7 @@
 
     python -m rendernode_opencue.frame render --scene S --frames A-B [--region x0,y0,x1,y1]
                                               [--spp N] [--resolution WxH] [--out DIR]
+                                              [--noise-threshold T] [--min-spp N]
     python -m rendernode_opencue.frame merge --out FRAME.exr REGION.exr...
 
 `render` runs the rendernode CLI against the node on the same host (RENDERNODE_NODE, else
@@ -135,10 +136,12 @@ def guard(options):
 
 def render(options):
     args = ["render", options.scene, "--frames", options.frames]
-    for flag in ("region", "spp", "resolution", "out", "technique"):
+    for flag in ("region", "spp", "resolution", "out", "technique", "min_spp"):
         value = getattr(options, flag)
         if value:
-            args += ["--" + flag, str(value)]
+            args += ["--" + flag.replace("_", "-"), str(value)]
+    if options.noise_threshold is not None:
+        args += ["--noise-threshold", str(options.noise_threshold)]
     guard_ = Guard()
     try:
         return render_until_done(options, args, guard_)
@@ -185,6 +188,8 @@ def main(argv=None):
     r.add_argument("--spp", type=int)
     r.add_argument("--resolution", help="WxH")
     r.add_argument("--technique")
+    r.add_argument("--noise-threshold", type=float, help="adaptive sampling (0: off)")
+    r.add_argument("--min-spp", type=int, help="adaptive sampling: the fewest samples a pixel takes")
     r.add_argument("--out", help="output directory")
     r.add_argument("--wait-seconds", type=float, default=600)
     r.add_argument("--retry-seconds", type=float, default=10)

@@ -25,12 +25,15 @@ def _runner():
             "rendernode_opencue.frame"]
 
 
-def _options(spp=None, resolution=None, technique=None, out=None, region=None):
+def _options(spp=None, resolution=None, technique=None, out=None, region=None,
+             noise_threshold=None, min_spp=None):
     args = []
     for flag, value in (("--spp", spp), ("--resolution", resolution), ("--technique", technique),
-                        ("--out", out), ("--region", region)):
+                        ("--out", out), ("--region", region), ("--min-spp", min_spp)):
         if value:
             args += [flag, str(value)]
+    if noise_threshold is not None:  # 0 turns a scene's adaptive sampling off
+        args += ["--noise-threshold", str(noise_threshold)]
     return args
 
 
@@ -39,13 +42,14 @@ class RenderNodeLayer(Shell):
 
     Arguments, besides pyoutline's (range, chunk, cores, memory, tags, service, ...):
     scene (required), spp, resolution ("WxH"), technique, out (output directory on shared
-    storage), region ("x0,y0,x1,y1", for one region of a split frame).
+    storage), region ("x0,y0,x1,y1", for one region of a split frame), noise_threshold and
+    min_spp (adaptive sampling; docs/adaptive-sampling.md).
     """
 
     def __init__(self, name, scene, spp=None, resolution=None, technique=None, out=None,
-                 region=None, **args):
+                 region=None, noise_threshold=None, min_spp=None, **args):
         self.render_args = ["render", "--scene", scene, "--frames", FRAME_TOKENS] + _options(
-            spp, resolution, technique, out, region)
+            spp, resolution, technique, out, region, noise_threshold, min_spp)
         args["command"] = _runner() + self.render_args
         super().__init__(name, **args)
         self.set_arg("scene", scene)

@@ -149,8 +149,9 @@ class OpenCueTest(unittest.TestCase):
         from rendernode_opencue import RenderNodeLayer
 
         out = self.tmp / "chunked"
-        layer = RenderNodeLayer("beauty", SCENE, spp=2, resolution="32x24", out=str(out),
-                                range="1-4", chunk=2)
+        layer = RenderNodeLayer("beauty", SCENE, spp=8, resolution="32x24", out=str(out),
+                                range="1-4", chunk=2, noise_threshold=0.2, min_spp=4)
+        self.assertIn("--noise-threshold", layer.render_args)  # adaptive sampling, through RQD
         ids = [self.launch(cuebot_command(layer, a, b), "%04d-beauty" % a) for a, b in ((1, 2),
                                                                                         (3, 4))]
         for frame_id, first in zip(ids, (1, 3)):
