@@ -53,6 +53,22 @@ class ClientTest(unittest.TestCase):
             self.assertEqual(png.read_bytes()[:8], b"\x89PNG\r\n\x1a\n")
             self.assertFalse(list(pathlib.Path(out).glob("*.part")))
 
+    def test_adaptive_sampling_is_submitted_and_reported(self):
+        job = self.node.submit(self.scene(), resolution=(32, 32), spp=64, seed=3, has_seed=True,
+                               has_noise_threshold=True, noise_threshold=0.1, min_spp=8)
+        self.assertAlmostEqual(job.settings.noise_threshold, 0.1)
+        self.assertEqual(job.settings.min_spp, 8)
+        done = self.node.wait(job.id)
+        self.assertEqual(done.state, pb.JOB_STATE_SUCCEEDED)
+        samples = done.frames[0].samples
+        self.assertGreaterEqual(samples, 32 * 32 * 8)  # no pixel below the minimum
+        self.assertLess(samples, 32 * 32 * 64)         # and some stopped before the most
+        with self.assertRaises(RenderNodeError) as e:  # above spp: refused, naming the field
+            self.node.submit(self.scene(), spp=8, has_noise_threshold=True, noise_threshold=0.1,
+                             min_spp=9)
+        self.assertEqual(e.exception.code, grpc.StatusCode.INVALID_ARGUMENT)
+        self.assertIn("min_spp", e.exception.details)
+
     def test_errors_carry_the_status_and_the_nodes_message(self):
         with self.assertRaises(RenderNodeError) as e:
             self.node.submit(str(SOURCE / "scenes" / "no-such-scene.json"))
