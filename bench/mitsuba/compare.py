@@ -229,11 +229,16 @@ def mitsuba(args, spp, output, seed=0):
 def rendernode_scene(args, work):
     """The bundled scene, or (--scene glass) a copy with the two glass cubes added, or (--scene
     heavy) one with the heavy scene's objects."""
-    if args.scene == "cornell":
-        return SCENE
     scene = json.loads(SCENE.read_text())
     for o in scene["objects"]:
         o["mesh"] = str(OBJ)
+    if args.rr_start_depth:
+        scene["render"]["rr_start_depth"] = args.rr_start_depth
+    if args.scene == "cornell":
+        path = work / "cornell" / "scene.json"
+        path.parent.mkdir(exist_ok=True)
+        path.write_text(json.dumps(scene))
+        return path
     if args.scene == "heavy":
         scene["objects"] = [o for o in scene["objects"] if not o["name"].endswith("_block")]
         scene["materials"] += [dict(m) for m in HEAVY_MATERIALS]
@@ -291,6 +296,8 @@ def main():
     p.add_argument("--variant", default="llvm_ad_rgb")
     p.add_argument("--scene", choices=["cornell", "glass", "heavy"], default="cornell")
     p.add_argument("--heavy-dir", default="", help=argparse.SUPPRESS)
+    p.add_argument("--rr-start-depth", type=int, default=0,
+                   help="rendernode's render.rr_start_depth (0: the scene's, 3)")
     p.add_argument("--regions", type=int, default=4, help="per-region MSE ratios on an NxN grid")
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--child-spp", type=int, default=0, help=argparse.SUPPRESS)

@@ -239,6 +239,23 @@ TEST_F(SceneLoaderTest, WrongTypesAndRangesNameFieldAndValue) {
               absl::StatusCode::kInvalidArgument, {"camera.look_at"});
 }
 
+TEST_F(SceneLoaderTest, SamplingKeysAreReadAndChecked) {
+  absl::StatusOr<Scene> scene =
+      Load(With("\"camera\"",
+                "\"render\": {\"noise_threshold\": 0.02, \"min_spp\": 24, "
+                "\"rr_start_depth\": 5}, \"camera\""));
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  EXPECT_FLOAT_EQ(scene->settings.noise_threshold, 0.02f);
+  EXPECT_EQ(scene->settings.min_spp, 24);
+  EXPECT_EQ(scene->settings.rr_start_depth, 5);
+  ExpectError(With("\"camera\"", "\"render\": {\"noise_threshold\": 1.5}, \"camera\""),
+              absl::StatusCode::kInvalidArgument, {"render.noise_threshold", "1.5"});
+  ExpectError(With("\"camera\"", "\"render\": {\"min_spp\": -1}, \"camera\""),
+              absl::StatusCode::kInvalidArgument, {"render.min_spp", "-1"});
+  ExpectError(With("\"camera\"", "\"render\": {\"rr_start_depth\": 0}, \"camera\""),
+              absl::StatusCode::kInvalidArgument, {"render.rr_start_depth", "0"});
+}
+
 TEST_F(SceneLoaderTest, MissingFieldsAreNamed) {
   ExpectError(R"({"materials": [], "objects": []})", absl::StatusCode::kInvalidArgument,
               {"camera", "missing"});
