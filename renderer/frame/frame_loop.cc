@@ -90,7 +90,7 @@ void RenderPixel(const FrameLoopInputs& in,
     }
     li = exposure == 1 ? li : li * exposure;
     sum += li;
-    if ((i & 1) != 0) {
+    if (adaptive && (i & 1) != 0) {
       odd_sum += li;
     }
   }
