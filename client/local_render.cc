@@ -130,8 +130,7 @@ int RenderLocally(const RenderOptions& o) {
         static_cast<long long>(st.rays), st.rays / st.render_seconds / 1e6, st.mean_rgb.x,
         st.mean_rgb.y, st.mean_rgb.z);
     if (s.noise_threshold > 0) {
-      const double pixels = s.region ? static_cast<double>(s.region->area())
-                                     : static_cast<double>(s.width) * s.height;
+      const double pixels = static_cast<double>(s.RenderArea().area());
       const double mean_spp = static_cast<double>(st.samples) / pixels;
       std::printf("    adaptive sampling: %.1f spp on average, %.0f%% of %d\n", mean_spp,
                   100 * mean_spp / s.samples_per_pixel, s.samples_per_pixel);

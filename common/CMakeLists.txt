@@ -5,3 +5,5 @@ target_include_directories(rendernode_common PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(rendernode_common
     PUBLIC absl::status absl::statusor nlohmann_json::nlohmann_json
     PRIVATE rendernode::warnings absl::strings)
+# Position-independent: the OpenImageIO module (a shared object) links it too.
+set_target_properties(rendernode_common PROPERTIES POSITION_INDEPENDENT_CODE ON)

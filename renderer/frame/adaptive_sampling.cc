@@ -51,6 +51,35 @@ float PixelNoise(const Vec3& sum, const Vec3& odd_sum, int samples) {
   return difference / (1e-4f + scale);
 }
 
+namespace {
+
+// f(index) for every pixel of `area`, row by row.
+template <typename F>
+void ForEachPixel(const TileRect& area, int width, F&& f) {
+  for (int y = area.y0; y < area.y1; ++y) {
+    for (int x = area.x0; x < area.x1; ++x) {
+      f(static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x));
+    }
+  }
+}
+
+}  // namespace
+
+int64_t SamplesTaken(const Accumulation& acc, const TileRect& area) {
+  if (acc.pixel_samples.empty()) {
+    return area.area() * acc.samples_done;
+  }
+  int64_t n = 0;
+  ForEachPixel(area, acc.width, [&](size_t i) { n += acc.pixel_samples[i]; });
+  return n;
+}
+
+int64_t CountActive(const Accumulation& acc, const TileRect& area) {
+  int64_t n = 0;
+  ForEachPixel(area, acc.width, [&](size_t i) { n += acc.active[i]; });
+  return n;
+}
+
 void StartAdaptive(size_t pixels, Accumulation* acc) {
   acc->odd_sum.assign(pixels, Vec3(0));
   acc->pixel_samples.assign(pixels, 0);

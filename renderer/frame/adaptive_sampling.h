@@ -46,6 +46,11 @@ float PixelNoise(const Vec3& sum, const Vec3& odd_sum, int samples);
 // Adds the adaptive buffers to an accumulation of `pixels` pixels: every pixel active.
 void StartAdaptive(size_t pixels, Accumulation* acc);
 
+// Camera samples the accumulation holds over `area` (with or without adaptive sampling).
+int64_t SamplesTaken(const Accumulation& acc, const TileRect& area);
+// Pixels of `area` that still sample (adaptive buffers required).
+int64_t CountActive(const Accumulation& acc, const TileRect& area);
+
 // Decides which pixels of `area` keep sampling: the unconverged ones (fewer than min_samples, or
 // noise at or above the threshold) and their 8 neighbours inside `area`. Returns how many.
 int64_t UpdateActivePixels(const AdaptivePlan& plan, const TileRect& area, Accumulation* acc);

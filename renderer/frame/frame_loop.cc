@@ -110,7 +110,7 @@ void RenderPixel(const FrameLoopInputs& in,
   }
   counters->rays += work.rays;
   if (s.capture_performance) {
-    RecordWork(index, work, std::max(0, last - first), SecondsSince(start), &acc->performance);
+    RecordWork(index, work, last - first, SecondsSince(start), &acc->performance);
   }
 }
 
@@ -163,43 +163,6 @@ void RenderTile(const FrameLoopInputs& in,
   }
 }
 
-// The rectangle the tiles cover (the frame, or its region).
-TileRect Bounds(const std::vector<TileRect>& tiles) {
-  if (tiles.empty()) {
-    return {};
-  }
-  TileRect r = tiles[0];
-  for (const TileRect& t : tiles) {
-    r = {std::min(r.x0, t.x0), std::min(r.y0, t.y0), std::max(r.x1, t.x1), std::max(r.y1, t.y1)};
-  }
-  return r;
-}
-
-template <typename F>
-void ForEachPixel(const TileRect& area, int width, F&& f) {
-  for (int y = area.y0; y < area.y1; ++y) {
-    for (int x = area.x0; x < area.x1; ++x) {
-      f(static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x));
-    }
-  }
-}
-
-// Camera samples the accumulation holds over `area`.
-int64_t SamplesTaken(const Accumulation& acc, const TileRect& area) {
-  if (acc.pixel_samples.empty()) {
-    return area.area() * acc.samples_done;
-  }
-  int64_t n = 0;
-  ForEachPixel(area, acc.width, [&](size_t i) { n += acc.pixel_samples[i]; });
-  return n;
-}
-
-int64_t CountActive(const Accumulation& acc, const TileRect& area) {
-  int64_t n = 0;
-  ForEachPixel(area, acc.width, [&](size_t i) { n += acc.active[i]; });
-  return n;
-}
-
 // Once pixels stop, the work of a pass gathers in a few tiles: they are handed out first, most
 // active pixels first (longest processing time first), so no thread is left with one at the end.
 std::vector<size_t> ByActivePixels(const std::vector<TileRect>& tiles, const Accumulation& acc) {
@@ -240,7 +203,7 @@ absl::Status RunSamplePasses(const FrameLoopInputs& in,
                              FrameImages* images,
                              FrameLoopTotals* totals) {
   const RenderSettings& settings = in.settings;
-  const TileRect area = Bounds(in.tiles);
+  const TileRect area = settings.RenderArea();
   const int64_t region_pixels = area.area();
   const int spp = settings.aovs_only ? 0 : settings.samples_per_pixel;
   const int per_pass = settings.samples_per_pass > 0 ? settings.samples_per_pass : std::max(1, spp);

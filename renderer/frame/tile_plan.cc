@@ -10,8 +10,7 @@
 namespace rendernode::renderer {
 
 absl::StatusOr<std::vector<TileRect>> PlanTiles(const RenderSettings& s, int threads) {
-  const TileRect frame{0, 0, s.width, s.height};
-  const TileRect region = s.region.value_or(frame);
+  const TileRect region = s.RenderArea();
   if (region.empty() || region.x0 < 0 || region.y0 < 0 || region.x1 > s.width ||
       region.y1 > s.height) {
     return absl::InvalidArgumentError(

@@ -16,7 +16,8 @@ add_library(rendernode_oiio MODULE oiio_module.cc)
 set_target_properties(rendernode_oiio PROPERTIES OUTPUT_NAME rendernode_oiio
                                                  LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 target_include_directories(rendernode_oiio PRIVATE ${PROJECT_SOURCE_DIR})
-target_link_libraries(rendernode_oiio PRIVATE rendernode::warnings OpenImageIO::OpenImageIO
+target_link_libraries(rendernode_oiio PRIVATE rendernode::warnings rendernode::common
+                                              OpenImageIO::OpenImageIO
                                               absl::status absl::statusor absl::strings)
 add_dependencies(rendernode_renderer_io rendernode_oiio)
 target_compile_definitions(rendernode_renderer_io PRIVATE

@@ -12,12 +12,10 @@
 #include <OpenImageIO/texture.h>
 #include <absl/strings/str_cat.h>
 
+#include "common/json_text.h"
+
 namespace rendernode::renderer {
 namespace {
-
-std::string Snippet(const std::string& text, size_t limit) {
-  return text.size() <= limit ? text : text.substr(0, limit) + "...";
-}
 
 class Oiio final : public OiioModule {
  public:

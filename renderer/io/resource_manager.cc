@@ -407,6 +407,7 @@ absl::StatusOr<std::shared_ptr<const MipTexture>> ResourceManager::LoadMipTextur
     }
   }
   RN_ASSIGN_OR_RETURN(const std::string hash, FileHash(path, gate));
+  RN_ASSIGN_OR_RETURN(OiioModule * oiio, LoadOiioModule());
   const fs::path dir = fs::path(cache_dir_) / "textures";
   const fs::path file = dir / absl::StrCat(hash.substr(0, 32), "-", ColorSpaceName(color), ".exr");
   std::error_code ec;
@@ -417,7 +418,6 @@ absl::StatusOr<std::shared_ptr<const MipTexture>> ResourceManager::LoadMipTextur
       return absl::UnavailableError(
           absl::StrCat("cannot create the texture cache ", dir.string(), ": ", ec.message()));
     }
-    RN_ASSIGN_OR_RETURN(OiioModule * oiio, LoadOiioModule());
     // Written beside its final name and renamed, so a crash leaves no half-written texture.
     const fs::path temp = TemporaryPathFor(file.string());
     if (absl::Status s =
@@ -433,7 +433,6 @@ absl::StatusOr<std::shared_ptr<const MipTexture>> ResourceManager::LoadMipTextur
           absl::StrCat("cannot store ", file.string(), ": ", ec.message()));
     }
   }
-  RN_ASSIGN_OR_RETURN(OiioModule * oiio, LoadOiioModule());
   absl::StatusOr<OpenedTexture> opened = oiio->OpenTexture(file.string());
   if (!opened.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", opened.status().message()));

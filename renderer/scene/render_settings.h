@@ -100,6 +100,8 @@ struct RenderSettings {
   std::shared_ptr<const std::vector<float>> cost_map;
   // Render only this rectangle of the frame (for splitting a frame over several nodes).
   std::optional<TileRect> region;
+  // The pixels a render covers: the region, else the whole frame.
+  TileRect RenderArea() const { return region.value_or(TileRect{0, 0, width, height}); }
   // Trace only the pixel-centre rays of the AOVs (depth, normal, albedo, id, velocity): a cheap
   // preview of a frame used to predict its cost before rendering it. Beauty stays black.
   bool aovs_only = false;

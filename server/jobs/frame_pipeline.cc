@@ -336,8 +336,7 @@ void RenderPipeline::Learn(const FrameTask& task,
   const std::string& job_id = task.job.id;
   const int frame = task.frame.frame;
   RecordPerformance(job_id, frame, result.performance);
-  const renderer::TileRect whole{0, 0, settings.width, settings.height};
-  const double pixels = static_cast<double>(settings.region.value_or(whole).area());
+  const double pixels = static_cast<double>(settings.RenderArea().area());
   const double mean_spp = static_cast<double>(result.stats.samples) / std::max(1.0, pixels);
   if (absl::Status s = TechniqueCosts(store_).Learn(result.stats.techniques, mean_spp); !s.ok()) {
     JobsLog()->warn("[job {}] frame {}: technique costs not updated: {}", job_id, frame,

@@ -383,8 +383,7 @@ std::optional<IrradianceRecord> IrradianceCacheTechnique::RecordAt(const Vec3& o
 }
 
 void IrradianceCacheTechnique::Prime(IrradianceRecords* records) {
-  const TileRect area =
-      settings_.region.value_or(TileRect{0, 0, settings_.width, settings_.height});
+  const TileRect area = settings_.RenderArea();
   IrradianceLookup covering = lookup_;
   covering.min_weight = 0.5f;
   const float time = inputs_.camera.FrameTime();
