@@ -10,10 +10,9 @@
 //
 // Usage: adaptive [--size W] [--spp N] [--ref-factor K] [--max-factor M] [--scene NAME]...
 #include <algorithm>
-#include <cmath>
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
 #include <string>
 #include <vector>
 
@@ -54,10 +53,6 @@ Error ErrorOf(const FrameImages& image, const FrameImages& ref) {
   }
   const double n = 3.0 * static_cast<double>(image.beauty.size());
   return {e.mse / n, e.rel_mse / n};
-}
-
-double LuminanceUnused(const Vec3& c) {
-  return 0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z;
 }
 
 struct Timed {

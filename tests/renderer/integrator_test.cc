@@ -559,7 +559,7 @@ TEST(RendererTest, AFrameWhosePixelsAllStopTracesItsAovsAndEndsEarly) {
   RenderSettings s;
   s.width = s.height = 16;
   s.samples_per_pixel = 64;
-  s.max_depth = 1;  // one bounce off a white ball under a uniform sky: constant per pixel?
+  s.max_depth = 1;  // one bounce off a white ball under a uniform sky
   s.noise_threshold = 0.5f;
   s.min_spp = 4;
   s.samples_per_pass = 2;
