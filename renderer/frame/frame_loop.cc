@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <span>
+#include <vector>
 
 #include <absl/strings/str_cat.h>
 #include <tbb/parallel_for.h>
@@ -45,10 +47,99 @@ void RecordWork(
   (*pi)[PiChannel::kMisses][index] += static_cast<float>(work.misses);
 }
 
-// Renders samples [first, last) of pixel (x, y) into the accumulation; with adaptive sampling,
-// a pixel that stopped renders none, and one that starts again catches up from its own count.
-// The final pass also traces the pixel-centre ray of the AOVs.
-void RenderPixel(const FrameLoopInputs& in,
+// One pixel's samples of a pass: [next, last), with adaptive sampling from the pixel's own count
+// (none for a pixel that stopped); the running sums and generator until they are written back.
+struct PixelSamples {
+  int x = 0, y = 0;
+  size_t index = 0;
+  int first = 0, next = 0, last = 0;
+  bool adaptive = false;
+  Pcg32 rng{0, 0};
+  Vec3 sum, odd_sum;
+  WorkCounters work;
+};
+
+PixelSamples BeginPixel(const FrameLoopInputs& in,
+                        int x,
+                        int y,
+                        int first,
+                        int last,
+                        const Accumulation& acc,
+                        const FrameImages& images) {
+  PixelSamples p;
+  p.x = x;
+  p.y = y;
+  p.index = static_cast<size_t>(y) * static_cast<size_t>(images.width) + static_cast<size_t>(x);
+  p.adaptive = !acc.active.empty();
+  if (p.adaptive) {
+    first = acc.active[p.index] != 0 ? acc.pixel_samples[p.index] : last;
+  }
+  p.first = p.next = first;
+  p.last = last;
+  p.rng = PixelRng(in.settings.seed, in.frame, x, y);
+  if (first > 0) {
+    p.rng.set_state(acc.rng_state[p.index]);
+  }
+  p.sum = acc.radiance_sum[p.index];
+  p.odd_sum = p.adaptive ? acc.odd_sum[p.index] : Vec3(0);
+  return p;
+}
+
+// The camera ray of the pixel's next sample (weight 0: blocked by the lens, a black sample).
+CameraRay NextCameraRay(const FrameLoopInputs& in, PixelSamples* p) {
+  const auto offset = PixelOffset(in.settings.filter, p->rng);
+  return in.camera.Generate(static_cast<float>(p->x) + offset[0],
+                            static_cast<float>(p->y) + offset[1], p->rng);
+}
+
+// Adds sample `i` (radiance `li` through a camera ray of `weight`) to the pixel's sums.
+void AddSample(const FrameLoopInputs& in, int i, Vec3 li, PixelSamples* p, TileCounters* counters) {
+  if (!IsFinite(li)) {
+    ++counters->nonfinite;
+    li = Vec3(0);
+  }
+  const float exposure = in.scene.camera.exposure;
+  li = exposure == 1 ? li : li * exposure;
+  p->sum += li;
+  if (p->adaptive && (i & 1) != 0) {
+    p->odd_sum += li;
+  }
+}
+
+// Writes the pixel's samples back into the accumulation; the final pass also traces the
+// pixel-centre ray of the AOVs. `seconds`: the time its samples took.
+void FinishPixel(const FrameLoopInputs& in,
+                 bool final_pass,
+                 double seconds,
+                 PixelSamples* p,
+                 Accumulation* acc,
+                 FrameImages* images,
+                 TileCounters* counters) {
+  if (p->first < p->last) {
+    acc->radiance_sum[p->index] = p->sum;
+    acc->rng_state[p->index] = p->rng.state();
+    if (p->adaptive) {
+      acc->odd_sum[p->index] = p->odd_sum;
+      acc->pixel_samples[p->index] = p->last;
+    }
+    counters->samples += p->last - p->first;
+  } else if (!final_pass) {
+    return;  // a pixel that stopped sampling: nothing to record
+  }
+  if (final_pass) {
+    const auto start = Clock::now();
+    in.aovs.TracePixel(p->x, p->y, images, &p->work);
+    seconds += SecondsSince(start);
+  }
+  counters->rays += p->work.rays;
+  if (in.settings.capture_performance) {
+    RecordWork(p->index, p->work, p->last - p->first, seconds, &acc->performance);
+  }
+}
+
+// Renders the pass's samples of pixel (x, y) one after another. False when cancelled (the frame
+// is then discarded: nothing of this pixel is kept).
+bool RenderPixel(const FrameLoopInputs& in,
                  int x,
                  int y,
                  int first,
@@ -58,60 +149,87 @@ void RenderPixel(const FrameLoopInputs& in,
                  FrameImages* images,
                  TileCounters* counters) {
   const auto start = Clock::now();
-  const RenderSettings& s = in.settings;
-  const size_t index =
-      static_cast<size_t>(y) * static_cast<size_t>(images->width) + static_cast<size_t>(x);
-  const bool adaptive = !acc->active.empty();
-  if (adaptive) {
-    first = acc->active[index] != 0 ? acc->pixel_samples[index] : last;
-  }
-  Pcg32 rng = PixelRng(s.seed, in.frame, x, y);
-  if (first > 0) {
-    rng.set_state(acc->rng_state[index]);
-  }
-  Vec3 sum = acc->radiance_sum[index];
-  Vec3 odd_sum = adaptive ? acc->odd_sum[index] : Vec3(0);
-  WorkCounters work;
-  const float exposure = in.scene.camera.exposure;
-  for (int i = first; i < last; ++i) {
+  PixelSamples p = BeginPixel(in, x, y, first, last, *acc, *images);
+  for (; p.next < p.last; ++p.next) {
     if (in.cancel != nullptr && in.cancel->IsCancelled()) {
-      return;  // the frame is discarded: nothing of this pixel is kept
+      return false;
     }
-    const auto offset = PixelOffset(s.filter, rng);
-    const CameraRay ray = in.camera.Generate(static_cast<float>(x) + offset[0],
-                                             static_cast<float>(y) + offset[1], rng);
-    if (ray.weight == 0) {
-      continue;  // blocked by the lens: a black sample
-    }
-    Vec3 li = in.technique.Li(ray, rng, &work) * ray.weight;
-    if (!IsFinite(li)) {
-      ++counters->nonfinite;
-      li = Vec3(0);
-    }
-    li = exposure == 1 ? li : li * exposure;
-    sum += li;
-    if (adaptive && (i & 1) != 0) {
-      odd_sum += li;
+    const CameraRay ray = NextCameraRay(in, &p);
+    if (ray.weight != 0) {
+      AddSample(in, p.next, in.technique.Li(ray, p.rng, &p.work) * ray.weight, &p, counters);
     }
   }
-  if (first < last) {
-    acc->radiance_sum[index] = sum;
-    acc->rng_state[index] = rng.state();
-    if (adaptive) {
-      acc->odd_sum[index] = odd_sum;
-      acc->pixel_samples[index] = last;
+  FinishPixel(in, final_pass, SecondsSince(start), &p, acc, images, counters);
+  return true;
+}
+
+// Pixels a technique that traces in batches gets at a time: a row or more of a tile, whose
+// camera rays Embree traces as one coherent stream.
+constexpr size_t kBatchPixels = 256;
+
+// Renders the pass's samples of `pixels` (a run of one tile) in rounds: each round takes the next
+// sample of every pixel that still needs one, and the technique traces them as one batch. Each
+// pixel draws from its own generator in the order RenderPixel would, so the image is the same.
+// The time of the rounds is shared among the pixels by the rays they traced. False when
+// cancelled.
+bool RenderBatch(const FrameLoopInputs& in,
+                 std::span<PixelSamples> pixels,
+                 bool final_pass,
+                 Accumulation* acc,
+                 FrameImages* images,
+                 TileCounters* counters) {
+  const auto start = Clock::now();
+  std::vector<CameraRay> rays;
+  std::vector<Pcg32*> rngs;
+  std::vector<WorkCounters*> work;
+  std::vector<size_t> owner;  // the pixel of each ray
+  std::vector<Vec3> radiance;
+  for (;;) {
+    if (in.cancel != nullptr && in.cancel->IsCancelled()) {
+      return false;
     }
-    counters->samples += last - first;
-  } else if (!final_pass) {
-    return;  // a pixel that stopped sampling: nothing to record
+    rays.clear();
+    rngs.clear();
+    work.clear();
+    owner.clear();
+    bool sampled = false;
+    for (size_t k = 0; k < pixels.size(); ++k) {
+      PixelSamples& p = pixels[k];
+      if (p.next >= p.last) {
+        continue;
+      }
+      sampled = true;
+      const CameraRay ray = NextCameraRay(in, &p);
+      if (ray.weight == 0) {
+        ++p.next;
+        continue;
+      }
+      rays.push_back(ray);
+      rngs.push_back(&p.rng);
+      work.push_back(&p.work);
+      owner.push_back(k);
+    }
+    if (!sampled) {
+      break;
+    }
+    radiance.resize(rays.size());
+    in.technique.LiBatch(rays, rngs, work, radiance);
+    for (size_t j = 0; j < rays.size(); ++j) {
+      PixelSamples& p = pixels[owner[j]];
+      AddSample(in, p.next++, radiance[j] * rays[j].weight, &p, counters);
+    }
   }
-  if (final_pass) {
-    in.aovs.TracePixel(x, y, images, &work);
+  const double seconds = SecondsSince(start);
+  int64_t rays_total = 0;
+  for (const PixelSamples& p : pixels) {
+    rays_total += p.work.rays;
   }
-  counters->rays += work.rays;
-  if (s.capture_performance) {
-    RecordWork(index, work, last - first, SecondsSince(start), &acc->performance);
+  for (PixelSamples& p : pixels) {
+    const double share = rays_total > 0 ? static_cast<double>(p.work.rays) / rays_total
+                                        : 1.0 / static_cast<double>(pixels.size());
+    FinishPixel(in, final_pass, seconds * share, &p, acc, images, counters);
   }
+  return true;
 }
 
 // Shared by the render threads of one pass.
@@ -139,14 +257,31 @@ void RenderTile(const FrameLoopInputs& in,
   }
   TileCounters counters;
   const int64_t cpu_start = ThreadCpuNanoseconds();
-  // Checked per pixel as well: one tile of an expensive scene can take minutes, and a
-  // cancelled frame (or a node shutting down) must stop within a second.
-  for (int y = tile.y0; y < tile.y1; ++y) {
-    for (int x = tile.x0; x < tile.x1; ++x) {
-      if (in.cancel != nullptr && in.cancel->IsCancelled()) {
-        return;
+  // Checked per pixel (per batch round) as well: one tile of an expensive scene can take
+  // minutes, and a cancelled frame (or a node shutting down) must stop within a second.
+  if (in.technique.batches()) {
+    std::vector<PixelSamples> batch;
+    for (int y = tile.y0; y < tile.y1; ++y) {
+      for (int x = tile.x0; x < tile.x1; ++x) {
+        batch.push_back(BeginPixel(in, x, y, pass->first, pass->last, *acc, *images));
+        const bool tile_end = y + 1 == tile.y1 && x + 1 == tile.x1;
+        if ((batch.size() == kBatchPixels || tile_end) &&
+            !RenderBatch(in, batch, pass->final_pass, acc, images, &counters)) {
+          return;
+        }
+        if (batch.size() == kBatchPixels) {
+          batch.clear();
+        }
       }
-      RenderPixel(in, x, y, pass->first, pass->last, pass->final_pass, acc, images, &counters);
+    }
+  } else {
+    for (int y = tile.y0; y < tile.y1; ++y) {
+      for (int x = tile.x0; x < tile.x1; ++x) {
+        if (!RenderPixel(in, x, y, pass->first, pass->last, pass->final_pass, acc, images,
+                         &counters)) {
+          return;
+        }
+      }
     }
   }
   pass->cpu_nanoseconds += ThreadCpuNanoseconds() - cpu_start;

@@ -413,35 +413,112 @@ absl::StatusOr<std::unique_ptr<EmbreeScene>> EmbreeScene::Build(
   return result;
 }
 
+namespace {
+
+void SetRay(const Vec3& origin, const Vec3& dir, float t_max, float time, RTCRay* ray) {
+  ray->org_x = origin.x;
+  ray->org_y = origin.y;
+  ray->org_z = origin.z;
+  ray->dir_x = dir.x;
+  ray->dir_y = dir.y;
+  ray->dir_z = dir.z;
+  ray->tnear = 0;
+  ray->tfar = t_max;
+  ray->time = time;
+  ray->mask = 0xFFFFFFFFu;
+  ray->id = 0;
+  ray->flags = 0;
+}
+
+void SetRayHit(const Vec3& origin, const Vec3& dir, float t_max, float time, RTCRayHit* rh) {
+  SetRay(origin, dir, t_max, time, &rh->ray);
+  rh->hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  rh->hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+}
+
+// Scratch of the batch queries, one per thread (kept between batches: no allocation per call).
+thread_local std::vector<RTCRayHit> batch_rays;
+
+}  // namespace
+
 bool EmbreeScene::Intersect(
     const Vec3& origin, const Vec3& dir, float t_max, SurfaceHit* hit, float time) const {
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
   RTCRayHit rh;
-  rh.ray.org_x = origin.x;
-  rh.ray.org_y = origin.y;
-  rh.ray.org_z = origin.z;
-  rh.ray.dir_x = dir.x;
-  rh.ray.dir_y = dir.y;
-  rh.ray.dir_z = dir.z;
-  rh.ray.tnear = 0;
-  rh.ray.tfar = t_max;
-  rh.ray.time = time;
-  rh.ray.mask = 0xFFFFFFFFu;
-  rh.ray.id = 0;
-  rh.ray.flags = 0;
-  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  SetRayHit(origin, dir, t_max, time, &rh);
   rtcIntersect1(scene_, &context, &rh);
   if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID ||
       (!direct_ && rh.hit.instID[0] == RTC_INVALID_GEOMETRY_ID)) {
     return false;
   }
-  const SceneGeometry::Part& part = geometry_->parts_[direct_ ? 0 : rh.hit.instID[0]];
-  const SceneGeometry::Shape& g = part.shapes[rh.hit.geomID];
-  const auto& tri = g.triangles[rh.hit.primID];
-  const float b1 = rh.hit.u;
-  const float b2 = rh.hit.v;
+  FillHit(rh.hit.instID[0], rh.hit.geomID, rh.hit.primID, rh.hit.u, rh.hit.v, rh.ray.tfar, time,
+          hit);
+  return true;
+}
+
+void EmbreeScene::IntersectBatch(std::span<const RayQuery> rays,
+                                 bool coherent,
+                                 std::span<SurfaceHit> hits,
+                                 std::span<uint8_t> found) const {
+  if (rays.empty()) {
+    return;
+  }
+  std::vector<RTCRayHit>& rh = batch_rays;
+  if (rh.size() < rays.size()) {
+    rh.resize(rays.size());  // grown once, never shrunk: growing zeroes
+  }
+  for (size_t k = 0; k < rays.size(); ++k) {
+    SetRayHit(rays[k].origin, rays[k].dir, rays[k].t_max, rays[k].time, &rh[k]);
+  }
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  context.flags =
+      coherent ? RTC_INTERSECT_CONTEXT_FLAG_COHERENT : RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT;
+  rtcIntersect1M(scene_, &context, rh.data(), static_cast<unsigned>(rays.size()),
+                 sizeof(RTCRayHit));
+  for (size_t k = 0; k < rays.size(); ++k) {
+    const RTCHit& h = rh[k].hit;
+    found[k] =
+        h.geomID != RTC_INVALID_GEOMETRY_ID && (direct_ || h.instID[0] != RTC_INVALID_GEOMETRY_ID);
+    if (found[k]) {
+      FillHit(h.instID[0], h.geomID, h.primID, h.u, h.v, rh[k].ray.tfar, rays[k].time, &hits[k]);
+    }
+  }
+}
+
+void EmbreeScene::OccludedBatch(std::span<const RayQuery> rays, std::span<uint8_t> occluded) const {
+  if (rays.empty()) {
+    return;
+  }
+  std::vector<RTCRayHit>& rh = batch_rays;  // only the rays are used
+  if (rh.size() < rays.size()) {
+    rh.resize(rays.size());  // grown once, never shrunk: growing zeroes
+  }
+  for (size_t k = 0; k < rays.size(); ++k) {
+    SetRay(rays[k].origin, rays[k].dir, rays[k].t_max, rays[k].time, &rh[k].ray);
+  }
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  context.flags = RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT;
+  rtcOccluded1M(scene_, &context, &rh[0].ray, static_cast<unsigned>(rays.size()),
+                sizeof(RTCRayHit));
+  for (size_t k = 0; k < rays.size(); ++k) {
+    occluded[k] = rh[k].ray.tfar < 0;
+  }
+}
+
+void EmbreeScene::FillHit(unsigned instance,
+                          unsigned geometry,
+                          unsigned primitive,
+                          float b1,
+                          float b2,
+                          float t,
+                          float time,
+                          SurfaceHit* hit) const {
+  const SceneGeometry::Part& part = geometry_->parts_[direct_ ? 0 : instance];
+  const SceneGeometry::Shape& g = part.shapes[geometry];
+  const auto& tri = g.triangles[primitive];
   const float b0 = 1 - b1 - b2;
   const Vec3& p0 = g.positions[tri[0]];
   const Vec3& p1 = g.positions[tri[1]];
@@ -479,7 +556,7 @@ bool EmbreeScene::Intersect(
     ng = normal(ng) * (mirrored_[o] ? -1.0f : 1.0f);
     ns = normal(ns);
   }
-  hit->t = rh.ray.tfar;
+  hit->t = t;
   hit->p = p;
   hit->ng = Normalize(ng);
   hit->ns = hit->ng;
@@ -515,25 +592,13 @@ bool EmbreeScene::Intersect(
   hit->object = g.object;
   hit->light = g.light;
   hit->time = time;
-  return true;
 }
 
 bool EmbreeScene::Occluded(const Vec3& origin, const Vec3& dir, float t_max, float time) const {
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
   RTCRay ray;
-  ray.org_x = origin.x;
-  ray.org_y = origin.y;
-  ray.org_z = origin.z;
-  ray.dir_x = dir.x;
-  ray.dir_y = dir.y;
-  ray.dir_z = dir.z;
-  ray.tnear = 0;
-  ray.tfar = t_max;
-  ray.time = time;
-  ray.mask = 0xFFFFFFFFu;
-  ray.id = 0;
-  ray.flags = 0;
+  SetRay(origin, dir, t_max, time, &ray);
   rtcOccluded1(scene_, &context, &ray);
   return ray.tfar < 0;
 }

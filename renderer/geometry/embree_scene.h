@@ -15,6 +15,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -176,6 +177,14 @@ class SceneGeometry {
   std::map<size_t, std::future<Refittable>> pending_;  // part index -> background rebuild
 };
 
+// One ray of a batch: origin + t * dir for t in (0, t_max), at `time` in [0, 1] over the
+// shutter interval.
+struct RayQuery {
+  Vec3 origin, dir;
+  float t_max = 0;
+  float time = 0;
+};
+
 class EmbreeScene {
  public:
   ~EmbreeScene();
@@ -198,6 +207,16 @@ class EmbreeScene {
   // True if anything blocks origin + t * dir for t in (0, t_max).
   bool Occluded(const Vec3& origin, const Vec3& dir, float t_max, float time = 0) const;
 
+  // Many rays traced together (an Embree ray stream): found[k] and hits[k] are what Intersect
+  // gives for rays[k] (hits[k] is left alone on a miss). `coherent` when the rays start close
+  // together and point alike, as a tile's camera rays do: Embree then traces them in packets.
+  void IntersectBatch(std::span<const RayQuery> rays,
+                      bool coherent,
+                      std::span<SurfaceHit> hits,
+                      std::span<uint8_t> found) const;
+  // occluded[k] is what Occluded gives for rays[k].
+  void OccludedBatch(std::span<const RayQuery> rays, std::span<uint8_t> occluded) const;
+
   // World-space transform of each object at this frame.
   const std::vector<Transform>& object_transforms() const { return transforms_; }
   // Diagonal of the world bounds, used to scale ray offsets.
@@ -205,6 +224,15 @@ class EmbreeScene {
 
  private:
   EmbreeScene() = default;
+  // The hit of Embree's (instance, geometry, primitive, barycentric u, v) at distance t.
+  void FillHit(unsigned instance,
+               unsigned geometry,
+               unsigned primitive,
+               float b1,
+               float b2,
+               float t,
+               float time,
+               SurfaceHit* hit) const;
 
   RTCSceneTy* scene_ = nullptr;  // the top level: one instance per part
   // Everything is static (one world-space part): scene_ is that part's own BVH, traced without

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 
 #include "renderer/core/sampling.h"
 #include "renderer/film/performance_image.h"
@@ -26,10 +27,77 @@ struct MediumPath {
   const Vec3& arrival;
 };
 
-// One light chosen uniformly, sampled from `hit` and tested for visibility (and attenuated by
-// the media along the shadow ray when `media` is given); with
-// kMultipleImportance weighted by the power heuristic against sampling `bsdf` (the caller then
-// adds emission found by BSDF sampling with the matching weight), else unweighted.
+// A shadow ray next-event estimation asks for, and what it adds when nothing blocks it.
+struct ShadowQuery {
+  Vec3 origin, dir;
+  float t_max = 0;
+  float time = 0;
+  Vec3 contribution;       // weighted light arriving, if unblocked
+  bool needs_test = true;  // false: visibility is already in `contribution` (media)
+};
+
+// One light chosen uniformly and sampled from `hit`: the shadow ray to test and the light it
+// brings, or nothing when the sample brings none. With kMultipleImportance the light is weighted
+// by the power heuristic against sampling `bsdf` (the caller then adds emission found by BSDF
+// sampling with the matching weight), else unweighted. Without `media`, tracing the query is
+// left to the caller (a path tracer tests many at once); with it, the media's transmittance
+// along the shadow ray is traced here and folded into the contribution (no test left to do).
+inline std::optional<ShadowQuery> PrepareDirectLight(const LightSet& lights,
+                                                     LightSampling mode,
+                                                     const Bsdf& bsdf,
+                                                     const Frame& frame,
+                                                     const Vec3& wo,
+                                                     const SurfaceHit& hit,
+                                                     bool transmissive,
+                                                     Pcg32& rng,
+                                                     WorkCounters* counters,
+                                                     const MediumPath* media = nullptr) {
+  const size_t index = lights.Select(rng.NextFloat());
+  const auto u = rng.Next2D();
+  const auto ls = lights.Sample(index, hit.p, u);
+  if (!ls || (!transmissive && Dot(ls->wi, hit.ng) <= 0)) {
+    return std::nullopt;
+  }
+  const Vec3 wi = frame.ToLocal(ls->wi);
+  const Vec3 f = bsdf.Eval(wo, wi) * std::abs(wi.z);
+  if (IsBlack(f) || IsBlack(ls->radiance)) {
+    return std::nullopt;
+  }
+  ShadowQuery q;
+  q.origin = OffsetRayOrigin(hit, ls->wi);
+  q.dir = ls->wi;
+  q.t_max = std::numeric_limits<float>::infinity();
+  q.time = hit.time;
+  if (std::isfinite(ls->distance)) {
+    // Aim from the offset origin at the sampled point and stop just short of it, so the
+    // light's own geometry never counts as an occluder.
+    const Vec3 to_light = (hit.p + ls->wi * ls->distance) - q.origin;
+    const float length = Length(to_light);
+    q.dir = to_light / length;
+    q.t_max = length * (1 - 1e-4f);
+  }
+  ++counters->rays;
+  Vec3 survived(1);
+  if (media != nullptr) {
+    survived =
+        media->media.Visibility(media->media.After(media->stack, hit, media->arrival, ls->wi),
+                                q.origin, q.dir, q.t_max, hit.time, counters);
+    if (IsBlack(survived)) {
+      return std::nullopt;
+    }
+    q.needs_test = false;
+  }
+  const float select_pdf = lights.SelectPdf();
+  const float light_pdf = select_pdf * ls->pdf;
+  const float weight = (ls->delta || mode != LightSampling::kMultipleImportance)
+                           ? 1.0f
+                           : PowerHeuristic(light_pdf, bsdf.Pdf(wo, wi));
+  const Vec3 direct = f * ls->radiance * (weight / light_pdf);
+  q.contribution = media == nullptr ? direct : direct * survived;
+  return q;
+}
+
+// PrepareDirectLight with its shadow ray traced: the light arriving.
 inline Vec3 SampleDirectLight(const LightSet& lights,
                               const EmbreeScene& geometry,
                               LightSampling mode,
@@ -41,49 +109,12 @@ inline Vec3 SampleDirectLight(const LightSet& lights,
                               Pcg32& rng,
                               WorkCounters* counters,
                               const MediumPath* media = nullptr) {
-  const size_t index = lights.Select(rng.NextFloat());
-  const auto u = rng.Next2D();
-  const auto ls = lights.Sample(index, hit.p, u);
-  if (!ls || (!transmissive && Dot(ls->wi, hit.ng) <= 0)) {
+  const std::optional<ShadowQuery> q =
+      PrepareDirectLight(lights, mode, bsdf, frame, wo, hit, transmissive, rng, counters, media);
+  if (!q || (q->needs_test && geometry.Occluded(q->origin, q->dir, q->t_max, q->time))) {
     return Vec3(0);
   }
-  const Vec3 wi = frame.ToLocal(ls->wi);
-  const Vec3 f = bsdf.Eval(wo, wi) * std::abs(wi.z);
-  if (IsBlack(f) || IsBlack(ls->radiance)) {
-    return Vec3(0);
-  }
-  const Vec3 origin = OffsetRayOrigin(hit, ls->wi);
-  Vec3 shadow_dir = ls->wi;
-  float t_max = std::numeric_limits<float>::infinity();
-  if (std::isfinite(ls->distance)) {
-    // Aim from the offset origin at the sampled point and stop just short of it, so the
-    // light's own geometry never counts as an occluder.
-    const Vec3 to_light = (hit.p + ls->wi * ls->distance) - origin;
-    const float length = Length(to_light);
-    shadow_dir = to_light / length;
-    t_max = length * (1 - 1e-4f);
-  }
-  ++counters->rays;
-  Vec3 survived(1);
-  if (media == nullptr) {
-    if (geometry.Occluded(origin, shadow_dir, t_max, hit.time)) {
-      return Vec3(0);
-    }
-  } else {
-    survived =
-        media->media.Visibility(media->media.After(media->stack, hit, media->arrival, ls->wi),
-                                origin, shadow_dir, t_max, hit.time, counters);
-    if (IsBlack(survived)) {
-      return Vec3(0);
-    }
-  }
-  const float select_pdf = lights.SelectPdf();
-  const float light_pdf = select_pdf * ls->pdf;
-  const float weight = (ls->delta || mode != LightSampling::kMultipleImportance)
-                           ? 1.0f
-                           : PowerHeuristic(light_pdf, bsdf.Pdf(wo, wi));
-  const Vec3 direct = f * ls->radiance * (weight / light_pdf);
-  return media == nullptr ? direct : direct * survived;
+  return q->contribution;
 }
 
 }  // namespace rendernode::renderer

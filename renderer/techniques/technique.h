@@ -14,6 +14,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <span>
 #include <string>
 #include <utility>
 #include <vector>
@@ -83,6 +84,19 @@ class Technique {
   // Radiance (before the camera's exposure) arriving at the camera along `ray`; `work` adds
   // what it took (rays, depth, texture traffic) for the performance image.
   virtual Vec3 Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) const = 0;
+
+  // Li of many camera rays at once: out[k] is Li(rays[k], *rngs[k], work[k]). A technique that
+  // traces rays faster together overrides it and says so with batches(); the frame loop then
+  // hands it one sample of each of a tile's pixels at a time. The estimates are the same.
+  virtual void LiBatch(std::span<const CameraRay> rays,
+                       std::span<Pcg32* const> rngs,
+                       std::span<WorkCounters* const> work,
+                       std::span<Vec3> out) const {
+    for (size_t k = 0; k < rays.size(); ++k) {
+      out[k] = Li(rays[k], *rngs[k], work[k]);
+    }
+  }
+  virtual bool batches() const { return false; }
 
   // What the technique did for the frame beyond rays (records computed, reused), as named
   // counters for the frame's statistics.

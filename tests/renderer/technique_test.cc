@@ -3,9 +3,11 @@
 // technique exactly the camera rays and pixel streams the camera model makes.
 #include "renderer/techniques/technique.h"
 
+#include <algorithm>
 #include <atomic>
 #include <string>
 
+#include <absl/strings/str_cat.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -134,6 +136,104 @@ TEST(TechniqueTest, FramesDispatchThroughTheTechniqueTheSettingsName) {
   ASSERT_TRUE(path.ok()) << path.status();
   EXPECT_EQ(calls.load(), 12 * 8 * 3);
   EXPECT_NE(path->images.beauty[4 * 12 + 6].z, centre.z);
+}
+
+// A scene that exercises every branch of a path: diffuse, smooth and rough glass, a metal, a
+// quad light seen directly and by its reflections, the sky, and with `fog` a medium.
+std::string PathScene(bool fog) {
+  return absl::StrCat(
+      R"({
+  "camera": {"position": [0, 1, 5], "look_at": [0, 0.6, 0], "fov_y": 45},
+  "materials": [
+    {"name": "white", "type": "diffuse", "base_color": [0.7, 0.7, 0.7]},
+    {"name": "glass", "type": "dielectric", "ior": 1.5},
+    {"name": "frosted", "type": "dielectric", "ior": 1.5, "roughness": 0.3},
+    {"name": "gold", "type": "conductor", "base_color": [1.0, 0.78, 0.34], "roughness": 0.2}],
+  "objects": [
+    {"name": "floor", "primitive": {"type": "plane", "size": 8}, "material": "white"},
+    {"name": "a", "primitive": {"type": "sphere", "radius": 0.5}, "material": "glass",
+     "transform": {"translate": [-1.1, 0.5, 0]}},
+    {"name": "b", "primitive": {"type": "sphere", "radius": 0.5}, "material": "frosted",
+     "transform": {"translate": [0, 0.5, 0]}},
+    {"name": "c", "primitive": {"type": "sphere", "radius": 0.5}, "material": "gold",
+     "transform": {"translate": [1.1, 0.5, 0]}}],
+  "lights": [
+    {"type": "quad", "corner": [-0.5, 2.5, -0.5], "edge_u": [1, 0, 0], "edge_v": [0, 0, 1],
+     "radiance": [8, 8, 8]},
+    {"type": "environment", "radiance": [0.2, 0.25, 0.3]}])",
+      fog ? R"(, "fog": {"sigma_a": [0.01, 0.01, 0.01], "sigma_s": [0.05, 0.05, 0.05]})" : "", "}");
+}
+
+// The path tracer without its batches: Li ray by ray, as the frame loop drives any technique.
+class OneRayAtATime final : public Technique {
+ public:
+  explicit OneRayAtATime(const FrameInputs& inputs) : path_(inputs) {}
+  Vec3 Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) const override {
+    return path_.Li(ray, rng, work);
+  }
+
+ private:
+  PathTracer path_;
+};
+
+TEST(TechniqueTest, ThePathTracersBatchesGiveTheEstimatesOfItsSingleRays) {
+  TechniqueRegistry registry;
+  ASSERT_TRUE(registry.Register(PathTracerInfo()).ok());
+  TechniqueInfo single;
+  single.name = "single";
+  single.summary = "the path tracer ray by ray (a test technique)";
+  single.media = true;
+  single.create = [](const FrameInputs& inputs) -> absl::StatusOr<std::unique_ptr<Technique>> {
+    return std::make_unique<OneRayAtATime>(inputs);
+  };
+  ASSERT_TRUE(registry.Register(single).ok());
+  Renderer renderer(RendererOptions{.threads = 2, .techniques = &registry});
+  for (const bool fog : {false, true}) {
+    for (const bool adaptive : {false, true}) {
+      SCOPED_TRACE(absl::StrCat("fog ", fog, ", adaptive ", adaptive));
+      ResourceManager resources;
+      absl::StatusOr<Scene> scene = ParseScene(PathScene(fog), "paths.json", ".", resources);
+      ASSERT_TRUE(scene.ok()) << scene.status();
+      RenderSettings settings;
+      // Tiles of 32 x 32 pixels hold four batches; the edge tiles part of one.
+      settings.width = 70;
+      settings.height = 40;
+      settings.samples_per_pixel = 6;
+      settings.max_depth = 6;
+      settings.capture_performance = true;
+      if (adaptive) {
+        settings.samples_per_pixel = 40;
+        settings.noise_threshold = 0.2f;
+        settings.min_spp = 8;
+      }
+      settings.technique = "path";
+      const absl::StatusOr<FrameResult> batched =
+          renderer.RenderFrame(*scene, 1, settings, nullptr, nullptr);
+      settings.technique = "single";
+      const absl::StatusOr<FrameResult> alone =
+          renderer.RenderFrame(*scene, 1, settings, nullptr, nullptr);
+      ASSERT_TRUE(batched.ok()) << batched.status();
+      ASSERT_TRUE(alone.ok()) << alone.status();
+      const auto& a = batched->images.beauty;
+      const auto& b = alone->images.beauty;
+      ASSERT_EQ(a.size(), b.size());
+      size_t lit = 0;
+      for (size_t i = 0; i < a.size(); ++i) {
+        ASSERT_EQ(a[i].x, b[i].x) << "pixel " << i;
+        ASSERT_EQ(a[i].y, b[i].y) << "pixel " << i;
+        ASSERT_EQ(a[i].z, b[i].z) << "pixel " << i;
+        lit += a[i].x > 0 ? 1 : 0;
+      }
+      EXPECT_GT(lit, a.size() / 2);
+      for (const PiChannel c : {PiChannel::kRays, PiChannel::kSamples, PiChannel::kMaxDepth}) {
+        EXPECT_EQ(batched->performance[c], alone->performance[c]) << static_cast<int>(c);
+      }
+      // The batches' time is shared among their pixels: every pixel that traced gets some.
+      const std::vector<float>& time = batched->performance[PiChannel::kTime];
+      EXPECT_EQ(std::count_if(time.begin(), time.end(), [](float t) { return t > 0; }),
+                static_cast<ptrdiff_t>(time.size()));
+    }
+  }
 }
 
 }  // namespace

@@ -3,10 +3,10 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #include "renderer/core/sampling.h"
 #include "renderer/materials/surface_shading.h"
-#include "renderer/techniques/direct_light.h"
 
 namespace rendernode::renderer {
 namespace {
@@ -123,6 +123,156 @@ Vec3 PathTracer::Reflected(const Vec3& origin,
   return Trace(origin, dir, time, stack, max_depth, false, first_hit_distance, rng, counters);
 }
 
+PathTracer::PathState PathTracer::Start(const Vec3& origin,
+                                        const Vec3& dir,
+                                        float time,
+                                        const MediumStack& stack,
+                                        int max_depth,
+                                        bool first_emission,
+                                        float* first_hit_distance) const {
+  PathState path;
+  path.stack = stack;
+  path.max_depth = max_depth;
+  path.o = origin;
+  path.d = dir;
+  path.time = time;
+  path.prev_p = origin;
+  path.emission_scale = first_emission ? 1.0f : 0.0f;
+  path.first_hit_distance = first_hit_distance;
+  return path;
+}
+
+float PathTracer::HitWeight(const PathState& path, float light_pdf) const {
+  const LightSampling mode = settings_.light_sampling;
+  if (path.specular || mode == LightSampling::kBsdfOnly) {
+    return path.emission_scale;
+  }
+  return path.emission_scale *
+         (mode == LightSampling::kLightOnly ? 0.0f : PowerHeuristic(path.prev_pdf, light_pdf));
+}
+
+void PathTracer::Advance(
+    PathState& s, bool found, SurfaceHit& hit, Pcg32& rng, WorkCounters* counters) const {
+  const LightSampling mode = settings_.light_sampling;
+  if (s.bounces == 0 && s.crossings == 0 && s.first_hit_distance != nullptr) {
+    *s.first_hit_distance = found ? hit.t : kInfinity;
+  }
+  if (const SceneMedia::Stretch stretch =
+          media_.StretchOf(s.stack, s.o, s.d, found ? hit.t : kInfinity);
+      stretch.medium != nullptr) {
+    const HomogeneousMedium& fog = *stretch.medium;
+    if (s.bounces < s.max_depth) {
+      s.radiance +=
+          s.beta * InScatter(s.o, s.d, fog, stretch.t0, stretch.t1, s.stack, s.time, rng, counters);
+    }
+    if (const std::optional<float> t =
+            FreeFlight(fog, stretch.t0, stretch.t1, rng.NextFloat(), &s.beta)) {
+      if (s.bounces >= s.max_depth) {
+        s.done = true;
+        return;
+      }
+      s.o = s.o + s.d * *t;
+      s.prev_p = s.o;
+      s.d = SampleHenyeyGreenstein(s.d, fog.medium.g, rng.Next2D());
+      s.specular = false;
+      s.emission_scale = 0;  // what this direction reaches directly, InScatter has counted
+      s.done = !Survives(s.bounces + 1, settings_.rr_start_depth, s.eta_scale, &s.beta, rng);
+      ++s.bounces;
+      return;
+    }
+  }
+  if (!found) {
+    ++counters->misses;
+    if (const Light* env = lights_.environment()) {
+      const float w = HitWeight(s, lights_.SelectPdf() * EnvironmentPdf(*env, s.d));
+      s.radiance += s.beta * EnvironmentRadiance(*env, s.d) * w;
+    }
+    s.done = true;
+    return;
+  }
+  if (hit.light >= 0) {
+    const Light& light = scene_.lights[static_cast<size_t>(hit.light)];
+    const Vec3 le = QuadEmission(light, s.d);
+    if (!IsBlack(le)) {
+      s.radiance +=
+          s.beta * le * HitWeight(s, lights_.SelectPdf() * QuadLightPdf(light, s.prev_p, hit.p));
+    }
+    s.done = true;  // emitters absorb: they have no BSDF
+    return;
+  }
+  if (media_.IsInterface(hit.object)) {
+    // An invisible boundary: the path goes on along d, into or out of the object's medium;
+    // not a bounce.
+    if (++s.crossings > SceneMedia::kMaxCrossings) {
+      s.done = true;
+      return;
+    }
+    s.stack.Cross(hit.object);
+    s.path_length += hit.t;
+    s.o = OffsetRayOrigin(hit, s.d);
+    return;
+  }
+  const Material& material =
+      scene_
+          .materials[static_cast<size_t>(scene_.objects[static_cast<size_t>(hit.object)].material)];
+  s.path_length += hit.t;
+  const SurfaceShading shading =
+      ShadeSurface(scene_, material, hit, s.d, s.path_length * pixel_spread_, counters);
+  if (!IsBlack(shading.emission) && Dot(hit.ng, s.d) < 0) {
+    // Emission that varies over a shade-tree surface: found by BSDF sampling only.
+    s.radiance += s.beta * shading.emission * HitWeight(s, 0);
+  }
+  if (!IsBlack(material.emission) && Dot(hit.ng, s.d) < 0) {
+    // A mesh light seen from its front: MIS against next-event estimation of its triangles.
+    const int light = lights_.MeshLightOf(hit.object);
+    const float pdf =
+        light >= 0 ? lights_.SelectPdf() * lights_.MeshPdf(light, s.prev_p, hit.p, hit.ng) : 0;
+    s.radiance += s.beta * material.emission * HitWeight(s, pdf);
+  }
+  if (s.bounces >= s.max_depth) {
+    s.done = true;
+    return;
+  }
+  const bool transmissive = OrientForShading(material, shading, s.d, &hit);
+  const Frame frame = Frame::FromNormal(hit.ns);
+  const Vec3 wo = frame.ToLocal(-s.d);
+  const AnyBsdf any_bsdf = MakeBsdf(material, shading);
+  const Bsdf& bsdf = any_bsdf.get();
+  if (mode != LightSampling::kBsdfOnly && !bsdf.IsDelta() && !lights_.empty()) {
+    const MediumPath path{media_, s.stack, s.d};
+    s.shadow = PrepareDirectLight(lights_, mode, bsdf, frame, wo, hit, transmissive, rng, counters,
+                                  media_.empty() ? nullptr : &path);
+    if (s.shadow) {
+      s.shadow->contribution = s.beta * s.shadow->contribution;
+    }
+  }
+  const float u_lobe = rng.NextFloat();
+  const auto sample = bsdf.Sample(wo, u_lobe, rng.Next2D());
+  if (!sample || sample->pdf == 0 || IsBlack(sample->f)) {
+    s.done = true;
+    return;
+  }
+  const Vec3 wi = frame.ToWorld(sample->wi);
+  if (!transmissive && Dot(wi, hit.ng) <= 0) {
+    s.done = true;  // the shading normal would let light leak through the geometric surface
+    return;
+  }
+  s.beta *= sample->f * (std::abs(sample->wi.z) / sample->pdf);
+  s.eta_scale *= sample->eta * sample->eta;
+  s.specular = sample->delta;
+  s.prev_pdf = sample->pdf;
+  s.prev_p = hit.p;
+  if (!Survives(s.bounces + 1, settings_.rr_start_depth, s.eta_scale, &s.beta, rng)) {
+    s.done = true;
+    return;
+  }
+  s.stack = media_.After(s.stack, hit, s.d, wi);
+  s.o = OffsetRayOrigin(hit, wi);
+  s.d = wi;
+  s.emission_scale = 1;
+  ++s.bounces;
+}
+
 Vec3 PathTracer::Trace(const Vec3& origin,
                        const Vec3& dir,
                        float time,
@@ -132,142 +282,104 @@ Vec3 PathTracer::Trace(const Vec3& origin,
                        float* first_hit_distance,
                        Pcg32& rng,
                        WorkCounters* counters) const {
-  const LightSampling mode = settings_.light_sampling;
-  MediumStack stack = start;  // the interiors the path is in
-  int crossings = 0;          // interface surfaces stepped through
-  Vec3 radiance(0);
-  Vec3 beta(1);
-  Vec3 o = origin;
-  Vec3 d = dir;
-  bool specular = true;  // the camera ray counts as specular: emission is never MIS-weighted
-  float prev_pdf = 0;
-  Vec3 prev_p = origin;
-  float path_length = 0;  // camera to the current vertex, for the texture footprint
-  // Weight of emission reached by BSDF sampling; `light_pdf` is the density with which
-  // next-event estimation at the previous vertex would have produced the same direction.
-  // 0 while at the first vertex when its emission (and the sky behind it) is not wanted.
-  float emission_scale = first_emission ? 1.0f : 0.0f;
-  float eta_scale = 1;  // the eta^2 of the refractions crossed (Survives)
-  auto hit_weight = [&](float light_pdf) {
-    if (specular || mode == LightSampling::kBsdfOnly) {
-      return emission_scale;
-    }
-    return emission_scale *
-           (mode == LightSampling::kLightOnly ? 0.0f : PowerHeuristic(prev_pdf, light_pdf));
-  };
-  for (int bounces = 0;; ++bounces) {
+  PathState path = Start(origin, dir, time, start, max_depth, first_emission, first_hit_distance);
+  while (!path.done) {
     ++counters->rays;
-    counters->max_depth = std::max(counters->max_depth, bounces);
+    counters->max_depth = std::max(counters->max_depth, path.bounces);
     SurfaceHit hit;
-    const bool found = geometry_.Intersect(o, d, kInfinity, &hit, time);
-    if (bounces == 0 && crossings == 0 && first_hit_distance != nullptr) {
-      *first_hit_distance = found ? hit.t : kInfinity;
-    }
-    if (const SceneMedia::Stretch stretch =
-            media_.StretchOf(stack, o, d, found ? hit.t : kInfinity);
-        stretch.medium != nullptr) {
-      const HomogeneousMedium& fog = *stretch.medium;
-      if (bounces < max_depth) {
-        radiance += beta * InScatter(o, d, fog, stretch.t0, stretch.t1, stack, time, rng, counters);
+    const bool found = geometry_.Intersect(path.o, path.d, kInfinity, &hit, path.time);
+    Advance(path, found, hit, rng, counters);
+    if (path.shadow) {
+      const ShadowQuery& q = *path.shadow;
+      if (!q.needs_test || !geometry_.Occluded(q.origin, q.dir, q.t_max, q.time)) {
+        path.radiance += q.contribution;
       }
-      if (const std::optional<float> s =
-              FreeFlight(fog, stretch.t0, stretch.t1, rng.NextFloat(), &beta)) {
-        if (bounces >= max_depth) {
-          break;
-        }
-        o = o + d * *s;
-        prev_p = o;
-        d = SampleHenyeyGreenstein(d, fog.medium.g, rng.Next2D());
-        specular = false;
-        emission_scale = 0;  // what this direction reaches directly, InScatter has counted
-        if (!Survives(bounces + 1, settings_.rr_start_depth, eta_scale, &beta, rng)) {
-          break;
-        }
+      path.shadow.reset();
+    }
+  }
+  return path.radiance;
+}
+
+namespace {
+
+// What LiBatch keeps between bounces, one per thread (no allocation per batch).
+template <typename Path>
+struct BatchScratch {
+  std::vector<Path> paths;
+  std::vector<size_t> active;  // paths still going, by index into the batch
+  std::vector<RayQuery> rays;
+  std::vector<SurfaceHit> hits;
+  std::vector<uint8_t> found;
+  std::vector<size_t> shadowed;  // paths whose shadow ray is being traced
+  std::vector<RayQuery> shadow_rays;
+  std::vector<uint8_t> occluded;
+};
+}  // namespace
+
+void PathTracer::LiBatch(std::span<const CameraRay> camera_rays,
+                         std::span<Pcg32* const> rngs,
+                         std::span<WorkCounters* const> work,
+                         std::span<Vec3> out) const {
+  thread_local BatchScratch<PathState> b;
+  std::vector<PathState>& paths = b.paths;
+  paths.clear();
+  b.active.clear();
+  for (size_t k = 0; k < camera_rays.size(); ++k) {
+    const CameraRay& ray = camera_rays[k];
+    paths.push_back(
+        Start(ray.origin, ray.dir, ray.time, camera_stack_, settings_.max_depth, true, nullptr));
+    b.active.push_back(k);
+  }
+  for (bool camera = true; !b.active.empty(); camera = false) {
+    b.rays.clear();
+    for (const size_t k : b.active) {
+      PathState& path = paths[k];
+      ++work[k]->rays;
+      work[k]->max_depth = std::max(work[k]->max_depth, path.bounces);
+      b.rays.push_back(RayQuery{path.o, path.d, kInfinity, path.time});
+    }
+    // Grown once, never shrunk: a SurfaceHit is large, and growing value-initialises.
+    const size_t n = b.rays.size();
+    if (b.hits.size() < n) {
+      b.hits.resize(n);
+      b.found.resize(n);
+    }
+    geometry_.IntersectBatch(b.rays, camera, std::span(b.hits).first(n),
+                             std::span(b.found).first(n));
+    b.shadowed.clear();
+    b.shadow_rays.clear();
+    for (size_t i = 0; i < b.active.size(); ++i) {
+      const size_t k = b.active[i];
+      PathState& path = paths[k];
+      Advance(path, b.found[i] != 0, b.hits[i], *rngs[k], work[k]);
+      if (!path.shadow) {
         continue;
       }
-    }
-    if (!found) {
-      ++counters->misses;
-      if (const Light* env = lights_.environment()) {
-        const float w = hit_weight(lights_.SelectPdf() * EnvironmentPdf(*env, d));
-        radiance += beta * EnvironmentRadiance(*env, d) * w;
+      if (path.shadow->needs_test) {
+        b.shadowed.push_back(k);
+        b.shadow_rays.push_back(
+            RayQuery{path.shadow->origin, path.shadow->dir, path.shadow->t_max, path.shadow->time});
+      } else {
+        path.radiance += path.shadow->contribution;
+        path.shadow.reset();
       }
-      break;
     }
-    if (hit.light >= 0) {
-      const Light& light = scene_.lights[static_cast<size_t>(hit.light)];
-      const Vec3 le = QuadEmission(light, d);
-      if (!IsBlack(le)) {
-        radiance +=
-            beta * le * hit_weight(lights_.SelectPdf() * QuadLightPdf(light, prev_p, hit.p));
+    if (b.occluded.size() < b.shadow_rays.size()) {
+      b.occluded.resize(b.shadow_rays.size());
+    }
+    geometry_.OccludedBatch(b.shadow_rays, std::span(b.occluded).first(b.shadow_rays.size()));
+    for (size_t i = 0; i < b.shadowed.size(); ++i) {
+      PathState& path = paths[b.shadowed[i]];
+      if (b.occluded[i] == 0) {
+        path.radiance += path.shadow->contribution;
       }
-      break;  // emitters absorb: they have no BSDF
+      path.shadow.reset();
     }
-    if (media_.IsInterface(hit.object)) {
-      // An invisible boundary: the path goes on along d, into or out of the object's medium;
-      // not a bounce.
-      if (++crossings > SceneMedia::kMaxCrossings) {
-        break;
-      }
-      stack.Cross(hit.object);
-      path_length += hit.t;
-      o = OffsetRayOrigin(hit, d);
-      --bounces;
-      continue;
-    }
-    const Material& material = scene_.materials[static_cast<size_t>(
-        scene_.objects[static_cast<size_t>(hit.object)].material)];
-    path_length += hit.t;
-    const SurfaceShading shading =
-        ShadeSurface(scene_, material, hit, d, path_length * pixel_spread_, counters);
-    if (!IsBlack(shading.emission) && Dot(hit.ng, d) < 0) {
-      // Emission that varies over a shade-tree surface: found by BSDF sampling only.
-      radiance += beta * shading.emission * hit_weight(0);
-    }
-    if (!IsBlack(material.emission) && Dot(hit.ng, d) < 0) {
-      // A mesh light seen from its front: MIS against next-event estimation of its triangles.
-      const int light = lights_.MeshLightOf(hit.object);
-      const float pdf =
-          light >= 0 ? lights_.SelectPdf() * lights_.MeshPdf(light, prev_p, hit.p, hit.ng) : 0;
-      radiance += beta * material.emission * hit_weight(pdf);
-    }
-    if (bounces >= max_depth) {
-      break;
-    }
-    const bool transmissive = OrientForShading(material, shading, d, &hit);
-    const Frame frame = Frame::FromNormal(hit.ns);
-    const Vec3 wo = frame.ToLocal(-d);
-    const AnyBsdf any_bsdf = MakeBsdf(material, shading);
-    const Bsdf& bsdf = any_bsdf.get();
-    if (mode != LightSampling::kBsdfOnly && !bsdf.IsDelta() && !lights_.empty()) {
-      const MediumPath path{media_, stack, d};
-      radiance +=
-          beta * SampleDirectLight(lights_, geometry_, mode, bsdf, frame, wo, hit, transmissive,
-                                   rng, counters, media_.empty() ? nullptr : &path);
-    }
-    const float u_lobe = rng.NextFloat();
-    const auto sample = bsdf.Sample(wo, u_lobe, rng.Next2D());
-    if (!sample || sample->pdf == 0 || IsBlack(sample->f)) {
-      break;
-    }
-    const Vec3 wi = frame.ToWorld(sample->wi);
-    if (!transmissive && Dot(wi, hit.ng) <= 0) {
-      break;  // the shading normal would let light leak through the geometric surface
-    }
-    beta *= sample->f * (std::abs(sample->wi.z) / sample->pdf);
-    eta_scale *= sample->eta * sample->eta;
-    specular = sample->delta;
-    prev_pdf = sample->pdf;
-    prev_p = hit.p;
-    if (!Survives(bounces + 1, settings_.rr_start_depth, eta_scale, &beta, rng)) {
-      break;
-    }
-    stack = media_.After(stack, hit, d, wi);
-    o = OffsetRayOrigin(hit, wi);
-    d = wi;
-    emission_scale = 1;
+    std::erase_if(b.active, [&](size_t k) { return paths[k].done; });
   }
-  return radiance;
+  for (size_t k = 0; k < paths.size(); ++k) {
+    out[k] = paths[k].radiance;
+  }
 }
 
 TechniqueInfo PathTracerInfo() {

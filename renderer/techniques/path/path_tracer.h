@@ -21,6 +21,11 @@
 // Emission is found three ways: quad and environment lights (MIS-weighted against next-event
 // estimation), mesh lights (an emitting material: MIS against sampling its triangles by area),
 // and varying shade-tree emission (BSDF sampling only). Opaque surfaces are two-sided.
+//
+// Camera samples come in batches (LiBatch): the paths of a batch advance together, a bounce at a
+// time, their rays and shadow rays traced as Embree ray streams (the camera rays as a coherent
+// one, which Embree traces in packets). Each path draws from its own generator in the same order
+// as alone, so a batch gives exactly the estimates Li gives ray by ray.
 #ifndef RENDERNODE_RENDERER_TECHNIQUES_PATH_PATH_TRACER_H_
 #define RENDERNODE_RENDERER_TECHNIQUES_PATH_PATH_TRACER_H_
 
@@ -29,6 +34,7 @@
 #include "renderer/geometry/embree_scene.h"
 #include "renderer/lights/light_set.h"
 #include "renderer/materials/bsdf.h"
+#include "renderer/techniques/direct_light.h"
 #include "renderer/techniques/media.h"
 #include "renderer/techniques/technique.h"
 #include "renderer/techniques/technique_registry.h"
@@ -40,6 +46,11 @@ class PathTracer final : public Technique {
   explicit PathTracer(const FrameInputs& inputs);
 
   Vec3 Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) const override;
+  void LiBatch(std::span<const CameraRay> rays,
+               std::span<Pcg32* const> rngs,
+               std::span<WorkCounters* const> work,
+               std::span<Vec3> out) const override;
+  bool batches() const override { return true; }
 
   // Radiance arriving at `origin` along `dir` for a path starting in the interiors `stack`,
   // as Li (emission and the sky included).
@@ -81,6 +92,43 @@ class PathTracer final : public Technique {
   const MediumStack& camera_stack() const { return camera_stack_; }
 
  private:
+  // One path in flight: its next ray, what it carries, and the shadow ray its last vertex asks
+  // for (traced by the caller before the path goes on).
+  struct PathState {
+    MediumStack stack;  // the interiors the path is in
+    int crossings = 0;  // interface surfaces stepped through
+    int bounces = 0;
+    int max_depth = 0;
+    Vec3 radiance{0};
+    Vec3 beta{1};
+    Vec3 o, d;  // the next ray
+    float time = 0;
+    bool specular = true;  // the camera ray counts as specular: emission is never MIS-weighted
+    float prev_pdf = 0;
+    Vec3 prev_p;
+    float path_length = 0;  // camera to the current vertex, for the texture footprint
+    // Weight of emission reached by BSDF sampling; 0 while at the first vertex when its emission
+    // (and the sky behind it) is not wanted.
+    float emission_scale = 1;
+    float eta_scale = 1;  // the eta^2 of the refractions crossed (Russian roulette)
+    float* first_hit_distance = nullptr;
+    bool done = false;
+    std::optional<ShadowQuery> shadow;  // next-event estimation's, weighted by the throughput
+  };
+  PathState Start(const Vec3& origin,
+                  const Vec3& dir,
+                  float time,
+                  const MediumStack& stack,
+                  int max_depth,
+                  bool first_emission,
+                  float* first_hit_distance) const;
+  // Moves `path` past what its ray found (`hit` when `found`): adds the light seen there and
+  // either ends the path or sets its next ray, leaving next-event estimation's shadow ray in
+  // path.shadow.
+  void Advance(PathState& path, bool found, SurfaceHit& hit, Pcg32& rng, WorkCounters* work) const;
+  // MIS weight of emission the path's last BSDF sample reached, which next-event estimation
+  // would have found with density `light_pdf`.
+  float HitWeight(const PathState& path, float light_pdf) const;
   Vec3 Trace(const Vec3& origin,
              const Vec3& dir,
              float time,
