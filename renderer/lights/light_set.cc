@@ -12,8 +12,12 @@ LightSet::LightSet(const Scene& scene, const std::vector<Transform>& object_to_w
     : scene_(scene) {
   light_of_object_.assign(scene.objects.size(), -1);
   emitter_of_light_.assign(scene.lights.size(), -1);
+  quads_.resize(scene.lights.size());
   for (size_t i = 0; i < scene.lights.size(); ++i) {
     const Light& light = scene.lights[i];
+    if (light.type == LightType::kQuad) {
+      quads_[i] = QuadShapeOf(light);
+    }
     if (light.type == LightType::kEnvironment) {
       environment_ = static_cast<int>(i);
     }

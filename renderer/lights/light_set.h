@@ -46,7 +46,18 @@ class LightSet {
     if (light.type == LightType::kMesh) {
       return SampleMesh(emitters_[static_cast<size_t>(emitter_of_light_[index])], p, u);
     }
+    if (light.type == LightType::kQuad) {
+      return SampleQuadLight(light, quads_[index], p, u);
+    }
     return SampleLight(light, p, u);
+  }
+  // Quad light `index`: the solid-angle pdf with which Sample from `p` reaches its point `q`,
+  // and the radiance it emits towards -ray_dir.
+  float QuadPdf(size_t index, const Vec3& p, const Vec3& q) const {
+    return QuadLightPdf(quads_[index], p, q);
+  }
+  Vec3 QuadEmission(size_t index, const Vec3& ray_dir) const {
+    return renderer::QuadEmission(scene_.lights[index], quads_[index], ray_dir);
   }
 
   // Samples a ray leaving light `index`. Lights at infinity (directional, environment) start
@@ -97,6 +108,7 @@ class LightSet {
   std::vector<MeshEmitter> emitters_;
   std::vector<int> emitter_of_light_;  // index into emitters_, or -1
   std::vector<int> light_of_object_;   // the mesh light of an emitting object, or -1
+  std::vector<QuadShape> quads_;       // by light (set for quad lights)
 };
 
 }  // namespace rendernode::renderer

@@ -9,27 +9,52 @@
 namespace rendernode::renderer {
 namespace {
 
-Vec3 QuadNormal(const Light& light) {
-  return Normalize(Cross(light.edge_u, light.edge_v));
-}
-float QuadArea(const Light& light) {
-  return Length(Cross(light.edge_u, light.edge_v));
+// The pdf of a quad's point seen from `p` along unit `wi` at squared distance `dist2`.
+float QuadPdfAlong(const QuadShape& shape, const Vec3& wi, float dist2) {
+  const float cos_l = -Dot(wi, shape.normal);
+  if (cos_l <= 0 || dist2 == 0) {
+    return 0;
+  }
+  return dist2 / (cos_l * shape.area);
 }
 
 }  // namespace
 
+QuadShape QuadShapeOf(const Light& light) {
+  const Vec3 c = Cross(light.edge_u, light.edge_v);
+  return QuadShape{Normalize(c), Length(c)};
+}
+
 Vec3 QuadEmission(const Light& light, const Vec3& ray_dir) {
-  return Dot(ray_dir, QuadNormal(light)) < 0 ? light.radiance : Vec3(0);
+  return QuadEmission(light, QuadShapeOf(light), ray_dir);
+}
+
+float QuadLightPdf(const QuadShape& shape, const Vec3& p, const Vec3& hit_point) {
+  const Vec3 d = hit_point - p;
+  return QuadPdfAlong(shape, Normalize(d), Dot(d, d));
 }
 
 float QuadLightPdf(const Light& light, const Vec3& p, const Vec3& hit_point) {
-  const Vec3 d = hit_point - p;
+  return QuadLightPdf(QuadShapeOf(light), p, hit_point);
+}
+
+std::optional<LightSample> SampleQuadLight(const Light& light,
+                                           const QuadShape& shape,
+                                           const Vec3& p,
+                                           std::array<float, 2> u) {
+  const Vec3 q = light.corner + light.edge_u * u[0] + light.edge_v * u[1];
+  const Vec3 d = q - p;
   const float dist2 = Dot(d, d);
-  const float cos_l = -Dot(Normalize(d), QuadNormal(light));
-  if (cos_l <= 0 || dist2 == 0) {
-    return 0;
+  if (dist2 == 0) {
+    return std::nullopt;
   }
-  return dist2 / (cos_l * QuadArea(light));
+  const float dist = std::sqrt(dist2);
+  const Vec3 wi = d / dist;
+  const float pdf = QuadPdfAlong(shape, wi, dist2);
+  if (pdf == 0) {
+    return std::nullopt;
+  }
+  return LightSample{wi, dist, light.radiance, pdf, false};
 }
 
 std::optional<LightSample> SampleLight(const Light& light, const Vec3& p, std::array<float, 2> u) {
@@ -56,19 +81,8 @@ std::optional<LightSample> SampleLight(const Light& light, const Vec3& p, std::a
       }
       return LightSample{d / dist, dist, li, 1, true};
     }
-    case LightType::kQuad: {
-      const Vec3 q = light.corner + light.edge_u * u[0] + light.edge_v * u[1];
-      Vec3 wi;
-      float dist = 0;
-      if (!DirectionTo(p, q, &wi, &dist)) {
-        return std::nullopt;
-      }
-      const float pdf = QuadLightPdf(light, p, q);
-      if (pdf == 0) {
-        return std::nullopt;
-      }
-      return LightSample{wi, dist, light.radiance, pdf, false};
-    }
+    case LightType::kQuad:
+      return SampleQuadLight(light, QuadShapeOf(light), p, u);
     case LightType::kMesh:
       return std::nullopt;  // sampled by the path tracer, which has the frame's triangles
     case LightType::kDirectional:

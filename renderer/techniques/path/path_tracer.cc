@@ -191,11 +191,11 @@ void PathTracer::Advance(
     return;
   }
   if (hit.light >= 0) {
-    const Light& light = scene_.lights[static_cast<size_t>(hit.light)];
-    const Vec3 le = QuadEmission(light, s.d);
+    const auto light = static_cast<size_t>(hit.light);
+    const Vec3 le = lights_.QuadEmission(light, s.d);
     if (!IsBlack(le)) {
       s.radiance +=
-          s.beta * le * HitWeight(s, lights_.SelectPdf() * QuadLightPdf(light, s.prev_p, hit.p));
+          s.beta * le * HitWeight(s, lights_.SelectPdf() * lights_.QuadPdf(light, s.prev_p, hit.p));
     }
     s.done = true;  // emitters absorb: they have no BSDF
     return;
