@@ -26,7 +26,7 @@ rendernode_add_test(renderer_tests
           renderer/spectrum_test.cc renderer/environment_map_test.cc
           renderer/mesh_light_test.cc renderer/realistic_lens_test.cc
           renderer/hostile_input_test.cc renderer/technique_test.cc renderer/techniques_test.cc
-          renderer/media_test.cc renderer/adaptive_sampling_test.cc
+          renderer/media_test.cc renderer/adaptive_sampling_test.cc renderer/lights_test.cc
   LIBS rendernode::renderer GTest::gmock OpenImageIO::OpenImageIO nlohmann_json::nlohmann_json
        ZLIB::ZLIB absl::strings)
 

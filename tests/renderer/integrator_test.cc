@@ -174,7 +174,7 @@ TEST_P(AreaLightTest, QuadLightIrradianceIsAnalytic) {
   s.width = s.height = 24;
   s.max_depth = 1;
   s.light_sampling = GetParam();
-  s.samples_per_pixel = GetParam() == LightSampling::kMultipleImportance ? 256 : 2048;
+  s.samples_per_pixel = GetParam() == LightSampling::kBsdfOnly ? 2048 : 256;
   const FrameResult r = MustRender(scene, s);
   // The expected image mean over the central window, from the pixel-centre hit points of the
   // depth AOV (the analytic field is smooth, so the centre stands for the pixel).
@@ -197,10 +197,11 @@ TEST_P(AreaLightTest, QuadLightIrradianceIsAnalytic) {
   EXPECT_NEAR(got / n, expected / n, 0.015 * expected / n);
 }
 
-INSTANTIATE_TEST_SUITE_P(BothEstimators,
+INSTANTIATE_TEST_SUITE_P(Estimators,
                          AreaLightTest,
                          ::testing::Values(LightSampling::kMultipleImportance,
-                                           LightSampling::kBsdfOnly));
+                                           LightSampling::kBsdfOnly,
+                                           LightSampling::kLightOnly));
 
 TEST(IntegratorTest, CornellBoxAgreesWithAnIndependentEstimator) {
   // MIS with next-event estimation and pure BSDF sampling are different estimators of the same
