@@ -91,7 +91,7 @@ struct RenderSettings {
   int tile_size = 32;
   int frame_start = 1;
   int frame_end = 1;
-  int rr_start_depth = 3;           // Russian roulette starts after this many bounces
+  int rr_start_depth = 3;           // Russian roulette starts after this many (non-delta) bounces
   bool capture_performance = true;  // record the performance image
   Subdivision subdivision = Subdivision::kFixed;
   TileOrder tile_order = TileOrder::kScan;

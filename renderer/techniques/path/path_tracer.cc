@@ -13,13 +13,14 @@ namespace {
 
 constexpr float kInfinity = std::numeric_limits<float>::infinity();
 
-// Russian roulette past `rr_start_depth`: false when the path ends, else `beta` reweighted.
+// Russian roulette once a path has scattered `scatterings` times (delta bounces not counted)
+// and that is at least `rr_start_depth`: false when the path ends, else `beta` reweighted.
 // It plays on the throughput with the 1/eta^2 of refractions taken out (`eta_scale`, the product
 // of the eta^2 crossed): radiance entering glass is compressed, not absorbed, and a path inside a
 // glass ball carrying it is no weaker than one outside. Paths at or above unit throughput always
 // go on (max_depth bounds them).
-bool Survives(int next_bounce, int rr_start_depth, float eta_scale, Vec3* beta, Pcg32& rng) {
-  if (next_bounce < rr_start_depth) {
+bool Survives(int scatterings, int rr_start_depth, float eta_scale, Vec3* beta, Pcg32& rng) {
+  if (scatterings < rr_start_depth) {
     return true;
   }
   const float survival = MaxComponent(*beta) * eta_scale;
@@ -176,7 +177,7 @@ void PathTracer::Advance(
       s.d = SampleHenyeyGreenstein(s.d, fog.medium.g, rng.Next2D());
       s.specular = false;
       s.emission_scale = 0;  // what this direction reaches directly, InScatter has counted
-      s.done = !Survives(s.bounces + 1, settings_.rr_start_depth, s.eta_scale, &s.beta, rng);
+      s.done = !Survives(++s.scatterings, settings_.rr_start_depth, s.eta_scale, &s.beta, rng);
       ++s.bounces;
       return;
     }
@@ -262,7 +263,8 @@ void PathTracer::Advance(
   s.specular = sample->delta;
   s.prev_pdf = sample->pdf;
   s.prev_p = hit.p;
-  if (!Survives(s.bounces + 1, settings_.rr_start_depth, s.eta_scale, &s.beta, rng)) {
+  s.scatterings += sample->delta ? 0 : 1;
+  if (!Survives(s.scatterings, settings_.rr_start_depth, s.eta_scale, &s.beta, rng)) {
     s.done = true;
     return;
   }

@@ -4,7 +4,9 @@
 // surface the direct light is estimated by next-event estimation (one light, chosen
 // uniformly) combined with BSDF sampling by multiple importance sampling (power heuristic),
 // and the path continues by sampling the BSDF. Russian roulette ends paths after
-// `rr_start_depth` bounces with survival min(1, max(beta) x eta_scale), where eta_scale takes
+// `rr_start_depth` scattering bounces (mirror and smooth-glass bounces do not count: a path seen
+// through a glass object is as long past it as one seen directly) with survival
+// min(1, max(beta) x eta_scale), where eta_scale takes
 // the 1/eta^2 of every refraction back out of the throughput, unbiased by reweighting;
 // `max_depth` bounds the path length, which is the estimator's only truncation. Settings used:
 // max_depth, rr_start_depth, light_sampling (kMultipleImportance; kBsdfOnly and kLightOnly are
@@ -98,6 +100,7 @@ class PathTracer final : public Technique {
     MediumStack stack;  // the interiors the path is in
     int crossings = 0;  // interface surfaces stepped through
     int bounces = 0;
+    int scatterings = 0;  // bounces that were not delta (mirror, smooth glass): the roulette's
     int max_depth = 0;
     Vec3 radiance{0};
     Vec3 beta{1};
