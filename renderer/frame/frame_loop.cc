@@ -92,7 +92,7 @@ CameraRay NextCameraRay(const FrameLoopInputs& in, PixelSamples* p) {
                             static_cast<float>(p->y) + offset[1], p->rng);
 }
 
-// Adds sample `i` (radiance `li` through a camera ray of `weight`) to the pixel's sums.
+// Adds sample `i` (radiance `li`, already times its camera ray's weight) to the pixel's sums.
 void AddSample(const FrameLoopInputs& in, int i, Vec3 li, PixelSamples* p, TileCounters* counters) {
   if (!IsFinite(li)) {
     ++counters->nonfinite;
