@@ -264,15 +264,16 @@ void RenderTile(const FrameLoopInputs& in,
     for (int y = tile.y0; y < tile.y1; ++y) {
       for (int x = tile.x0; x < tile.x1; ++x) {
         batch.push_back(BeginPixel(in, x, y, pass->first, pass->last, *acc, *images));
-        const bool tile_end = y + 1 == tile.y1 && x + 1 == tile.x1;
-        if ((batch.size() == kBatchPixels || tile_end) &&
-            !RenderBatch(in, batch, pass->final_pass, acc, images, &counters)) {
-          return;
-        }
         if (batch.size() == kBatchPixels) {
+          if (!RenderBatch(in, batch, pass->final_pass, acc, images, &counters)) {
+            return;
+          }
           batch.clear();
         }
       }
+    }
+    if (!batch.empty() && !RenderBatch(in, batch, pass->final_pass, acc, images, &counters)) {
+      return;
     }
   } else {
     for (int y = tile.y0; y < tile.y1; ++y) {

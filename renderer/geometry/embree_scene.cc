@@ -436,6 +436,11 @@ void SetRayHit(const Vec3& origin, const Vec3& dir, float t_max, float time, RTC
   rh->hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
 }
 
+// Whether Embree found a hit (with a top level of instances, a hit carries its instance).
+bool IsHit(const RTCHit& h, bool direct) {
+  return h.geomID != RTC_INVALID_GEOMETRY_ID && (direct || h.instID[0] != RTC_INVALID_GEOMETRY_ID);
+}
+
 // Scratch of the batch queries, one per thread (kept between batches: no allocation per call).
 thread_local std::vector<RTCRayHit> batch_rays;
 
@@ -448,8 +453,7 @@ bool EmbreeScene::Intersect(
   RTCRayHit rh;
   SetRayHit(origin, dir, t_max, time, &rh);
   rtcIntersect1(scene_, &context, &rh);
-  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID ||
-      (!direct_ && rh.hit.instID[0] == RTC_INVALID_GEOMETRY_ID)) {
+  if (!IsHit(rh.hit, direct_)) {
     return false;
   }
   FillHit(rh.hit.instID[0], rh.hit.geomID, rh.hit.primID, rh.hit.u, rh.hit.v, rh.ray.tfar, time,
@@ -479,8 +483,7 @@ void EmbreeScene::IntersectBatch(std::span<const RayQuery> rays,
                  sizeof(RTCRayHit));
   for (size_t k = 0; k < rays.size(); ++k) {
     const RTCHit& h = rh[k].hit;
-    found[k] =
-        h.geomID != RTC_INVALID_GEOMETRY_ID && (direct_ || h.instID[0] != RTC_INVALID_GEOMETRY_ID);
+    found[k] = IsHit(h, direct_);
     if (found[k]) {
       FillHit(h.instID[0], h.geomID, h.primID, h.u, h.v, rh[k].ray.tfar, rays[k].time, &hits[k]);
     }

@@ -25,17 +25,9 @@ QuadShape QuadShapeOf(const Light& light) {
   return QuadShape{Normalize(c), Length(c)};
 }
 
-Vec3 QuadEmission(const Light& light, const Vec3& ray_dir) {
-  return QuadEmission(light, QuadShapeOf(light), ray_dir);
-}
-
 float QuadLightPdf(const QuadShape& shape, const Vec3& p, const Vec3& hit_point) {
   const Vec3 d = hit_point - p;
   return QuadPdfAlong(shape, Normalize(d), Dot(d, d));
-}
-
-float QuadLightPdf(const Light& light, const Vec3& p, const Vec3& hit_point) {
-  return QuadLightPdf(QuadShapeOf(light), p, hit_point);
 }
 
 std::optional<LightSample> SampleQuadLight(const Light& light,

@@ -35,21 +35,19 @@ inline bool DirectionTo(const Vec3& p, const Vec3& q, Vec3* wi, float* dist) {
 // (behind a one-sided quad) or has zero pdf.
 std::optional<LightSample> SampleLight(const Light& light, const Vec3& p, std::array<float, 2> u);
 
-// Solid-angle pdf with which SampleLight would have produced a ray from `p` that hit the quad
-// light at `hit_point` (for multiple importance sampling of BSDF-sampled hits).
-float QuadLightPdf(const Light& light, const Vec3& p, const Vec3& hit_point);
-
 // What sampling a quad light needs of its shape, computed once per frame by LightSet.
 struct QuadShape {
   Vec3 normal;  // unit, the emitting side: edge_u x edge_v
   float area = 0;
 };
 QuadShape QuadShapeOf(const Light& light);
-// SampleLight and QuadLightPdf of a quad light whose shape is known.
+// SampleLight of a quad light whose shape is known.
 std::optional<LightSample> SampleQuadLight(const Light& light,
                                            const QuadShape& shape,
                                            const Vec3& p,
                                            std::array<float, 2> u);
+// Solid-angle pdf with which SampleQuadLight would have produced a ray from `p` that hit the
+// quad light at `hit_point` (for multiple importance sampling of BSDF-sampled hits).
 float QuadLightPdf(const QuadShape& shape, const Vec3& p, const Vec3& hit_point);
 
 // Radiance arriving from the environment along `dir` (a ray leaving the scene), and the
@@ -58,7 +56,6 @@ Vec3 EnvironmentRadiance(const Light& light, const Vec3& dir);
 float EnvironmentPdf(const Light& light, const Vec3& dir);
 
 // Radiance a quad emits toward direction -ray_dir (zero from its back side).
-Vec3 QuadEmission(const Light& light, const Vec3& ray_dir);
 inline Vec3 QuadEmission(const Light& light, const QuadShape& shape, const Vec3& ray_dir) {
   return Dot(ray_dir, shape.normal) < 0 ? light.radiance : Vec3(0);
 }

@@ -458,7 +458,7 @@ Vec3 IrradianceCacheTechnique::Li(const CameraRay& ray, Pcg32& rng, WorkCounters
     return env != nullptr ? EnvironmentRadiance(*env, ray.dir) : Vec3(0);
   }
   if (hit.light >= 0) {
-    return QuadEmission(scene_.lights[static_cast<size_t>(hit.light)], ray.dir);
+    return lights_.QuadEmission(static_cast<size_t>(hit.light), ray.dir);
   }
   const Material& material =
       scene_

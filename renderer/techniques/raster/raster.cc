@@ -373,7 +373,7 @@ Vec3 RasterTechnique::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* work) c
     return env != nullptr ? EnvironmentRadiance(*env, ray.dir) : Vec3(0);
   }
   if (hit.light >= 0) {
-    return QuadEmission(inputs_.scene.lights[static_cast<size_t>(hit.light)], ray.dir);
+    return inputs_.lights.QuadEmission(static_cast<size_t>(hit.light), ray.dir);
   }
   // The shaded pixel centre the hit projects to, or a neighbour showing the same object.
   if (const auto film = inputs_.camera.Project(hit.p)) {

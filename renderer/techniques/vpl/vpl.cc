@@ -39,7 +39,7 @@ bool VplTechnique::Shade(SurfaceHit* hit,
                          Vec3* emission) const {
   *emission = Vec3(0);
   if (hit->light >= 0) {
-    *emission = QuadEmission(scene_.lights[static_cast<size_t>(hit->light)], dir);
+    *emission = lights_.QuadEmission(static_cast<size_t>(hit->light), dir);
     return false;  // emitters absorb
   }
   const Material& material = scene_.materials[static_cast<size_t>(
