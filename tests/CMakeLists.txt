@@ -27,8 +27,9 @@ rendernode_add_test(renderer_tests
           renderer/mesh_light_test.cc renderer/realistic_lens_test.cc
           renderer/hostile_input_test.cc renderer/technique_test.cc renderer/techniques_test.cc
           renderer/media_test.cc renderer/adaptive_sampling_test.cc renderer/lights_test.cc
+          renderer/obj_reader_test.cc
   LIBS rendernode::renderer GTest::gmock OpenImageIO::OpenImageIO nlohmann_json::nlohmann_json
-       ZLIB::ZLIB absl::strings)
+       ZLIB::ZLIB absl::strings tinyobjloader::tinyobjloader)
 
 rendernode_add_test(shade_tree_tests
   SOURCES renderer/shade_tree_test.cc renderer/shade_material_test.cc renderer/gltf_test.cc

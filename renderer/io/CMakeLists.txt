@@ -1,12 +1,12 @@
 # Everything read from or written to files: scenes, glTF, meshes, textures, images,
 # checkpoints, spectra; every read through the job's file gate.
 rendernode_folder_library(renderer io
-    SOURCES checkpoint.cc file_gate.cc gltf_import.cc image_io.cc material_loader.cc
+    SOURCES checkpoint.cc file_gate.cc gltf_import.cc image_io.cc material_loader.cc obj_reader.cc
             oiio_module_loader.cc region_merge.cc resource_manager.cc scene_loader.cc
             spectrum_file.cc
     PUBLIC rendernode::renderer_film rendernode::renderer_lights rendernode::renderer_shade
     PRIVATE OpenEXR::OpenEXR PNG::PNG tinyobjloader::tinyobjloader TinyGLTF::TinyGLTF ZLIB::ZLIB
-            OpenSSL::Crypto ${CMAKE_DL_LIBS})
+            OpenSSL::Crypto absl::flat_hash_map ${CMAKE_DL_LIBS})
 # The loaders share heavy headers (nlohmann::json, OpenEXR, tinygltf): built in batches.
 set_target_properties(rendernode_renderer_io PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 4)
 

@@ -4,12 +4,15 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <exception>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
+#include <thread>
 #include <tuple>
 
 #include <OpenEXR/ImfChannelList.h>
@@ -18,6 +21,7 @@
 #include <OpenEXR/ImfInputFile.h>
 #include <OpenEXR/ImfOutputFile.h>
 #include <OpenEXR/ImfStringAttribute.h>
+#include <OpenEXR/ImfThreading.h>
 #include <absl/strings/str_cat.h>
 #include <absl/strings/str_format.h>
 #include <absl/strings/str_join.h>
@@ -66,6 +70,16 @@ absl::Status WriteFailure(const std::string& path, const std::string& why, uint6
   return absl::UnavailableError(absl::StrCat("cannot write ", path, ": ", why));
 }
 
+// OpenEXR compresses and decompresses a file's blocks on this many threads (by default on the
+// calling one alone): a frame's files are written after its render, when the cores are free.
+void UseExrThreads() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    Imf::setGlobalThreadCount(
+        std::clamp(static_cast<int>(std::thread::hardware_concurrency()), 1, 8));
+  });
+}
+
 // Writes interleaved float channels as a ZIP-compressed scanline EXR, via a temporary file and
 // an atomic rename.
 absl::Status WriteExr(const std::string& path,
@@ -75,6 +89,7 @@ absl::Status WriteExr(const std::string& path,
                       const float* pixels,
                       const Attributes& attributes) {
   RN_RETURN_IF_ERROR(CreateParent(path));
+  UseExrThreads();
   const std::string tmp = TemporaryPathFor(path);
   const size_t stride = channels.size() * sizeof(float);
   try {
@@ -102,22 +117,57 @@ absl::Status WriteExr(const std::string& path,
   return CommitTemporary(tmp, path);
 }
 
+[[noreturn]] void OnPngError(png_structp png, png_const_charp message) {
+  std::snprintf(static_cast<char*>(png_get_error_ptr(png)), 256, "%s", message);
+  png_longjmp(png, 1);
+}
+
+void OnPngWarning(png_structp, png_const_charp) {}
+
+// The libpng part of WritePng: only plain data lives here, as an error returns by longjmp.
+// zlib level 1 with adaptive filters: a 256x256 preview in a quarter of the default's time,
+// about 10% larger.
+bool EncodePng(FILE* file, int width, int height, const unsigned char* rgb, char* error) {
+  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, error, OnPngError, OnPngWarning);
+  if (png == nullptr) {
+    std::snprintf(error, 256, "out of memory");
+    return false;
+  }
+  png_infop info = png_create_info_struct(png);
+  if (info == nullptr || setjmp(png_jmpbuf(png))) {
+    png_destroy_write_struct(&png, &info);
+    return false;
+  }
+  png_init_io(png, file);
+  png_set_IHDR(png, info, static_cast<png_uint_32>(width), static_cast<png_uint_32>(height), 8,
+               PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT,
+               PNG_FILTER_TYPE_DEFAULT);
+  png_set_compression_level(png, 1);
+  png_write_info(png, info);
+  for (int y = 0; y < height; ++y) {
+    png_write_row(png, rgb + static_cast<size_t>(y) * 3 * static_cast<size_t>(width));
+  }
+  png_write_end(png, nullptr);
+  png_destroy_write_struct(&png, &info);
+  return true;
+}
+
 // Writes 8-bit RGB as a PNG, via a temporary file and an atomic rename.
 absl::Status WritePng(const std::string& path, int width, int height, const unsigned char* rgb) {
   RN_RETURN_IF_ERROR(CreateParent(path));
   const std::string tmp = TemporaryPathFor(path);
-  png_image image;
-  std::memset(&image, 0, sizeof(image));
-  image.version = PNG_IMAGE_VERSION;
-  image.width = static_cast<png_uint_32>(width);
-  image.height = static_cast<png_uint_32>(height);
-  image.format = PNG_FORMAT_RGB;
-  if (png_image_write_to_file(&image, tmp.c_str(), 0, rgb, 3 * width, nullptr) == 0) {
-    const std::string why = image.message;
-    png_image_free(&image);
+  const uint64_t bytes = static_cast<uint64_t>(width) * static_cast<uint64_t>(height) * 3;
+  FILE* file = std::fopen(tmp.c_str(), "wb");
+  if (file == nullptr) {
+    return WriteFailure(path, std::strerror(errno), bytes);
+  }
+  char error[256] = "";
+  const bool encoded = EncodePng(file, width, height, rgb, error);
+  const bool closed = std::fclose(file) == 0;
+  if (!encoded || !closed) {
     std::error_code ec;
     fs::remove(tmp, ec);
-    return WriteFailure(path, why, static_cast<uint64_t>(width) * height * 3);
+    return WriteFailure(path, encoded ? "cannot close the file" : error, bytes);
   }
   return CommitTemporary(tmp, path);
 }
@@ -147,6 +197,7 @@ std::tuple<std::string, int, std::string> ChannelOrder(const std::string& name) 
 
 absl::StatusOr<DecodedImage> ReadExr(const std::string& path) {
   DecodedImage image;
+  UseExrThreads();
   try {
     Imf::InputFile file(path.c_str());
     const Imf::Header& header = file.header();

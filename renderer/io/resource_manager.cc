@@ -7,14 +7,19 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
-#include <sstream>
+#include <future>
+#include <istream>
+#include <limits>
+#include <optional>
 
+#include <absl/container/flat_hash_map.h>
 #include <absl/strings/str_cat.h>
 
 #include "common/json_text.h"
 #include "common/status_macros.h"
 #include "common/temp_file.h"
 #include "renderer/core/content_hash.h"
+#include "renderer/io/obj_reader.h"
 #include "renderer/io/oiio_module.h"
 
 namespace rendernode::renderer {
@@ -154,7 +159,6 @@ absl::StatusOr<std::shared_ptr<Mesh>> ConvertShape(const tinyobj::attrib_t& attr
   const int64_t vertices = count(attrib.vertices, 3), normals = count(attrib.normals, 3),
                 texcoords = count(attrib.texcoords, 2);
   auto mesh = std::make_shared<Mesh>();
-  std::map<std::tuple<int, int, int>, uint32_t> remap;
   bool has_normals = true;
   bool has_uvs = true;
   for (const tinyobj::index_t& idx : shape.mesh.indices) {
@@ -168,33 +172,61 @@ absl::StatusOr<std::shared_ptr<Mesh>> ConvertShape(const tinyobj::attrib_t& attr
     has_normals = has_normals && idx.normal_index >= 0;
     has_uvs = has_uvs && idx.texcoord_index >= 0;
   }
+  // One mesh vertex per distinct (position, normal, uv) corner, numbered in the order corners
+  // first appear. Most positions come with one normal and uv: the first corner of each position
+  // is found by its index, the rest (seams) by a hash map.
+  constexpr uint32_t kNone = std::numeric_limits<uint32_t>::max();
+  struct First {
+    uint32_t vertex = kNone;
+    int normal = -1;
+    int uv = -1;
+  };
+  std::vector<First> first(static_cast<size_t>(vertices));
+  absl::flat_hash_map<std::tuple<int, int, int>, uint32_t> seams;
   std::vector<uint32_t> corners;
   corners.reserve(shape.mesh.indices.size());
   for (const tinyobj::index_t& idx : shape.mesh.indices) {
-    const auto key = std::make_tuple(idx.vertex_index, has_normals ? idx.normal_index : -1,
-                                     has_uvs ? idx.texcoord_index : -1);
-    auto [it, inserted] = remap.try_emplace(key, static_cast<uint32_t>(mesh->positions.size()));
-    if (inserted) {
+    const int normal = has_normals ? idx.normal_index : -1;
+    const int uv = has_uvs ? idx.texcoord_index : -1;
+    First& f = first[static_cast<size_t>(idx.vertex_index)];
+    uint32_t* slot = &f.vertex;
+    if (f.vertex == kNone) {
+      f.normal = normal;
+      f.uv = uv;
+    } else if (f.normal != normal || f.uv != uv) {
+      slot = &seams.try_emplace({idx.vertex_index, normal, uv}, kNone).first->second;
+    }
+    if (*slot == kNone) {
+      *slot = static_cast<uint32_t>(mesh->positions.size());
       const size_t v = static_cast<size_t>(idx.vertex_index);
       mesh->positions.push_back(
           {attrib.vertices[3 * v], attrib.vertices[3 * v + 1], attrib.vertices[3 * v + 2]});
       if (has_normals) {
-        const size_t n = static_cast<size_t>(idx.normal_index);
+        const size_t n = static_cast<size_t>(normal);
         mesh->normals.push_back(Normalize(
             {attrib.normals[3 * n], attrib.normals[3 * n + 1], attrib.normals[3 * n + 2]}));
       }
       if (has_uvs) {
-        const size_t t = static_cast<size_t>(idx.texcoord_index);
+        const size_t t = static_cast<size_t>(uv);
         mesh->uvs.push_back({attrib.texcoords[2 * t], attrib.texcoords[2 * t + 1]});
       }
     }
-    corners.push_back(it->second);
+    corners.push_back(*slot);
   }
   for (size_t i = 0; i + 2 < corners.size(); i += 3) {
     mesh->triangles.push_back({corners[i], corners[i + 1], corners[i + 2]});
   }
   return mesh;
 }
+
+// An input stream over bytes already in memory (std::istringstream would copy them).
+class MemoryStreamBuf final : public std::streambuf {
+ public:
+  explicit MemoryStreamBuf(std::string_view bytes) {
+    char* begin = const_cast<char*>(bytes.data());
+    setg(begin, begin, begin + bytes.size());
+  }
+};
 
 // `mtllib` files read through the job's gate, relative to the OBJ's directory; the files read
 // are remembered so a cached OBJ is checked again for the next job.
@@ -217,7 +249,8 @@ class GatedMaterialReader final : public tinyobj::MaterialReader {
       return false;
     }
     files_.push_back(file.string());
-    std::istringstream in(*text);
+    MemoryStreamBuf buffer(*text);
+    std::istream in(&buffer);
     tinyobj::LoadMtl(names, materials, &in, warn, err);
     return true;
   }
@@ -265,6 +298,47 @@ std::shared_ptr<const Mesh> ObjFile::Merged() const {
   return merged;
 }
 
+namespace {
+
+struct ParsedObj {
+  tinyobj::attrib_t attrib;
+  std::vector<tinyobj::shape_t> shapes;
+  std::vector<tinyobj::material_t> materials;
+  std::vector<std::string> mtl_files;
+};
+
+// An OBJ's text as tinyobjloader reads it (triangulated): by the fast reader, or by
+// tinyobjloader itself for what that declines (which also says what is wrong with a bad file).
+absl::Status ParseObj(const std::string& text,
+                      const std::string& path,
+                      const fs::path& dir,
+                      const FileGate& gate,
+                      ParsedObj* out) {
+  std::optional<GatedMaterialReader> mtl(std::in_place, dir, gate);
+  bool parsed = ReadObjFast(text, *mtl, &out->attrib, &out->shapes, &out->materials);
+  std::string warn, err;
+  if (!parsed) {
+    *out = ParsedObj();
+    mtl.emplace(dir, gate);
+    MemoryStreamBuf buffer(text);
+    std::istream in(&buffer);
+    parsed = tinyobj::LoadObj(&out->attrib, &out->shapes, &out->materials, &warn, &err, &in, &*mtl,
+                              /*triangulate=*/true, /*default_vcols_fallback=*/false);
+  }
+  if (!mtl->status().ok()) {
+    return absl::Status(mtl->status().code(),
+                        absl::StrCat(path, ": mtllib: ", mtl->status().message()));
+  }
+  if (!parsed) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": cannot parse OBJ: ", Snippet(err, 200)));
+  }
+  out->mtl_files = mtl->files();
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 absl::StatusOr<ResourceManager::Key> ResourceManager::KeyFor(const std::string& path) const {
   std::error_code ec;
   const fs::path canonical = fs::canonical(path, ec);
@@ -294,26 +368,19 @@ absl::StatusOr<std::shared_ptr<const ObjFile>> ResourceManager::LoadObj(const st
     }
   }
   RN_ASSIGN_OR_RETURN(const std::string text, gate.Read(path));
+  // The scene's content hash needs this file's: taken from these bytes on a second core while
+  // they are parsed, rather than from a second read later (for 80 MB, 0.15 s saved).
+  std::future<std::string> hash =
+      std::async(std::launch::async, [&text] { return Sha256Hex(text); });
   RN_RETURN_IF_ERROR(CheckFaceSizes(text, path));
-  tinyobj::attrib_t attrib;
-  std::vector<tinyobj::shape_t> shapes;
-  std::vector<tinyobj::material_t> materials;
-  std::string warn, err;
-  GatedMaterialReader mtl(fs::path(key.path).parent_path(), gate);
-  std::istringstream in(text);
-  const bool parsed = tinyobj::LoadObj(&attrib, &shapes, &materials, &warn, &err, &in, &mtl,
-                                       /*triangulate=*/true, /*default_vcols_fallback=*/false);
-  if (!mtl.status().ok()) {
-    return absl::Status(mtl.status().code(),
-                        absl::StrCat(path, ": mtllib: ", mtl.status().message()));
-  }
-  if (!parsed) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(path, ": cannot parse OBJ: ", Snippet(err, 200)));
-  }
+  ParsedObj parsed;
+  RN_RETURN_IF_ERROR(ParseObj(text, path, fs::path(key.path).parent_path(), gate, &parsed));
+  const tinyobj::attrib_t& attrib = parsed.attrib;
+  const std::vector<tinyobj::shape_t>& shapes = parsed.shapes;
+  const std::vector<tinyobj::material_t>& materials = parsed.materials;
   RN_RETURN_IF_ERROR(CheckFinite(attrib, path));
   auto obj = std::make_shared<ObjFile>();
-  obj->mtl_files = mtl.files();
+  obj->mtl_files = parsed.mtl_files;
   for (const tinyobj::shape_t& shape : shapes) {
     RN_ASSIGN_OR_RETURN(std::shared_ptr<Mesh> mesh, ConvertShape(attrib, shape, path));
     obj->shapes.emplace_back(shape.name, std::move(mesh));
@@ -336,8 +403,10 @@ absl::StatusOr<std::shared_ptr<const ObjFile>> ResourceManager::LoadObj(const st
   if (obj->shapes.empty()) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": OBJ file holds no faces"));
   }
+  std::string digest = hash.get();
   std::lock_guard lock(mu_);
   ++disk_loads_;
+  hashes_.try_emplace(key, std::move(digest));
   return objs_.try_emplace(key, std::move(obj)).first->second;
 }
 
