@@ -49,9 +49,12 @@ LIGHT_CORNER, LIGHT_U, LIGHT_V = [343.0, 548.7, 227.0], [0.0, 0.0, 105.0], [-130
 RADIANCE = [17, 12, 4]
 
 # --scene glass: the same box with a smooth glass cube and a rough glass one (GGX alpha =
-# roughness^2 = 0.09) standing on the floor. (center, edge length)
-GLASS = [("glass_cube", [185.0, 82.5, 169.0], 165.0, 0.0),
-         ("frosted_cube", [368.0, 82.5, 351.0], 165.0, 0.3)]
+# roughness^2 = 0.09) standing 1 mm above the floor. (center, edge length) Resting on it, a
+# cube's bottom face and the floor are coplanar: which of the two a ray meets there is
+# decided by each renderer's own tie-breaking, and the two references then differed by 0.8%
+# (0.1% once the smooth cube was lifted).
+GLASS = [("glass_cube", [185.0, 83.5, 169.0], 165.0, 0.0),
+         ("frosted_cube", [368.0, 83.5, 351.0], 165.0, 0.3)]
 
 
 # --scene heavy: (name, OBJ file, rendernode material, Mitsuba bsdf)
