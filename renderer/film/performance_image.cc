@@ -23,16 +23,24 @@ PiChannelStats Summarize(const std::vector<float>& values) {
   if (values.empty()) {
     return s;
   }
-  std::vector<float> sorted(values);
-  std::sort(sorted.begin(), sorted.end());
-  for (float v : sorted) {
+  const auto [lo, hi] = std::minmax_element(values.begin(), values.end());
+  s.min = *lo;
+  s.max = *hi;
+  for (const float v : values) {
     s.sum += v;
   }
-  s.mean = s.sum / static_cast<double>(sorted.size());
-  s.min = sorted.front();
-  s.max = sorted.back();
-  s.p50 = sorted[sorted.size() / 2];
-  s.p99 = sorted[std::min(sorted.size() - 1, sorted.size() * 99 / 100)];
+  s.mean = s.sum / static_cast<double>(values.size());
+  // The two order statistics by selection rather than a sort (a frame has a dozen channels).
+  std::vector<float> order(values);
+  const size_t p50 = order.size() / 2;
+  const size_t p99 = std::min(order.size() - 1, order.size() * 99 / 100);
+  std::nth_element(order.begin(), order.begin() + static_cast<ptrdiff_t>(p50), order.end());
+  s.p50 = order[p50];
+  if (p99 > p50) {
+    std::nth_element(order.begin() + static_cast<ptrdiff_t>(p50) + 1,
+                     order.begin() + static_cast<ptrdiff_t>(p99), order.end());
+  }
+  s.p99 = order[p99];
   return s;
 }
 
