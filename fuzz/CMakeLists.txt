@@ -54,12 +54,13 @@ set(r ${src}/renderer)
 # What loading any asset needs: the file gate, bounded JSON, the resource manager.
 rendernode_fuzz_library(fuzz_assets
   SOURCES ${r}/io/file_gate.cc ${src}/common/json_text.cc ${src}/common/temp_file.cc
-          ${r}/io/resource_manager.cc ${r}/scene/scene.cc ${r}/camera/camera.cc
+          ${r}/io/resource_manager.cc ${r}/io/obj_reader.cc ${r}/scene/scene.cc ${r}/camera/camera.cc
           ${r}/camera/realistic_lens.cc ${r}/core/content_hash.cc ${r}/core/transform.cc
           ${r}/core/optics.cc ${r}/core/sampling.cc ${r}/scene/mip_texture.cc
           ${r}/io/oiio_module.cc ${r}/io/oiio_module_loader.cc
   LIBS OpenImageIO::OpenImageIO tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json
-       TBB::tbb OpenSSL::Crypto absl::status absl::statusor absl::strings absl::str_format)
+       TBB::tbb OpenSSL::Crypto absl::flat_hash_map absl::status absl::statusor absl::strings
+       absl::str_format)
 # The shade-tree compiler.
 rendernode_fuzz_library(fuzz_shade_compiler
   SOURCES ${r}/shade/shade_tree.cc ${r}/shade/graph_vocabulary.cc ${r}/shade/dead_code.cc
@@ -80,5 +81,6 @@ rendernode_fuzzer(fuzz_bundle_reader
   SOURCES bundle_reader_fuzzer.cc ${src}/server/bundles/bundle_store.cc ${src}/common/temp_file.cc
   LIBS PkgConfig::LIBZIP OpenSSL::Crypto absl::status absl::statusor absl::strings)
 rendernode_fuzzer(fuzz_obj_loader SOURCES obj_loader_fuzzer.cc LIBS fuzz_assets)
+rendernode_fuzzer(fuzz_obj_reader SOURCES obj_reader_fuzzer.cc LIBS fuzz_assets)
 rendernode_fuzzer(fuzz_image_header SOURCES image_header_fuzzer.cc LIBS fuzz_assets)
 rendernode_fuzzer(fuzz_shade_graph SOURCES shade_graph_fuzzer.cc LIBS fuzz_shade_compiler)

@@ -9,7 +9,7 @@ src=$(cd "$(dirname "$0")/.." && pwd)
 build=${RENDERNODE_FUZZ_BUILD:-$src/build/fuzz}
 cmake -S "$src/fuzz" -B "$build" -G Ninja -DCMAKE_CXX_COMPILER=clang++ > /dev/null
 cmake --build "$build"
-for target in scene_parser gltf_import bundle_reader obj_loader image_header shade_graph; do
+for target in scene_parser gltf_import bundle_reader obj_loader obj_reader image_header shade_graph; do
   scratch=$(mktemp -d)
   artifacts="$build/artifacts/$target"
   mkdir -p "$artifacts"

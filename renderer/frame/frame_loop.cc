@@ -342,18 +342,22 @@ absl::Status RunSamplePasses(const FrameLoopInputs& in,
   const TileRect area = settings.RenderArea();
   const int64_t region_pixels = area.area();
   const int spp = settings.aovs_only ? 0 : settings.samples_per_pixel;
-  const int per_pass = settings.samples_per_pass > 0 ? settings.samples_per_pass : std::max(1, spp);
+  const int min_pass = settings.samples_per_pass > 0 ? settings.samples_per_pass : std::max(1, spp);
+  int per_pass = min_pass;
   // Passes end every per_pass samples and wherever adaptive sampling checks its pixels, so the
   // checks (and the image) do not depend on the pass size.
   const AdaptivePlan plan = AdaptivePlanFor(settings);
   const auto pass_end = [&](int done) {
     return std::min({done + per_pass, plan.NextCheckAfter(done), spp});
   };
-  int passes_left = 0;  // at most: adaptive sampling may finish early
-  for (int done = acc->samples_done; done < spp; done = pass_end(done)) {
-    ++passes_left;
-  }
-  const int tiles_total = static_cast<int>(in.tiles.size()) * std::max(1, passes_left);
+  const auto tiles_planned = [&](int done) {
+    int passes_left = 0;  // at most: adaptive sampling may finish early
+    for (; done < spp; done = pass_end(done)) {
+      ++passes_left;
+    }
+    return static_cast<int>(in.tiles.size()) * std::max(1, passes_left);
+  };
+  int tiles_total = tiles_planned(acc->samples_done);
   const int64_t samples_planned = region_pixels * spp;
   if (in.progress != nullptr) {
     in.progress->OnFrameStarted(in.frame, tiles_total, samples_planned);
@@ -382,9 +386,17 @@ absl::Status RunSamplePasses(const FrameLoopInputs& in,
     acc->samples_done = pass.last;
     acc->rays += pass.rays;
     acc->nonfinite_samples += pass.nonfinite;
-    acc->render_seconds += SecondsSince(pass_start);
+    const double pass_seconds = SecondsSince(pass_start);
+    acc->render_seconds += pass_seconds;
     if (pass.final_pass) {
       break;
+    }
+    if (settings.pass_seconds > 0 && pass.last > pass.first && pass_seconds > 0) {
+      const double fits = settings.pass_seconds / pass_seconds * (pass.last - pass.first);
+      per_pass = std::min(static_cast<int>(std::clamp(fits, 1.0 * min_pass, 4.0 * per_pass)),
+                          std::max(1, spp));
+      // The tiles of the passes now planned, after those done (the progress total shrinks).
+      tiles_total = tiles_done.load() + tiles_planned(pass.last);
     }
     if (plan.ChecksAt(pass.last)) {
       active = UpdateActivePixels(plan, area, acc);

@@ -36,7 +36,7 @@ absl::StatusOr<std::vector<TileRect>> PlanTiles(const RenderSettings& s, int thr
       tiles = FixedTiles(region, s.tile_size);
       break;
     case Subdivision::kQuadTree: {
-      constexpr int kTasksPerThread = 8;
+      constexpr int kTasksPerThread = 32;
       const double max_leaf = sat.Sum(region) / (kTasksPerThread * std::max(1, threads));
       tiles = QuadTreePartition(sat, region, max_leaf, 8);
       break;

@@ -108,6 +108,10 @@ struct RenderSettings {
   // Samples of every pixel per pass (0: all in one pass). A frame rendered in passes can stop
   // between them and continue from its Accumulation; the image does not depend on the pass size.
   int samples_per_pass = 0;
+  // With passes: grow them (from samples_per_pass, at most fourfold from one to the next) until
+  // one takes about this long, so a fast frame is not cut into many short passes, each ending
+  // with threads waiting for the last tile. 0: every pass has samples_per_pass samples.
+  double pass_seconds = 0;
 };
 
 std::string_view PixelFilterName(PixelFilter filter);

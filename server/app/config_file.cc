@@ -123,7 +123,8 @@ absl::Status ReadCheckpointSection(const toml::table& table,
                                    NodeConfig* c) {
   const toml::table* checkpoint = &table;
   const std::string p = "checkpoint.";
-  if (absl::Status s = CheckKeys(*checkpoint, {"samples_per_pass", "interval_seconds"}, path, p);
+  if (absl::Status s =
+          CheckKeys(*checkpoint, {"samples_per_pass", "pass_seconds", "interval_seconds"}, path, p);
       !s.ok()) {
     return s;
   }
@@ -133,6 +134,13 @@ absl::Status ReadCheckpointSection(const toml::table& table,
                                  &c->checkpoint.interval_seconds)}) {
     if (!s.ok())
       return s;
+  }
+  if (const toml::node* seconds = checkpoint->get("pass_seconds")) {
+    const std::optional<double> v = seconds->value<double>();
+    if (!v || !(*v >= 0 && *v <= 3600)) {
+      return Error(path, "checkpoint.pass_seconds", "expected a number of seconds in [0, 3600]");
+    }
+    c->checkpoint.pass_seconds = *v;
   }
   return absl::OkStatus();
 }

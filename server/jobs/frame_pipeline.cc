@@ -75,14 +75,21 @@ class FrameProgress final : public renderer::ProgressSink {
     if (memory_.Check()) {
       cancel_->Cancel();
     }
-    // Publish at most ~200 steps a frame: with single-pixel tasks there are millions of tiles.
+    // Publish at most ~200 steps a frame (with single-pixel tasks there are millions of tiles),
+    // and at most ten a second: each wakes every watcher, which reads the job and writes to
+    // its client while the render threads want the cores.
     const int step =
         static_cast<int>(static_cast<int64_t>(p.tiles_done) * 200 / std::max(1, p.tiles_total));
+    const int64_t now_ms = std::chrono::duration_cast<std::chrono::milliseconds>(
+                               std::chrono::steady_clock::now().time_since_epoch())
+                               .count();
     int published = published_step_.load();
     if (p.tiles_done != p.tiles_total &&
-        (step <= published || !published_step_.compare_exchange_strong(published, step))) {
+        (step <= published || now_ms - published_ms_.load() < 100 ||
+         !published_step_.compare_exchange_strong(published, step))) {
       return;
     }
+    published_ms_.store(now_ms);
     host_.ReportLive(
         LiveFrame{p.frame, p.tiles_done, p.tiles_total, p.samples_done, p.samples_total});
   }
@@ -128,6 +135,7 @@ class FrameProgress final : public renderer::ProgressSink {
   std::chrono::steady_clock::time_point last_checkpoint_;
   int checkpointed_samples_ = 0;
   std::atomic<int> published_step_{-1};
+  std::atomic<int64_t> published_ms_{0};
 };
 
 // Where a frame's files go: the open directory (the write paths go through its descriptor, so
@@ -480,6 +488,7 @@ db::FrameRecord RenderPipeline::Run(const FrameTask& task, FrameHost& host) {
   host.Changed();
   renderer::RenderSettings settings = SettingsFor(job, task.scene.settings);
   settings.samples_per_pass = config_.checkpoint.samples_per_pass;
+  settings.pass_seconds = config_.checkpoint.pass_seconds;
   if (job.deadline > 0) {
     PlanForDeadline(task, host, &frame, &settings);
   }

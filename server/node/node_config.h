@@ -32,7 +32,10 @@ struct Limits {
 // Progressive rendering: frames render in passes of samples and are checkpointed to
 // <state_dir>/checkpoints so that a drain, restart or crash loses at most one interval.
 struct CheckpointConfig {
-  int samples_per_pass = 16;
+  int samples_per_pass = 16;  // the first pass, and the least a pass takes
+  // Later passes grow until one takes about this long (0: all of samples_per_pass). A drain
+  // with --immediate, or locked cores, take effect at the next pass: within about this long.
+  double pass_seconds = 2;
   int interval_seconds = 60;  // 0: checkpoint only when draining or shutting down
 };
 

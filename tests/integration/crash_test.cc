@@ -48,7 +48,7 @@ TEST(CrashTest, RandomKill9NeverLosesDuplicatesOrCorruptsWork) {
   TempDir dir;
   const std::string config =
       dir.Write("c.toml",
-                "[checkpoint]\nsamples_per_pass = 2\ninterval_seconds = 0\n"
+                "[checkpoint]\nsamples_per_pass = 2\npass_seconds = 0\ninterval_seconds = 0\n"
                 // Kills land mid-frame on purpose: the crash-loop breaker must not fail jobs.
                 "[limits]\nmax_frame_crashes = 1000\n");
   const std::string state = dir.File("state");

@@ -66,7 +66,7 @@ class HostileTest : public ::testing::Test {
     dir_.Write("outside/secret.txt", std::string(kSecret) + "\n");
     const std::string config = dir_.Write(
         "node.toml", "[paths]\nroots = [\"" + dir_.File("root") + "\", \"" + dir_.File("root2") +
-                         "\"]\n[checkpoint]\nsamples_per_pass = 1\n");
+                         "\"]\n[checkpoint]\nsamples_per_pass = 1\npass_seconds = 0\n");
     outside_before_ = Snapshot(dir_.File("outside"));
     daemon_ = std::make_unique<DaemonProcess>(dir_.File("state"),
                                               std::vector<std::string>{"--config", config});

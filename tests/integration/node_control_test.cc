@@ -29,7 +29,7 @@ class NodeControlTest : public ::testing::Test {
   void SetUp() override {
     // Passes of 2 samples, a checkpoint at least every second.
     config_ = dir_.Write("node.toml",
-                         "threads = 2\n[checkpoint]\nsamples_per_pass = 2\n"
+                         "threads = 2\n[checkpoint]\nsamples_per_pass = 2\npass_seconds = 0\n"
                          "interval_seconds = 1\n");
     ASSERT_TRUE(StartDaemon()) << daemon_->log();
   }

@@ -426,6 +426,35 @@ TEST(RendererTest, SamplePassesGiveTheImageOfASinglePass) {
   EXPECT_EQ(passes->stats.samples, 40 * 24 * 7);
 }
 
+TEST(RendererTest, PassesGrowTowardsTheirTimeAtMostFourfoldAndGiveTheSameImage) {
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene =
+      LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  RenderSettings s = scene->settings;
+  s.width = 24;
+  s.height = 16;
+  s.samples_per_pixel = 40;
+  const FrameResult whole = MustRender(*scene, s, 2);
+  Renderer renderer(RendererOptions{2});
+  // Passes far shorter than their target: each is four times the one before.
+  s.samples_per_pass = 1;
+  s.pass_seconds = 1000;
+  StopAfterPass growing(99);
+  absl::StatusOr<FrameResult> grown = renderer.RenderFrame(*scene, 1, s, &growing, nullptr);
+  ASSERT_TRUE(grown.ok()) << grown.status();
+  EXPECT_EQ(growing.samples_seen_, (std::vector<int>{1, 5, 21}));
+  ExpectSameImages(whole, *grown);
+  // Passes far longer than their target: never below samples_per_pass.
+  s.samples_per_pass = 8;
+  s.pass_seconds = 1e-9;
+  StopAfterPass fixed(99);
+  absl::StatusOr<FrameResult> held = renderer.RenderFrame(*scene, 1, s, &fixed, nullptr);
+  ASSERT_TRUE(held.ok()) << held.status();
+  EXPECT_EQ(fixed.samples_seen_, (std::vector<int>{8, 16, 24, 32}));
+  ExpectSameImages(whole, *held);
+}
+
 TEST(RendererTest, AFrameStoppedBetweenPassesContinuesToTheSameImage) {
   ResourceManager resources;
   absl::StatusOr<Scene> scene =

@@ -3,6 +3,7 @@
 #include <map>
 #include <string>
 
+#include <absl/strings/str_cat.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -73,11 +74,21 @@ TEST(ConfigFileTest, ReadsRootsAndRejectsRelativeOnes) {
 
 TEST(ConfigFileTest, ReadsTheCheckpointTable) {
   NodeConfig config;
-  ASSERT_TRUE(ApplyConfigText("[checkpoint]\nsamples_per_pass = 4\ninterval_seconds = 0\n",
-                              "c.toml", &config)
+  EXPECT_EQ(config.checkpoint.pass_seconds, 2);
+  ASSERT_TRUE(ApplyConfigText(
+                  "[checkpoint]\nsamples_per_pass = 4\npass_seconds = 0.5\ninterval_seconds = 0\n",
+                  "c.toml", &config)
                   .ok());
   EXPECT_EQ(config.checkpoint.samples_per_pass, 4);
+  EXPECT_EQ(config.checkpoint.pass_seconds, 0.5);
   EXPECT_EQ(config.checkpoint.interval_seconds, 0);
+  ASSERT_TRUE(ApplyConfigText("[checkpoint]\npass_seconds = 0\n", "c.toml", &config).ok());
+  EXPECT_EQ(config.checkpoint.pass_seconds, 0);
+  for (const char* bad_seconds : {"-1", "1e9", "\"soon\""}) {
+    absl::Status bad = ApplyConfigText(absl::StrCat("[checkpoint]\npass_seconds = ", bad_seconds),
+                                       "c.toml", &config);
+    EXPECT_THAT(std::string(bad.message()), HasSubstr("checkpoint.pass_seconds")) << bad_seconds;
+  }
   absl::Status bad = ApplyConfigText("[checkpoint]\nsamples_per_pass = 0\n", "c.toml", &config);
   EXPECT_THAT(std::string(bad.message()), HasSubstr("checkpoint.samples_per_pass"));
   bad = ApplyConfigText("[checkpoint]\nevery = 3\n", "c.toml", &config);

@@ -501,6 +501,7 @@ std::vector<float> BeautyPixels(const db::FrameRecord& frame) {
 
 TEST_F(JobManagerTest, ARestartContinuesTheFrameFromItsCheckpointToTheSameImage) {
   config_.checkpoint.samples_per_pass = 2;
+  config_.checkpoint.pass_seconds = 0;  // every pass 2 samples
   Restart();
   JobRequest r = Small();
   r.width = r.height = 128;
@@ -558,6 +559,7 @@ TEST_F(JobManagerTest, ACorruptCheckpointIsIgnoredAndTheFrameStartsOver) {
 
 TEST_F(JobManagerTest, ImmediateDrainCheckpointsAndResumeFinishes) {
   config_.checkpoint.samples_per_pass = 2;
+  config_.checkpoint.pass_seconds = 0;
   Restart();
   JobRequest r = Small();
   r.width = r.height = 128;
