@@ -19,6 +19,14 @@ Scene MustParse(const std::string& json, ResourceManager& resources) {
   return scene.ok() ? *std::move(scene) : Scene{};
 }
 
+// A bundled scene, e.g. "cornell-box".
+Scene MustLoadBundled(const std::string& name, ResourceManager& resources) {
+  absl::StatusOr<Scene> scene =
+      LoadScene(testing::SourcePath("scenes/" + name + "/scene.json"), resources);
+  EXPECT_TRUE(scene.ok()) << scene.status();
+  return scene.ok() ? *std::move(scene) : Scene{};
+}
+
 FrameResult MustRender(const Scene& scene, const RenderSettings& settings, int threads = 0) {
   Renderer renderer(RendererOptions{threads});
   absl::StatusOr<FrameResult> result = renderer.RenderFrame(scene, 1, settings, nullptr, nullptr);
@@ -428,20 +436,18 @@ TEST(RendererTest, SamplePassesGiveTheImageOfASinglePass) {
 
 TEST(RendererTest, PassesGrowTowardsTheirTimeAtMostFourfoldAndGiveTheSameImage) {
   ResourceManager resources;
-  absl::StatusOr<Scene> scene =
-      LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources);
-  ASSERT_TRUE(scene.ok()) << scene.status();
-  RenderSettings s = scene->settings;
+  const Scene scene = MustLoadBundled("cornell-box", resources);
+  RenderSettings s = scene.settings;
   s.width = 24;
   s.height = 16;
   s.samples_per_pixel = 40;
-  const FrameResult whole = MustRender(*scene, s, 2);
+  const FrameResult whole = MustRender(scene, s, 2);
   Renderer renderer(RendererOptions{2});
   // Passes far shorter than their target: each is four times the one before.
   s.samples_per_pass = 1;
   s.pass_seconds = 1000;
   StopAfterPass growing(99);
-  absl::StatusOr<FrameResult> grown = renderer.RenderFrame(*scene, 1, s, &growing, nullptr);
+  absl::StatusOr<FrameResult> grown = renderer.RenderFrame(scene, 1, s, &growing, nullptr);
   ASSERT_TRUE(grown.ok()) << grown.status();
   EXPECT_EQ(growing.samples_seen_, (std::vector<int>{1, 5, 21}));
   ExpectSameImages(whole, *grown);
@@ -449,7 +455,7 @@ TEST(RendererTest, PassesGrowTowardsTheirTimeAtMostFourfoldAndGiveTheSameImage) 
   s.samples_per_pass = 8;
   s.pass_seconds = 1e-9;
   StopAfterPass fixed(99);
-  absl::StatusOr<FrameResult> held = renderer.RenderFrame(*scene, 1, s, &fixed, nullptr);
+  absl::StatusOr<FrameResult> held = renderer.RenderFrame(scene, 1, s, &fixed, nullptr);
   ASSERT_TRUE(held.ok()) << held.status();
   EXPECT_EQ(fixed.samples_seen_, (std::vector<int>{8, 16, 24, 32}));
   ExpectSameImages(whole, *held);
