@@ -11,6 +11,7 @@
 #include <istream>
 #include <limits>
 #include <optional>
+#include <system_error>
 
 #include <absl/container/flat_hash_map.h>
 #include <absl/strings/str_cat.h>
@@ -370,8 +371,12 @@ absl::StatusOr<std::shared_ptr<const ObjFile>> ResourceManager::LoadObj(const st
   RN_ASSIGN_OR_RETURN(const std::string text, gate.Read(path));
   // The scene's content hash needs this file's: taken from these bytes on a second core while
   // they are parsed, rather than from a second read later (for 80 MB, 0.15 s saved).
-  std::future<std::string> hash =
-      std::async(std::launch::async, [&text] { return Sha256Hex(text); });
+  std::future<std::string> hash;
+  try {
+    hash = std::async(std::launch::async, [&text] { return Sha256Hex(text); });
+  } catch (const std::system_error&) {
+    // No thread to spare: hashed below, after the parse.
+  }
   RN_RETURN_IF_ERROR(CheckFaceSizes(text, path));
   ParsedObj parsed;
   RN_RETURN_IF_ERROR(ParseObj(text, path, fs::path(key.path).parent_path(), gate, &parsed));
@@ -403,7 +408,7 @@ absl::StatusOr<std::shared_ptr<const ObjFile>> ResourceManager::LoadObj(const st
   if (obj->shapes.empty()) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": OBJ file holds no faces"));
   }
-  std::string digest = hash.get();
+  std::string digest = hash.valid() ? hash.get() : Sha256Hex(text);
   std::lock_guard lock(mu_);
   ++disk_loads_;
   hashes_.try_emplace(key, std::move(digest));
