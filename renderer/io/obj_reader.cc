@@ -33,6 +33,20 @@ size_t SkipWord(std::string_view s, size_t i) {
   return i;
 }
 
+// Calls visit(word) on each space- or tab-separated word of `s` in turn, until one returns
+// false; returns whether none did.
+template <typename Visit>
+bool ForEachWord(std::string_view s, Visit visit) {
+  for (size_t i = SkipSpaces(s, 0); i < s.size(); i = SkipSpaces(s, i)) {
+    const size_t end = SkipWord(s, i);
+    if (!visit(s.substr(i, end - i))) {
+      return false;
+    }
+    i = end;
+  }
+  return true;
+}
+
 // A whole token [+-]digits[.digits][(e|E)[+-]digits] (or with no digit before the point) as
 // tinyobjloader evaluates it: the digits summed into a double, those after the point scaled by
 // a power of ten (a table for the first seven), an exponent applied as 5^e * 2^e, then rounded
@@ -93,15 +107,11 @@ bool ParseReal(std::string_view s, float* out) {
 // and every token is a number read whole.
 bool ParseReals(std::string_view rest, int least, int most, float* values) {
   int count = 0;
-  for (size_t i = SkipSpaces(rest, 0); i < rest.size(); i = SkipSpaces(rest, i)) {
-    const size_t end = SkipWord(rest, i);
-    if (count == most || !ParseReal(rest.substr(i, end - i), &values[count])) {
-      return false;
-    }
-    ++count;
-    i = end;
-  }
-  return count >= least;
+  return ForEachWord(rest,
+                     [&](std::string_view word) {
+                       return count < most && ParseReal(word, &values[count++]);
+                     }) &&
+         count >= least;
 }
 
 // A face index: [+-]digits, one-based or negative (relative to the `count` defined so far),
@@ -269,14 +279,11 @@ bool Reader::Face(std::string_view rest) {
   const int uvs = static_cast<int>(attrib_.texcoords.size() / 2);
   tinyobj::index_t corners[4];
   int count = 0;
-  for (size_t i = SkipSpaces(rest, 0); i < rest.size(); i = SkipSpaces(rest, i)) {
-    const size_t end = SkipWord(rest, i);
-    if (count == 4 ||
-        !ParseCorner(rest.substr(i, end - i), vertices, uvs, normals, &corners[count])) {
-      return false;  // polygons of five corners or more are triangulated by tinyobj
-    }
-    ++count;
-    i = end;
+  if (!ForEachWord(rest, [&](std::string_view word) {
+        // Polygons of five corners or more are left to tinyobj (and its triangulation).
+        return count < 4 && ParseCorner(word, vertices, uvs, normals, &corners[count++]);
+      })) {
+    return false;
   }
   std::vector<tinyobj::index_t>& indices = shape_.mesh.indices;
   if (count == 3) {
@@ -332,15 +339,15 @@ void Reader::Group(std::string_view statement) {
   FlushShape();
   // The statement's words after the `g`, joined by single spaces.
   std::string name;
-  int words = 0;
-  for (size_t i = 0; i < statement.size(); i = SkipSpaces(statement, i)) {
-    const size_t end = SkipWord(statement, i);
-    if (words++ > 0) {
-      name.append(words > 2 ? " " : "").append(statement.substr(i, end - i));
+  bool keyword = true;
+  ForEachWord(statement, [&](std::string_view word) {
+    if (!keyword) {
+      name.append(name.empty() ? "" : " ").append(word);
     }
-    i = end;
-  }
-  name_ = name;
+    keyword = false;
+    return true;
+  });
+  name_ = std::move(name);
 }
 
 void Reader::Object(std::string_view rest) {

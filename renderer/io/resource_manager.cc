@@ -380,19 +380,16 @@ absl::StatusOr<std::shared_ptr<const ObjFile>> ResourceManager::LoadObj(const st
   RN_RETURN_IF_ERROR(CheckFaceSizes(text, path));
   ParsedObj parsed;
   RN_RETURN_IF_ERROR(ParseObj(text, path, fs::path(key.path).parent_path(), gate, &parsed));
-  const tinyobj::attrib_t& attrib = parsed.attrib;
-  const std::vector<tinyobj::shape_t>& shapes = parsed.shapes;
-  const std::vector<tinyobj::material_t>& materials = parsed.materials;
-  RN_RETURN_IF_ERROR(CheckFinite(attrib, path));
+  RN_RETURN_IF_ERROR(CheckFinite(parsed.attrib, path));
   auto obj = std::make_shared<ObjFile>();
   obj->mtl_files = parsed.mtl_files;
-  for (const tinyobj::shape_t& shape : shapes) {
-    RN_ASSIGN_OR_RETURN(std::shared_ptr<Mesh> mesh, ConvertShape(attrib, shape, path));
+  for (const tinyobj::shape_t& shape : parsed.shapes) {
+    RN_ASSIGN_OR_RETURN(std::shared_ptr<Mesh> mesh, ConvertShape(parsed.attrib, shape, path));
     obj->shapes.emplace_back(shape.name, std::move(mesh));
     obj->shape_material.push_back(shape.mesh.material_ids.empty() ? -1
                                                                   : shape.mesh.material_ids[0]);
   }
-  for (const tinyobj::material_t& m : materials) {
+  for (const tinyobj::material_t& m : parsed.materials) {
     ObjMaterial out;
     out.name = m.name;
     out.kd = Vec3(m.diffuse[0], m.diffuse[1], m.diffuse[2]);
