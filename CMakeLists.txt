@@ -45,6 +45,14 @@ add_library(rendernode::warnings ALIAS rendernode_warnings)
 target_compile_options(rendernode_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
                                                      -Wnon-virtual-dtor -Wno-unused-parameter)
 
+# Code generation for the project's own code, also a usage requirement: math functions never
+# set errno (nothing reads it after them) and floating point never traps (nothing unmasks its
+# exceptions), so a square root is one instruction and branches on floats can become selects.
+# Neither changes a result: every bundled scene renders the same bits with and without them.
+add_library(rendernode_codegen INTERFACE)
+add_library(rendernode::codegen ALIAS rendernode_codegen)
+target_compile_options(rendernode_codegen INTERFACE -fno-math-errno -fno-trapping-math)
+
 # One folder's library: rendernode_<layer>_<name>, alias rendernode::<layer>_<name>, with the
 # project root on its include path and the folder's dependencies as usage requirements.
 function(rendernode_folder_library layer name)
@@ -55,7 +63,7 @@ function(rendernode_folder_library layer name)
   target_include_directories(${target} PUBLIC ${PROJECT_SOURCE_DIR})
   target_link_libraries(${target}
       PUBLIC rendernode::common ${ARG_PUBLIC}
-      PRIVATE rendernode::warnings absl::strings absl::str_format ${ARG_PRIVATE})
+      PRIVATE rendernode::warnings rendernode::codegen absl::strings absl::str_format ${ARG_PRIVATE})
 endfunction()
 
 add_subdirectory(common)

@@ -2,7 +2,9 @@
 #ifndef RENDERNODE_RENDERER_CORE_SAMPLING_H_
 #define RENDERNODE_RENDERER_CORE_SAMPLING_H_
 
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdint>
 
 #include "renderer/core/math.h"
@@ -69,8 +71,31 @@ inline Pcg32 SequenceRng(uint64_t seed, int frame, uint64_t index) {
   return Pcg32(MixBits(s ^ index), MixBits(index + s + 0x9e3779b97f4a7c15ULL));
 }
 
+// Concentric map of the square onto the unit disk (Shirley-Chiu). Inline, as the cosine
+// hemisphere below: both run at every diffuse bounce.
+inline std::array<float, 2> SampleUniformDisk(std::array<float, 2> u) {
+  const float ox = 2 * u[0] - 1;
+  const float oy = 2 * u[1] - 1;
+  if (ox == 0 && oy == 0) {
+    return {0, 0};
+  }
+  float r, theta;
+  if (std::abs(ox) > std::abs(oy)) {
+    r = ox;
+    theta = (kPi / 4) * (oy / ox);
+  } else {
+    r = oy;
+    theta = kPi / 2 - (kPi / 4) * (ox / oy);
+  }
+  return {r * std::cos(theta), r * std::sin(theta)};
+}
+
 // Cosine-weighted direction in the local frame (z up); pdf = cos(theta) / pi.
-Vec3 SampleCosineHemisphere(std::array<float, 2> u);
+inline Vec3 SampleCosineHemisphere(std::array<float, 2> u) {
+  const auto d = SampleUniformDisk(u);
+  const float z = std::sqrt(std::max(0.0f, 1 - d[0] * d[0] - d[1] * d[1]));
+  return {d[0], d[1], z};
+}
 inline float CosineHemispherePdf(float cos_theta) {
   return cos_theta > 0 ? cos_theta * kInvPi : 0;
 }
@@ -78,9 +103,6 @@ inline float CosineHemispherePdf(float cos_theta) {
 // Uniform direction on the unit sphere; pdf = 1 / (4 pi).
 Vec3 SampleUniformSphere(std::array<float, 2> u);
 inline constexpr float kUniformSpherePdf = 1.0f / (4.0f * kPi);
-
-// Concentric map of the square onto the unit disk (Shirley-Chiu).
-std::array<float, 2> SampleUniformDisk(std::array<float, 2> u);
 
 // Veach's power heuristic (beta = 2) for two strategies with one sample each.
 inline float PowerHeuristic(float pdf_a, float pdf_b) {

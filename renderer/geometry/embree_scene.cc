@@ -561,7 +561,8 @@ void EmbreeScene::FillHit(unsigned instance,
   }
   hit->t = t;
   hit->p = p;
-  hit->ng = Normalize(ng);
+  // Normalize(ng) with the length at hand: for world-space geometry it is world_area2.
+  hit->ng = part.object < 0 ? (world_area2 > 0 ? ng / world_area2 : ng) : Normalize(ng);
   hit->ns = hit->ng;
   if (!g.normals.empty()) {
     ns = Normalize(ns);

@@ -9,7 +9,7 @@
 namespace rendernode::renderer {
 
 LightSet::LightSet(const Scene& scene, const std::vector<Transform>& object_to_world)
-    : scene_(scene) {
+    : scene_(scene), select_pdf_(1.0f / static_cast<float>(scene.lights.size())) {
   light_of_object_.assign(scene.objects.size(), -1);
   emitter_of_light_.assign(scene.lights.size(), -1);
   quads_.resize(scene.lights.size());

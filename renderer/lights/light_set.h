@@ -38,7 +38,7 @@ class LightSet {
     const size_t count = scene_.lights.size();
     return std::min(count - 1, static_cast<size_t>(u * static_cast<float>(count)));
   }
-  float SelectPdf() const { return 1.0f / static_cast<float>(scene_.lights.size()); }
+  float SelectPdf() const { return select_pdf_; }
 
   // Samples light `index` as seen from `p` (SampleLight, or a mesh light's triangles by area).
   std::optional<LightSample> Sample(size_t index, const Vec3& p, std::array<float, 2> u) const {
@@ -104,6 +104,7 @@ class LightSet {
                                                std::array<float, 2> u);
 
   const Scene& scene_;
+  float select_pdf_ = 0;  // 1 / the number of lights
   int environment_ = -1;  // index of the environment light, or -1
   std::vector<MeshEmitter> emitters_;
   std::vector<int> emitter_of_light_;  // index into emitters_, or -1

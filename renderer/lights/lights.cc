@@ -7,46 +7,10 @@
 #include "renderer/lights/environment_map.h"
 
 namespace rendernode::renderer {
-namespace {
-
-// The pdf of a quad's point seen from `p` along unit `wi` at squared distance `dist2`.
-float QuadPdfAlong(const QuadShape& shape, const Vec3& wi, float dist2) {
-  const float cos_l = -Dot(wi, shape.normal);
-  if (cos_l <= 0 || dist2 == 0) {
-    return 0;
-  }
-  return dist2 / (cos_l * shape.area);
-}
-
-}  // namespace
 
 QuadShape QuadShapeOf(const Light& light) {
   const Vec3 c = Cross(light.edge_u, light.edge_v);
   return QuadShape{Normalize(c), Length(c)};
-}
-
-float QuadLightPdf(const QuadShape& shape, const Vec3& p, const Vec3& hit_point) {
-  const Vec3 d = hit_point - p;
-  return QuadPdfAlong(shape, Normalize(d), Dot(d, d));
-}
-
-std::optional<LightSample> SampleQuadLight(const Light& light,
-                                           const QuadShape& shape,
-                                           const Vec3& p,
-                                           std::array<float, 2> u) {
-  const Vec3 q = light.corner + light.edge_u * u[0] + light.edge_v * u[1];
-  const Vec3 d = q - p;
-  const float dist2 = Dot(d, d);
-  if (dist2 == 0) {
-    return std::nullopt;
-  }
-  const float dist = std::sqrt(dist2);
-  const Vec3 wi = d / dist;
-  const float pdf = QuadPdfAlong(shape, wi, dist2);
-  if (pdf == 0) {
-    return std::nullopt;
-  }
-  return LightSample{wi, dist, light.radiance, pdf, false};
 }
 
 std::optional<LightSample> SampleLight(const Light& light, const Vec3& p, std::array<float, 2> u) {

@@ -41,14 +41,42 @@ struct QuadShape {
   float area = 0;
 };
 QuadShape QuadShapeOf(const Light& light);
-// SampleLight of a quad light whose shape is known.
-std::optional<LightSample> SampleQuadLight(const Light& light,
-                                           const QuadShape& shape,
-                                           const Vec3& p,
-                                           std::array<float, 2> u);
+
+// The pdf of a quad's point seen along unit `wi` at squared distance `dist2`.
+inline float QuadPdfAlong(const QuadShape& shape, const Vec3& wi, float dist2) {
+  const float cos_l = -Dot(wi, shape.normal);
+  if (cos_l <= 0 || dist2 == 0) {
+    return 0;
+  }
+  return dist2 / (cos_l * shape.area);
+}
+
+// SampleLight of a quad light whose shape is known (inline: once per path vertex).
+inline std::optional<LightSample> SampleQuadLight(const Light& light,
+                                                  const QuadShape& shape,
+                                                  const Vec3& p,
+                                                  std::array<float, 2> u) {
+  const Vec3 q = light.corner + light.edge_u * u[0] + light.edge_v * u[1];
+  const Vec3 d = q - p;
+  const float dist2 = Dot(d, d);
+  if (dist2 == 0) {
+    return std::nullopt;
+  }
+  const float dist = std::sqrt(dist2);
+  const Vec3 wi = d / dist;
+  const float pdf = QuadPdfAlong(shape, wi, dist2);
+  if (pdf == 0) {
+    return std::nullopt;
+  }
+  return LightSample{wi, dist, light.radiance, pdf, false};
+}
+
 // Solid-angle pdf with which SampleQuadLight would have produced a ray from `p` that hit the
 // quad light at `hit_point` (for multiple importance sampling of BSDF-sampled hits).
-float QuadLightPdf(const QuadShape& shape, const Vec3& p, const Vec3& hit_point);
+inline float QuadLightPdf(const QuadShape& shape, const Vec3& p, const Vec3& hit_point) {
+  const Vec3 d = hit_point - p;
+  return QuadPdfAlong(shape, Normalize(d), Dot(d, d));
+}
 
 // Radiance arriving from the environment along `dir` (a ray leaving the scene), and the
 // solid-angle pdf with which SampleLight would have chosen that direction.

@@ -29,28 +29,6 @@ bool SameHemisphere(const Vec3& a, const Vec3& b) {
 
 // --- Lambert ---------------------------------------------------------------------------------
 
-Vec3 DiffuseBsdf::Eval(const Vec3& wo, const Vec3& wi) const {
-  return SameHemisphere(wo, wi) ? albedo_ * kInvPi : Vec3(0);
-}
-
-float DiffuseBsdf::Pdf(const Vec3& wo, const Vec3& wi) const {
-  return SameHemisphere(wo, wi) ? CosineHemispherePdf(AbsCosTheta(wi)) : 0;
-}
-
-std::optional<BsdfSample> DiffuseBsdf::Sample(const Vec3& wo,
-                                              float u_lobe,
-                                              std::array<float, 2> u) const {
-  Vec3 wi = SampleCosineHemisphere(u);
-  if (wo.z < 0) {
-    wi.z = -wi.z;
-  }
-  const float pdf = CosineHemispherePdf(AbsCosTheta(wi));
-  if (pdf == 0) {
-    return std::nullopt;
-  }
-  return BsdfSample{wi, albedo_ * kInvPi, pdf, false};
-}
-
 // --- GGX -------------------------------------------------------------------------------------
 
 float GgxDistribution::D(const Vec3& wm) const {

@@ -9,10 +9,12 @@
 
 #include <array>
 #include <optional>
+#include <utility>
 #include <variant>
 
 #include "renderer/core/math.h"
 #include "renderer/core/optics.h"
+#include "renderer/core/sampling.h"
 
 namespace rendernode::renderer {
 
@@ -43,11 +45,26 @@ class Bsdf {
 class DiffuseBsdf final : public Bsdf {
  public:
   explicit DiffuseBsdf(const Vec3& albedo) : albedo_(albedo) {}
-  Vec3 Eval(const Vec3& wo, const Vec3& wi) const override;
-  float Pdf(const Vec3& wo, const Vec3& wi) const override;
+  // Inline: a path tracer that knows the BSDF's type calls these at every diffuse bounce.
+  Vec3 Eval(const Vec3& wo, const Vec3& wi) const override {
+    return wo.z * wi.z > 0 ? albedo_ * kInvPi : Vec3(0);
+  }
+  float Pdf(const Vec3& wo, const Vec3& wi) const override {
+    return wo.z * wi.z > 0 ? CosineHemispherePdf(std::abs(wi.z)) : 0;
+  }
   std::optional<BsdfSample> Sample(const Vec3& wo,
                                    float u_lobe,
-                                   std::array<float, 2> u) const override;
+                                   std::array<float, 2> u) const override {
+    Vec3 wi = SampleCosineHemisphere(u);
+    if (wo.z < 0) {
+      wi.z = -wi.z;
+    }
+    const float pdf = CosineHemispherePdf(std::abs(wi.z));
+    if (pdf == 0) {
+      return std::nullopt;
+    }
+    return BsdfSample{wi, albedo_ * kInvPi, pdf, false};
+  }
   bool IsDelta() const override { return false; }
 
  private:
@@ -147,6 +164,11 @@ class AnyBsdf {
   explicit AnyBsdf(T bsdf) : storage_(std::move(bsdf)) {}
   const Bsdf& get() const {
     return std::visit([](const auto& b) -> const Bsdf& { return b; }, storage_);
+  }
+  // Calls `f` with the BSDF as its own type (its calls then bind statically).
+  template <typename F>
+  decltype(auto) Visit(F&& f) const {
+    return std::visit(std::forward<F>(f), storage_);
   }
 
  private:

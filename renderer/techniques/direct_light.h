@@ -37,55 +37,60 @@ struct ShadowQuery {
 };
 
 // One light chosen uniformly and sampled from `hit`: the shadow ray to test and the light it
-// brings, or nothing when the sample brings none. With kMultipleImportance the light is weighted
-// by the power heuristic against sampling `bsdf` (the caller then adds emission found by BSDF
-// sampling with the matching weight), else unweighted. Without `media`, tracing the query is
-// left to the caller (a path tracer tests many at once); with it, the media's transmittance
-// along the shadow ray is traced here and folded into the contribution (no test left to do).
-inline std::optional<ShadowQuery> PrepareDirectLight(const LightSet& lights,
-                                                     LightSampling mode,
-                                                     const Bsdf& bsdf,
-                                                     const Frame& frame,
-                                                     const Vec3& wo,
-                                                     const SurfaceHit& hit,
-                                                     bool transmissive,
-                                                     Pcg32& rng,
-                                                     WorkCounters* counters,
-                                                     const MediumPath* media = nullptr) {
+// brings, written to `q` (in place: the query is read back at once, and a copy of a struct just
+// written stalls); false, and `q` unspecified, when the sample brings none. With
+// kMultipleImportance the light is weighted by the power heuristic against sampling `bsdf` (the
+// caller then adds emission found by BSDF sampling with the matching weight), else unweighted.
+// Without `media`, tracing the query is left to the caller (a path tracer tests many at once);
+// with it, the media's transmittance along the shadow ray is traced here and folded into the
+// contribution (no test left to do). `B` is Bsdf, or a BSDF's own type when the caller knows it
+// (its calls then bind statically).
+template <typename B>
+bool PrepareDirectLight(const LightSet& lights,
+                        LightSampling mode,
+                        const B& bsdf,
+                        const Frame& frame,
+                        const Vec3& wo,
+                        const SurfaceHit& hit,
+                        bool transmissive,
+                        Pcg32& rng,
+                        WorkCounters* counters,
+                        ShadowQuery* q,
+                        const MediumPath* media = nullptr) {
   const size_t index = lights.Select(rng.NextFloat());
   const auto u = rng.Next2D();
   const auto ls = lights.Sample(index, hit.p, u);
   if (!ls || (!transmissive && Dot(ls->wi, hit.ng) <= 0)) {
-    return std::nullopt;
+    return false;
   }
   const Vec3 wi = frame.ToLocal(ls->wi);
   const Vec3 f = bsdf.Eval(wo, wi) * std::abs(wi.z);
   if (IsBlack(f) || IsBlack(ls->radiance)) {
-    return std::nullopt;
+    return false;
   }
-  ShadowQuery q;
-  q.origin = OffsetRayOrigin(hit, ls->wi);
-  q.dir = ls->wi;
-  q.t_max = std::numeric_limits<float>::infinity();
-  q.time = hit.time;
+  q->origin = OffsetRayOrigin(hit, ls->wi);
+  q->dir = ls->wi;
+  q->t_max = std::numeric_limits<float>::infinity();
+  q->time = hit.time;
+  q->needs_test = true;
   if (std::isfinite(ls->distance)) {
     // Aim from the offset origin at the sampled point and stop just short of it, so the
     // light's own geometry never counts as an occluder.
-    const Vec3 to_light = (hit.p + ls->wi * ls->distance) - q.origin;
+    const Vec3 to_light = (hit.p + ls->wi * ls->distance) - q->origin;
     const float length = Length(to_light);
-    q.dir = to_light / length;
-    q.t_max = length * (1 - 1e-4f);
+    q->dir = to_light / length;
+    q->t_max = length * (1 - 1e-4f);
   }
   ++counters->rays;
   Vec3 survived(1);
   if (media != nullptr) {
     survived =
         media->media.Visibility(media->media.After(media->stack, hit, media->arrival, ls->wi),
-                                q.origin, q.dir, q.t_max, hit.time, counters);
+                                q->origin, q->dir, q->t_max, hit.time, counters);
     if (IsBlack(survived)) {
-      return std::nullopt;
+      return false;
     }
-    q.needs_test = false;
+    q->needs_test = false;
   }
   const float select_pdf = lights.SelectPdf();
   const float light_pdf = select_pdf * ls->pdf;
@@ -93,8 +98,8 @@ inline std::optional<ShadowQuery> PrepareDirectLight(const LightSet& lights,
                            ? 1.0f
                            : PowerHeuristic(light_pdf, bsdf.Pdf(wo, wi));
   const Vec3 direct = f * ls->radiance * (weight / light_pdf);
-  q.contribution = media == nullptr ? direct : direct * survived;
-  return q;
+  q->contribution = media == nullptr ? direct : direct * survived;
+  return true;
 }
 
 // PrepareDirectLight with its shadow ray traced: the light arriving.
@@ -109,12 +114,13 @@ inline Vec3 SampleDirectLight(const LightSet& lights,
                               Pcg32& rng,
                               WorkCounters* counters,
                               const MediumPath* media = nullptr) {
-  const std::optional<ShadowQuery> q =
-      PrepareDirectLight(lights, mode, bsdf, frame, wo, hit, transmissive, rng, counters, media);
-  if (!q || (q->needs_test && geometry.Occluded(q->origin, q->dir, q->t_max, q->time))) {
+  ShadowQuery q;
+  if (!PrepareDirectLight(lights, mode, bsdf, frame, wo, hit, transmissive, rng, counters, &q,
+                          media) ||
+      (q.needs_test && geometry.Occluded(q.origin, q.dir, q.t_max, q.time))) {
     return Vec3(0);
   }
-  return q->contribution;
+  return q.contribution;
 }
 
 }  // namespace rendernode::renderer

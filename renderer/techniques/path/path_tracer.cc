@@ -124,23 +124,23 @@ Vec3 PathTracer::Reflected(const Vec3& origin,
   return Trace(origin, dir, time, stack, max_depth, false, first_hit_distance, rng, counters);
 }
 
-PathTracer::PathState PathTracer::Start(const Vec3& origin,
-                                        const Vec3& dir,
-                                        float time,
-                                        const MediumStack& stack,
-                                        int max_depth,
-                                        bool first_emission,
-                                        float* first_hit_distance) const {
-  PathState path;
-  path.stack = stack;
-  path.max_depth = max_depth;
-  path.o = origin;
-  path.d = dir;
-  path.time = time;
-  path.prev_p = origin;
-  path.emission_scale = first_emission ? 1.0f : 0.0f;
-  path.first_hit_distance = first_hit_distance;
-  return path;
+void PathTracer::Start(const Vec3& origin,
+                       const Vec3& dir,
+                       float time,
+                       const MediumStack& stack,
+                       int max_depth,
+                       bool first_emission,
+                       float* first_hit_distance,
+                       PathState* path) {
+  *path = PathState{};
+  path->stack = stack;
+  path->max_depth = max_depth;
+  path->o = origin;
+  path->d = dir;
+  path->time = time;
+  path->prev_p = origin;
+  path->emission_scale = first_emission ? 1.0f : 0.0f;
+  path->first_hit_distance = first_hit_distance;
 }
 
 float PathTracer::HitWeight(const PathState& path, float light_pdf) const {
@@ -154,12 +154,12 @@ float PathTracer::HitWeight(const PathState& path, float light_pdf) const {
 
 void PathTracer::Advance(
     PathState& s, bool found, SurfaceHit& hit, Pcg32& rng, WorkCounters* counters) const {
-  const LightSampling mode = settings_.light_sampling;
   if (s.bounces == 0 && s.crossings == 0 && s.first_hit_distance != nullptr) {
     *s.first_hit_distance = found ? hit.t : kInfinity;
   }
   if (const SceneMedia::Stretch stretch =
-          media_.StretchOf(s.stack, s.o, s.d, found ? hit.t : kInfinity);
+          media_.empty() ? SceneMedia::Stretch{}
+                         : media_.StretchOf(s.stack, s.o, s.d, found ? hit.t : kInfinity);
       stretch.medium != nullptr) {
     const HomogeneousMedium& fog = *stretch.medium;
     if (s.bounces < s.max_depth) {
@@ -237,14 +237,27 @@ void PathTracer::Advance(
   const bool transmissive = OrientForShading(material, shading, s.d, &hit);
   const Frame frame = Frame::FromNormal(hit.ns);
   const Vec3 wo = frame.ToLocal(-s.d);
-  const AnyBsdf any_bsdf = MakeBsdf(material, shading);
-  const Bsdf& bsdf = any_bsdf.get();
+  MakeBsdf(material, shading).Visit([&](const auto& bsdf) {
+    Scatter(s, bsdf, frame, wo, hit, transmissive, rng, counters);
+  });
+}
+
+template <typename B>
+void PathTracer::Scatter(PathState& s,
+                         const B& bsdf,
+                         const Frame& frame,
+                         const Vec3& wo,
+                         const SurfaceHit& hit,
+                         bool transmissive,
+                         Pcg32& rng,
+                         WorkCounters* counters) const {
+  const LightSampling mode = settings_.light_sampling;
   if (mode != LightSampling::kBsdfOnly && !bsdf.IsDelta() && !lights_.empty()) {
     const MediumPath path{media_, s.stack, s.d};
-    s.shadow = PrepareDirectLight(lights_, mode, bsdf, frame, wo, hit, transmissive, rng, counters,
-                                  media_.empty() ? nullptr : &path);
-    if (s.shadow) {
-      s.shadow->contribution = s.beta * s.shadow->contribution;
+    s.has_shadow = PrepareDirectLight(lights_, mode, bsdf, frame, wo, hit, transmissive, rng,
+                                      counters, &s.shadow, media_.empty() ? nullptr : &path);
+    if (s.has_shadow) {
+      s.shadow.contribution = s.beta * s.shadow.contribution;
     }
   }
   const float u_lobe = rng.NextFloat();
@@ -284,19 +297,20 @@ Vec3 PathTracer::Trace(const Vec3& origin,
                        float* first_hit_distance,
                        Pcg32& rng,
                        WorkCounters* counters) const {
-  PathState path = Start(origin, dir, time, start, max_depth, first_emission, first_hit_distance);
+  PathState path;
+  Start(origin, dir, time, start, max_depth, first_emission, first_hit_distance, &path);
   while (!path.done) {
     ++counters->rays;
     counters->max_depth = std::max(counters->max_depth, path.bounces);
     SurfaceHit hit;
     const bool found = geometry_.Intersect(path.o, path.d, kInfinity, &hit, path.time);
     Advance(path, found, hit, rng, counters);
-    if (path.shadow) {
-      const ShadowQuery& q = *path.shadow;
+    if (path.has_shadow) {
+      const ShadowQuery& q = path.shadow;
       if (!q.needs_test || !geometry_.Occluded(q.origin, q.dir, q.t_max, q.time)) {
         path.radiance += q.contribution;
       }
-      path.shadow.reset();
+      path.has_shadow = false;
     }
   }
   return path.radiance;
@@ -324,12 +338,14 @@ void PathTracer::LiBatch(std::span<const CameraRay> camera_rays,
                          std::span<Vec3> out) const {
   thread_local BatchScratch<PathState> b;
   std::vector<PathState>& paths = b.paths;
-  paths.clear();
+  if (paths.size() < camera_rays.size()) {
+    paths.resize(camera_rays.size());  // grown once, never shrunk
+  }
   b.active.clear();
   for (size_t k = 0; k < camera_rays.size(); ++k) {
     const CameraRay& ray = camera_rays[k];
-    paths.push_back(
-        Start(ray.origin, ray.dir, ray.time, camera_stack_, settings_.max_depth, true, nullptr));
+    Start(ray.origin, ray.dir, ray.time, camera_stack_, settings_.max_depth, true, nullptr,
+          &paths[k]);
     b.active.push_back(k);
   }
   for (bool camera = true; !b.active.empty(); camera = false) {
@@ -354,16 +370,16 @@ void PathTracer::LiBatch(std::span<const CameraRay> camera_rays,
       const size_t k = b.active[i];
       PathState& path = paths[k];
       Advance(path, b.found[i] != 0, b.hits[i], *rngs[k], work[k]);
-      if (!path.shadow) {
+      if (!path.has_shadow) {
         continue;
       }
-      if (path.shadow->needs_test) {
+      if (path.shadow.needs_test) {
         b.shadowed.push_back(k);
         b.shadow_rays.push_back(
-            RayQuery{path.shadow->origin, path.shadow->dir, path.shadow->t_max, path.shadow->time});
+            RayQuery{path.shadow.origin, path.shadow.dir, path.shadow.t_max, path.shadow.time});
       } else {
-        path.radiance += path.shadow->contribution;
-        path.shadow.reset();
+        path.radiance += path.shadow.contribution;
+        path.has_shadow = false;
       }
     }
     if (b.occluded.size() < b.shadow_rays.size()) {
@@ -373,13 +389,13 @@ void PathTracer::LiBatch(std::span<const CameraRay> camera_rays,
     for (size_t i = 0; i < b.shadowed.size(); ++i) {
       PathState& path = paths[b.shadowed[i]];
       if (b.occluded[i] == 0) {
-        path.radiance += path.shadow->contribution;
+        path.radiance += path.shadow.contribution;
       }
-      path.shadow.reset();
+      path.has_shadow = false;
     }
     std::erase_if(b.active, [&](size_t k) { return paths[k].done; });
   }
-  for (size_t k = 0; k < paths.size(); ++k) {
+  for (size_t k = 0; k < camera_rays.size(); ++k) {
     out[k] = paths[k].radiance;
   }
 }

@@ -116,19 +116,33 @@ class PathTracer final : public Technique {
     float eta_scale = 1;  // the eta^2 of the refractions crossed (Russian roulette)
     float* first_hit_distance = nullptr;
     bool done = false;
-    std::optional<ShadowQuery> shadow;  // next-event estimation's, weighted by the throughput
+    bool has_shadow = false;  // `shadow` is next-event estimation's, weighted by the throughput
+    ShadowQuery shadow;
   };
-  PathState Start(const Vec3& origin,
-                  const Vec3& dir,
-                  float time,
-                  const MediumStack& stack,
-                  int max_depth,
-                  bool first_emission,
-                  float* first_hit_distance) const;
+  // Sets `path` (in place: a PathState is large) to start along origin + t dir.
+  static void Start(const Vec3& origin,
+                    const Vec3& dir,
+                    float time,
+                    const MediumStack& stack,
+                    int max_depth,
+                    bool first_emission,
+                    float* first_hit_distance,
+                    PathState* path);
   // Moves `path` past what its ray found (`hit` when `found`): adds the light seen there and
   // either ends the path or sets its next ray, leaving next-event estimation's shadow ray in
-  // path.shadow.
+  // path.shadow (path.has_shadow).
   void Advance(PathState& path, bool found, SurfaceHit& hit, Pcg32& rng, WorkCounters* work) const;
+  // Advance's end at a surface that scatters: next-event estimation's shadow ray and the next
+  // direction, sampled from `bsdf` (a BSDF's own type: its calls bind statically).
+  template <typename B>
+  void Scatter(PathState& path,
+               const B& bsdf,
+               const Frame& frame,
+               const Vec3& wo,
+               const SurfaceHit& hit,
+               bool transmissive,
+               Pcg32& rng,
+               WorkCounters* work) const;
   // MIS weight of emission the path's last BSDF sample reached, which next-event estimation
   // would have found with density `light_pdf`.
   float HitWeight(const PathState& path, float light_pdf) const;
