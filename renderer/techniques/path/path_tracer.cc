@@ -132,15 +132,29 @@ void PathTracer::Start(const Vec3& origin,
                        bool first_emission,
                        float* first_hit_distance,
                        PathState* path) {
-  *path = PathState{};
-  path->stack = stack;
-  path->max_depth = max_depth;
-  path->o = origin;
-  path->d = dir;
-  path->time = time;
-  path->prev_p = origin;
-  path->emission_scale = first_emission ? 1.0f : 0.0f;
-  path->first_hit_distance = first_hit_distance;
+  // Field by field, in place, once per camera sample: assigning a PathState{} would copy a
+  // temporary from stores just made (which the processor cannot forward) and clear the unused
+  // shadow query too. Every field but `shadow` (unread while has_shadow is false) is set.
+  PathState& p = *path;
+  p.stack = stack;
+  p.crossings = 0;
+  p.bounces = 0;
+  p.scatterings = 0;
+  p.max_depth = max_depth;
+  p.radiance = Vec3(0);
+  p.beta = Vec3(1);
+  p.o = origin;
+  p.d = dir;
+  p.time = time;
+  p.specular = true;
+  p.prev_pdf = 0;
+  p.prev_p = origin;
+  p.path_length = 0;
+  p.emission_scale = first_emission ? 1.0f : 0.0f;
+  p.eta_scale = 1;
+  p.first_hit_distance = first_hit_distance;
+  p.done = false;
+  p.has_shadow = false;
 }
 
 float PathTracer::HitWeight(const PathState& path, float light_pdf) const {

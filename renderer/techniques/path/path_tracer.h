@@ -95,7 +95,8 @@ class PathTracer final : public Technique {
 
  private:
   // One path in flight: its next ray, what it carries, and the shadow ray its last vertex asks
-  // for (traced by the caller before the path goes on).
+  // for (traced by the caller before the path goes on). Start sets every field: a field added
+  // here is added there.
   struct PathState {
     MediumStack stack;  // the interiors the path is in
     int crossings = 0;  // interface surfaces stepped through
