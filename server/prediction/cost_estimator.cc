@@ -407,12 +407,47 @@ absl::StatusOr<db::CostConstantsRecord> CostEstimator::Constants(const std::stri
   return ToRecord(renderer::CostConstants{}, machine, "default");
 }
 
+absl::StatusOr<std::shared_ptr<const renderer::ComplexityFeatures>> CostEstimator::Features(
+    const renderer::Scene& scene, int frame, const renderer::RenderSettings& settings) {
+  // Everything ComputeComplexity reads: the scene (by its content), the frame, the image's size
+  // (never a region of it) and, through the material costs, the sample count and path length.
+  const std::string key =
+      absl::StrCat(scene.content_hash, " ", frame, " ", settings.width, "x", settings.height, " ",
+                   settings.samples_per_pixel, " ", settings.max_depth);
+  if (!scene.content_hash.empty()) {
+    std::lock_guard lock(features_mu_);
+    for (const auto& [k, features] : features_) {
+      if (k == key) {
+        return features;
+      }
+    }
+  }
+  const renderer::BuiltinMaterialCost materials;
+  RN_ASSIGN_OR_RETURN(renderer::ComplexityFeatures computed,
+                      renderer::ComputeComplexity(scene, frame, settings, materials));
+  auto features = std::make_shared<const renderer::ComplexityFeatures>(std::move(computed));
+  std::lock_guard lock(features_mu_);
+  ++features_computed_;
+  if (!scene.content_hash.empty()) {
+    features_.emplace_front(key, features);
+    if (features_.size() > kKeptFeatures) {
+      features_.pop_back();
+    }
+  }
+  return features;
+}
+
+int64_t CostEstimator::features_computed() const {
+  std::lock_guard lock(features_mu_);
+  return features_computed_;
+}
+
 absl::StatusOr<CostPrediction> CostEstimator::PredictCold(
     const renderer::Scene& scene, int frame, const renderer::RenderSettings& settings) {
   RN_ASSIGN_OR_RETURN(const db::CostConstantsRecord c, Constants(scene.content_hash));
-  const renderer::BuiltinMaterialCost materials;
-  RN_ASSIGN_OR_RETURN(const renderer::ComplexityFeatures features,
-                      renderer::ComputeComplexity(scene, frame, settings, materials));
+  RN_ASSIGN_OR_RETURN(const std::shared_ptr<const renderer::ComplexityFeatures> kept,
+                      Features(scene, frame, settings));
+  const renderer::ComplexityFeatures& features = *kept;
   const renderer::CostConstants k = ToModel(c);
   CostPrediction prediction;
   prediction.cost_map =
@@ -429,11 +464,11 @@ absl::Status CostEstimator::Learn(const renderer::Scene& scene,
                                   const renderer::RenderSettings& settings,
                                   const std::vector<float>& measured_time,
                                   const std::string& job_id) {
-  const renderer::BuiltinMaterialCost materials;
   renderer::RenderSettings full = settings;
   full.region.reset();
-  RN_ASSIGN_OR_RETURN(const renderer::ComplexityFeatures features,
-                      renderer::ComputeComplexity(scene, frame, full, materials));
+  RN_ASSIGN_OR_RETURN(const std::shared_ptr<const renderer::ComplexityFeatures> kept,
+                      Features(scene, frame, full));
+  const renderer::ComplexityFeatures& features = *kept;
   // What the model predicted before learning from this frame.
   RN_ASSIGN_OR_RETURN(const db::CostConstantsRecord before, Constants(scene.content_hash));
   const std::vector<float> predicted = renderer::PredictCost(features, ToModel(before));

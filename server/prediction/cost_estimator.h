@@ -13,6 +13,8 @@
 #ifndef RENDERNODE_SERVER_PREDICTION_COST_ESTIMATOR_H_
 #define RENDERNODE_SERVER_PREDICTION_COST_ESTIMATOR_H_
 
+#include <cstdint>
+#include <deque>
 #include <functional>
 #include <map>
 #include <memory>
@@ -28,6 +30,7 @@
 #include "renderer/scene/render_settings.h"
 
 namespace rendernode::renderer {
+struct ComplexityFeatures;
 class Renderer;
 struct FrameImages;
 struct Scene;
@@ -125,6 +128,9 @@ class CostEstimator {
   // k_img of Eq. 8 for a scene, fitted to the recorded agreements (default 0.1 without data).
   double KImg(const std::string& scene_hash);
 
+  // How many times the cold model's features were computed (not found among the kept ones).
+  int64_t features_computed() const;
+
   // zlib-compressed float32 maps, as stored in frame_complexity.cost_map.
   static std::string CompressMap(const std::vector<float>& values);
   static absl::StatusOr<std::vector<float>> DecompressMap(const std::string& bytes, size_t count);
@@ -166,6 +172,17 @@ class CostEstimator {
   db::NodeSettingsRepository* settings_;
   std::mutex probe_mu_;
   std::map<std::string, double> probed_;  // ProbeKey -> uncalibrated predicted seconds
+
+  // The cold model's features of a frame (renderer::ComputeComplexity, a few rasterisations),
+  // kept for the last kKeptFeatures frames: a frame's cold prediction and its learning ask for
+  // the same ones, and so does every job that renders that frame again.
+  absl::StatusOr<std::shared_ptr<const renderer::ComplexityFeatures>> Features(
+      const renderer::Scene& scene, int frame, const renderer::RenderSettings& settings);
+  static constexpr size_t kKeptFeatures = 4;
+  mutable std::mutex features_mu_;
+  // Newest first: (what the features depend on, the features).
+  std::deque<std::pair<std::string, std::shared_ptr<const renderer::ComplexityFeatures>>> features_;
+  int64_t features_computed_ = 0;
 };
 
 }  // namespace rendernode::server

@@ -125,6 +125,64 @@ TEST_F(JobManagerTest, RendersEveryFrameAndRecordsIt) {
               HasSubstr(dir_.path().string() + "/state/outputs/" + done.job.id));
 }
 
+TEST_F(JobManagerTest, AFramesColdFeaturesAreComputedOnceForItsPredictionAndItsLearning) {
+  // Two jobs to record the learning of their frame 1 against.
+  std::vector<std::string> jobs;
+  for (int i = 0; i < 2; ++i) {
+    const JobSnapshot done = WaitForEnd(jobs_->Submit(Small())->job.id);
+    ASSERT_EQ(done.job.state, db::JobState::kSucceeded) << done.job.error;
+    jobs.push_back(done.job.id);
+  }
+  renderer::Renderer renderer(renderer::RendererOptions{});
+  CostEstimator estimator(*store_, renderer);
+  absl::StatusOr<renderer::Scene> scene =
+      renderer::LoadScene(testing::SourcePath("scenes/cornell-box/scene.json"), resources_);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  ASSERT_FALSE(scene->content_hash.empty());
+  renderer::RenderSettings s = scene->settings;
+  s.width = s.height = 24;
+  s.samples_per_pixel = 2;
+  absl::StatusOr<CostPrediction> cold = estimator.PredictCold(*scene, 1, s);
+  ASSERT_TRUE(cold.ok()) << cold.status();
+  EXPECT_EQ(estimator.features_computed(), 1);
+  const std::vector<float> measured(24 * 24, 1e-5f);
+  for (const std::string& job : jobs) {
+    const absl::Status learned = estimator.Learn(*scene, 1, s, measured, job);
+    ASSERT_TRUE(learned.ok()) << learned;
+  }
+  EXPECT_EQ(estimator.features_computed(), 1);  // the prediction's, twice more
+  // Both records hold the features the prediction used (the constants did not change it: the
+  // first learning records the prediction made before it, under the same constants).
+  auto first = store_->GetFrameComplexity(jobs[0], 1);
+  ASSERT_TRUE(first.ok() && first->has_value());
+  absl::StatusOr<std::vector<float>> map =
+      CostEstimator::DecompressMap((*first)->cost_map, 24 * 24);
+  ASSERT_TRUE(map.ok()) << map.status();
+  for (size_t i = 0; i < map->size(); ++i) {
+    ASSERT_NEAR((*map)[i], (*cold->cost_map)[i], 1e-6f * (*cold->cost_map)[i]) << "pixel " << i;
+  }
+  auto second = store_->GetFrameComplexity(jobs[1], 1);
+  ASSERT_TRUE(second.ok() && second->has_value());
+  EXPECT_EQ((*second)->triangles, (*first)->triangles);
+  EXPECT_EQ((*second)->leaves, (*first)->leaves);
+  EXPECT_DOUBLE_EQ((*second)->mean_n_t, (*first)->mean_n_t);
+  // Anything the features depend on is another frame: the frame, the size, the samples.
+  renderer::RenderSettings bigger = s;
+  bigger.width = 32;
+  ASSERT_TRUE(estimator.PredictCold(*scene, 1, bigger).ok());
+  EXPECT_EQ(estimator.features_computed(), 2);
+  renderer::RenderSettings more = s;
+  more.samples_per_pixel = 4;
+  ASSERT_TRUE(estimator.PredictCold(*scene, 1, more).ok());
+  ASSERT_TRUE(estimator.PredictCold(*scene, 2, s).ok());
+  EXPECT_EQ(estimator.features_computed(), 4);
+  // A region of the frame has the frame's features.
+  renderer::RenderSettings region = s;
+  region.region = renderer::TileRect{0, 0, 12, 12};
+  ASSERT_TRUE(estimator.PredictCold(*scene, 1, region).ok());
+  EXPECT_EQ(estimator.features_computed(), 4);
+}
+
 TEST_F(JobManagerTest, WarmPredictionsFollowAChangeOfTechnique) {
   const JobSnapshot done = WaitForEnd(jobs_->Submit(Small())->job.id);  // path traced
   ASSERT_EQ(done.job.state, db::JobState::kSucceeded) << done.job.error;
