@@ -36,35 +36,45 @@ struct ShadowQuery {
   bool needs_test = true;  // false: visibility is already in `contribution` (media)
 };
 
-// One light chosen uniformly and sampled from `hit`: the shadow ray to test and the light it
+// A surface point a path scatters at, as next-event estimation sees it: the BSDF there in its
+// shading frame (`B` is Bsdf, or a BSDF's own type when the caller knows it: its calls then bind
+// statically), the direction back along the path in that frame, the hit, and whether light from
+// behind the surface counts. Built at the call; it refers to the caller's objects.
+template <typename B>
+struct ScatterPoint {
+  const B& bsdf;
+  const Frame& frame;
+  const Vec3& wo;
+  const SurfaceHit& hit;
+  bool transmissive = false;
+};
+
+// One light chosen uniformly and sampled from `at.hit`: the shadow ray to test and the light it
 // brings, written to `q` (in place: the query is read back at once, and a copy of a struct just
 // written stalls); false, and `q` unspecified, when the sample brings none. With
-// kMultipleImportance the light is weighted by the power heuristic against sampling `bsdf` (the
-// caller then adds emission found by BSDF sampling with the matching weight), else unweighted.
-// Without `media`, tracing the query is left to the caller (a path tracer tests many at once);
-// with it, the media's transmittance along the shadow ray is traced here and folded into the
-// contribution (no test left to do). `B` is Bsdf, or a BSDF's own type when the caller knows it
-// (its calls then bind statically).
+// kMultipleImportance the light is weighted by the power heuristic against sampling the BSDF
+// (the caller then adds emission found by BSDF sampling with the matching weight), else
+// unweighted. Without `media`, tracing the query is left to the caller (a path tracer tests many
+// at once); with it, the media's transmittance along the shadow ray is traced here and folded
+// into the contribution (no test left to do).
 template <typename B>
 bool PrepareDirectLight(const LightSet& lights,
                         LightSampling mode,
-                        const B& bsdf,
-                        const Frame& frame,
-                        const Vec3& wo,
-                        const SurfaceHit& hit,
-                        bool transmissive,
+                        const ScatterPoint<B>& at,
                         Pcg32& rng,
                         WorkCounters* counters,
                         ShadowQuery* q,
                         const MediumPath* media = nullptr) {
+  const SurfaceHit& hit = at.hit;
+  const Vec3& wo = at.wo;
   const size_t index = lights.Select(rng.NextFloat());
   const auto u = rng.Next2D();
   const auto ls = lights.Sample(index, hit.p, u);
-  if (!ls || (!transmissive && Dot(ls->wi, hit.ng) <= 0)) {
+  if (!ls || (!at.transmissive && Dot(ls->wi, hit.ng) <= 0)) {
     return false;
   }
-  const Vec3 wi = frame.ToLocal(ls->wi);
-  const Vec3 f = bsdf.Eval(wo, wi) * std::abs(wi.z);
+  const Vec3 wi = at.frame.ToLocal(ls->wi);
+  const Vec3 f = at.bsdf.Eval(wo, wi) * std::abs(wi.z);
   if (IsBlack(f) || IsBlack(ls->radiance)) {
     return false;
   }
@@ -96,7 +106,7 @@ bool PrepareDirectLight(const LightSet& lights,
   const float light_pdf = select_pdf * ls->pdf;
   const float weight = (ls->delta || mode != LightSampling::kMultipleImportance)
                            ? 1.0f
-                           : PowerHeuristic(light_pdf, bsdf.Pdf(wo, wi));
+                           : PowerHeuristic(light_pdf, at.bsdf.Pdf(wo, wi));
   const Vec3 direct = f * ls->radiance * (weight / light_pdf);
   q->contribution = media == nullptr ? direct : direct * survived;
   return true;
@@ -106,17 +116,12 @@ bool PrepareDirectLight(const LightSet& lights,
 inline Vec3 SampleDirectLight(const LightSet& lights,
                               const EmbreeScene& geometry,
                               LightSampling mode,
-                              const Bsdf& bsdf,
-                              const Frame& frame,
-                              const Vec3& wo,
-                              const SurfaceHit& hit,
-                              bool transmissive,
+                              const ScatterPoint<Bsdf>& at,
                               Pcg32& rng,
                               WorkCounters* counters,
                               const MediumPath* media = nullptr) {
   ShadowQuery q;
-  if (!PrepareDirectLight(lights, mode, bsdf, frame, wo, hit, transmissive, rng, counters, &q,
-                          media) ||
+  if (!PrepareDirectLight(lights, mode, at, rng, counters, &q, media) ||
       (q.needs_test && geometry.Occluded(q.origin, q.dir, q.t_max, q.time))) {
     return Vec3(0);
   }

@@ -477,8 +477,9 @@ Vec3 IrradianceCacheTechnique::Li(const CameraRay& ray, Pcg32& rng, WorkCounters
   const Vec3 wo = frame.ToLocal(-ray.dir);
   const DiffuseBsdf bsdf(shading.color);
   if (!lights_.empty()) {
-    radiance += SampleDirectLight(lights_, geometry_, LightSampling::kLightOnly, bsdf, frame, wo,
-                                  hit, transmissive, rng, work);
+    radiance +=
+        SampleDirectLight(lights_, geometry_, LightSampling::kLightOnly,
+                          ScatterPoint<Bsdf>{bsdf, frame, wo, hit, transmissive}, rng, work);
   }
   if (settings_.max_depth < 2) {
     return radiance;

@@ -100,7 +100,11 @@ Vec3 PathTracer::InScatter(const Vec3& o,
 }
 
 Vec3 PathTracer::Li(const CameraRay& ray, Pcg32& rng, WorkCounters* counters) const {
-  return Trace(ray.origin, ray.dir, ray.time, camera_stack_, settings_.max_depth, true, nullptr,
+  return Trace({.origin = ray.origin,
+                .dir = ray.dir,
+                .time = ray.time,
+                .stack = &camera_stack_,
+                .max_depth = settings_.max_depth},
                rng, counters);
 }
 
@@ -110,7 +114,12 @@ Vec3 PathTracer::LiFrom(const Vec3& origin,
                         const MediumStack& stack,
                         Pcg32& rng,
                         WorkCounters* counters) const {
-  return Trace(origin, dir, time, stack, settings_.max_depth, true, nullptr, rng, counters);
+  return Trace({.origin = origin,
+                .dir = dir,
+                .time = time,
+                .stack = &stack,
+                .max_depth = settings_.max_depth},
+               rng, counters);
 }
 
 Vec3 PathTracer::Reflected(const Vec3& origin,
@@ -121,38 +130,38 @@ Vec3 PathTracer::Reflected(const Vec3& origin,
                            float* first_hit_distance,
                            Pcg32& rng,
                            WorkCounters* counters) const {
-  return Trace(origin, dir, time, stack, max_depth, false, first_hit_distance, rng, counters);
+  return Trace({.origin = origin,
+                .dir = dir,
+                .time = time,
+                .stack = &stack,
+                .max_depth = max_depth,
+                .first_emission = false,
+                .first_hit_distance = first_hit_distance},
+               rng, counters);
 }
 
-void PathTracer::Start(const Vec3& origin,
-                       const Vec3& dir,
-                       float time,
-                       const MediumStack& stack,
-                       int max_depth,
-                       bool first_emission,
-                       float* first_hit_distance,
-                       PathState* path) {
+void PathTracer::Start(const PathStart& start, PathState* path) {
   // Field by field, in place, once per camera sample: assigning a PathState{} would copy a
   // temporary from stores just made (which the processor cannot forward) and clear the unused
   // shadow query too. Every field but `shadow` (unread while has_shadow is false) is set.
   PathState& p = *path;
-  p.stack = stack;
+  p.stack = *start.stack;
   p.crossings = 0;
   p.bounces = 0;
   p.scatterings = 0;
-  p.max_depth = max_depth;
+  p.max_depth = start.max_depth;
   p.radiance = Vec3(0);
   p.beta = Vec3(1);
-  p.o = origin;
-  p.d = dir;
-  p.time = time;
+  p.o = start.origin;
+  p.d = start.dir;
+  p.time = start.time;
   p.specular = true;
   p.prev_pdf = 0;
-  p.prev_p = origin;
+  p.prev_p = start.origin;
   p.path_length = 0;
-  p.emission_scale = first_emission ? 1.0f : 0.0f;
+  p.emission_scale = start.first_emission ? 1.0f : 0.0f;
   p.eta_scale = 1;
-  p.first_hit_distance = first_hit_distance;
+  p.first_hit_distance = start.first_hit_distance;
   p.done = false;
   p.has_shadow = false;
 }
@@ -252,36 +261,33 @@ void PathTracer::Advance(
   const Frame frame = Frame::FromNormal(hit.ns);
   const Vec3 wo = frame.ToLocal(-s.d);
   MakeBsdf(material, shading).Visit([&](const auto& bsdf) {
-    Scatter(s, bsdf, frame, wo, hit, transmissive, rng, counters);
+    Scatter(s, ScatterPoint{bsdf, frame, wo, hit, transmissive}, rng, counters);
   });
 }
 
 template <typename B>
 void PathTracer::Scatter(PathState& s,
-                         const B& bsdf,
-                         const Frame& frame,
-                         const Vec3& wo,
-                         const SurfaceHit& hit,
-                         bool transmissive,
+                         const ScatterPoint<B>& at,
                          Pcg32& rng,
                          WorkCounters* counters) const {
+  const SurfaceHit& hit = at.hit;
   const LightSampling mode = settings_.light_sampling;
-  if (mode != LightSampling::kBsdfOnly && !bsdf.IsDelta() && !lights_.empty()) {
+  if (mode != LightSampling::kBsdfOnly && !at.bsdf.IsDelta() && !lights_.empty()) {
     const MediumPath path{media_, s.stack, s.d};
-    s.has_shadow = PrepareDirectLight(lights_, mode, bsdf, frame, wo, hit, transmissive, rng,
-                                      counters, &s.shadow, media_.empty() ? nullptr : &path);
+    s.has_shadow = PrepareDirectLight(lights_, mode, at, rng, counters, &s.shadow,
+                                      media_.empty() ? nullptr : &path);
     if (s.has_shadow) {
       s.shadow.contribution = s.beta * s.shadow.contribution;
     }
   }
   const float u_lobe = rng.NextFloat();
-  const auto sample = bsdf.Sample(wo, u_lobe, rng.Next2D());
+  const auto sample = at.bsdf.Sample(at.wo, u_lobe, rng.Next2D());
   if (!sample || sample->pdf == 0 || IsBlack(sample->f)) {
     s.done = true;
     return;
   }
-  const Vec3 wi = frame.ToWorld(sample->wi);
-  if (!transmissive && Dot(wi, hit.ng) <= 0) {
+  const Vec3 wi = at.frame.ToWorld(sample->wi);
+  if (!at.transmissive && Dot(wi, hit.ng) <= 0) {
     s.done = true;  // the shading normal would let light leak through the geometric surface
     return;
   }
@@ -302,17 +308,9 @@ void PathTracer::Scatter(PathState& s,
   ++s.bounces;
 }
 
-Vec3 PathTracer::Trace(const Vec3& origin,
-                       const Vec3& dir,
-                       float time,
-                       const MediumStack& start,
-                       int max_depth,
-                       bool first_emission,
-                       float* first_hit_distance,
-                       Pcg32& rng,
-                       WorkCounters* counters) const {
+Vec3 PathTracer::Trace(const PathStart& start, Pcg32& rng, WorkCounters* counters) const {
   PathState path;
-  Start(origin, dir, time, start, max_depth, first_emission, first_hit_distance, &path);
+  Start(start, &path);
   while (!path.done) {
     ++counters->rays;
     counters->max_depth = std::max(counters->max_depth, path.bounces);
@@ -358,7 +356,11 @@ void PathTracer::LiBatch(std::span<const CameraRay> camera_rays,
   b.active.clear();
   for (size_t k = 0; k < camera_rays.size(); ++k) {
     const CameraRay& ray = camera_rays[k];
-    Start(ray.origin, ray.dir, ray.time, camera_stack_, settings_.max_depth, true, nullptr,
+    Start({.origin = ray.origin,
+           .dir = ray.dir,
+           .time = ray.time,
+           .stack = &camera_stack_,
+           .max_depth = settings_.max_depth},
           &paths[k]);
     b.active.push_back(k);
   }

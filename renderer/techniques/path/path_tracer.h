@@ -120,42 +120,32 @@ class PathTracer final : public Technique {
     bool has_shadow = false;  // `shadow` is next-event estimation's, weighted by the throughput
     ShadowQuery shadow;
   };
-  // Sets `path` (in place: a PathState is large) to start along origin + t dir.
-  static void Start(const Vec3& origin,
-                    const Vec3& dir,
-                    float time,
-                    const MediumStack& stack,
-                    int max_depth,
-                    bool first_emission,
-                    float* first_hit_distance,
-                    PathState* path);
+  // Where a path begins: its first ray, the interiors it starts in, its length bound, whether
+  // the emission (and sky) its first ray reaches counts, and where the distance to its first
+  // surface goes (may be null).
+  struct PathStart {
+    Vec3 origin, dir;
+    float time = 0;
+    const MediumStack* stack = nullptr;
+    int max_depth = 0;
+    bool first_emission = true;
+    float* first_hit_distance = nullptr;
+  };
+  // Sets `path` to `start` (in place: a PathState is large).
+  static void Start(const PathStart& start, PathState* path);
   // Moves `path` past what its ray found (`hit` when `found`): adds the light seen there and
   // either ends the path or sets its next ray, leaving next-event estimation's shadow ray in
   // path.shadow (path.has_shadow).
   void Advance(PathState& path, bool found, SurfaceHit& hit, Pcg32& rng, WorkCounters* work) const;
   // Advance's end at a surface that scatters: next-event estimation's shadow ray and the next
-  // direction, sampled from `bsdf` (a BSDF's own type: its calls bind statically).
+  // direction, sampled from the BSDF at `at` (of its own type: its calls bind statically).
   template <typename B>
-  void Scatter(PathState& path,
-               const B& bsdf,
-               const Frame& frame,
-               const Vec3& wo,
-               const SurfaceHit& hit,
-               bool transmissive,
-               Pcg32& rng,
-               WorkCounters* work) const;
+  void Scatter(PathState& path, const ScatterPoint<B>& at, Pcg32& rng, WorkCounters* work) const;
   // MIS weight of emission the path's last BSDF sample reached, which next-event estimation
   // would have found with density `light_pdf`.
   float HitWeight(const PathState& path, float light_pdf) const;
-  Vec3 Trace(const Vec3& origin,
-             const Vec3& dir,
-             float time,
-             const MediumStack& stack,
-             int max_depth,
-             bool first_emission,
-             float* first_hit_distance,
-             Pcg32& rng,
-             WorkCounters* work) const;
+  // One path from `start`, ray by ray: its estimate.
+  Vec3 Trace(const PathStart& start, Pcg32& rng, WorkCounters* work) const;
 
   const Scene& scene_;
   const EmbreeScene& geometry_;

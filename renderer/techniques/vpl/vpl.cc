@@ -221,8 +221,9 @@ Vec3 VplTechnique::Reflected(
     const ShadingPoint& x, int vertex, int set, Pcg32& rng, WorkCounters* work) const {
   Vec3 l(0);
   if (!lights_.empty()) {
-    l += SampleDirectLight(lights_, geometry_, LightSampling::kLightOnly, x.bsdf.get(), x.frame,
-                           x.wo, x.hit, x.transmissive, rng, work);
+    l += SampleDirectLight(lights_, geometry_, LightSampling::kLightOnly,
+                           ScatterPoint<Bsdf>{x.bsdf.get(), x.frame, x.wo, x.hit, x.transmissive},
+                           rng, work);
   }
   l += Gather(x, vertex, set, work);
   l += Compensate(x, vertex, set, rng, work);
