@@ -99,9 +99,11 @@ TEST(ProbeTest, ABriefRenderPredictsTheFrameAndRenderedFramesCalibrateIt) {
     predicted += probe->cost[i];
     measured += frame->performance[renderer::PiChannel::kTime][i];
   }
-  // Within a factor of two before any calibration (bench/cold_probe measures it properly).
-  EXPECT_GT(predicted, 0.5 * measured);
-  EXPECT_LT(predicted, 2.0 * measured);
+  // Within a factor of four before any calibration (bench/cold_probe measures it properly).
+  // Both sums are clocks: alone the ratio is 0.73-1.39, with another render on the two cores
+  // it fell to 0.43-0.47, and a factor of two failed in a loaded test run.
+  EXPECT_GT(predicted, 0.25 * measured);
+  EXPECT_LT(predicted, 4.0 * measured);
   // The calibration: a running mean of measured / predicted, kept in the node settings.
   MemorySettings settings;
   ProbeCalibration calibration(settings);
