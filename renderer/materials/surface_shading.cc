@@ -26,13 +26,12 @@ SurfaceShading FromShadeOutputs(const Material& material, const ShadeOutputs& ou
   return s;
 }
 
-SurfaceShading ShadeSurface(const Scene& scene,
-                            const Material& material,
-                            const SurfaceHit& hit,
-                            const Vec3& dir,
-                            float footprint,
-                            WorkCounters* counters) {
-  SurfaceShading s;
+SurfaceShading ShadeVaryingSurface(const Scene& scene,
+                                   const Material& material,
+                                   const SurfaceHit& hit,
+                                   const Vec3& dir,
+                                   float footprint,
+                                   WorkCounters* counters) {
   const float uv_width = footprint * hit.uv_per_world;
   if (material.shader != nullptr) {
     ShadeInputs in;
@@ -69,7 +68,7 @@ SurfaceShading ShadeSurface(const Scene& scene,
     }
     return FromShadeOutputs(material, out);
   }
-  s.color = material.base_color;
+  SurfaceShading s = ConstantShading(material);
   if (material.base_color_texture != nullptr) {
     if (counters != nullptr) {
       ++counters->texture_samples;
@@ -77,12 +76,6 @@ SurfaceShading ShadeSurface(const Scene& scene,
     }
     s.color = material.base_color_texture->Sample(hit.u, hit.v, uv_width);
   }
-  s.roughness = material.roughness;
-  s.ior = material.ior;
-  s.metallic = material.type == MaterialType::kConductor ? 1 : 0;
-  s.transmission =
-      material.type == MaterialType::kDielectric || material.type == MaterialType::kInterface ? 1
-                                                                                              : 0;
   return s;
 }
 

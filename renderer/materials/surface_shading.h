@@ -21,14 +21,41 @@ struct SurfaceShading {
   Vec3 normal{0, 0, 0};  // shade-tree normal, world space; 0: the surface's
 };
 
+// The BSDF inputs of a material without a shade tree or texture: the same at every point.
+inline SurfaceShading ConstantShading(const Material& material) {
+  SurfaceShading s;
+  s.color = material.base_color;
+  s.roughness = material.roughness;
+  s.ior = material.ior;
+  s.metallic = material.type == MaterialType::kConductor ? 1 : 0;
+  s.transmission =
+      material.type == MaterialType::kDielectric || material.type == MaterialType::kInterface ? 1
+                                                                                              : 0;
+  return s;
+}
+
+// ShadeSurface of a material with a shade tree or a texture.
+SurfaceShading ShadeVaryingSurface(const Scene& scene,
+                                   const Material& material,
+                                   const SurfaceHit& hit,
+                                   const Vec3& dir,
+                                   float footprint,
+                                   WorkCounters* work);
+
 // Evaluates `material` at `hit`, seen along `dir`. `footprint`: the pixel's footprint in world
-// units at the hit (for texture filtering). Texture work is added to `work` when given.
-SurfaceShading ShadeSurface(const Scene& scene,
-                            const Material& material,
-                            const SurfaceHit& hit,
-                            const Vec3& dir,
-                            float footprint,
-                            WorkCounters* work);
+// units at the hit (for texture filtering). Texture work is added to `work` when given. Inline
+// for constant materials (every path vertex on them: no call, no result copied through memory).
+inline SurfaceShading ShadeSurface(const Scene& scene,
+                                   const Material& material,
+                                   const SurfaceHit& hit,
+                                   const Vec3& dir,
+                                   float footprint,
+                                   WorkCounters* work) {
+  if (material.shader == nullptr && material.base_color_texture == nullptr) {
+    return ConstantShading(material);
+  }
+  return ShadeVaryingSurface(scene, material, hit, dir, footprint, work);
+}
 
 // The BSDF inputs a shade tree's outputs make (clamped to their ranges; a non-finite value
 // takes its default), whichever backend evaluated it.
