@@ -11,18 +11,12 @@ namespace {
 float CosTheta(const Vec3& w) {
   return w.z;
 }
-float AbsCosTheta(const Vec3& w) {
-  return std::abs(w.z);
-}
 float Cos2Theta(const Vec3& w) {
   return w.z * w.z;
 }
 float Tan2Theta(const Vec3& w) {
   const float c2 = Cos2Theta(w);
   return std::max(0.0f, 1 - c2) / c2;
-}
-bool SameHemisphere(const Vec3& a, const Vec3& b) {
-  return a.z * b.z > 0;
 }
 
 }  // namespace

@@ -8,6 +8,7 @@
 #define RENDERNODE_RENDERER_MATERIALS_BSDF_H_
 
 #include <array>
+#include <cmath>
 #include <optional>
 #include <utility>
 #include <variant>
@@ -28,6 +29,15 @@ struct BsdfSample {
   float eta = 1;
 };
 
+// |cos theta| of a direction in the shading frame, and whether two directions are on the same
+// side of the surface (for the BSDFs here and the inline ones below).
+inline float AbsCosTheta(const Vec3& w) {
+  return std::abs(w.z);
+}
+inline bool SameHemisphere(const Vec3& a, const Vec3& b) {
+  return a.z * b.z > 0;
+}
+
 class Bsdf {
  public:
   virtual ~Bsdf() = default;
@@ -47,10 +57,10 @@ class DiffuseBsdf final : public Bsdf {
   explicit DiffuseBsdf(const Vec3& albedo) : albedo_(albedo) {}
   // Inline: a path tracer that knows the BSDF's type calls these at every diffuse bounce.
   Vec3 Eval(const Vec3& wo, const Vec3& wi) const override {
-    return wo.z * wi.z > 0 ? albedo_ * kInvPi : Vec3(0);
+    return SameHemisphere(wo, wi) ? albedo_ * kInvPi : Vec3(0);
   }
   float Pdf(const Vec3& wo, const Vec3& wi) const override {
-    return wo.z * wi.z > 0 ? CosineHemispherePdf(std::abs(wi.z)) : 0;
+    return SameHemisphere(wo, wi) ? CosineHemispherePdf(AbsCosTheta(wi)) : 0;
   }
   std::optional<BsdfSample> Sample(const Vec3& wo,
                                    float u_lobe,
@@ -59,7 +69,7 @@ class DiffuseBsdf final : public Bsdf {
     if (wo.z < 0) {
       wi.z = -wi.z;
     }
-    const float pdf = CosineHemispherePdf(std::abs(wi.z));
+    const float pdf = CosineHemispherePdf(AbsCosTheta(wi));
     if (pdf == 0) {
       return std::nullopt;
     }

@@ -414,12 +414,19 @@ absl::StatusOr<std::shared_ptr<const renderer::ComplexityFeatures>> CostEstimato
   const std::string key =
       absl::StrCat(scene.content_hash, " ", frame, " ", settings.width, "x", settings.height, " ",
                    settings.samples_per_pixel, " ", settings.max_depth);
-  if (!scene.content_hash.empty()) {
-    std::lock_guard lock(features_mu_);
+  // The kept features of `key`, or null; called with features_mu_ held.
+  auto find_kept = [this, &key]() -> std::shared_ptr<const renderer::ComplexityFeatures> {
     for (const auto& [k, features] : features_) {
       if (k == key) {
         return features;
       }
+    }
+    return nullptr;
+  };
+  if (!scene.content_hash.empty()) {
+    std::lock_guard lock(features_mu_);
+    if (auto kept = find_kept()) {
+      return kept;
     }
   }
   const renderer::BuiltinMaterialCost materials;
@@ -428,7 +435,8 @@ absl::StatusOr<std::shared_ptr<const renderer::ComplexityFeatures>> CostEstimato
   auto features = std::make_shared<const renderer::ComplexityFeatures>(std::move(computed));
   std::lock_guard lock(features_mu_);
   ++features_computed_;
-  if (!scene.content_hash.empty()) {
+  // Another thread may have kept the same frame's meanwhile: one entry each.
+  if (!scene.content_hash.empty() && find_kept() == nullptr) {
     features_.emplace_front(key, features);
     if (features_.size() > kKeptFeatures) {
       features_.pop_back();
