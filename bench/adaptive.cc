@@ -1,16 +1,23 @@
 // Adaptive sampling against uniform sampling on the bundled scenes: the time each needs to
 // reach the same error against a high-sample reference.
 //
-// Per scene: a reference (uniform, --ref-factor x spp, its own seed), a uniform render at spp
-// (its MSE is the target), then adaptive renders with at most --max-factor x spp samples per
-// pixel and decreasing noise thresholds until one reaches the target MSE. Times are the best of
-// two renders with warm geometry. Also printed: relMSE (x - y)^2 / (y^2 + 0.01) of both, and
-// the ratio of the adaptive image's mean to the reference's (it must stay 1 up to noise: the
-// stopping rule must not bias the image).
+// Per scene: a reference (uniform, --ref-factor x spp, its own seed) and a uniform render at spp,
+// whose errors are the targets. Two errors, two targets: MSE, which is what the stopping rule
+// minimises for the samples it spends, and relMSE (x - y)^2 / (y^2 + 0.01), which weighs dark
+// pixels up as the eye does. For each, adaptive renders with at most --max-factor x spp samples
+// per pixel and decreasing noise thresholds (then a few bisections) find the largest threshold
+// that reaches it. Each found setting is then timed in --runs pairs of renders with warm
+// geometry (default 5), uniform then adaptive, so a drift of the machine's speed moves both: the
+// speed-up is the median of the pairs' ratios. The rays both traced are counted too, a measure of
+// their work that the machine's noise does not move. Also printed: the ratio of the MSE-matched
+// adaptive image's mean to the reference's (it must stay 1 up to noise: the stopping rule must
+// not bias the image).
 //
-// Usage: adaptive [--size W] [--spp N] [--ref-factor K] [--max-factor M] [--scene NAME]...
+// Usage: adaptive [--size W] [--spp N] [--ref-factor K] [--max-factor M] [--runs R]
+//                 [--scene NAME]...
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -35,6 +42,7 @@ struct Options {
   int spp = 64;
   int ref_factor = 16;
   int max_factor = 4;
+  int runs = 5;
   std::vector<std::string> scenes;
 };
 
@@ -55,29 +63,111 @@ Error ErrorOf(const FrameImages& image, const FrameImages& ref) {
   return {e.mse / n, e.rel_mse / n};
 }
 
-struct Timed {
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : (v[(v.size() - 1) / 2] + v[v.size() / 2]) / 2;
+}
+
+// One render and its wall time; false (said on stderr) when the frame failed.
+bool Render(Renderer& renderer,
+            const Scene& scene,
+            const RenderSettings& s,
+            FrameResult* out,
+            double* seconds) {
+  const auto start = std::chrono::steady_clock::now();
+  absl::StatusOr<FrameResult> result =
+      renderer.RenderFrame(scene, s.frame_start, s, nullptr, nullptr);
+  *seconds = rendernode::renderer::SecondsSince(start);
+  if (!result.ok()) {
+    std::fprintf(stderr, "  %s: %s\n", scene.name.c_str(), result.status().ToString().c_str());
+    return false;
+  }
+  *out = *std::move(result);
+  return true;
+}
+
+// What the search for one target found.
+struct Found {
+  bool reached = false;
+  float threshold = 0;
   FrameResult result;
-  double seconds = 0;
+  Error error;
+  double speed_up = 0;  // median of the pairs' uniform / adaptive seconds
+  double rays = 0;      // uniform rays / adaptive rays
 };
 
-// The best of `runs` renders (the image is the same each time).
-bool Render(Renderer& renderer, const Scene& scene, const RenderSettings& s, int runs, Timed* out) {
-  out->seconds = 1e30;
-  for (int r = 0; r < runs; ++r) {
-    const auto start = std::chrono::steady_clock::now();
-    absl::StatusOr<FrameResult> result =
-        renderer.RenderFrame(scene, s.frame_start, s, nullptr, nullptr);
-    const double seconds = rendernode::renderer::SecondsSince(start);
-    if (!result.ok()) {
-      std::fprintf(stderr, "  %s: %s\n", scene.name.c_str(), result.status().ToString().c_str());
+struct Job {
+  Renderer* renderer;
+  const Scene* scene;
+  RenderSettings uniform;   // the uniform render
+  RenderSettings adaptive;  // the adaptive renders, but for the threshold
+  const FrameResult* ref;
+  const FrameResult* uniform_result;
+  int runs;
+};
+
+// The largest threshold whose adaptive render's error (by `metric`) is at most the uniform
+// render's: down by a fifth from 1 until one reaches it, then four bisections in log scale
+// between the last miss and the first hit. Then timed in pairs against the uniform render.
+Found Search(const Job& job, double Error::*metric) {
+  const double target = ErrorOf(job.uniform_result->images, job.ref->images).*metric;
+  RenderSettings s = job.adaptive;
+  Found f;
+  double seconds = 0;
+  const auto reaches = [&](float threshold, FrameResult* out, Error* error) {
+    s.noise_threshold = threshold;
+    if (!Render(*job.renderer, *job.scene, s, out, &seconds)) {
       return false;
     }
-    if (seconds < out->seconds) {
-      out->seconds = seconds;
-      out->result = *std::move(result);
+    *error = ErrorOf(out->images, job.ref->images);
+    return error->*metric <= target;
+  };
+  float miss = 0;
+  for (float t = 1.0f; t > 0.0005f && !f.reached; t *= 0.8f) {
+    if (reaches(t, &f.result, &f.error)) {
+      f.reached = true;
+      f.threshold = t;
+    } else {
+      miss = t;
     }
   }
-  return true;
+  if (!f.reached) {
+    return f;
+  }
+  for (int k = 0; k < 4 && miss > 0; ++k) {
+    const float t = std::sqrt(f.threshold * miss);
+    FrameResult r;
+    Error e;
+    if (reaches(t, &r, &e)) {
+      f.threshold = t;
+      f.result = std::move(r);
+      f.error = e;
+    } else {
+      miss = t;
+    }
+  }
+  s.noise_threshold = f.threshold;
+  std::vector<double> ratios;
+  for (int r = 0; r < job.runs; ++r) {
+    FrameResult discard;
+    double uniform_seconds = 0, adaptive_seconds = 0;
+    Render(*job.renderer, *job.scene, job.uniform, &discard, &uniform_seconds);
+    Render(*job.renderer, *job.scene, s, &discard, &adaptive_seconds);
+    ratios.push_back(uniform_seconds / adaptive_seconds);
+  }
+  f.speed_up = Median(ratios);
+  f.rays = static_cast<double>(job.uniform_result->stats.rays) /
+           static_cast<double>(std::max<int64_t>(1, f.result.stats.rays));
+  return f;
+}
+
+void PrintFound(const Found& f, double pixels) {
+  if (!f.reached) {
+    std::printf(" | %9s %8s %8s %8s", "-", "-", "-", "-");
+    return;
+  }
+  std::printf(" | %9.4f %8.1f %7.2fx %7.2fx", f.threshold,
+              static_cast<double>(f.result.stats.samples) / pixels, f.speed_up, f.rays);
 }
 
 Options Parse(int argc, char** argv) {
@@ -93,6 +183,8 @@ Options Parse(int argc, char** argv) {
       o.ref_factor = std::atoi(value);
     } else if (flag == "--max-factor") {
       o.max_factor = std::atoi(value);
+    } else if (flag == "--runs") {
+      o.runs = std::max(1, std::atoi(value));
     } else if (flag == "--scene") {
       o.scenes.emplace_back(value);
     } else {
@@ -112,16 +204,12 @@ Options Parse(int argc, char** argv) {
 int main(int argc, char** argv) {
   const Options o = Parse(argc, argv);
   rendernode::renderer::ResourceManager resources;
-  std::printf("%-12s %9s %9s %10s | %9s %8s %8s %10s | %8s %8s %8s\n", "scene", "uniform s", "MSE",
-              "relMSE", "threshold", "mean spp", "adapt s", "MSE", "speed-up", "relMSE x",
-              "mean/ref");
-  int reached = 0, rendered = 0;
-  struct Diagnostic {
-    std::string scene;
-    double stopped_share;  // of the adaptive squared error, in pixels that stopped early
-    double stopped_ratio;  // adaptive / uniform squared error over those pixels
-  };
-  std::vector<Diagnostic> diagnostics;
+  std::printf("%-12s %9s %9s %9s | %-36s | %-36s | %8s\n", "", "uniform", "", "",
+              "to the uniform MSE", "to the uniform relMSE", "");
+  std::printf("%-12s %9s %9s %9s | %9s %8s %8s %8s | %9s %8s %8s %8s | %8s\n", "scene", "seconds",
+              "MSE", "relMSE", "threshold", "mean spp", "speed-up", "rays x", "threshold",
+              "mean spp", "speed-up", "rays x", "mean/ref");
+  int rendered = 0, reached = 0;
   for (const std::string& name : o.scenes) {
     const std::string path = std::string(RENDERNODE_SOURCE_DIR) + "/scenes/" + name + "/scene.json";
     absl::StatusOr<Scene> scene = rendernode::renderer::LoadScene(path, resources);
@@ -134,76 +222,39 @@ int main(int argc, char** argv) {
     s.width = o.size;
     s.frame_end = s.frame_start;
     Renderer renderer;
-    Timed ref, uniform;
+    FrameResult ref, uniform;
+    double seconds = 0;
     s.samples_per_pixel = o.spp * o.ref_factor;
     s.seed = 1000;
-    if (!Render(renderer, *scene, s, 1, &ref)) {
+    if (!Render(renderer, *scene, s, &ref, &seconds)) {
       continue;  // e.g. a rasterised technique without OpenGL
     }
     s.samples_per_pixel = o.spp;
     s.seed = 0;
-    Render(renderer, *scene, s, 2, &uniform);
-    const Error target = ErrorOf(uniform.result.images, ref.result.images);
+    Render(renderer, *scene, s, &uniform, &seconds);
     ++rendered;
-    s.samples_per_pixel = o.spp * o.max_factor;
-    Timed adaptive;
-    Error got;
-    float threshold = 0.6f;
-    bool ok = false;
-    for (; threshold > 0.002f; threshold *= 0.8f) {
-      s.noise_threshold = threshold;
-      Render(renderer, *scene, s, 1, &adaptive);
-      got = ErrorOf(adaptive.result.images, ref.result.images);
-      if (got.mse <= target.mse) {
-        ok = true;
-        break;
-      }
-    }
-    if (ok) {
-      Render(renderer, *scene, s, 1, &adaptive);  // a second run: the best of two
-      ++reached;
-    }
-    // Where the adaptive error is: the pixels that stopped before the most samples, against the
-    // uniform render's error on the same pixels.
-    double stopped_adaptive = 0, stopped_uniform = 0, all_adaptive = 0;
-    const std::vector<float>& taken =
-        adaptive.result.performance[rendernode::renderer::PiChannel::kSamples];
-    for (size_t i = 0; i < taken.size(); ++i) {
-      double ea = 0, eu = 0;
-      for (int c = 0; c < 3; ++c) {
-        const double da = adaptive.result.images.beauty[i][c] - ref.result.images.beauty[i][c];
-        const double du = uniform.result.images.beauty[i][c] - ref.result.images.beauty[i][c];
-        ea += da * da;
-        eu += du * du;
-      }
-      all_adaptive += ea;
-      if (taken[i] < static_cast<float>(s.samples_per_pixel)) {
-        stopped_adaptive += ea;
-        stopped_uniform += eu;
-      }
-    }
-    diagnostics.push_back({name, all_adaptive > 0 ? stopped_adaptive / all_adaptive : 0,
-                           stopped_uniform > 0 ? stopped_adaptive / stopped_uniform : 0});
-    const Vec3 a = adaptive.result.stats.mean_rgb, r = ref.result.stats.mean_rgb;
+    Job job{&renderer, &*scene, s, s, &ref, &uniform, o.runs};
+    job.adaptive.samples_per_pixel = o.spp * o.max_factor;
+    const Found by_mse = Search(job, &Error::mse);
+    const Found by_rel = Search(job, &Error::rel_mse);
+    reached += (by_mse.reached ? 1 : 0) + (by_rel.reached ? 1 : 0);
+    const Error target = ErrorOf(uniform.images, ref.images);
     const double pixels = static_cast<double>(s.width) * s.height;
-    std::printf("%-12s %9.3f %9.3g %10.3g | %9.4f %8.1f %8.3f %10.3g | %7.2fx %8.2f %8.4f%s\n",
-                name.c_str(), uniform.seconds, target.mse, target.rel_mse, threshold,
-                static_cast<double>(adaptive.result.stats.samples) / pixels, adaptive.seconds,
-                got.mse, uniform.seconds / adaptive.seconds, target.rel_mse / got.rel_mse,
-                rendernode::renderer::Luminance(a) / rendernode::renderer::Luminance(r),
-                ok ? "" : "  (target not reached)");
+    std::printf("%-12s %9.3f %9.3g %9.3g", name.c_str(), seconds, target.mse, target.rel_mse);
+    PrintFound(by_mse, pixels);
+    PrintFound(by_rel, pixels);
+    const Vec3 a = by_mse.result.stats.mean_rgb, r = ref.stats.mean_rgb;
+    std::printf(" | %8.4f\n", by_mse.reached ? rendernode::renderer::Luminance(a) /
+                                                   rendernode::renderer::Luminance(r)
+                                             : 0.0);
     std::fflush(stdout);
   }
-  std::printf("\n%-12s %22s %22s\n", "scene", "error in stopped px", "stopped px vs uniform");
-  for (const Diagnostic& d : diagnostics) {
-    std::printf("%-12s %21.1f%% %21.2fx\n", d.scene.c_str(), 100 * d.stopped_share,
-                d.stopped_ratio);
-  }
   std::printf(
-      "%d of %d scenes reached the uniform render's MSE; %d px wide frames, uniform %d spp, "
-      "adaptive at most %d spp, reference %d spp\n"
-      "speed-up: uniform seconds / adaptive seconds at equal or lower MSE; relMSE x: uniform "
-      "relMSE / adaptive relMSE; mean/ref: luminance of the adaptive mean over the reference's\n",
-      reached, rendered, o.size, o.spp, o.spp * o.max_factor, o.spp * o.ref_factor);
+      "%d of %d targets reached; %d px wide frames, uniform %d spp, adaptive at most %d spp, "
+      "reference %d spp, %d timed pairs\n"
+      "speed-up: uniform seconds / adaptive seconds at equal or lower error (median of the "
+      "pairs); rays x: the same for the rays traced; mean/ref: luminance of the MSE-matched "
+      "adaptive mean over the reference's\n",
+      reached, 2 * rendered, o.size, o.spp, o.spp * o.max_factor, o.spp * o.ref_factor, o.runs);
   return 0;
 }

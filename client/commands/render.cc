@@ -117,10 +117,12 @@ class RenderCommand final : public Command {
     cmd_->add_option("--frames", frames_, "Frame range A-B, or one frame N (default: the scene's)");
     cmd_->add_option("--spp", o_.spp, "Samples per pixel (default: the scene's)")
         ->check(CLI::Range(1, 1 << 24));
-    cmd_->add_option("--noise-threshold", o_.noise_threshold,
-                     "Adaptive sampling: a pixel stops once its relative noise is below this "
-                     "(0.01 clean, 0.05 draft, 0.1 preview; 0 = off; default: the scene's); "
-                     "--spp is then the most a pixel takes")
+    cmd_->add_option(
+            "--noise-threshold", o_.noise_threshold,
+            "Adaptive sampling: a pixel stops once its noise (its error in linear radiance, "
+            "scaled to 64 samples) is below this "
+            "(0.01 clean, 0.05 draft, 0.1 preview; 0 = off; default: the scene's); "
+            "--spp is then the most a pixel takes")
         ->check(CLI::Range(0.0, 1.0));
     cmd_->add_option("--min-spp", o_.min_spp,
                      "Adaptive sampling: no pixel stops before this many samples "

@@ -38,17 +38,24 @@ AdaptivePlan AdaptivePlanFor(const RenderSettings& settings) {
   return plan;
 }
 
-float PixelNoise(const Vec3& sum, const Vec3& odd_sum, int samples) {
+float PixelVariance(const Vec3& sum, const Vec3& odd_sum, int samples) {
   if (samples < 2) {
     return std::numeric_limits<float>::infinity();
   }
-  const Vec3 mean = sum / static_cast<float>(samples);
-  const Vec3 odd_mean = odd_sum / static_cast<float>(samples / 2);
-  const float difference = std::fabs(mean.x - odd_mean.x) + std::fabs(mean.y - odd_mean.y) +
-                           std::fabs(mean.z - odd_mean.z);
-  const float brightness = std::max(0.0f, mean.x + mean.y + mean.z);
-  const float scale = brightness < 1 ? std::sqrt(brightness) : brightness;
-  return difference / (1e-4f + scale);
+  const float n = static_cast<float>(samples);
+  const Vec3 d = sum / n - odd_sum / static_cast<float>(samples / 2);
+  // With n samples of variance s^2, floor(n / 2) of them odd, the difference's variance is
+  // s^2 / n for even n and s^2 (n + 1) / (n (n - 1)) for odd n.
+  const float scale = (samples & 1) != 0 ? n * (n - 1) / (n + 1) : n;
+  return (d.x * d.x + d.y * d.y + d.z * d.z) * scale;
+}
+
+float PixelNoise(float variance, int samples) {
+  if (samples <= 0 || !(variance < std::numeric_limits<float>::infinity())) {
+    return std::numeric_limits<float>::infinity();
+  }
+  return std::sqrt(variance * static_cast<float>(kNoiseReferenceSamples)) /
+         static_cast<float>(samples);
 }
 
 namespace {
@@ -86,6 +93,39 @@ void StartAdaptive(size_t pixels, Accumulation* acc) {
   acc->active.assign(pixels, 1);
 }
 
+namespace {
+
+// The variance of each pixel of `area` (row by row), averaged over its 3x3 neighbourhood inside
+// the area.
+std::vector<float> PooledVariances(const TileRect& area, const Accumulation& acc) {
+  const int w = area.width(), h = area.height();
+  const auto local = [w](int x, int y) {
+    return static_cast<size_t>(y) * static_cast<size_t>(w) + static_cast<size_t>(x);
+  };
+  std::vector<float> variance(static_cast<size_t>(w) * static_cast<size_t>(h));
+  size_t k = 0;
+  ForEachPixel(area, acc.width, [&](size_t i) {
+    variance[k++] = PixelVariance(acc.radiance_sum[i], acc.odd_sum[i], acc.pixel_samples[i]);
+  });
+  std::vector<float> pooled(variance.size());
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      float sum = 0;
+      int count = 0;
+      for (int v = std::max(0, y - 1); v <= std::min(h - 1, y + 1); ++v) {
+        for (int u = std::max(0, x - 1); u <= std::min(w - 1, x + 1); ++u) {
+          sum += variance[local(u, v)];
+          ++count;
+        }
+      }
+      pooled[local(x, y)] = sum / static_cast<float>(count);
+    }
+  }
+  return pooled;
+}
+
+}  // namespace
+
 int64_t UpdateActivePixels(const AdaptivePlan& plan, const TileRect& area, Accumulation* acc) {
   const int w = area.width(), h = area.height();
   if (w <= 0 || h <= 0) {
@@ -94,17 +134,16 @@ int64_t UpdateActivePixels(const AdaptivePlan& plan, const TileRect& area, Accum
   const auto at = [&](int x, int y) {
     return static_cast<size_t>(y) * static_cast<size_t>(acc->width) + static_cast<size_t>(x);
   };
-  // Unconverged pixels of the area, then their dilation: a horizontal then a vertical 3-wide max.
-  std::vector<uint8_t> open(static_cast<size_t>(w) * static_cast<size_t>(h));
-  for (int y = 0; y < h; ++y) {
-    for (int x = 0; x < w; ++x) {
-      const size_t i = at(area.x0 + x, area.y0 + y);
-      const int n = acc->pixel_samples[i];
-      open[static_cast<size_t>(y) * w + x] =
-          n < plan.min_samples ||
-          !(PixelNoise(acc->radiance_sum[i], acc->odd_sum[i], n) < plan.threshold);
-    }
-  }
+  // The unconverged pixels of the area (judged on their neighbourhood's variance), then their
+  // dilation: a horizontal then a vertical 3-wide max.
+  const std::vector<float> variance = PooledVariances(area, *acc);
+  std::vector<uint8_t> open(variance.size());
+  size_t j = 0;
+  ForEachPixel(area, acc->width, [&](size_t i) {
+    const int n = acc->pixel_samples[i];
+    open[j] = n < plan.min_samples || !(PixelNoise(variance[j], n) < plan.threshold);
+    ++j;
+  });
   std::vector<uint8_t> wide(open.size());
   for (int y = 0; y < h; ++y) {
     const uint8_t* row = &open[static_cast<size_t>(y) * w];

@@ -1,9 +1,14 @@
-// Per-pixel adaptive sampling: a pixel stops taking samples once its noise estimate falls below
-// a threshold. The estimate compares the mean of all the pixel's samples with the mean of its
-// odd-numbered ones (a "half buffer": their difference is of the order of the full mean's
-// standard error), relative to the pixel's brightness. Pixels next to one that has not converged
-// keep sampling (a 3x3 dilation), so no converged island stands in a noisy area and edges keep
-// their neighbours.
+// Per-pixel adaptive sampling: a pixel stops taking samples once more samples would lower the
+// frame's squared error by too little. The error of a pixel's mean is estimated from a "half
+// buffer": the mean of its odd-numbered samples against the mean of all of them, whose squared
+// difference estimates the variance of the pixel's samples. The estimate is pooled over the
+// pixel's 3x3 neighbourhood, and a pixel's noise is its standard error scaled by
+// sqrt(kNoiseReferenceSamples / samples): a fixed threshold then gives each pixel samples in
+// proportion to its standard deviation, the count that minimises the frame's summed squared
+// error for the samples spent (uniform sampling gives every pixel the same; a threshold on the
+// plain error gives them in proportion to the variance, too many to the noisiest). Pixels next
+// to one that has not converged keep sampling (a 3x3 dilation), so no converged island stands
+// in a noisy area and edges keep their neighbours.
 //
 // Decisions are made at fixed sample counts and from the accumulation alone: a frame resumed
 // from a checkpoint, or rendered in passes of another size, is the same image bit for bit.
@@ -37,11 +42,18 @@ struct AdaptivePlan {
 // at most, and a pixel overshoots its convergence by at most a quarter of its samples.
 AdaptivePlan AdaptivePlanFor(const RenderSettings& settings);
 
-// The relative noise of a pixel from the sum of its samples and the sum of its odd-numbered
-// samples (0-based): the summed |difference| of the two means over RGB, divided by the
-// brightness (the sum of the mean's RGB, its square root below 1, so dark pixels are judged
-// less strictly). +inf with fewer than two samples.
-float PixelNoise(const Vec3& sum, const Vec3& odd_sum, int samples);
+// A pixel's noise is its standard error at this many samples (see the top of this file).
+inline constexpr int kNoiseReferenceSamples = 64;
+
+// An estimate of the variance of one sample of a pixel (summed over RGB) from the sum of its
+// samples and the sum of its odd-numbered ones (0-based): the squared difference of the two
+// means, scaled so that it is unbiased. +inf with fewer than two samples.
+float PixelVariance(const Vec3& sum, const Vec3& odd_sum, int samples);
+
+// The noise a pixel is judged on, from its variance (pooled over its neighbourhood) and its
+// samples: sqrt(variance * kNoiseReferenceSamples) / samples, i.e. its standard error times
+// sqrt(kNoiseReferenceSamples / samples). +inf without samples or with an infinite variance.
+float PixelNoise(float variance, int samples);
 
 // Adds the adaptive buffers to an accumulation of `pixels` pixels: every pixel active.
 void StartAdaptive(size_t pixels, Accumulation* acc);

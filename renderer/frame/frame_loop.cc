@@ -232,14 +232,23 @@ bool RenderBatch(const FrameLoopInputs& in,
   return true;
 }
 
+int PassThreads(const FrameLoopInputs& in) {
+  const int threads = in.progress != nullptr ? in.progress->PassThreads() : 0;
+  return threads > 0 ? threads : in.threads;
+}
+
+// Tiles one render thread takes at a time: one tile, or once pixels stop, consecutive tiles of
+// the pass's order whose still-sampling pixels together fill a batch (see TileGroups).
+using TileGroup = std::vector<size_t>;
+
 // Shared by the render threads of one pass.
 struct PassState {
   int first = 0, last = 0;
-  const std::vector<size_t>* order = nullptr;  // tiles in the order to hand out; null: planned
+  const std::vector<TileGroup>* groups = nullptr;  // in the order to hand out; null: planned
   bool final_pass = false;
   int tiles_total = 0;
   int64_t samples_total = 0;
-  std::atomic<size_t> next_tile{0};
+  std::atomic<size_t> next_group{0};
   std::atomic<int>* tiles_done = nullptr;
   std::atomic<int64_t>* samples_done = nullptr;
   std::atomic<int64_t> cpu_nanoseconds{0};
@@ -247,86 +256,126 @@ struct PassState {
   std::atomic<int64_t> nonfinite{0};
 };
 
-void RenderTile(const FrameLoopInputs& in,
-                const TileRect& tile,
-                PassState* pass,
-                Accumulation* acc,
-                FrameImages* images) {
+// Renders the pass's samples of one tile's pixels; false when cancelled. Pixels of a technique
+// that traces in batches are collected into `batch` (possibly across the tiles of a group) and
+// rendered whenever it is full; only those that still sample join it, so batches stay full once
+// pixels stop. Those that stopped only trace their AOVs, in the final pass.
+bool RenderTilePixels(const FrameLoopInputs& in,
+                      const TileRect& tile,
+                      const PassState& pass,
+                      std::vector<PixelSamples>* batch,
+                      Accumulation* acc,
+                      FrameImages* images,
+                      TileCounters* counters) {
+  // Checked per pixel (per batch round) as well: one tile of an expensive scene can take
+  // minutes, and a cancelled frame (or a node shutting down) must stop within a second.
+  for (int y = tile.y0; y < tile.y1; ++y) {
+    for (int x = tile.x0; x < tile.x1; ++x) {
+      if (!in.technique.batches()) {
+        if (!RenderPixel(in, x, y, pass.first, pass.last, pass.final_pass, acc, images, counters)) {
+          return false;
+        }
+        continue;
+      }
+      PixelSamples p = BeginPixel(in, x, y, pass.first, pass.last, *acc, *images);
+      if (p.first >= p.last) {
+        FinishPixel(in, pass.final_pass, 0, &p, acc, images, counters);
+        continue;
+      }
+      batch->push_back(std::move(p));
+      if (batch->size() == kBatchPixels) {
+        if (!RenderBatch(in, *batch, pass.final_pass, acc, images, counters)) {
+          return false;
+        }
+        batch->clear();
+      }
+    }
+  }
+  return true;
+}
+
+void RenderTiles(const FrameLoopInputs& in,
+                 std::span<const size_t> group,
+                 PassState* pass,
+                 Accumulation* acc,
+                 FrameImages* images) {
   if (in.cancel != nullptr && in.cancel->IsCancelled()) {
     return;  // checked between tiles
   }
   TileCounters counters;
   const int64_t cpu_start = ThreadCpuNanoseconds();
-  // Checked per pixel (per batch round) as well: one tile of an expensive scene can take
-  // minutes, and a cancelled frame (or a node shutting down) must stop within a second.
-  if (in.technique.batches()) {
-    std::vector<PixelSamples> batch;
-    for (int y = tile.y0; y < tile.y1; ++y) {
-      for (int x = tile.x0; x < tile.x1; ++x) {
-        batch.push_back(BeginPixel(in, x, y, pass->first, pass->last, *acc, *images));
-        if (batch.size() == kBatchPixels) {
-          if (!RenderBatch(in, batch, pass->final_pass, acc, images, &counters)) {
-            return;
-          }
-          batch.clear();
-        }
-      }
-    }
-    if (!batch.empty() && !RenderBatch(in, batch, pass->final_pass, acc, images, &counters)) {
+  std::vector<PixelSamples> batch;
+  for (const size_t t : group) {
+    if (!RenderTilePixels(in, in.tiles[t], *pass, &batch, acc, images, &counters)) {
       return;
     }
-  } else {
-    for (int y = tile.y0; y < tile.y1; ++y) {
-      for (int x = tile.x0; x < tile.x1; ++x) {
-        if (!RenderPixel(in, x, y, pass->first, pass->last, pass->final_pass, acc, images,
-                         &counters)) {
-          return;
-        }
-      }
-    }
+  }
+  if (!batch.empty() && !RenderBatch(in, batch, pass->final_pass, acc, images, &counters)) {
+    return;
   }
   pass->cpu_nanoseconds += ThreadCpuNanoseconds() - cpu_start;
   pass->rays += counters.rays;
   pass->nonfinite += counters.nonfinite;
-  TileProgress p{in.frame,
-                 tile,
-                 ++*pass->tiles_done,
-                 pass->tiles_total,
-                 *pass->samples_done += counters.samples,
-                 pass->samples_total};
-  if (in.progress != nullptr) {
-    in.progress->OnTileDone(p);
+  const int64_t samples_done = *pass->samples_done += counters.samples;
+  for (const size_t t : group) {
+    TileProgress p{in.frame,          in.tiles[t],  ++*pass->tiles_done,
+                   pass->tiles_total, samples_done, pass->samples_total};
+    if (in.progress != nullptr) {
+      in.progress->OnTileDone(p);
+    }
   }
 }
 
-// Once pixels stop, the work of a pass gathers in a few tiles: they are handed out first, most
-// active pixels first (longest processing time first), so no thread is left with one at the end.
-std::vector<size_t> ByActivePixels(const std::vector<TileRect>& tiles, const Accumulation& acc) {
+// Once pixels stop, the work of a pass gathers in a few tiles. The tiles are handed out most
+// active pixels first (longest processing time first), so no thread is left with one at the
+// end, and tiles with fewer active pixels than a batch are grouped with the tiles after them
+// until the group fills one (Embree traces a batch's rays as one stream; small batches trace
+// each ray dearer).
+std::vector<TileGroup> TileGroups(const std::vector<TileRect>& tiles,
+                                  const Accumulation& acc,
+                                  int threads) {
   std::vector<int64_t> active(tiles.size());
+  std::vector<size_t> order(tiles.size());
   for (size_t t = 0; t < tiles.size(); ++t) {
     active[t] = CountActive(acc, tiles[t]);
-  }
-  std::vector<size_t> order(tiles.size());
-  for (size_t t = 0; t < order.size(); ++t) {
     order[t] = t;
   }
   std::stable_sort(order.begin(), order.end(),
                    [&](size_t a, size_t b) { return active[a] > active[b]; });
-  return order;
+  // At least four groups a thread while there are pixels for them.
+  int64_t total = 0;
+  for (const int64_t a : active) {
+    total += a;
+  }
+  const int64_t target = std::clamp<int64_t>(total / (4 * std::max(1, threads)), 1,
+                                             static_cast<int64_t>(kBatchPixels));
+  std::vector<TileGroup> groups;
+  int64_t filled = target;
+  for (const size_t t : order) {
+    if (filled >= target) {
+      groups.emplace_back();
+      filled = 0;
+    }
+    groups.back().push_back(t);
+    filled += active[t];
+  }
+  return groups;
 }
 
-// A dynamic queue: each thread takes the next tile in plan order, so the order (scan or
-// most-expensive-first) is exactly the order work starts in.
+// A dynamic queue: each thread takes the next tile (or group) in plan order, so the order (scan
+// or most-expensive-first) is exactly the order work starts in.
 void RunPass(const FrameLoopInputs& in, PassState* pass, Accumulation* acc, FrameImages* images) {
-  int threads = in.progress != nullptr ? in.progress->PassThreads() : 0;
-  if (threads <= 0) {
-    threads = in.threads;
-  }
+  const int threads = PassThreads(in);
+  const size_t count = pass->groups != nullptr ? pass->groups->size() : in.tiles.size();
   tbb::task_arena arena(threads);
   arena.execute([&] {
     tbb::parallel_for(0, threads, [&](int) {
-      for (size_t t = pass->next_tile++; t < in.tiles.size(); t = pass->next_tile++) {
-        RenderTile(in, in.tiles[pass->order != nullptr ? (*pass->order)[t] : t], pass, acc, images);
+      for (size_t g = pass->next_group++; g < count; g = pass->next_group++) {
+        if (pass->groups != nullptr) {
+          RenderTiles(in, (*pass->groups)[g], pass, acc, images);
+        } else {
+          RenderTiles(in, std::span<const size_t>(&g, 1), pass, acc, images);
+        }
       }
     });
   });
@@ -363,7 +412,7 @@ absl::Status RunSamplePasses(const FrameLoopInputs& in,
     in.progress->OnFrameStarted(in.frame, tiles_total, samples_planned);
   }
   int64_t active = plan.enabled() ? CountActive(*acc, area) : region_pixels;
-  std::vector<size_t> order;  // after the first check: tiles by their active pixels
+  std::vector<TileGroup> groups;  // after the first check: tiles by their active pixels
   std::atomic<int> tiles_done{0};
   std::atomic<int64_t> samples_done{SamplesTaken(*acc, area)};
   for (;;) {
@@ -372,7 +421,8 @@ absl::Status RunSamplePasses(const FrameLoopInputs& in,
     // Once every pixel has stopped, one last pass traces the AOVs alone.
     pass.last = active > 0 ? pass_end(pass.first) : pass.first;
     pass.final_pass = pass.last >= spp || active == 0;
-    pass.order = order.empty() ? nullptr : &order;
+    // The final pass traces every pixel's AOVs as well: tile by tile.
+    pass.groups = groups.empty() || pass.final_pass ? nullptr : &groups;
     pass.tiles_total = tiles_total;
     pass.samples_total = samples_planned;
     pass.tiles_done = &tiles_done;
@@ -400,7 +450,7 @@ absl::Status RunSamplePasses(const FrameLoopInputs& in,
     }
     if (plan.ChecksAt(pass.last)) {
       active = UpdateActivePixels(plan, area, acc);
-      order = ByActivePixels(in.tiles, *acc);
+      groups = TileGroups(in.tiles, *acc, PassThreads(in));
     }
     if (in.progress != nullptr && !in.progress->OnPassDone(*acc)) {
       return absl::AbortedError(absl::StrCat("frame ", in.frame, " stopped after ", pass.last,

@@ -42,9 +42,9 @@ int64_t EstimateFrameMemory(const Scene& scene, const RenderSettings& settings) 
   // technique 1.
   int64_t per_pixel = 73;
   if (settings.noise_threshold > 0) {
-    // Adaptive sampling: odd-sample sums, sample counts, active flags, and the two masks of a
-    // convergence check.
-    per_pixel += 12 + 4 + 1 + 2;
+    // Adaptive sampling: odd-sample sums, sample counts, active flags, and what a convergence
+    // check holds: two variances and two masks.
+    per_pixel += 12 + 4 + 1 + 8 + 2;
   }
   if (settings.capture_performance) {
     per_pixel += kPiChannelCount * static_cast<int64_t>(sizeof(float));

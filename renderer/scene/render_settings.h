@@ -80,7 +80,7 @@ struct RenderSettings {
   int height = 512;
   int samples_per_pixel = 64;
   // Adaptive sampling (frame/adaptive_sampling.h): a pixel stops before samples_per_pixel once
-  // its relative noise estimate is below noise_threshold (0: off; 0.01 is clean, 0.1 a preview)
+  // its noise estimate is below noise_threshold (0: off; 0.01 is clean, 0.1 a preview)
   // and it has at least min_spp samples (0: chosen from samples_per_pixel).
   float noise_threshold = 0;
   int min_spp = 0;

@@ -1,26 +1,66 @@
-// Adaptive sampling's parts: the noise estimate, the plan of checks and the dilation.
+// Adaptive sampling's parts: the noise estimate, the plan of checks, the pooling and the
+// dilation.
 // (Frames rendered adaptively are tested in integrator_test.cc.)
 #include "renderer/frame/adaptive_sampling.h"
 
 #include <cmath>
+#include <limits>
 
 #include <gtest/gtest.h>
+
+#include "renderer/core/sampling.h"
 
 namespace rendernode::renderer {
 namespace {
 
-TEST(AdaptiveSamplingTest, NoiseComparesTheOddSamplesWithAllOfThem) {
+TEST(AdaptiveSamplingTest, TheVarianceComparesTheOddSamplesWithAllOfThem) {
   // Two samples: 1 (even) and 1 (odd): both means agree.
-  EXPECT_EQ(PixelNoise(Vec3(2), Vec3(1), 2), 0);
-  // Samples 0 and 2: the mean is 1, the odd samples' mean 2; |1-2| x 3 over a brightness of 3.
-  EXPECT_NEAR(PixelNoise(Vec3(2), Vec3(2), 2), 1.0, 1e-3);
-  // The same relative spread at a tenth of the brightness: judged on the square root below 1.
-  EXPECT_NEAR(PixelNoise(Vec3(0.2f), Vec3(0.2f), 2), 0.3 / std::sqrt(0.3), 1e-3);
+  EXPECT_EQ(PixelVariance(Vec3(2), Vec3(1), 2), 0);
+  // Samples 0 and 2: the mean is 1, the odd one 2; (1 - 2)^2 x 3 channels x 2 samples, which is
+  // the samples' own variance (2 a channel).
+  EXPECT_NEAR(PixelVariance(Vec3(2), Vec3(2), 2), 6, 1e-5);
   // Odd counts: 3 samples (1, 2, 3), one odd sample (2): the means agree.
-  EXPECT_NEAR(PixelNoise(Vec3(6), Vec3(2), 3), 0, 1e-6);
-  EXPECT_TRUE(std::isinf(PixelNoise(Vec3(1), Vec3(0), 1)));
-  EXPECT_TRUE(std::isinf(PixelNoise(Vec3(0), Vec3(0), 0)));
-  EXPECT_EQ(PixelNoise(Vec3(0), Vec3(0), 8), 0);  // black is converged
+  EXPECT_NEAR(PixelVariance(Vec3(6), Vec3(2), 3), 0, 1e-6);
+  // Samples 0, 0, 3: mean 1, odd mean 0; 1 x 3 channels x 3 x 2 / 4.
+  EXPECT_NEAR(PixelVariance(Vec3(3), Vec3(0), 3), 4.5, 1e-5);
+  EXPECT_TRUE(std::isinf(PixelVariance(Vec3(1), Vec3(0), 1)));
+  EXPECT_TRUE(std::isinf(PixelVariance(Vec3(0), Vec3(0), 0)));
+  EXPECT_EQ(PixelVariance(Vec3(0), Vec3(0), 8), 0);  // black is converged
+}
+
+TEST(AdaptiveSamplingTest, TheVarianceIsUnbiasedAtEvenAndOddCounts) {
+  // Samples uniform on [0, 1) in each channel: a variance of 1/12 a channel, 1/4 in all. The
+  // mean of many pixels' estimates must find it at every count the checks use, odd or even.
+  Pcg32 rng(7, 1);
+  for (const int n : {2, 3, 16, 25, 31, 64}) {
+    double mean = 0;
+    constexpr int kPixels = 40000;
+    for (int p = 0; p < kPixels; ++p) {
+      Vec3 sum(0), odd(0);
+      for (int i = 0; i < n; ++i) {
+        const Vec3 x(rng.NextFloat(), rng.NextFloat(), rng.NextFloat());
+        sum += x;
+        if ((i & 1) != 0) {
+          odd += x;
+        }
+      }
+      mean += PixelVariance(sum, odd, n) / kPixels;
+    }
+    EXPECT_NEAR(mean, 0.25, 0.01) << n << " samples";
+  }
+}
+
+TEST(AdaptiveSamplingTest, NoiseIsTheStandardErrorScaledToTheReferenceCount) {
+  static_assert(kNoiseReferenceSamples == 64);
+  // A variance of 4 (a standard deviation of 2): at 64 samples the standard error, 2 / 8.
+  EXPECT_NEAR(PixelNoise(4, 64), 0.25, 1e-6);
+  // At 16 samples the standard error is twice that, and scaled by sqrt(64 / 16) once more: the
+  // threshold gives each pixel samples in proportion to its standard deviation.
+  EXPECT_NEAR(PixelNoise(4, 16), 1.0, 1e-6);
+  EXPECT_NEAR(PixelNoise(16, 32), 1.0, 1e-6);
+  EXPECT_EQ(PixelNoise(0, 16), 0);
+  EXPECT_TRUE(std::isinf(PixelNoise(4, 0)));
+  EXPECT_TRUE(std::isinf(PixelNoise(std::numeric_limits<float>::infinity(), 16)));
 }
 
 TEST(AdaptiveSamplingTest, ThePlanChecksAtFixedSampleCounts) {
@@ -73,30 +113,45 @@ Accumulation Converged(int noisy_x, int noisy_y) {
   return acc;
 }
 
-TEST(AdaptiveSamplingTest, NeighboursOfAnUnconvergedPixelKeepSampling) {
+TEST(AdaptiveSamplingTest, PixelsNearAnUnconvergedOneKeepSampling) {
   AdaptivePlan plan;
   plan.threshold = 0.05f;
   plan.min_samples = 8;
   plan.max_samples = 64;
   plan.step = 4;
+  // The noisy pixel's variance (0.5^2 x 3 x 16 = 12) is pooled over its 3x3 neighbourhood: each
+  // of those nine pixels is judged on 12 / 9, a noise of sqrt(12 / 9 x 64) / 16 = 0.58. Their
+  // dilation then keeps a 5x5 block sampling.
   Accumulation acc = Converged(3, 2);
-  EXPECT_EQ(UpdateActivePixels(plan, TileRect{0, 0, 7, 5}, &acc), 9);
+  EXPECT_EQ(UpdateActivePixels(plan, TileRect{0, 0, 7, 5}, &acc), 25);
   for (int y = 0; y < 5; ++y) {
     for (int x = 0; x < 7; ++x) {
       EXPECT_EQ(acc.active[static_cast<size_t>(y * 7 + x)],
-                std::abs(x - 3) <= 1 && std::abs(y - 2) <= 1)
+                std::abs(x - 3) <= 2 && std::abs(y - 2) <= 2)
           << x << "," << y;
     }
   }
-  // At a corner, the dilation stays inside the frame.
+  // Below the nine pixels' noise they keep sampling; above it, every pixel stops.
+  plan.threshold = 0.5f;
+  acc = Converged(3, 2);
+  EXPECT_EQ(UpdateActivePixels(plan, TileRect{0, 0, 7, 5}, &acc), 25);
+  plan.threshold = 0.6f;
+  acc = Converged(3, 2);
+  EXPECT_EQ(UpdateActivePixels(plan, TileRect{0, 0, 7, 5}, &acc), 0);
+  // At a corner, the pooling and the dilation stay inside the frame: the noisy pixel's 2x2
+  // neighbourhood, dilated to 3x3.
+  plan.threshold = 0.05f;
   acc = Converged(0, 0);
-  EXPECT_EQ(UpdateActivePixels(plan, TileRect{0, 0, 7, 5}, &acc), 4);
-  // Only the area (a region render) is decided; its outside keeps its state.
+  EXPECT_EQ(UpdateActivePixels(plan, TileRect{0, 0, 7, 5}, &acc), 9);
+  // Only the area (a region render) is decided; its outside keeps its state. The noisy pixel is
+  // on the region's left edge: columns 3-4 then 3-5 of rows 0-4.
   acc = Converged(3, 2);
   acc.active.assign(35, 7);
-  EXPECT_EQ(UpdateActivePixels(plan, TileRect{3, 0, 7, 5}, &acc), 6);
+  EXPECT_EQ(UpdateActivePixels(plan, TileRect{3, 0, 7, 5}, &acc), 15);
   EXPECT_EQ(acc.active[2 * 7 + 2], 7);
   EXPECT_EQ(acc.active[2 * 7 + 3], 1);
+  EXPECT_EQ(acc.active[0 * 7 + 5], 1);
+  EXPECT_EQ(acc.active[0 * 7 + 6], 0);
   // Too few samples is unconverged, whatever the estimate says.
   acc = Converged(3, 2);
   plan.min_samples = 32;

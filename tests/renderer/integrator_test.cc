@@ -559,6 +559,10 @@ TEST(RendererTest, AnAdaptiveFrameIsTheSameImageWhateverItsPassesAndResumes) {
   s.min_spp = 8;  // checks at 8, 12, 16, ...
   const FrameResult whole = MustRender(*scene, s, 2);
   ASSERT_LT(whole.stats.samples, 24 * 24 * 48);  // some pixels did stop
+  // Once pixels stop, tiles are grouped by their active pixels, more groups for more threads:
+  // the image does not depend on it.
+  ExpectSameImages(whole, MustRender(*scene, s, 1));
+  ExpectSameImages(whole, MustRender(*scene, s, 5));
 
   s.samples_per_pass = 5;  // passes end at 5, 8, 12, 16, 20, ... (5 at most, and every check)
   Renderer renderer(RendererOptions{2});
@@ -587,16 +591,18 @@ TEST(RendererTest, AnAdaptiveFrameIsTheSameImageWhateverItsPassesAndResumes) {
 }
 
 TEST(RendererTest, AFrameWhosePixelsAllStopTracesItsAovsAndEndsEarly) {
-  // Uniform sky, white furnace: every sample of a pixel is the same, so every pixel converges
-  // at the first check.
+  // A black ball glowing as bright as the uniform sky around it: every sample of every pixel
+  // (its edges too) is 0.5, so every pixel converges at the first check.
   ResourceManager resources;
-  const Scene scene = MustParse(
-      FurnaceScene(R"({"name": "m", "type": "diffuse", "base_color": [1, 1, 1]})"), resources);
+  const Scene scene = MustParse(FurnaceScene(R"({"name": "m", "type": "diffuse",
+                                                 "base_color": [0, 0, 0],
+                                                 "emission": [0.5, 0.5, 0.5]})"),
+                                resources);
   RenderSettings s;
   s.width = s.height = 16;
   s.samples_per_pixel = 64;
-  s.max_depth = 1;  // one bounce off a white ball under a uniform sky
-  s.noise_threshold = 0.5f;
+  s.max_depth = 1;
+  s.noise_threshold = 0.001f;
   s.min_spp = 4;
   s.samples_per_pass = 2;
   StopAfterPass never(99);
