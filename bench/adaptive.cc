@@ -14,7 +14,7 @@
 // not bias the image).
 //
 // Usage: adaptive [--size W] [--spp N] [--ref-factor K] [--max-factor M] [--runs R]
-//                 [--scene NAME]...
+//                 [--min-spp N] [--scene NAME]...
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -43,6 +43,7 @@ struct Options {
   int ref_factor = 16;
   int max_factor = 4;
   int runs = 5;
+  int min_spp = 0;  // 0: the scene's, else chosen from the sample count
   std::vector<std::string> scenes;
 };
 
@@ -183,6 +184,8 @@ Options Parse(int argc, char** argv) {
       o.ref_factor = std::atoi(value);
     } else if (flag == "--max-factor") {
       o.max_factor = std::atoi(value);
+    } else if (flag == "--min-spp") {
+      o.min_spp = std::max(0, std::atoi(value));
     } else if (flag == "--runs") {
       o.runs = std::max(1, std::atoi(value));
     } else if (flag == "--scene") {
@@ -235,6 +238,9 @@ int main(int argc, char** argv) {
     ++rendered;
     Job job{&renderer, &*scene, s, s, &ref, &uniform, o.runs};
     job.adaptive.samples_per_pixel = o.spp * o.max_factor;
+    if (o.min_spp > 0) {
+      job.adaptive.min_spp = o.min_spp;
+    }
     const Found by_mse = Search(job, &Error::mse);
     const Found by_rel = Search(job, &Error::rel_mse);
     reached += (by_mse.reached ? 1 : 0) + (by_rel.reached ? 1 : 0);
