@@ -269,14 +269,18 @@ bool RenderTilePixels(const FrameLoopInputs& in,
                       TileCounters* counters) {
   // Checked per pixel (per batch round) as well: one tile of an expensive scene can take
   // minutes, and a cancelled frame (or a node shutting down) must stop within a second.
-  for (int y = tile.y0; y < tile.y1; ++y) {
-    for (int x = tile.x0; x < tile.x1; ++x) {
-      if (!in.technique.batches()) {
+  if (!in.technique.batches()) {
+    for (int y = tile.y0; y < tile.y1; ++y) {
+      for (int x = tile.x0; x < tile.x1; ++x) {
         if (!RenderPixel(in, x, y, pass.first, pass.last, pass.final_pass, acc, images, counters)) {
           return false;
         }
-        continue;
       }
+    }
+    return true;
+  }
+  for (int y = tile.y0; y < tile.y1; ++y) {
+    for (int x = tile.x0; x < tile.x1; ++x) {
       PixelSamples p = BeginPixel(in, x, y, pass.first, pass.last, *acc, *images);
       if (p.first >= p.last) {
         FinishPixel(in, pass.final_pass, 0, &p, acc, images, counters);
@@ -421,8 +425,16 @@ absl::Status RunSamplePasses(const FrameLoopInputs& in,
     // Once every pixel has stopped, one last pass traces the AOVs alone.
     pass.last = active > 0 ? pass_end(pass.first) : pass.first;
     pass.final_pass = pass.last >= spp || active == 0;
-    // The final pass traces every pixel's AOVs as well: tile by tile.
-    pass.groups = groups.empty() || pass.final_pass ? nullptr : &groups;
+    // The final pass traces every pixel's AOVs as well: tile by tile, in the groups' order.
+    std::vector<TileGroup> singles;
+    if (pass.final_pass) {
+      for (const TileGroup& g : groups) {
+        for (const size_t t : g) {
+          singles.push_back({t});
+        }
+      }
+    }
+    pass.groups = groups.empty() ? nullptr : pass.final_pass ? &singles : &groups;
     pass.tiles_total = tiles_total;
     pass.samples_total = samples_planned;
     pass.tiles_done = &tiles_done;
