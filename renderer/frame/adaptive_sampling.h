@@ -42,7 +42,7 @@ struct AdaptivePlan {
 // at most, and a pixel overshoots its convergence by at most a quarter of its samples.
 AdaptivePlan AdaptivePlanFor(const RenderSettings& settings);
 
-// A pixel's noise is its standard error at this many samples (see the top of this file).
+// The sample count at which a pixel's noise is its standard error (see the top of this file).
 inline constexpr int kNoiseReferenceSamples = 64;
 
 // An estimate of the variance of one sample of a pixel (summed over RGB) from the sum of its
