@@ -104,6 +104,7 @@ struct Job {
   RenderSettings adaptive;  // the adaptive renders, but for the threshold
   const FrameResult* ref;
   const FrameResult* uniform_result;
+  Error target;  // the uniform render's errors against the reference
   int runs;
 };
 
@@ -111,7 +112,7 @@ struct Job {
 // render's: down by a fifth from 1 until one reaches it, then four bisections in log scale
 // between the last miss and the first hit. Then timed in pairs against the uniform render.
 Found Search(const Job& job, double Error::*metric) {
-  const double target = ErrorOf(job.uniform_result->images, job.ref->images).*metric;
+  const double target = job.target.*metric;
   RenderSettings s = job.adaptive;
   Found f;
   double seconds = 0;
@@ -236,7 +237,8 @@ int main(int argc, char** argv) {
     s.seed = 0;
     Render(renderer, *scene, s, &uniform, &seconds);
     ++rendered;
-    Job job{&renderer, &*scene, s, s, &ref, &uniform, o.runs};
+    const Error target = ErrorOf(uniform.images, ref.images);
+    Job job{&renderer, &*scene, s, s, &ref, &uniform, target, o.runs};
     job.adaptive.samples_per_pixel = o.spp * o.max_factor;
     if (o.min_spp > 0) {
       job.adaptive.min_spp = o.min_spp;
@@ -244,7 +246,6 @@ int main(int argc, char** argv) {
     const Found by_mse = Search(job, &Error::mse);
     const Found by_rel = Search(job, &Error::rel_mse);
     reached += (by_mse.reached ? 1 : 0) + (by_rel.reached ? 1 : 0);
-    const Error target = ErrorOf(uniform.images, ref.images);
     const double pixels = static_cast<double>(s.width) * s.height;
     std::printf("%-12s %9.3f %9.3g %9.3g", name.c_str(), seconds, target.mse, target.rel_mse);
     PrintFound(by_mse, pixels);

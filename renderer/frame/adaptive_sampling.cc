@@ -95,33 +95,24 @@ void StartAdaptive(size_t pixels, Accumulation* acc) {
 
 namespace {
 
-// The variance of each pixel of `area` (row by row), averaged over its 3x3 neighbourhood inside
-// the area.
-std::vector<float> PooledVariances(const TileRect& area, const Accumulation& acc) {
-  const int w = area.width(), h = area.height();
-  const auto local = [w](int x, int y) {
-    return static_cast<size_t>(y) * static_cast<size_t>(w) + static_cast<size_t>(x);
-  };
-  std::vector<float> variance(static_cast<size_t>(w) * static_cast<size_t>(h));
-  size_t k = 0;
-  ForEachPixel(area, acc.width, [&](size_t i) {
-    variance[k++] = PixelVariance(acc.radiance_sum[i], acc.odd_sum[i], acc.pixel_samples[i]);
-  });
-  std::vector<float> pooled(variance.size());
+// f(x, y) for every cell of a w x h grid, row by row.
+template <typename F>
+void ForEachCell(int w, int h, F&& f) {
   for (int y = 0; y < h; ++y) {
     for (int x = 0; x < w; ++x) {
-      float sum = 0;
-      int count = 0;
-      for (int v = std::max(0, y - 1); v <= std::min(h - 1, y + 1); ++v) {
-        for (int u = std::max(0, x - 1); u <= std::min(w - 1, x + 1); ++u) {
-          sum += variance[local(u, v)];
-          ++count;
-        }
-      }
-      pooled[local(x, y)] = sum / static_cast<float>(count);
+      f(x, y);
     }
   }
-  return pooled;
+}
+
+// g(index) for the cells of (x, y)'s 3x3 neighbourhood inside a w x h grid, row by row.
+template <typename G>
+void ForNeighbourhood(int x, int y, int w, int h, G&& g) {
+  for (int v = std::max(0, y - 1); v <= std::min(h - 1, y + 1); ++v) {
+    for (int u = std::max(0, x - 1); u <= std::min(w - 1, x + 1); ++u) {
+      g(static_cast<size_t>(v) * static_cast<size_t>(w) + static_cast<size_t>(u));
+    }
+  }
 }
 
 }  // namespace
@@ -131,36 +122,41 @@ int64_t UpdateActivePixels(const AdaptivePlan& plan, const TileRect& area, Accum
   if (w <= 0 || h <= 0) {
     return 0;
   }
+  // (x, y) relative to the area: its index in the frame's buffers and in the area's.
   const auto at = [&](int x, int y) {
-    return static_cast<size_t>(y) * static_cast<size_t>(acc->width) + static_cast<size_t>(x);
+    return static_cast<size_t>(area.y0 + y) * static_cast<size_t>(acc->width) +
+           static_cast<size_t>(area.x0 + x);
   };
-  // The unconverged pixels of the area (judged on their neighbourhood's variance), then their
-  // dilation: a horizontal then a vertical 3-wide max.
-  const std::vector<float> variance = PooledVariances(area, *acc);
-  std::vector<uint8_t> open(variance.size());
-  size_t j = 0;
-  ForEachPixel(area, acc->width, [&](size_t i) {
-    const int n = acc->pixel_samples[i];
-    open[j] = n < plan.min_samples || !(PixelNoise(variance[j], n) < plan.threshold);
-    ++j;
+  const auto local = [w](int x, int y) {
+    return static_cast<size_t>(y) * static_cast<size_t>(w) + static_cast<size_t>(x);
+  };
+  // Each pixel's variance; the unconverged pixels, judged on its mean over their 3x3
+  // neighbourhood; then their 3x3 dilation.
+  std::vector<float> variance(static_cast<size_t>(w) * static_cast<size_t>(h));
+  ForEachCell(w, h, [&](int x, int y) {
+    const size_t i = at(x, y);
+    variance[local(x, y)] =
+        PixelVariance(acc->radiance_sum[i], acc->odd_sum[i], acc->pixel_samples[i]);
   });
-  std::vector<uint8_t> wide(open.size());
-  for (int y = 0; y < h; ++y) {
-    const uint8_t* row = &open[static_cast<size_t>(y) * w];
-    for (int x = 0; x < w; ++x) {
-      wide[static_cast<size_t>(y) * w + x] =
-          row[x] | (x > 0 ? row[x - 1] : 0) | (x + 1 < w ? row[x + 1] : 0);
-    }
-  }
+  std::vector<uint8_t> open(variance.size());
+  ForEachCell(w, h, [&](int x, int y) {
+    float sum = 0;
+    int count = 0;
+    ForNeighbourhood(x, y, w, h, [&](size_t k) {
+      sum += variance[k];
+      ++count;
+    });
+    const int n = acc->pixel_samples[at(x, y)];
+    open[local(x, y)] =
+        n < plan.min_samples || !(PixelNoise(sum / static_cast<float>(count), n) < plan.threshold);
+  });
   int64_t active = 0;
-  for (int y = 0; y < h; ++y) {
-    for (int x = 0; x < w; ++x) {
-      const size_t k = static_cast<size_t>(y) * w + x;
-      const uint8_t a = wide[k] | (y > 0 ? wide[k - w] : 0) | (y + 1 < h ? wide[k + w] : 0);
-      acc->active[at(area.x0 + x, area.y0 + y)] = a;
-      active += a;
-    }
-  }
+  ForEachCell(w, h, [&](int x, int y) {
+    uint8_t a = 0;
+    ForNeighbourhood(x, y, w, h, [&](size_t k) { a |= open[k]; });
+    acc->active[at(x, y)] = a;
+    active += a;
+  });
   return active;
 }
 
