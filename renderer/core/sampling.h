@@ -71,23 +71,32 @@ inline Pcg32 SequenceRng(uint64_t seed, int frame, uint64_t index) {
   return Pcg32(MixBits(s ^ index), MixBits(index + s + 0x9e3779b97f4a7c15ULL));
 }
 
+// sin and cos of an angle |x| <= pi/4 by minimax polynomials, within two ulp of the correctly
+// rounded values over that range. The concentric map's angles never leave it, and libm's sincosf
+// spends most of its time reducing arbitrary arguments to it.
+inline void SinCosWithinQuarterPi(float x, float* sin_x, float* cos_x) {
+  const float x2 = x * x;
+  *sin_x = x + x * x2 * (-1.6666654611e-1f + x2 * (8.3321608736e-3f + x2 * -1.9515295891e-4f));
+  *cos_x = 1 - 0.5f * x2 +
+           x2 * x2 *
+               (4.166664568298827e-2f + x2 * (-1.388731625493765e-3f + x2 * 2.443315711809948e-5f));
+}
+
 // Concentric map of the square onto the unit disk (Shirley-Chiu). Inline, as the cosine
-// hemisphere below: both run at every diffuse bounce.
+// hemisphere below: both run at every diffuse bounce. In the half of the square nearer the y
+// axis the angle is pi/2 - phi, whose cos and sin are phi's sin and cos.
 inline std::array<float, 2> SampleUniformDisk(std::array<float, 2> u) {
   const float ox = 2 * u[0] - 1;
   const float oy = 2 * u[1] - 1;
   if (ox == 0 && oy == 0) {
     return {0, 0};
   }
-  float r, theta;
-  if (std::abs(ox) > std::abs(oy)) {
-    r = ox;
-    theta = (kPi / 4) * (oy / ox);
-  } else {
-    r = oy;
-    theta = kPi / 2 - (kPi / 4) * (ox / oy);
-  }
-  return {r * std::cos(theta), r * std::sin(theta)};
+  const bool x_major = std::abs(ox) > std::abs(oy);
+  const float r = x_major ? ox : oy;
+  const float phi = (kPi / 4) * (x_major ? oy / ox : ox / oy);
+  float sin_phi, cos_phi;
+  SinCosWithinQuarterPi(phi, &sin_phi, &cos_phi);
+  return {r * (x_major ? cos_phi : sin_phi), r * (x_major ? sin_phi : cos_phi)};
 }
 
 // Cosine-weighted direction in the local frame (z up); pdf = cos(theta) / pi.

@@ -140,6 +140,28 @@ TEST(BsdfTest, ChiSquareRejectsAWrongPdf) {
   EXPECT_LT(result.p_value, 1e-6);
 }
 
+TEST(SamplingTest, TheQuarterPiSinCosIsWithinTwoUlp) {
+  // The polynomials against double-precision sin and cos, over the range and at its ends.
+  auto ulps = [](float value, double exact) {
+    const auto rounded = static_cast<float>(exact);
+    const float ulp = std::nextafter(std::abs(rounded), 2.0f) - std::abs(rounded);
+    return std::abs(value - exact) / ulp;
+  };
+  double worst_sin = 0, worst_cos = 0;
+  constexpr int kSteps = 1 << 20;
+  for (int i = 0; i <= kSteps; ++i) {
+    const float x = -kPi / 4 + (kPi / 2) * static_cast<float>(i) / kSteps;
+    float s = 0, c = 0;
+    SinCosWithinQuarterPi(x, &s, &c);
+    if (x != 0) {
+      worst_sin = std::max(worst_sin, ulps(s, std::sin(static_cast<double>(x))));
+    }
+    worst_cos = std::max(worst_cos, ulps(c, std::cos(static_cast<double>(x))));
+  }
+  EXPECT_LE(worst_sin, 2.0);
+  EXPECT_LE(worst_cos, 2.0);
+}
+
 TEST(SamplingTest, CosineHemisphereMatchesItsPdfAndTheConcentricMap) {
   // Cosine-weighted directions pass chi-square against cos(theta)/pi.
   const auto result = Chi2Test(
