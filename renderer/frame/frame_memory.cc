@@ -52,9 +52,10 @@ int64_t EstimateFrameMemory(const Scene& scene, const RenderSettings& settings) 
   int64_t geometry = 0;
   for (const Object& o : scene.objects) {
     if (o.mesh != nullptr) {
-      // World-space vertices and indices for Embree plus its BVH (about 2 nodes per triangle).
+      // World-space vertices and indices for Embree plus its BVH (about 2 nodes per triangle),
+      // and each triangle's unit normal and area.
       geometry += static_cast<int64_t>(o.mesh->positions.size()) * 16 +
-                  static_cast<int64_t>(o.mesh->triangles.size()) * (12 + 128);
+                  static_cast<int64_t>(o.mesh->triangles.size()) * (12 + 128 + 16);
     }
   }
   // What the frame's techniques keep (VPLs, caches). A frame whose plan fails renders nothing.

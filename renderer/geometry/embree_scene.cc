@@ -105,6 +105,17 @@ absl::Status SceneGeometry::Attach(Part& part, Shape shape, EmbreeDevice& device
       indices[3 * i + k] = shape.triangles[i][k];
     }
   }
+  if (part.object < 0) {
+    // As FillHit would compute them at every hit (the same operations: the same bits).
+    shape.faces.resize(shape.triangles.size());
+    for (size_t i = 0; i < shape.triangles.size(); ++i) {
+      const auto& tri = shape.triangles[i];
+      const Vec3& p0 = shape.positions[tri[0]];
+      const Vec3 ng = Cross(shape.positions[tri[1]] - p0, shape.positions[tri[2]] - p0);
+      const float area2 = Length(ng);
+      shape.faces[i] = {area2 > 0 ? ng / area2 : ng, area2};
+    }
+  }
   if (refit) {
     // Kept to rewrite its vertices every frame; REFIT is honoured under a LOW-quality scene.
     rtcSetGeometryBuildQuality(geom, RTC_BUILD_QUALITY_REFIT);
@@ -527,14 +538,19 @@ void EmbreeScene::FillHit(unsigned instance,
   const Vec3& p1 = g.positions[tri[1]];
   const Vec3& p2 = g.positions[tri[2]];
   Vec3 p = p0 * b0 + p1 * b1 + p2 * b2;
-  Vec3 ng = Cross(p1 - p0, p2 - p0);
-  float world_area2 = Length(ng);   // twice the triangle's world-space area
   Vec3 e1 = p1 - p0, e2 = p2 - p0;  // edges, to world space below
   Vec3 ns(0);
   if (!g.normals.empty()) {
     ns = g.normals[tri[0]] * b0 + g.normals[tri[1]] * b1 + g.normals[tri[2]] * b2;
   }
-  if (part.object >= 0) {
+  // The unit geometric normal and twice the triangle's world-space area.
+  Vec3 ng;
+  float world_area2 = 0;
+  if (part.object < 0) {
+    const SceneGeometry::Shape::Face& face = g.faces[primitive];
+    ng = face.normal;
+    world_area2 = face.area2;
+  } else {
     // Object space to world space at this frame; normals by the inverse transpose, and the
     // geometric normal flipped by a mirroring transform as the winding is.
     const auto o = static_cast<size_t>(part.object);
@@ -553,16 +569,15 @@ void EmbreeScene::FillHit(unsigned instance,
                   inv.m[2] * n.x + inv.m[6] * n.y + inv.m[10] * n.z);
     };
     p = xf.Point(p);
+    ng = Normalize(normal(Cross(e1, e2)) * (mirrored_[o] ? -1.0f : 1.0f));
     e1 = xf.Vector(e1);
     e2 = xf.Vector(e2);
     world_area2 = Length(Cross(e1, e2));
-    ng = normal(ng) * (mirrored_[o] ? -1.0f : 1.0f);
     ns = normal(ns);
   }
   hit->t = t;
   hit->p = p;
-  // Normalize(ng) with the length at hand: for world-space geometry it is world_area2.
-  hit->ng = part.object < 0 ? (world_area2 > 0 ? ng / world_area2 : ng) : Normalize(ng);
+  hit->ng = ng;
   hit->ns = hit->ng;
   if (!g.normals.empty()) {
     ns = Normalize(ns);

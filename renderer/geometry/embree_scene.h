@@ -141,6 +141,14 @@ class SceneGeometry {
     std::vector<Vec3> normals;
     std::vector<std::array<float, 2>> uvs;
     std::vector<std::array<uint32_t, 3>> triangles;
+    // Shapes of the world-space part only, by triangle: the unit geometric normal and twice
+    // the area, which every hit on the triangle would otherwise compute (a square root and a
+    // division on the way to shading).
+    struct Face {
+      Vec3 normal;
+      float area2 = 0;
+    };
+    std::vector<Face> faces;
   };
   struct Part {
     RTCSceneTy* scene = nullptr;

@@ -27,7 +27,8 @@ struct MediumPath {
   const Vec3& arrival;
 };
 
-// A shadow ray next-event estimation asks for, and what it adds when nothing blocks it.
+// A shadow ray next-event estimation asks for, and what it adds when nothing blocks it. `dir`
+// need not be unit length: t_max is in its units (an occlusion test has no use for distances).
 struct ShadowQuery {
   Vec3 origin, dir;
   float t_max = 0;
@@ -85,11 +86,18 @@ bool PrepareDirectLight(const LightSet& lights,
   q->needs_test = true;
   if (std::isfinite(ls->distance)) {
     // Aim from the offset origin at the sampled point and stop just short of it, so the
-    // light's own geometry never counts as an occluder.
+    // light's own geometry never counts as an occluder. The media's transmittance needs
+    // distances along a unit direction; a bare occlusion test takes the segment as it is (no
+    // square root and division on the way to the ray).
     const Vec3 to_light = (hit.p + ls->wi * ls->distance) - q->origin;
-    const float length = Length(to_light);
-    q->dir = to_light / length;
-    q->t_max = length * (1 - 1e-4f);
+    if (media == nullptr) {
+      q->dir = to_light;
+      q->t_max = 1 - 1e-4f;
+    } else {
+      const float length = Length(to_light);
+      q->dir = to_light / length;
+      q->t_max = length * (1 - 1e-4f);
+    }
   }
   ++counters->rays;
   Vec3 survived(1);
@@ -102,12 +110,15 @@ bool PrepareDirectLight(const LightSet& lights,
     }
     q->needs_test = false;
   }
-  const float select_pdf = lights.SelectPdf();
-  const float light_pdf = select_pdf * ls->pdf;
-  const float weight = (ls->delta || mode != LightSampling::kMultipleImportance)
-                           ? 1.0f
-                           : PowerHeuristic(light_pdf, at.bsdf.Pdf(wo, wi));
-  const Vec3 direct = f * ls->radiance * (weight / light_pdf);
+  const float light_pdf = lights.SelectPdf() * ls->pdf;
+  // The power heuristic's weight over the light's pdf, pl / (pl^2 + pb^2), in one division.
+  float weight_over_pdf = 1 / light_pdf;
+  if (!ls->delta && mode == LightSampling::kMultipleImportance) {
+    const float bsdf_pdf = at.bsdf.Pdf(wo, wi);
+    const float sum = light_pdf * light_pdf + bsdf_pdf * bsdf_pdf;
+    weight_over_pdf = sum > 0 ? light_pdf / sum : 0;  // 0 as PowerHeuristic when both vanish
+  }
+  const Vec3 direct = f * ls->radiance * weight_over_pdf;
   q->contribution = media == nullptr ? direct : direct * survived;
   return true;
 }
