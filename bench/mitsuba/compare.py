@@ -10,10 +10,12 @@ Mitsuba's LLVM backend needs libLLVM 19 (Debian 12 has it as libllvm19: `apt-get
 libllvm19`, `dpkg -x` it, and point DRJIT_LIBLLVM_PATH at usr/lib/x86_64-linux-gnu/libLLVM-19.so.1).
 
 For every sample count it prints, per renderer, the whole process's wall time (the median of
---runs, Mitsuba's JIT cache warm after a first run), camera samples per second, the MSE against
-the renderer's own high-sample reference (each measures its own noise; the mean over the runs,
-each with a seed of its own), the efficiency
-1/(MSE x time), and the ratios. The mean RGB of the two references shows the scenes agree.
+--runs; the two renderers take turns run by run, Mitsuba's JIT cache warm after a first run),
+camera samples per second, the MSE against the renderer's own high-sample reference (each
+measures its own noise; the mean over the runs, each with a seed of its own), the efficiency
+1/(MSE x time), and the ratios: throughput as the median of the pairs' time ratios (with their
+range), efficiency as that times the ratio of the MSEs. The mean RGB of the two references shows
+the scenes agree.
 --scene heavy replaces the box's two blocks by a bumpy rough-gold ball of 1,048,576 triangles, a smooth glass
 ball (a mesh of 32,768) and a checker-textured floor (a 1024x1024 PNG), written once as OBJ and
 PNG files that both renderers load; the peak RSS of each process is printed too. Its conductor
@@ -333,31 +335,40 @@ def main():
     print("|---|---|---|---|---|---|")
     ratios = []
     for spp in [int(s) for s in args.spp.split(",")]:
-        rows = {}
-        for name in ("rendernode", "mitsuba"):
-            # One image's MSE moves by +-20% from seed to seed here (a few bright paths weigh
-            # much): every run has a seed of its own, and the MSE is their mean.
-            seconds, errors, regions = [], [], []
-            reference = rn_ref if name == "rendernode" else mi_ref
-            for run in range(args.runs):
+        # The two renderers take turns, run by run: this machine's speed drifts by +-20% over
+        # minutes, and a ratio of two renders made seconds apart is what that drift leaves alone.
+        seconds = {"rendernode": [], "mitsuba": []}
+        errors = {"rendernode": [], "mitsuba": []}
+        regions = {"rendernode": [], "mitsuba": []}
+        for run in range(args.runs):
+            for name in ("rendernode", "mitsuba"):
+                # One image's MSE moves by +-20% from seed to seed here (a few bright paths weigh
+                # much): every run has a seed of its own, and the MSE is their mean.
+                reference = rn_ref if name == "rendernode" else mi_ref
                 if name == "rendernode":
                     out = work / ("rn_%d_%d" % (spp, run))
-                    seconds.append(rendernode(args, spp, out, seed=run + 1))
+                    seconds[name].append(rendernode(args, spp, out, seed=run + 1))
                     image = load_rendernode(out)
                 else:
                     out = work / ("mi_%d_%d.npy" % (spp, run))
-                    seconds.append(mitsuba(args, spp, out, seed=run + 1))
+                    seconds[name].append(mitsuba(args, spp, out, seed=run + 1))
                     image = np.load(out)[..., :3]
-                errors.append(float(np.mean((image - reference) ** 2)))
-                regions.append(region_mse(image, reference, args.regions))
-            mse = statistics.mean(errors)
-            s = statistics.median(seconds)
-            rows[name] = (s, mse, np.mean(np.array(regions), axis=0))
+                errors[name].append(float(np.mean((image - reference) ** 2)))
+                regions[name].append(region_mse(image, reference, args.regions))
+        rows = {}
+        for name in ("rendernode", "mitsuba"):
+            mse = statistics.mean(errors[name])
+            s = statistics.median(seconds[name])
+            rows[name] = (s, mse, np.mean(np.array(regions[name]), axis=0))
             print("| %d | %s | %.2f | %.2f | %.3g | %.3g |" %
                   (spp, name, s, args.size * args.size * spp / s / 1e6, mse, 1 / (mse * s)))
         (rs, rm, rr), (ms, mm, mr) = rows["rendernode"], rows["mitsuba"]
-        print("| %d | rendernode / Mitsuba | %.2fx time | %.2fx throughput | %.2fx MSE | "
-              "%.2fx efficiency |" % (spp, rs / ms, ms / rs, rm / mm, (mm * ms) / (rm * rs)))
+        # Throughput from the pairs: the median of Mitsuba's time over rendernode's, run by run.
+        pairs = sorted(m / r for r, m in zip(seconds["rendernode"], seconds["mitsuba"]))
+        speed = statistics.median(pairs)
+        print("| %d | rendernode / Mitsuba | %.2fx time | %.2fx throughput (pairs %.2f-%.2f) | "
+              "%.2fx MSE | %.2fx efficiency |" %
+              (spp, 1 / speed, speed, pairs[0], pairs[-1], rm / mm, speed * mm / rm))
         ratios.append((spp, rr / mr))
     print("\npeak RSS of one process: rendernode %.0f MiB, Mitsuba %.0f MiB" %
           (PEAK_RSS.get("rendernode", 0), PEAK_RSS.get("mitsuba", 0)))

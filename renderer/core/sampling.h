@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 
@@ -91,12 +92,18 @@ inline std::array<float, 2> SampleUniformDisk(std::array<float, 2> u) {
   if (ox == 0 && oy == 0) {
     return {0, 0};
   }
-  const bool x_major = std::abs(ox) > std::abs(oy);
-  const float r = x_major ? ox : oy;
-  const float phi = (kPi / 4) * (x_major ? oy / ox : ox / oy);
+  // Which half is a coin toss per sample: selects by mask, not branches the processor would
+  // mispredict half the time.
+  const uint32_t x_major = std::abs(ox) > std::abs(oy) ? ~0u : 0u;
+  auto pick = [x_major](float if_x_major, float otherwise) {
+    return std::bit_cast<float>((std::bit_cast<uint32_t>(if_x_major) & x_major) |
+                                (std::bit_cast<uint32_t>(otherwise) & ~x_major));
+  };
+  const float r = pick(ox, oy);
+  const float phi = (kPi / 4) * (pick(oy, ox) / r);
   float sin_phi, cos_phi;
   SinCosWithinQuarterPi(phi, &sin_phi, &cos_phi);
-  return {r * (x_major ? cos_phi : sin_phi), r * (x_major ? sin_phi : cos_phi)};
+  return {r * pick(cos_phi, sin_phi), r * pick(sin_phi, cos_phi)};
 }
 
 // Cosine-weighted direction in the local frame (z up); pdf = cos(theta) / pi.
