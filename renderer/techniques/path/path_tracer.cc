@@ -1,7 +1,9 @@
 #include "renderer/techniques/path/path_tracer.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <vector>
 
@@ -32,6 +34,14 @@ bool Survives(int scatterings, int rr_start_depth, float eta_scale, Vec3* beta, 
   }
   *beta *= 1 / survival;
   return true;
+}
+
+// `v` if `keep`, else zero, by mask: whether a shadow ray is blocked is as good as a coin toss
+// to the branch predictor. (Adding the zero leaves a sum as it was.)
+Vec3 KeptIf(bool keep, const Vec3& v) {
+  const uint32_t mask = keep ? ~0u : 0u;
+  auto masked = [mask](float x) { return std::bit_cast<float>(std::bit_cast<uint32_t>(x) & mask); };
+  return {masked(v.x), masked(v.y), masked(v.z)};
 }
 
 }  // namespace
@@ -404,12 +414,16 @@ void PathTracer::LiBatch(std::span<const CameraRay> camera_rays,
     geometry_.OccludedBatch(b.shadow_rays, std::span(b.occluded).first(b.shadow_rays.size()));
     for (size_t i = 0; i < b.shadowed.size(); ++i) {
       PathState& path = paths[b.shadowed[i]];
-      if (b.occluded[i] == 0) {
-        path.radiance += path.shadow.contribution;
-      }
+      path.radiance += KeptIf(b.occluded[i] == 0, path.shadow.contribution);
       path.has_shadow = false;
     }
-    std::erase_if(b.active, [&](size_t k) { return paths[k].done; });
+    // Kept or dropped by arithmetic, not a branch: which paths end is a coin toss (roulette).
+    size_t kept = 0;
+    for (const size_t k : b.active) {
+      b.active[kept] = k;
+      kept += paths[k].done ? 0 : 1;
+    }
+    b.active.resize(kept);
   }
   for (size_t k = 0; k < camera_rays.size(); ++k) {
     out[k] = paths[k].radiance;
