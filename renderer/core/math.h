@@ -5,7 +5,9 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <numbers>
 
 namespace rendernode::renderer {
@@ -97,6 +99,14 @@ inline Vec3 Min(const Vec3& a, const Vec3& b) {
 }
 inline Vec3 Max(const Vec3& a, const Vec3& b) {
   return {std::max(a.x, b.x), std::max(a.y, b.y), std::max(a.z, b.z)};
+}
+
+// `if_true` or `if_false` by a bit mask, not a branch: for choices that are coin tosses to the
+// branch predictor (which half of a sample square, whether a shadow ray is blocked).
+inline float SelectByMask(bool condition, float if_true, float if_false) {
+  const uint32_t mask = condition ? ~0u : 0u;
+  return std::bit_cast<float>((std::bit_cast<uint32_t>(if_true) & mask) |
+                              (std::bit_cast<uint32_t>(if_false) & ~mask));
 }
 
 // Orthonormal basis around a unit normal n (Duff et al. 2017, branchless).

@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <array>
-#include <bit>
 #include <cmath>
 #include <cstdint>
 
@@ -94,10 +93,9 @@ inline std::array<float, 2> SampleUniformDisk(std::array<float, 2> u) {
   }
   // Which half is a coin toss per sample: selects by mask, not branches the processor would
   // mispredict half the time.
-  const uint32_t x_major = std::abs(ox) > std::abs(oy) ? ~0u : 0u;
+  const bool x_major = std::abs(ox) > std::abs(oy);
   auto pick = [x_major](float if_x_major, float otherwise) {
-    return std::bit_cast<float>((std::bit_cast<uint32_t>(if_x_major) & x_major) |
-                                (std::bit_cast<uint32_t>(otherwise) & ~x_major));
+    return SelectByMask(x_major, if_x_major, otherwise);
   };
   const float r = pick(ox, oy);
   const float phi = (kPi / 4) * (pick(oy, ox) / r);

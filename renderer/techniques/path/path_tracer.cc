@@ -1,9 +1,7 @@
 #include "renderer/techniques/path/path_tracer.h"
 
 #include <algorithm>
-#include <bit>
 #include <cmath>
-#include <cstdint>
 #include <limits>
 #include <vector>
 
@@ -39,9 +37,7 @@ bool Survives(int scatterings, int rr_start_depth, float eta_scale, Vec3* beta, 
 // `v` if `keep`, else zero, by mask: whether a shadow ray is blocked is as good as a coin toss
 // to the branch predictor. (Adding the zero leaves a sum as it was.)
 Vec3 KeptIf(bool keep, const Vec3& v) {
-  const uint32_t mask = keep ? ~0u : 0u;
-  auto masked = [mask](float x) { return std::bit_cast<float>(std::bit_cast<uint32_t>(x) & mask); };
-  return {masked(v.x), masked(v.y), masked(v.z)};
+  return {SelectByMask(keep, v.x, 0), SelectByMask(keep, v.y, 0), SelectByMask(keep, v.z, 0)};
 }
 
 }  // namespace
