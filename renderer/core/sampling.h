@@ -124,6 +124,12 @@ inline float PowerHeuristic(float pdf_a, float pdf_b) {
   const float b = pdf_b * pdf_b;
   return a + b > 0 ? a / (a + b) : 0;
 }
+// PowerHeuristic(pdf_a, pdf_b) / pdf_a in one division, pdf_a / (pdf_a^2 + pdf_b^2): the weight a
+// sample of strategy a carries over its pdf (0 when both vanish, as above).
+inline float PowerHeuristicOverPdf(float pdf_a, float pdf_b) {
+  const float sum = pdf_a * pdf_a + pdf_b * pdf_b;
+  return sum > 0 ? pdf_a / sum : 0;
+}
 
 }  // namespace rendernode::renderer
 

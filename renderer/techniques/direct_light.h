@@ -111,13 +111,9 @@ bool PrepareDirectLight(const LightSet& lights,
     q->needs_test = false;
   }
   const float light_pdf = lights.SelectPdf() * ls->pdf;
-  // The power heuristic's weight over the light's pdf, pl / (pl^2 + pb^2), in one division.
-  float weight_over_pdf = 1 / light_pdf;
-  if (!ls->delta && mode == LightSampling::kMultipleImportance) {
-    const float bsdf_pdf = at.bsdf.Pdf(wo, wi);
-    const float sum = light_pdf * light_pdf + bsdf_pdf * bsdf_pdf;
-    weight_over_pdf = sum > 0 ? light_pdf / sum : 0;  // 0 as PowerHeuristic when both vanish
-  }
+  const float weight_over_pdf = (ls->delta || mode != LightSampling::kMultipleImportance)
+                                    ? 1 / light_pdf
+                                    : PowerHeuristicOverPdf(light_pdf, at.bsdf.Pdf(wo, wi));
   const Vec3 direct = f * ls->radiance * weight_over_pdf;
   q->contribution = media == nullptr ? direct : direct * survived;
   return true;

@@ -140,6 +140,13 @@ TEST(BsdfTest, ChiSquareRejectsAWrongPdf) {
   EXPECT_LT(result.p_value, 1e-6);
 }
 
+TEST(SamplingTest, ThePowerHeuristicOverItsPdfIsTheWeightDividedByThePdf) {
+  for (const auto& [a, b] : {std::pair{1.0f, 0.0f}, {0.5f, 2.0f}, {3.0f, 0.25f}, {1e-3f, 1e3f}}) {
+    EXPECT_NEAR(PowerHeuristicOverPdf(a, b), PowerHeuristic(a, b) / a, 1e-5f / a) << a << " " << b;
+  }
+  EXPECT_EQ(PowerHeuristicOverPdf(0, 0), 0);
+}
+
 TEST(SamplingTest, TheQuarterPiSinCosIsWithinTwoUlp) {
   // The polynomials against double-precision sin and cos, over the range and at its ends.
   auto ulps = [](float value, double exact) {
