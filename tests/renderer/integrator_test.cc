@@ -85,6 +85,55 @@ TEST(IntegratorTest, WhiteFurnaceSmoothGlass) {
   EXPECT_NEAR(r.stats.mean_rgb.y, 0.5, 0.005);
 }
 
+TEST(IntegratorTest, AGlassBallInAGlowingGreyRoomSeesTheRoomsRadianceThroughTheRoulette) {
+  // Inside a closed room whose walls emit Le and reflect a fraction a, the radiance is Le / (1 - a)
+  // everywhere and in every direction; a lossless glass ball leaves that field as it is. Paths
+  // bounce between the walls for many scatterings, so Russian roulette (from the first
+  // scattering here) decides how most of them end, with the larger survival of paths that have
+  // met the ball: the pixels looking at the ball and those looking past it must both read
+  // Le / (1 - a) = 0.4 / (1 - 0.6) = 1. The room is a cube whose faces turn inwards (emission
+  // leaves a surface's front).
+  const testing::TempDir tmp;
+  tmp.Write("room.obj", R"(v -1 -1 -1
+v 1 -1 -1
+v 1 1 -1
+v -1 1 -1
+v -1 -1 1
+v 1 -1 1
+v 1 1 1
+v -1 1 1
+f 2 3 4 1
+f 8 7 6 5
+f 5 6 2 1
+f 3 7 8 4
+f 4 8 5 1
+f 6 7 3 2
+)");
+  const std::string path = tmp.Write("scene.json", R"({
+    "camera": {"position": [0, 0, 2.5], "look_at": [0, 0, 0], "fov_y": 60},
+    "materials": [{"name": "wall", "type": "diffuse", "base_color": [0.6, 0.6, 0.6],
+                   "emission": [0.4, 0.4, 0.4]},
+                  {"name": "glass", "type": "dielectric", "ior": 1.5}],
+    "objects": [{"name": "room", "mesh": "room.obj", "material": "wall",
+                 "transform": {"scale": [4, 4, 4]}},
+                {"name": "ball", "primitive": {"type": "sphere", "radius": 1, "segments": 64},
+                 "material": "glass"}],
+    "render": {"rr_start_depth": 1}
+  })");
+  ResourceManager resources;
+  absl::StatusOr<Scene> scene = LoadScene(path, resources);
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  RenderSettings s = scene->settings;
+  s.width = s.height = 32;
+  s.samples_per_pixel = 256;
+  s.max_depth = 128;  // 0.6^128 of the radiance lies beyond: none a float holds
+  const FrameResult r = MustRender(*scene, s);
+  // The centre pixels look through the ball; the corners past it, at the walls.
+  EXPECT_NEAR(MeanOver(r.images, 12, 12, 20, 20, 1), 1.0, 0.02);
+  EXPECT_NEAR(MeanOver(r.images, 0, 0, 6, 6, 1), 1.0, 0.02);
+  EXPECT_NEAR(r.stats.mean_rgb.y, 1.0, 0.01);
+}
+
 TEST(IntegratorTest, AbsorbingFurnaceIsDarkerByTheAlbedo) {
   // A grey diffuse sphere (albedo a) under a uniform sky, seen from outside: the convex sphere
   // never sees itself, so every point reflects exactly a * L.

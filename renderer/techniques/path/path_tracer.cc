@@ -13,17 +13,27 @@ namespace {
 
 constexpr float kInfinity = std::numeric_limits<float>::infinity();
 
+// Russian roulette's survival is doubled for a path once it has met a refractive surface. Such a
+// path goes on to light next-event estimation cannot aim at (the caustics behind and inside
+// glass, which shadow rays do not cross): what it finds is rare and bright, and the roulette's
+// 1/q multiplies the square of it. Measured on the Cornell box with a smooth and a rough glass
+// cube (48 seeds, 4x4 regions): without it one region kept 1.25x Mitsuba's MSE at equal
+// samples; with it none is above Mitsuba's beyond its noise, for 10% more time there. Paths
+// that never meet glass are untouched (docs/performance.md, "Roulette after glass").
+constexpr float kRefractedSurvivalScale = 2;
+
 // Russian roulette once a path has scattered `scatterings` times (delta bounces not counted)
 // and that is at least `rr_start_depth`: false when the path ends, else `beta` reweighted.
-// It plays on the throughput with the 1/eta^2 of refractions taken out (`eta_scale`, the product
-// of the eta^2 crossed): radiance entering glass is compressed, not absorbed, and a path inside a
-// glass ball carrying it is no weaker than one outside. Paths at or above unit throughput always
-// go on (max_depth bounds them).
-bool Survives(int scatterings, int rr_start_depth, float eta_scale, Vec3* beta, Pcg32& rng) {
+// It plays on the throughput with the 1/eta^2 of refractions taken out (the `scale` carries the
+// product of the eta^2 crossed): radiance entering glass is compressed, not absorbed, and a path
+// inside a glass ball carrying it is no weaker than one outside. A path that has met a
+// refractive surface survives twice as often again (kRefractedSurvivalScale). Paths at or above
+// unit throughput always go on (max_depth bounds them).
+bool Survives(int scatterings, int rr_start_depth, float scale, Vec3* beta, Pcg32& rng) {
   if (scatterings < rr_start_depth) {
     return true;
   }
-  const float survival = MaxComponent(*beta) * eta_scale;
+  const float survival = MaxComponent(*beta) * scale;
   if (survival >= 1) {
     return true;
   }
@@ -167,6 +177,7 @@ void PathTracer::Start(const PathStart& start, PathState* path) {
   p.path_length = 0;
   p.emission_scale = start.first_emission ? 1.0f : 0.0f;
   p.eta_scale = 1;
+  p.survival_scale = 1;
   p.first_hit_distance = start.first_hit_distance;
   p.done = false;
   p.has_shadow = false;
@@ -206,7 +217,8 @@ void PathTracer::Advance(
       s.d = SampleHenyeyGreenstein(s.d, fog.medium.g, rng.Next2D());
       s.specular = false;
       s.emission_scale = 0;  // what this direction reaches directly, InScatter has counted
-      s.done = !Survives(++s.scatterings, settings_.rr_start_depth, s.eta_scale, &s.beta, rng);
+      s.done = !Survives(++s.scatterings, settings_.rr_start_depth, s.eta_scale * s.survival_scale,
+                         &s.beta, rng);
       ++s.bounces;
       return;
     }
@@ -299,11 +311,15 @@ void PathTracer::Scatter(PathState& s,
   }
   s.beta *= sample->f * (std::abs(sample->wi.z) / sample->pdf);
   s.eta_scale *= sample->eta * sample->eta;
+  if (at.transmissive) {
+    s.survival_scale = kRefractedSurvivalScale;
+  }
   s.specular = sample->delta;
   s.prev_pdf = sample->pdf;
   s.prev_p = hit.p;
   s.scatterings += sample->delta ? 0 : 1;
-  if (!Survives(s.scatterings, settings_.rr_start_depth, s.eta_scale, &s.beta, rng)) {
+  if (!Survives(s.scatterings, settings_.rr_start_depth, s.eta_scale * s.survival_scale, &s.beta,
+                rng)) {
     s.done = true;
     return;
   }

@@ -6,8 +6,9 @@
 // and the path continues by sampling the BSDF. Russian roulette ends paths after
 // `rr_start_depth` scattering bounces (mirror and smooth-glass bounces do not count: a path seen
 // through a glass object is as long past it as one seen directly) with survival
-// min(1, max(beta) x eta_scale), where eta_scale takes
-// the 1/eta^2 of every refraction back out of the throughput, unbiased by reweighting;
+// min(1, max(beta) x eta_scale x s), where eta_scale takes the 1/eta^2 of every refraction
+// back out of the throughput and s is 2 once the path has met a refractive surface (1 before),
+// unbiased by reweighting;
 // `max_depth` bounds the path length, which is the estimator's only truncation. Settings used:
 // max_depth, rr_start_depth, light_sampling (kMultipleImportance; kBsdfOnly and kLightOnly are
 // the two single-strategy estimators, kept to verify the combination).
@@ -114,7 +115,8 @@ class PathTracer final : public Technique {
     // Weight of emission reached by BSDF sampling; 0 while at the first vertex when its emission
     // (and the sky behind it) is not wanted.
     float emission_scale = 1;
-    float eta_scale = 1;  // the eta^2 of the refractions crossed (Russian roulette)
+    float eta_scale = 1;       // the eta^2 of the refractions crossed (Russian roulette)
+    float survival_scale = 1;  // the roulette's, larger once the path has met glass
     float* first_hit_distance = nullptr;
     bool done = false;
     bool has_shadow = false;  // `shadow` is next-event estimation's, weighted by the throughput
