@@ -291,6 +291,17 @@ def region_mse(image, reference, n):
             for y in range(n) for x in range(n)]
 
 
+def region_interval(regions, draws=2000):
+    """A 90% bootstrap interval of each region's MSE ratio: the runs of each renderer resampled
+    with replacement. A region's MSE moves by tens of percent from seed to seed (a few bright
+    paths weigh much), so a ratio from a handful of runs needs its interval beside it."""
+    r, m = np.array(regions["rendernode"]), np.array(regions["mitsuba"])
+    rng = np.random.default_rng(1)
+    resampled = np.array([r[rng.integers(0, len(r), len(r))].mean(axis=0) /
+                          m[rng.integers(0, len(m), len(m))].mean(axis=0) for _ in range(draws)])
+    return np.percentile(resampled, 5, axis=0), np.percentile(resampled, 95, axis=0)
+
+
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("--size", type=int, default=256)
@@ -369,14 +380,17 @@ def main():
         print("| %d | rendernode / Mitsuba | %.2fx time | %.2fx throughput (pairs %.2f-%.2f) | "
               "%.2fx MSE | %.2fx efficiency |" %
               (spp, 1 / speed, speed, pairs[0], pairs[-1], rm / mm, speed * mm / rm))
-        ratios.append((spp, rr / mr))
+        ratios.append((spp, rr / mr, region_interval(regions)))
     print("\npeak RSS of one process: rendernode %.0f MiB, Mitsuba %.0f MiB" %
           (PEAK_RSS.get("rendernode", 0), PEAK_RSS.get("mitsuba", 0)))
-    for spp, ratio in ratios:
-        print("\nMSE ratio rendernode / Mitsuba per region at %d spp (%dx%d grid, top row first):" %
+    for spp, ratio, (low, high) in ratios:
+        print("\nMSE ratio rendernode / Mitsuba per region at %d spp (%dx%d grid, top row first; "
+              "in brackets a 90%% bootstrap interval over the runs):" %
               (spp, args.regions, args.regions))
-        for row in ratio.reshape(args.regions, args.regions):
-            print("  " + "  ".join("%.2f" % v for v in row))
+        n = args.regions
+        for y in range(n):
+            print("  " + "  ".join("%.2f [%.2f-%.2f]" % (ratio[y * n + x], low[y * n + x],
+                                                        high[y * n + x]) for x in range(n)))
 
 
 if __name__ == "__main__":
