@@ -239,6 +239,8 @@ def rendernode_scene(args, work):
         o["mesh"] = str(OBJ)
     if args.rr_start_depth:
         scene["render"]["rr_start_depth"] = args.rr_start_depth
+    if args.rr_survival_scale:
+        scene["render"]["rr_survival_scale"] = args.rr_survival_scale
     if args.scene == "cornell":
         path = work / "cornell" / "scene.json"
         path.parent.mkdir(exist_ok=True)
@@ -314,6 +316,8 @@ def main():
     p.add_argument("--heavy-dir", default="", help=argparse.SUPPRESS)
     p.add_argument("--rr-start-depth", type=int, default=0,
                    help="rendernode's render.rr_start_depth (0: the scene's, 3)")
+    p.add_argument("--rr-survival-scale", type=float, default=0,
+                   help="rendernode's render.rr_survival_scale (0: the scene's, 1)")
     p.add_argument("--regions", type=int, default=4, help="per-region MSE ratios on an NxN grid")
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--child-spp", type=int, default=0, help=argparse.SUPPRESS)

@@ -289,6 +289,9 @@ class SceneParser {
     s.noise_threshold = static_cast<float>(noise_threshold);
     RN_ASSIGN_OR_RETURN(s.min_spp, r.Integer("min_spp", s.min_spp, 0, 1 << 20));
     RN_ASSIGN_OR_RETURN(s.rr_start_depth, r.Integer("rr_start_depth", s.rr_start_depth, 1, 1024));
+    RN_ASSIGN_OR_RETURN(const double rr_survival_scale,
+                        r.Number("rr_survival_scale", s.rr_survival_scale, 0.25, 16.0));
+    s.rr_survival_scale = static_cast<float>(rr_survival_scale);
     RN_ASSIGN_OR_RETURN(const int64_t seed, r.Integer("seed", 0, 0, INT64_MAX));
     s.seed = static_cast<uint64_t>(seed);
     RN_ASSIGN_OR_RETURN(s.tile_size, r.Integer("tile_size", s.tile_size, 4, 1024));

@@ -85,16 +85,24 @@ TEST(IntegratorTest, WhiteFurnaceSmoothGlass) {
   EXPECT_NEAR(r.stats.mean_rgb.y, 0.5, 0.005);
 }
 
-TEST(IntegratorTest, AGlassBallInAGlowingGreyRoomSeesTheRoomsRadianceThroughTheRoulette) {
-  // Inside a closed room whose walls emit Le and reflect a fraction a, the radiance is Le / (1 - a)
-  // everywhere and in every direction; a lossless glass ball leaves that field as it is. Paths
-  // bounce between the walls for many scatterings, so Russian roulette (from the first
-  // scattering here) decides how most of them end, with the larger survival of paths that have
-  // met the ball: the pixels looking at the ball and those looking past it must both read
-  // Le / (1 - a) = 0.4 / (1 - 0.6) = 1. The room is a cube whose faces turn inwards (emission
-  // leaves a surface's front).
-  const testing::TempDir tmp;
-  tmp.Write("room.obj", R"(v -1 -1 -1
+// A closed room (a cube whose faces turn inwards: emission leaves a surface's front) whose walls
+// reflect 0.6 and emit 0.4, a smooth glass ball in it, and Russian roulette from the first
+// scattering with the given survival scale.
+std::string GlowingRoomScene(const std::string& survival_scale) {
+  return R"({
+    "camera": {"position": [0, 0, 2.5], "look_at": [0, 0, 0], "fov_y": 60},
+    "materials": [{"name": "wall", "type": "diffuse", "base_color": [0.6, 0.6, 0.6],
+                   "emission": [0.4, 0.4, 0.4]},
+                  {"name": "glass", "type": "dielectric", "ior": 1.5}],
+    "objects": [{"name": "room", "mesh": "room.obj", "material": "wall",
+                 "transform": {"scale": [4, 4, 4]}},
+                {"name": "ball", "primitive": {"type": "sphere", "radius": 1, "segments": 64},
+                 "material": "glass"}],
+    "render": {"rr_start_depth": 1, "rr_survival_scale": )" +
+         survival_scale + "}}";
+}
+
+constexpr char kInwardCube[] = R"(v -1 -1 -1
 v 1 -1 -1
 v 1 1 -1
 v -1 1 -1
@@ -108,30 +116,35 @@ f 5 6 2 1
 f 3 7 8 4
 f 4 8 5 1
 f 6 7 3 2
-)");
-  const std::string path = tmp.Write("scene.json", R"({
-    "camera": {"position": [0, 0, 2.5], "look_at": [0, 0, 0], "fov_y": 60},
-    "materials": [{"name": "wall", "type": "diffuse", "base_color": [0.6, 0.6, 0.6],
-                   "emission": [0.4, 0.4, 0.4]},
-                  {"name": "glass", "type": "dielectric", "ior": 1.5}],
-    "objects": [{"name": "room", "mesh": "room.obj", "material": "wall",
-                 "transform": {"scale": [4, 4, 4]}},
-                {"name": "ball", "primitive": {"type": "sphere", "radius": 1, "segments": 64},
-                 "material": "glass"}],
-    "render": {"rr_start_depth": 1}
-  })");
-  ResourceManager resources;
-  absl::StatusOr<Scene> scene = LoadScene(path, resources);
-  ASSERT_TRUE(scene.ok()) << scene.status();
-  RenderSettings s = scene->settings;
-  s.width = s.height = 32;
-  s.samples_per_pixel = 256;
-  s.max_depth = 128;  // 0.6^128 of the radiance lies beyond: none a float holds
-  const FrameResult r = MustRender(*scene, s);
-  // The centre pixels look through the ball; the corners past it, at the walls.
-  EXPECT_NEAR(MeanOver(r.images, 12, 12, 20, 20, 1), 1.0, 0.02);
-  EXPECT_NEAR(MeanOver(r.images, 0, 0, 6, 6, 1), 1.0, 0.02);
-  EXPECT_NEAR(r.stats.mean_rgb.y, 1.0, 0.01);
+)";
+
+TEST(IntegratorTest, AGlassBallInAGlowingGreyRoomSeesTheRoomsRadianceThroughTheRoulette) {
+  // Inside a closed room whose walls emit Le and reflect a fraction a, the radiance is Le / (1 - a)
+  // everywhere and in every direction; a lossless glass ball leaves that field as it is. Paths
+  // bounce between the walls for many scatterings, so Russian roulette decides how most of them
+  // end, with the larger survival of paths that have met the ball and the scene's own survival
+  // scale: the pixels looking at the ball and those looking past it must read
+  // Le / (1 - a) = 0.4 / (1 - 0.6) = 1 whatever the scale, and a larger scale traces more rays.
+  const testing::TempDir tmp;
+  tmp.Write("room.obj", kInwardCube);
+  int64_t previous_rays = 0;
+  for (const char* scale : {"0.25", "1", "4"}) {
+    ResourceManager resources;
+    absl::StatusOr<Scene> scene =
+        LoadScene(tmp.Write("scene.json", GlowingRoomScene(scale)), resources);
+    ASSERT_TRUE(scene.ok()) << scene.status();
+    RenderSettings s = scene->settings;
+    s.width = s.height = 32;
+    s.samples_per_pixel = 256;
+    s.max_depth = 128;  // 0.6^128 of the radiance lies beyond: none a float holds
+    const FrameResult r = MustRender(*scene, s);
+    // The centre pixels look through the ball; the corners past it, at the walls.
+    EXPECT_NEAR(MeanOver(r.images, 12, 12, 20, 20, 1), 1.0, 0.02) << scale;
+    EXPECT_NEAR(MeanOver(r.images, 0, 0, 6, 6, 1), 1.0, 0.02) << scale;
+    EXPECT_NEAR(r.stats.mean_rgb.y, 1.0, 0.01) << scale;
+    EXPECT_GT(r.stats.rays, previous_rays * 5 / 4) << scale;
+    previous_rays = r.stats.rays;
+  }
 }
 
 TEST(IntegratorTest, AbsorbingFurnaceIsDarkerByTheAlbedo) {

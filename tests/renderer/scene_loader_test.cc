@@ -243,17 +243,20 @@ TEST_F(SceneLoaderTest, SamplingKeysAreReadAndChecked) {
   absl::StatusOr<Scene> scene =
       Load(With("\"camera\"",
                 "\"render\": {\"noise_threshold\": 0.02, \"min_spp\": 24, "
-                "\"rr_start_depth\": 5}, \"camera\""));
+                "\"rr_start_depth\": 5, \"rr_survival_scale\": 2}, \"camera\""));
   ASSERT_TRUE(scene.ok()) << scene.status();
   EXPECT_FLOAT_EQ(scene->settings.noise_threshold, 0.02f);
   EXPECT_EQ(scene->settings.min_spp, 24);
   EXPECT_EQ(scene->settings.rr_start_depth, 5);
+  EXPECT_FLOAT_EQ(scene->settings.rr_survival_scale, 2.0f);
   ExpectError(With("\"camera\"", "\"render\": {\"noise_threshold\": 1.5}, \"camera\""),
               absl::StatusCode::kInvalidArgument, {"render.noise_threshold", "1.5"});
   ExpectError(With("\"camera\"", "\"render\": {\"min_spp\": -1}, \"camera\""),
               absl::StatusCode::kInvalidArgument, {"render.min_spp", "-1"});
   ExpectError(With("\"camera\"", "\"render\": {\"rr_start_depth\": 0}, \"camera\""),
               absl::StatusCode::kInvalidArgument, {"render.rr_start_depth", "0"});
+  ExpectError(With("\"camera\"", "\"render\": {\"rr_survival_scale\": 0.1}, \"camera\""),
+              absl::StatusCode::kInvalidArgument, {"render.rr_survival_scale", "0.1"});
 }
 
 TEST_F(SceneLoaderTest, MissingFieldsAreNamed) {

@@ -156,7 +156,7 @@ Vec3 PathTracer::Reflected(const Vec3& origin,
                rng, counters);
 }
 
-void PathTracer::Start(const PathStart& start, PathState* path) {
+void PathTracer::Start(const PathStart& start, PathState* path) const {
   // Field by field, in place, once per camera sample: assigning a PathState{} would copy a
   // temporary from stores just made (which the processor cannot forward) and clear the unused
   // shadow query too. Every field but `shadow` (unread while has_shadow is false) is set.
@@ -177,7 +177,7 @@ void PathTracer::Start(const PathStart& start, PathState* path) {
   p.path_length = 0;
   p.emission_scale = start.first_emission ? 1.0f : 0.0f;
   p.eta_scale = 1;
-  p.survival_scale = 1;
+  p.survival_scale = settings_.rr_survival_scale;
   p.first_hit_distance = start.first_hit_distance;
   p.done = false;
   p.has_shadow = false;
@@ -312,7 +312,7 @@ void PathTracer::Scatter(PathState& s,
   s.beta *= sample->f * (std::abs(sample->wi.z) / sample->pdf);
   s.eta_scale *= sample->eta * sample->eta;
   if (at.transmissive) {
-    s.survival_scale = kRefractedSurvivalScale;
+    s.survival_scale = settings_.rr_survival_scale * kRefractedSurvivalScale;
   }
   s.specular = sample->delta;
   s.prev_pdf = sample->pdf;

@@ -7,11 +7,11 @@
 // `rr_start_depth` scattering bounces (mirror and smooth-glass bounces do not count: a path seen
 // through a glass object is as long past it as one seen directly) with survival
 // min(1, max(beta) x eta_scale x s), where eta_scale takes the 1/eta^2 of every refraction
-// back out of the throughput and s is 2 once the path has met a refractive surface (1 before),
-// unbiased by reweighting;
-// `max_depth` bounds the path length, which is the estimator's only truncation. Settings used:
-// max_depth, rr_start_depth, light_sampling (kMultipleImportance; kBsdfOnly and kLightOnly are
-// the two single-strategy estimators, kept to verify the combination).
+// back out of the throughput and s is rr_survival_scale (1 by default), doubled once the path
+// has met a refractive surface, unbiased by reweighting; `max_depth` bounds the path length,
+// which is the estimator's only truncation. Settings used: max_depth, rr_start_depth,
+// rr_survival_scale, light_sampling (kMultipleImportance; kBsdfOnly and kLightOnly are the two
+// single-strategy estimators, kept to verify the combination).
 //
 // Fog (a homogeneous medium filling the scene's box): the camera ray and every path segment
 // add light scattered once towards them, sampled equiangularly towards a point on a light
@@ -133,8 +133,8 @@ class PathTracer final : public Technique {
     bool first_emission = true;
     float* first_hit_distance = nullptr;
   };
-  // Sets `path` to `start` (in place: a PathState is large).
-  static void Start(const PathStart& start, PathState* path);
+  // Sets `path` to `start` and the frame's roulette (in place: a PathState is large).
+  void Start(const PathStart& start, PathState* path) const;
   // Moves `path` past what its ray found (`hit` when `found`): adds the light seen there and
   // either ends the path or sets its next ray, leaving next-event estimation's shadow ray in
   // path.shadow (path.has_shadow).
