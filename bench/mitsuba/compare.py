@@ -4,7 +4,7 @@ machine, one process each, in the same run.
     .venv/bin/pip install -r bench/mitsuba/requirements.txt
     DRJIT_LIBLLVM_PATH=/path/to/libLLVM-19.so .venv/bin/python bench/mitsuba/compare.py \
         [--size 256] [--spp 64,512] [--depth 8] [--reference-spp 8192] [--runs 3]
-        [--scene cornell|glass|heavy]
+        [--scene cornell|glass|heavy] [--rr-start-depth N] [--rr-survival-scale S] [--regions N]
 
 Mitsuba's LLVM backend needs libLLVM 19 (Debian 12 has it as libllvm19: `apt-get download
 libllvm19`, `dpkg -x` it, and point DRJIT_LIBLLVM_PATH at usr/lib/x86_64-linux-gnu/libLLVM-19.so.1).

@@ -92,8 +92,8 @@ struct RenderSettings {
   int frame_start = 1;
   int frame_end = 1;
   int rr_start_depth = 3;  // Russian roulette starts after this many (non-delta) bounces
-  // The path technique's roulette survival, min(1, rr_survival_scale x throughput): 2 ends half as
-  // many paths early (less variance on diffuse walls, more time per sample).
+  // The path technique's roulette survival is min(1, rr_survival_scale x throughput): above 1,
+  // fewer paths end early (less variance on diffuse walls, more time per sample).
   float rr_survival_scale = 1;
   bool capture_performance = true;  // record the performance image
   Subdivision subdivision = Subdivision::kFixed;

@@ -24,11 +24,11 @@ constexpr float kRefractedSurvivalScale = 2;
 
 // Russian roulette once a path has scattered `scatterings` times (delta bounces not counted)
 // and that is at least `rr_start_depth`: false when the path ends, else `beta` reweighted.
-// It plays on the throughput with the 1/eta^2 of refractions taken out (the `scale` carries the
-// product of the eta^2 crossed): radiance entering glass is compressed, not absorbed, and a path
-// inside a glass ball carrying it is no weaker than one outside. A path that has met a
-// refractive surface survives twice as often again (kRefractedSurvivalScale). Paths at or above
-// unit throughput always go on (max_depth bounds them).
+// It plays on the throughput times `scale`: the product of the eta^2 crossed, which takes the
+// 1/eta^2 of refractions back out (radiance entering glass is compressed, not absorbed, and a
+// path inside a glass ball carrying it is no weaker than one outside), times the path's survival
+// scale (the scene's rr_survival_scale, doubled by kRefractedSurvivalScale once the path has met
+// glass). Paths whose scaled throughput is at least 1 always go on (max_depth bounds them).
 bool Survives(int scatterings, int rr_start_depth, float scale, Vec3* beta, Pcg32& rng) {
   if (scatterings < rr_start_depth) {
     return true;
