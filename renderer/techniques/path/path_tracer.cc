@@ -22,28 +22,6 @@ constexpr float kInfinity = std::numeric_limits<float>::infinity();
 // that never meet glass are untouched (docs/performance.md, "Roulette after glass").
 constexpr float kRefractedSurvivalScale = 2;
 
-// Russian roulette once a path has scattered `scatterings` times (delta bounces not counted)
-// and that is at least `rr_start_depth`: false when the path ends, else `beta` reweighted.
-// It plays on the throughput times `scale`: the product of the eta^2 crossed, which takes the
-// 1/eta^2 of refractions back out (radiance entering glass is compressed, not absorbed, and a
-// path inside a glass ball carrying it is no weaker than one outside), times the path's survival
-// scale (the scene's rr_survival_scale, doubled by kRefractedSurvivalScale once the path has met
-// glass). Paths whose scaled throughput is at least 1 always go on (max_depth bounds them).
-bool Survives(int scatterings, int rr_start_depth, float scale, Vec3* beta, Pcg32& rng) {
-  if (scatterings < rr_start_depth) {
-    return true;
-  }
-  const float survival = MaxComponent(*beta) * scale;
-  if (survival >= 1) {
-    return true;
-  }
-  if (!(survival > 0) || rng.NextFloat() >= survival) {
-    return false;
-  }
-  *beta *= 1 / survival;
-  return true;
-}
-
 // `v` if `keep`, else zero, by mask: whether a shadow ray is blocked is as good as a coin toss
 // to the branch predictor. (Adding the zero leaves a sum as it was.)
 Vec3 KeptIf(bool keep, const Vec3& v) {
@@ -57,6 +35,7 @@ PathTracer::PathTracer(const FrameInputs& inputs)
       geometry_(inputs.geometry),
       lights_(inputs.lights),
       settings_(inputs.settings),
+      glass_survival_scale_(inputs.settings.rr_survival_scale * kRefractedSurvivalScale),
       pixel_spread_(PixelSpreadAngle(inputs.scene.camera, inputs.settings.height)),
       media_(inputs.scene, inputs.geometry),
       camera_stack_(media_.StackAt(inputs.camera.pose().position, inputs.camera.FrameTime())) {}
@@ -192,6 +171,28 @@ float PathTracer::HitWeight(const PathState& path, float light_pdf) const {
          (mode == LightSampling::kLightOnly ? 0.0f : PowerHeuristic(path.prev_pdf, light_pdf));
 }
 
+// Russian roulette once the path has scattered `scatterings` times (delta bounces not counted)
+// and that is at least `rr_start_depth`: false when the path ends, else `beta` reweighted.
+// It plays on the throughput times the product of the eta^2 crossed, which takes the 1/eta^2 of
+// refractions back out (radiance entering glass is compressed, not absorbed, and a path inside
+// a glass ball carrying it is no weaker than one outside), times the path's survival scale (the
+// scene's rr_survival_scale, doubled by kRefractedSurvivalScale once the path has met glass).
+// Paths whose scaled throughput is at least 1 always go on (max_depth bounds them).
+bool PathTracer::Survives(PathState& s, Pcg32& rng) const {
+  if (s.scatterings < settings_.rr_start_depth) {
+    return true;
+  }
+  const float survival = MaxComponent(s.beta) * (s.eta_scale * s.survival_scale);
+  if (survival >= 1) {
+    return true;
+  }
+  if (!(survival > 0) || rng.NextFloat() >= survival) {
+    return false;
+  }
+  s.beta *= 1 / survival;
+  return true;
+}
+
 void PathTracer::Advance(
     PathState& s, bool found, SurfaceHit& hit, Pcg32& rng, WorkCounters* counters) const {
   if (s.bounces == 0 && s.crossings == 0 && s.first_hit_distance != nullptr) {
@@ -217,8 +218,8 @@ void PathTracer::Advance(
       s.d = SampleHenyeyGreenstein(s.d, fog.medium.g, rng.Next2D());
       s.specular = false;
       s.emission_scale = 0;  // what this direction reaches directly, InScatter has counted
-      s.done = !Survives(++s.scatterings, settings_.rr_start_depth, s.eta_scale * s.survival_scale,
-                         &s.beta, rng);
+      ++s.scatterings;
+      s.done = !Survives(s, rng);
       ++s.bounces;
       return;
     }
@@ -312,14 +313,13 @@ void PathTracer::Scatter(PathState& s,
   s.beta *= sample->f * (std::abs(sample->wi.z) / sample->pdf);
   s.eta_scale *= sample->eta * sample->eta;
   if (at.transmissive) {
-    s.survival_scale = settings_.rr_survival_scale * kRefractedSurvivalScale;
+    s.survival_scale = glass_survival_scale_;
   }
   s.specular = sample->delta;
   s.prev_pdf = sample->pdf;
   s.prev_p = hit.p;
   s.scatterings += sample->delta ? 0 : 1;
-  if (!Survives(s.scatterings, settings_.rr_start_depth, s.eta_scale * s.survival_scale, &s.beta,
-                rng)) {
+  if (!Survives(s, rng)) {
     s.done = true;
     return;
   }

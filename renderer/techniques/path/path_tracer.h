@@ -143,6 +143,9 @@ class PathTracer final : public Technique {
   // direction, sampled from the BSDF at `at` (of its own type: its calls bind statically).
   template <typename B>
   void Scatter(PathState& path, const ScatterPoint<B>& at, Pcg32& rng, WorkCounters* work) const;
+  // Russian roulette for `path` at its current scattering count: false when it ends, else its
+  // throughput reweighted.
+  bool Survives(PathState& path, Pcg32& rng) const;
   // MIS weight of emission the path's last BSDF sample reached, which next-event estimation
   // would have found with density `light_pdf`.
   float HitWeight(const PathState& path, float light_pdf) const;
@@ -153,6 +156,8 @@ class PathTracer final : public Technique {
   const EmbreeScene& geometry_;
   const LightSet& lights_;
   const RenderSettings& settings_;
+  // A path's roulette survival scale once it has met glass: rr_survival_scale, doubled.
+  float glass_survival_scale_ = 1;
   float pixel_spread_ = 0;  // angle a pixel subtends at the camera (radians)
   SceneMedia media_;
   MediumStack camera_stack_;
