@@ -4,6 +4,7 @@
 #ifndef RENDERNODE_RENDERER_LIGHTS_LIGHT_SET_H_
 #define RENDERNODE_RENDERER_LIGHTS_LIGHT_SET_H_
 
+#include <algorithm>
 #include <array>
 #include <cstddef>
 #include <optional>
@@ -58,6 +59,13 @@ class LightSet {
   }
   Vec3 QuadEmission(size_t index, const Vec3& ray_dir) const {
     return renderer::QuadEmission(scene_.lights[index], quads_[index], ray_dir);
+  }
+  // Quad light `index`'s shape (its unit emitting normal and area), as Sample uses it.
+  const QuadShape& Quad(size_t index) const { return quads_[index]; }
+  // Whether every light is a quad light (and there is one).
+  bool AllQuads() const {
+    return !empty() && std::all_of(scene_.lights.begin(), scene_.lights.end(),
+                                   [](const Light& l) { return l.type == LightType::kQuad; });
   }
 
   // Samples a ray leaving light `index`. Lights at infinity (directional, environment) start

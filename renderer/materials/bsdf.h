@@ -76,6 +76,7 @@ class DiffuseBsdf final : public Bsdf {
     return BsdfSample{wi, albedo_ * kInvPi, pdf, false};
   }
   bool IsDelta() const override { return false; }
+  const Vec3& albedo() const { return albedo_; }
 
  private:
   Vec3 albedo_;

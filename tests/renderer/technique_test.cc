@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <atomic>
 #include <string>
+#include <utility>
 
 #include <absl/strings/str_cat.h>
 #include <gmock/gmock.h>
@@ -140,7 +141,9 @@ TEST(TechniqueTest, FramesDispatchThroughTheTechniqueTheSettingsName) {
 
 // A scene that exercises every branch of a path: diffuse, smooth and rough glass, a metal, a
 // quad light seen directly and by its reflections, the sky, and with `fog` a medium.
-std::string PathScene(bool fog) {
+// `quads`: two quad lights and no other (next-event estimation then runs four paths at a time in
+// SIMD lanes); else a quad light and the sky.
+std::string PathScene(bool fog, bool quads) {
   return absl::StrCat(
       R"({
   "camera": {"position": [0, 1, 5], "look_at": [0, 0.6, 0], "fov_y": 45},
@@ -159,7 +162,11 @@ std::string PathScene(bool fog) {
      "transform": {"translate": [1.1, 0.5, 0]}}],
   "lights": [
     {"type": "quad", "corner": [-0.5, 2.5, -0.5], "edge_u": [1, 0, 0], "edge_v": [0, 0, 1],
-     "radiance": [8, 8, 8]},
+     "radiance": [8, 8, 8]},)",
+      quads ? R"(
+    {"type": "quad", "corner": [1.5, 2, 0.5], "edge_u": [0.4, -0.2, 0], "edge_v": [0, 0, 0.5],
+     "radiance": [6, 4, 2]}])"
+            : R"(
     {"type": "environment", "radiance": [0.2, 0.25, 0.3]}])",
       fog ? R"(, "fog": {"sigma_a": [0.01, 0.01, 0.01], "sigma_s": [0.05, 0.05, 0.05]})" : "", "}");
 }
@@ -188,11 +195,13 @@ TEST(TechniqueTest, ThePathTracersBatchesGiveTheEstimatesOfItsSingleRays) {
   };
   ASSERT_TRUE(registry.Register(single).ok());
   Renderer renderer(RendererOptions{.threads = 2, .techniques = &registry});
-  for (const bool fog : {false, true}) {
+  // (fog, quads): the sky, two quads, fog (whose shadow rays carry its transmittance).
+  const std::pair<bool, bool> lights_and_media[] = {{false, false}, {false, true}, {true, false}};
+  for (const auto& [fog, quads] : lights_and_media) {
     for (const bool adaptive : {false, true}) {
-      SCOPED_TRACE(absl::StrCat("fog ", fog, ", adaptive ", adaptive));
+      SCOPED_TRACE(absl::StrCat("fog ", fog, ", quads ", quads, ", adaptive ", adaptive));
       ResourceManager resources;
-      absl::StatusOr<Scene> scene = ParseScene(PathScene(fog), "paths.json", ".", resources);
+      absl::StatusOr<Scene> scene = ParseScene(PathScene(fog, quads), "paths.json", ".", resources);
       ASSERT_TRUE(scene.ok()) << scene.status();
       RenderSettings settings;
       // Tiles of 32 x 32 pixels hold four batches; the edge tiles part of one.

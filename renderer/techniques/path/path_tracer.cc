@@ -1,12 +1,15 @@
 #include "renderer/techniques/path/path_tracer.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
+#include <type_traits>
 #include <vector>
 
 #include "renderer/core/sampling.h"
 #include "renderer/materials/surface_shading.h"
+#include "renderer/techniques/path/diffuse_lanes.h"
 
 namespace rendernode::renderer {
 namespace {
@@ -38,7 +41,10 @@ PathTracer::PathTracer(const FrameInputs& inputs)
       glass_survival_scale_(inputs.settings.rr_survival_scale * kRefractedSurvivalScale),
       pixel_spread_(PixelSpreadAngle(inputs.scene.camera, inputs.settings.height)),
       media_(inputs.scene, inputs.geometry),
-      camera_stack_(media_.StackAt(inputs.camera.pose().position, inputs.camera.FrameTime())) {}
+      camera_stack_(media_.StackAt(inputs.camera.pose().position, inputs.camera.FrameTime())) {
+  lanes_light_ = settings_.light_sampling == LightSampling::kMultipleImportance && media_.empty() &&
+                 lights_.AllQuads();
+}
 
 Vec3 PathTracer::InScatter(const Vec3& o,
                            const Vec3& d,
@@ -193,8 +199,12 @@ bool PathTracer::Survives(PathState& s, Pcg32& rng) const {
   return true;
 }
 
-void PathTracer::Advance(
-    PathState& s, bool found, SurfaceHit& hit, Pcg32& rng, WorkCounters* counters) const {
+bool PathTracer::Advance(PathState& s,
+                         bool found,
+                         SurfaceHit& hit,
+                         Pcg32& rng,
+                         WorkCounters* counters,
+                         DiffusePoint* diffuse) const {
   if (s.bounces == 0 && s.crossings == 0 && s.first_hit_distance != nullptr) {
     *s.first_hit_distance = found ? hit.t : kInfinity;
   }
@@ -211,7 +221,7 @@ void PathTracer::Advance(
             FreeFlight(fog, stretch.t0, stretch.t1, rng.NextFloat(), &s.beta)) {
       if (s.bounces >= s.max_depth) {
         s.done = true;
-        return;
+        return false;
       }
       s.o = s.o + s.d * *t;
       s.prev_p = s.o;
@@ -221,7 +231,7 @@ void PathTracer::Advance(
       ++s.scatterings;
       s.done = !Survives(s, rng);
       ++s.bounces;
-      return;
+      return false;
     }
   }
   if (!found) {
@@ -231,7 +241,7 @@ void PathTracer::Advance(
       s.radiance += s.beta * EnvironmentRadiance(*env, s.d) * w;
     }
     s.done = true;
-    return;
+    return false;
   }
   if (hit.light >= 0) {
     const auto light = static_cast<size_t>(hit.light);
@@ -241,19 +251,19 @@ void PathTracer::Advance(
           s.beta * le * HitWeight(s, lights_.SelectPdf() * lights_.QuadPdf(light, s.prev_p, hit.p));
     }
     s.done = true;  // emitters absorb: they have no BSDF
-    return;
+    return false;
   }
   if (media_.IsInterface(hit.object)) {
     // An invisible boundary: the path goes on along d, into or out of the object's medium;
     // not a bounce.
     if (++s.crossings > SceneMedia::kMaxCrossings) {
       s.done = true;
-      return;
+      return false;
     }
     s.stack.Cross(hit.object);
     s.path_length += hit.t;
     s.o = OffsetRayOrigin(hit, s.d);
-    return;
+    return false;
   }
   const Material& material =
       scene_
@@ -274,13 +284,21 @@ void PathTracer::Advance(
   }
   if (s.bounces >= s.max_depth) {
     s.done = true;
-    return;
+    return false;
   }
   const bool transmissive = OrientForShading(material, shading, s.d, &hit);
-  const Frame frame = Frame::FromNormal(hit.ns);
-  const Vec3 wo = frame.ToLocal(-s.d);
-  MakeBsdf(material, shading).Visit([&](const auto& bsdf) {
+  return MakeBsdf(material, shading).Visit([&](const auto& bsdf) {
+    if constexpr (std::is_same_v<std::decay_t<decltype(bsdf)>, DiffuseBsdf>) {
+      if (diffuse != nullptr) {
+        diffuse->albedo = bsdf.albedo();  // field by field: a struct copied whole stalls
+        diffuse->transmissive = transmissive;
+        return true;
+      }
+    }
+    const Frame frame = Frame::FromNormal(hit.ns);
+    const Vec3 wo = frame.ToLocal(-s.d);
     Scatter(s, ScatterPoint{bsdf, frame, wo, hit, transmissive}, rng, counters);
+    return false;
   });
 }
 
@@ -289,7 +307,15 @@ void PathTracer::Scatter(PathState& s,
                          const ScatterPoint<B>& at,
                          Pcg32& rng,
                          WorkCounters* counters) const {
-  const SurfaceHit& hit = at.hit;
+  ScatterLight(s, at, rng, counters);
+  ScatterBsdf(s, at, rng);
+}
+
+template <typename B>
+void PathTracer::ScatterLight(PathState& s,
+                              const ScatterPoint<B>& at,
+                              Pcg32& rng,
+                              WorkCounters* counters) const {
   const LightSampling mode = settings_.light_sampling;
   if (mode != LightSampling::kBsdfOnly && !at.bsdf.IsDelta() && !lights_.empty()) {
     const MediumPath path{media_, s.stack, s.d};
@@ -299,6 +325,11 @@ void PathTracer::Scatter(PathState& s,
       s.shadow.contribution = s.beta * s.shadow.contribution;
     }
   }
+}
+
+template <typename B>
+void PathTracer::ScatterBsdf(PathState& s, const ScatterPoint<B>& at, Pcg32& rng) const {
+  const SurfaceHit& hit = at.hit;
   const float u_lobe = rng.NextFloat();
   const auto sample = at.bsdf.Sample(at.wo, u_lobe, rng.Next2D());
   if (!sample || sample->pdf == 0 || IsBlack(sample->f)) {
@@ -310,24 +341,149 @@ void PathTracer::Scatter(PathState& s,
     s.done = true;  // the shading normal would let light leak through the geometric surface
     return;
   }
-  s.beta *= sample->f * (std::abs(sample->wi.z) / sample->pdf);
-  s.eta_scale *= sample->eta * sample->eta;
-  if (at.transmissive) {
+  Continue(s, hit, at.transmissive,
+           {.dir = wi,
+            .origin = OffsetRayOrigin(hit, wi),
+            .weight = sample->f * (std::abs(sample->wi.z) / sample->pdf),
+            .pdf = sample->pdf,
+            .eta = sample->eta,
+            .delta = sample->delta},
+           rng);
+}
+
+void PathTracer::Continue(PathState& s,
+                          const SurfaceHit& hit,
+                          bool transmissive,
+                          const Continuation& next,
+                          Pcg32& rng) const {
+  s.beta *= next.weight;
+  s.eta_scale *= next.eta * next.eta;
+  if (transmissive) {
     s.survival_scale = glass_survival_scale_;
   }
-  s.specular = sample->delta;
-  s.prev_pdf = sample->pdf;
+  s.specular = next.delta;
+  s.prev_pdf = next.pdf;
   s.prev_p = hit.p;
-  s.scatterings += sample->delta ? 0 : 1;
+  s.scatterings += next.delta ? 0 : 1;
   if (!Survives(s, rng)) {
     s.done = true;
     return;
   }
-  s.stack = media_.After(s.stack, hit, s.d, wi);
-  s.o = OffsetRayOrigin(hit, wi);
-  s.d = wi;
+  s.stack = media_.After(s.stack, hit, s.d, next.dir);
+  s.o = next.origin;
+  s.d = next.dir;
   s.emission_scale = 1;
   ++s.bounces;
+}
+
+PathTracer::Lanes PathTracer::LanesOf(std::span<const DiffuseVertex> vertices) {
+  static_assert(std::tuple_size_v<Lanes> == lanes::kWidth);
+  Lanes v{};
+  for (size_t lane = 0; lane < v.size(); ++lane) {
+    v[lane] = &vertices[std::min(lane, vertices.size() - 1)];
+  }
+  return v;
+}
+
+void PathTracer::ScatterDiffuseLanes(std::span<const DiffuseVertex> vertices) const {
+  const Lanes v = LanesOf(vertices);
+  // The numbers each path draws, in Scatter's order: the light's (one to choose it, two for
+  // its point), then the BSDF's (the lobe's, which one lobe does not use, and two).
+  std::array<std::array<float, 2>, lanes::kWidth> u_light{}, u_bsdf{};
+  std::array<const Light*, lanes::kWidth> light{};
+  std::array<const QuadShape*, lanes::kWidth> quad{};
+  for (size_t lane = 0; lane < vertices.size(); ++lane) {
+    const DiffuseVertex& x = *v[lane];
+    if (lanes_light_) {
+      const size_t index = lights_.Select(x.rng->NextFloat());
+      u_light[lane] = x.rng->Next2D();
+      light[lane] = &scene_.lights[index];
+      quad[lane] = &lights_.Quad(index);
+    } else {
+      const Frame frame = Frame::FromNormal(x.hit->ns);
+      const DiffuseBsdf bsdf(x.point->albedo);
+      ScatterLight(
+          *x.path,
+          ScatterPoint{bsdf, frame, frame.ToLocal(-x.path->d), *x.hit, x.point->transmissive},
+          *x.rng, x.work);
+    }
+    (void)x.rng->NextFloat();
+    u_bsdf[lane] = x.rng->Next2D();
+  }
+  for (size_t lane = vertices.size(); lane < v.size(); ++lane) {
+    u_light[lane] = u_light[lane - 1];
+    u_bsdf[lane] = u_bsdf[lane - 1];
+    light[lane] = light[lane - 1];
+    quad[lane] = quad[lane - 1];
+  }
+  lanes::Diffuse l = GatherLanes(v);
+  l.u_bsdf0 = lanes::Gather(u_bsdf[0][0], u_bsdf[1][0], u_bsdf[2][0], u_bsdf[3][0]);
+  l.u_bsdf1 = lanes::Gather(u_bsdf[0][1], u_bsdf[1][1], u_bsdf[2][1], u_bsdf[3][1]);
+  lanes::ShadingFrame(&l);
+  if (lanes_light_) {
+    const auto gather = [&light](auto get) {
+      return lanes::Gather(get(*light[0]), get(*light[1]), get(*light[2]), get(*light[3]));
+    };
+    l.corner = gather([](const Light& x) { return x.corner; });
+    l.edge_u = gather([](const Light& x) { return x.edge_u; });
+    l.edge_v = gather([](const Light& x) { return x.edge_v; });
+    l.radiance = gather([](const Light& x) { return x.radiance; });
+    l.light_normal =
+        lanes::Gather(quad[0]->normal, quad[1]->normal, quad[2]->normal, quad[3]->normal);
+    l.area = lanes::Gather(quad[0]->area, quad[1]->area, quad[2]->area, quad[3]->area);
+    l.u_light0 = lanes::Gather(u_light[0][0], u_light[1][0], u_light[2][0], u_light[3][0]);
+    l.u_light1 = lanes::Gather(u_light[0][1], u_light[1][1], u_light[2][1], u_light[3][1]);
+    lanes::EstimateDiffuseLight(lights_.SelectPdf(), &l);
+  }
+  lanes::SampleDiffuseBsdf(&l);
+  for (size_t k = 0; k < vertices.size(); ++k) {
+    const DiffuseVertex& x = vertices[k];
+    const int lane = static_cast<int>(k);
+    if (lanes_light_) {
+      TakeLightLane(l, lane, x);
+    }
+    if (l.taken[lane] == 0) {
+      x.path->done = true;
+      continue;
+    }
+    Continue(*x.path, *x.hit, x.point->transmissive,
+             {.dir = lanes::Get(l.dir, lane),
+              .origin = lanes::Get(l.origin, lane),
+              .weight = lanes::Get(l.weight, lane),
+              .pdf = l.pdf[lane]},
+             *x.rng);
+  }
+}
+
+lanes::Diffuse PathTracer::GatherLanes(const Lanes& v) {
+  const auto gather = [&v](auto get) {
+    return lanes::Gather(get(*v[0]), get(*v[1]), get(*v[2]), get(*v[3]));
+  };
+  lanes::Diffuse l;
+  l.p = gather([](const DiffuseVertex& x) { return x.hit->p; });
+  l.ng = gather([](const DiffuseVertex& x) { return x.hit->ng; });
+  l.ns = gather([](const DiffuseVertex& x) { return x.hit->ns; });
+  l.d = gather([](const DiffuseVertex& x) { return x.path->d; });
+  l.albedo = gather([](const DiffuseVertex& x) { return x.point->albedo; });
+  l.beta = gather([](const DiffuseVertex& x) { return x.path->beta; });
+  l.transmissive = lanes::GatherMask(v[0]->point->transmissive, v[1]->point->transmissive,
+                                     v[2]->point->transmissive, v[3]->point->transmissive);
+  return l;
+}
+
+void PathTracer::TakeLightLane(const lanes::Diffuse& l, int lane, const DiffuseVertex& x) {
+  PathState& s = *x.path;
+  s.has_shadow = l.found[lane] != 0;
+  if (!s.has_shadow) {
+    return;
+  }
+  s.shadow.origin = lanes::Get(l.light_origin, lane);
+  s.shadow.dir = lanes::Get(l.light_dir, lane);
+  s.shadow.t_max = l.t_max[lane];
+  s.shadow.time = x.hit->time;
+  s.shadow.needs_test = true;
+  s.shadow.contribution = lanes::Get(l.contribution, lane);
+  ++x.work->rays;
 }
 
 Vec3 PathTracer::Trace(const PathStart& start, Pcg32& rng, WorkCounters* counters) const {
@@ -353,7 +509,7 @@ Vec3 PathTracer::Trace(const PathStart& start, Pcg32& rng, WorkCounters* counter
 namespace {
 
 // What LiBatch keeps between bounces, one per thread (no allocation per batch).
-template <typename Path>
+template <typename Path, typename Point>
 struct BatchScratch {
   std::vector<Path> paths;
   std::vector<size_t> active;  // paths still going, by index into the batch
@@ -363,6 +519,10 @@ struct BatchScratch {
   std::vector<size_t> shadowed;  // paths whose shadow ray is being traced
   std::vector<RayQuery> shadow_rays;
   std::vector<uint8_t> occluded;
+  // The batch's paths at diffuse surfaces this bounce, scattered together after the others
+  // have advanced, four at a time in SIMD lanes.
+  std::vector<size_t> diffuse;        // by index into active
+  std::vector<Point> diffuse_points;  // by index into active
 };
 }  // namespace
 
@@ -370,7 +530,7 @@ void PathTracer::LiBatch(std::span<const CameraRay> camera_rays,
                          std::span<Pcg32* const> rngs,
                          std::span<WorkCounters* const> work,
                          std::span<Vec3> out) const {
-  thread_local BatchScratch<PathState> b;
+  thread_local BatchScratch<PathState, DiffusePoint> b;
   std::vector<PathState>& paths = b.paths;
   if (paths.size() < camera_rays.size()) {
     paths.resize(camera_rays.size());  // grown once, never shrunk
@@ -404,12 +564,15 @@ void PathTracer::LiBatch(std::span<const CameraRay> camera_rays,
                              std::span(b.found).first(n));
     b.shadowed.clear();
     b.shadow_rays.clear();
-    for (size_t i = 0; i < b.active.size(); ++i) {
-      const size_t k = b.active[i];
+    b.diffuse.clear();
+    if (b.diffuse_points.size() < n) {
+      b.diffuse_points.resize(n);
+    }
+    // A path's shadow ray into the batch's stream, or its light added when there is no test.
+    const auto queue_shadow = [&](size_t k) {
       PathState& path = paths[k];
-      Advance(path, b.found[i] != 0, b.hits[i], *rngs[k], work[k]);
       if (!path.has_shadow) {
-        continue;
+        return;
       }
       if (path.shadow.needs_test) {
         b.shadowed.push_back(k);
@@ -418,6 +581,28 @@ void PathTracer::LiBatch(std::span<const CameraRay> camera_rays,
       } else {
         path.radiance += path.shadow.contribution;
         path.has_shadow = false;
+      }
+    };
+    for (size_t i = 0; i < n; ++i) {
+      const size_t k = b.active[i];
+      if (Advance(paths[k], b.found[i] != 0, b.hits[i], *rngs[k], work[k], &b.diffuse_points[i])) {
+        b.diffuse.push_back(i);
+      } else {
+        queue_shadow(k);
+      }
+    }
+    // The diffuse vertices four at a time.
+    for (size_t j = 0; j < b.diffuse.size(); j += lanes::kWidth) {
+      std::array<DiffuseVertex, lanes::kWidth> v;
+      const size_t m = std::min<size_t>(lanes::kWidth, b.diffuse.size() - j);
+      for (size_t t = 0; t < m; ++t) {
+        const size_t i = b.diffuse[j + t];
+        const size_t k = b.active[i];
+        v[t] = {&paths[k], &b.diffuse_points[i], &b.hits[i], rngs[k], work[k]};
+      }
+      ScatterDiffuseLanes(std::span(v).first(m));
+      for (size_t t = 0; t < m; ++t) {
+        queue_shadow(b.active[b.diffuse[j + t]]);
       }
     }
     if (b.occluded.size() < b.shadow_rays.size()) {

@@ -27,12 +27,17 @@
 //
 // Camera samples come in batches (LiBatch): the paths of a batch advance together, a bounce at a
 // time, their rays and shadow rays traced as Embree ray streams (the camera rays as a coherent
-// one, which Embree traces in packets). Each path draws from its own generator in the same order
-// as alone, so a batch gives exactly the estimates Li gives ray by ray.
+// one, which Embree traces in packets). The batch's paths at diffuse surfaces scatter four at a
+// time in SIMD lanes (diffuse_lanes.h: the BSDF sample, and next-event estimation when every
+// light is a quad and there is no fog), after the batch's other paths have advanced. Each path
+// draws from its own generator in the same order as alone, and each lane computes what the scalar
+// code computes, so a batch gives exactly the estimates Li gives ray by ray.
 #ifndef RENDERNODE_RENDERER_TECHNIQUES_PATH_PATH_TRACER_H_
 #define RENDERNODE_RENDERER_TECHNIQUES_PATH_PATH_TRACER_H_
 
+#include <array>
 #include <optional>
+#include <span>
 
 #include "renderer/geometry/embree_scene.h"
 #include "renderer/lights/light_set.h"
@@ -43,6 +48,9 @@
 #include "renderer/techniques/technique_registry.h"
 
 namespace rendernode::renderer {
+namespace lanes {
+struct Diffuse;  // diffuse_lanes.h
+}  // namespace lanes
 
 class PathTracer final : public Technique {
  public:
@@ -133,16 +141,76 @@ class PathTracer final : public Technique {
     bool first_emission = true;
     float* first_hit_distance = nullptr;
   };
+  // A diffuse surface a path scatters at, kept while the batch's other paths advance: its
+  // albedo and whether light from behind it counts (the hit, oriented for shading, stays in the
+  // batch's hits; the shading frame is computed again from it).
+  struct DiffusePoint {
+    Vec3 albedo;
+    bool transmissive = false;
+  };
+  // A diffuse vertex of a batch: its path, point, hit, generator and counters. (No default
+  // values: the batch's arrays of them are filled as far as they are used, not cleared.)
+  struct DiffuseVertex {
+    PathState* path;
+    const DiffusePoint* point;
+    const SurfaceHit* hit;
+    Pcg32* rng;
+    WorkCounters* work;
+  };
+  // Scatter at up to four diffuse vertices at once, in SIMD lanes (next-event estimation too
+  // when lanes_light_ is set, else by ScatterLight first): the same draws and the same results,
+  // bit for bit.
+  void ScatterDiffuseLanes(std::span<const DiffuseVertex> vertices) const;
+  // The vertex of each lane: lanes past the last vertex repeat it (nothing is drawn for them,
+  // and their results are dropped).
+  using Lanes = std::array<const DiffuseVertex*, 4>;
+  static Lanes LanesOf(std::span<const DiffuseVertex> vertices);
+  // The lanes' hits, arrival directions, albedos and throughputs.
+  static lanes::Diffuse GatherLanes(const Lanes& v);
+  // Next-event estimation's result in `lane` into its path's shadow query.
+  static void TakeLightLane(const lanes::Diffuse& l, int lane, const DiffuseVertex& x);
+  // A BSDF sample a path takes: its world direction, the next ray's origin, the factor on the
+  // throughput (f |cos| / pdf), the pdf, the eta crossed and whether the lobe was a delta.
+  struct Continuation {
+    Vec3 dir, origin, weight;
+    float pdf = 0;
+    float eta = 1;
+    bool delta = false;
+  };
+  // The path past a BSDF sample at `hit`: the roulette, then its next ray.
+  void Continue(PathState& path,
+                const SurfaceHit& hit,
+                bool transmissive,
+                const Continuation& next,
+                Pcg32& rng) const;
   // Sets `path` to `start` and the frame's roulette (in place: a PathState is large).
   void Start(const PathStart& start, PathState* path) const;
   // Moves `path` past what its ray found (`hit` when `found`): adds the light seen there and
   // either ends the path or sets its next ray, leaving next-event estimation's shadow ray in
   // path.shadow (path.has_shadow).
-  void Advance(PathState& path, bool found, SurfaceHit& hit, Pcg32& rng, WorkCounters* work) const;
-  // Advance's end at a surface that scatters: next-event estimation's shadow ray and the next
-  // direction, sampled from the BSDF at `at` (of its own type: its calls bind statically).
+  // With `diffuse` set, a diffuse surface's scattering is left to the caller: Advance writes
+  // the point there and returns true (the caller finishes it with ScatterLight, then
+  // ScatterBsdf, on a ScatterPoint of `hit`); otherwise it returns false.
+  bool Advance(PathState& path,
+               bool found,
+               SurfaceHit& hit,
+               Pcg32& rng,
+               WorkCounters* work,
+               DiffusePoint* diffuse = nullptr) const;
+  // Advance's end at a surface that scatters: ScatterLight, then ScatterBsdf. The BSDF at `at`
+  // is of its own type, so its calls bind statically.
   template <typename B>
   void Scatter(PathState& path, const ScatterPoint<B>& at, Pcg32& rng, WorkCounters* work) const;
+  // Next-event estimation's shadow ray from `at` (path.has_shadow).
+  template <typename B>
+  void ScatterLight(PathState& path,
+                    const ScatterPoint<B>& at,
+                    Pcg32& rng,
+                    WorkCounters* work) const;
+  // The next direction, sampled from the BSDF at `at`, and the roulette: ends the path or sets
+  // its next ray.
+  template <typename B>
+  void ScatterBsdf(PathState& path, const ScatterPoint<B>& at, Pcg32& rng) const;
   // Russian roulette for `path` at its current scattering count: false when it ends, else its
   // throughput reweighted.
   bool Survives(PathState& path, Pcg32& rng) const;
@@ -159,6 +227,8 @@ class PathTracer final : public Technique {
   // A path's roulette survival scale once it has met glass: rr_survival_scale, doubled.
   float glass_survival_scale_ = 1;
   float pixel_spread_ = 0;  // angle a pixel subtends at the camera (radians)
+  // Whether diffuse vertices take ScatterLightLanes: MIS, only quad lights, no media.
+  bool lanes_light_ = false;
   SceneMedia media_;
   MediumStack camera_stack_;
 };
