@@ -369,7 +369,9 @@ void PathTracer::Continue(PathState& s,
     s.done = true;
     return;
   }
-  s.stack = media_.After(s.stack, hit, s.d, next.dir);
+  if (media_.has_interiors()) {  // else the stack stays empty (and a copy of it would stall)
+    s.stack = media_.After(s.stack, hit, s.d, next.dir);
+  }
   s.o = next.origin;
   s.d = next.dir;
   s.emission_scale = 1;
