@@ -587,7 +587,11 @@ void PathTracer::LiBatch(std::span<const CameraRay> camera_rays,
     };
     for (size_t i = 0; i < n; ++i) {
       const size_t k = b.active[i];
-      if (Advance(paths[k], b.found[i] != 0, b.hits[i], *rngs[k], work[k], &b.diffuse_points[i])) {
+      // Diffuse vertices wait for the lanes only where next-event estimation runs in them too:
+      // with other lights the lanes' BSDF sample alone does not pay for the wait (hotspot:
+      // 1.5% more instructions).
+      DiffusePoint* wait = lanes_light_ ? &b.diffuse_points[i] : nullptr;
+      if (Advance(paths[k], b.found[i] != 0, b.hits[i], *rngs[k], work[k], wait)) {
         b.diffuse.push_back(i);
       } else {
         queue_shadow(k);

@@ -177,12 +177,13 @@ class PathTracer final : public Technique {
     float eta = 1;
     bool delta = false;
   };
-  // The path past a BSDF sample at `hit`: the roulette, then its next ray.
-  void Continue(PathState& path,
-                const SurfaceHit& hit,
-                bool transmissive,
-                const Continuation& next,
-                Pcg32& rng) const;
+  // The path past a BSDF sample at `hit`: the roulette, then its next ray. Always inlined: at
+  // its calls the sample's fields are still in registers.
+  [[gnu::always_inline]] inline void Continue(PathState& path,
+                                              const SurfaceHit& hit,
+                                              bool transmissive,
+                                              const Continuation& next,
+                                              Pcg32& rng) const;
   // Sets `path` to `start` and the frame's roulette (in place: a PathState is large).
   void Start(const PathStart& start, PathState* path) const;
   // Moves `path` past what its ray found (`hit` when `found`): adds the light seen there and
