@@ -62,10 +62,10 @@ class LightSet {
   }
   // Quad light `index`'s shape (its unit emitting normal and area), as Sample uses it.
   const QuadShape& Quad(size_t index) const { return quads_[index]; }
-  // Whether every light is a quad light (and there is one).
-  bool AllQuads() const {
-    return !empty() && std::all_of(scene_.lights.begin(), scene_.lights.end(),
-                                   [](const Light& l) { return l.type == LightType::kQuad; });
+  // Whether any light is a quad light.
+  bool AnyQuad() const {
+    return std::any_of(scene_.lights.begin(), scene_.lights.end(),
+                       [](const Light& l) { return l.type == LightType::kQuad; });
   }
 
   // Samples a ray leaving light `index`. Lights at infinity (directional, environment) start

@@ -5,6 +5,7 @@
 #define RENDERNODE_RENDERER_TECHNIQUES_DIRECT_LIGHT_H_
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <optional>
@@ -59,6 +60,16 @@ struct ScatterPoint {
 // at once); with it, the media's transmittance along the shadow ray is traced here and folded
 // into the contribution (no test left to do).
 template <typename B>
+bool PrepareDirectLightFrom(const LightSet& lights,
+                            LightSampling mode,
+                            const ScatterPoint<B>& at,
+                            size_t index,
+                            std::array<float, 2> u,
+                            WorkCounters* counters,
+                            ShadowQuery* q,
+                            const MediumPath* media = nullptr);
+
+template <typename B>
 bool PrepareDirectLight(const LightSet& lights,
                         LightSampling mode,
                         const ScatterPoint<B>& at,
@@ -66,10 +77,24 @@ bool PrepareDirectLight(const LightSet& lights,
                         WorkCounters* counters,
                         ShadowQuery* q,
                         const MediumPath* media = nullptr) {
-  const SurfaceHit& hit = at.hit;
-  const Vec3& wo = at.wo;
   const size_t index = lights.Select(rng.NextFloat());
   const auto u = rng.Next2D();
+  return PrepareDirectLightFrom(lights, mode, at, index, u, counters, q, media);
+}
+
+// PrepareDirectLight with the light and the sample's numbers drawn by the caller: `index` as
+// Select chose it, `u` the point's.
+template <typename B>
+bool PrepareDirectLightFrom(const LightSet& lights,
+                            LightSampling mode,
+                            const ScatterPoint<B>& at,
+                            size_t index,
+                            std::array<float, 2> u,
+                            WorkCounters* counters,
+                            ShadowQuery* q,
+                            const MediumPath* media) {
+  const SurfaceHit& hit = at.hit;
+  const Vec3& wo = at.wo;
   const auto ls = lights.Sample(index, hit.p, u);
   if (!ls || (!at.transmissive && Dot(ls->wi, hit.ng) <= 0)) {
     return false;

@@ -43,7 +43,7 @@ PathTracer::PathTracer(const FrameInputs& inputs)
       media_(inputs.scene, inputs.geometry),
       camera_stack_(media_.StackAt(inputs.camera.pose().position, inputs.camera.FrameTime())) {
   lanes_light_ = settings_.light_sampling == LightSampling::kMultipleImportance && media_.empty() &&
-                 lights_.AllQuads();
+                 lights_.AnyQuad();
 }
 
 Vec3 PathTracer::InScatter(const Vec3& o,
@@ -394,35 +394,41 @@ void PathTracer::ScatterDiffuseLanes(std::span<const DiffuseVertex> vertices) co
   std::array<std::array<float, 2>, lanes::kWidth> u_light{}, u_bsdf{};
   std::array<const Light*, lanes::kWidth> light{};
   std::array<const QuadShape*, lanes::kWidth> quad{};
+  // Lanes whose light is a quad estimate it in the lanes; the others (a sky, a spot, a mesh)
+  // by the scalar code, with the numbers drawn here.
+  std::array<bool, lanes::kWidth> in_lanes{};
+  int quad_lane = -1;
   for (size_t lane = 0; lane < vertices.size(); ++lane) {
     const DiffuseVertex& x = *v[lane];
-    if (lanes_light_) {
-      const size_t index = lights_.Select(x.rng->NextFloat());
-      u_light[lane] = x.rng->Next2D();
+    const size_t index = lights_.Select(x.rng->NextFloat());
+    u_light[lane] = x.rng->Next2D();
+    in_lanes[lane] = scene_.lights[index].type == LightType::kQuad;
+    if (in_lanes[lane]) {
       light[lane] = &scene_.lights[index];
       quad[lane] = &lights_.Quad(index);
+      quad_lane = static_cast<int>(lane);
     } else {
-      const Frame frame = Frame::FromNormal(x.hit->ns);
-      const DiffuseBsdf bsdf(x.point->albedo);
-      ScatterLight(
-          *x.path,
-          ScatterPoint{bsdf, frame, frame.ToLocal(-x.path->d), *x.hit, x.point->transmissive},
-          *x.rng, x.work);
+      LightLaneByScalar(x, index, u_light[lane]);
     }
     (void)x.rng->NextFloat();
     u_bsdf[lane] = x.rng->Next2D();
   }
-  for (size_t lane = vertices.size(); lane < v.size(); ++lane) {
-    u_light[lane] = u_light[lane - 1];
-    u_bsdf[lane] = u_bsdf[lane - 1];
-    light[lane] = light[lane - 1];
-    quad[lane] = quad[lane - 1];
+  // Lanes without a vertex or a quad of their own compute another's quad; theirs is dropped.
+  for (size_t lane = 0; lane < v.size(); ++lane) {
+    if (lane >= vertices.size()) {
+      u_bsdf[lane] = u_bsdf[lane - 1];
+    }
+    if (!in_lanes[lane] && quad_lane >= 0) {
+      u_light[lane] = u_light[static_cast<size_t>(quad_lane)];
+      light[lane] = light[static_cast<size_t>(quad_lane)];
+      quad[lane] = quad[static_cast<size_t>(quad_lane)];
+    }
   }
   lanes::Diffuse l = GatherLanes(v);
   l.u_bsdf0 = lanes::Gather(u_bsdf[0][0], u_bsdf[1][0], u_bsdf[2][0], u_bsdf[3][0]);
   l.u_bsdf1 = lanes::Gather(u_bsdf[0][1], u_bsdf[1][1], u_bsdf[2][1], u_bsdf[3][1]);
   lanes::ShadingFrame(&l);
-  if (lanes_light_) {
+  if (quad_lane >= 0) {
     const auto gather = [&light](auto get) {
       return lanes::Gather(get(*light[0]), get(*light[1]), get(*light[2]), get(*light[3]));
     };
@@ -441,7 +447,7 @@ void PathTracer::ScatterDiffuseLanes(std::span<const DiffuseVertex> vertices) co
   for (size_t k = 0; k < vertices.size(); ++k) {
     const DiffuseVertex& x = vertices[k];
     const int lane = static_cast<int>(k);
-    if (lanes_light_) {
+    if (in_lanes[k]) {
       TakeLightLane(l, lane, x);
     }
     if (l.taken[lane] == 0) {
@@ -454,6 +460,21 @@ void PathTracer::ScatterDiffuseLanes(std::span<const DiffuseVertex> vertices) co
               .weight = lanes::Get(l.weight, lane),
               .pdf = l.pdf[lane]},
              *x.rng);
+  }
+}
+
+void PathTracer::LightLaneByScalar(const DiffuseVertex& x,
+                                   size_t index,
+                                   std::array<float, 2> u) const {
+  const Frame frame = Frame::FromNormal(x.hit->ns);
+  const DiffuseBsdf bsdf(x.point->albedo);
+  PathState& s = *x.path;
+  s.has_shadow = PrepareDirectLightFrom(
+      lights_, settings_.light_sampling,
+      ScatterPoint{bsdf, frame, frame.ToLocal(-s.d), *x.hit, x.point->transmissive}, index, u,
+      x.work, &s.shadow);
+  if (s.has_shadow) {
+    s.shadow.contribution = s.beta * s.shadow.contribution;
   }
 }
 
@@ -587,9 +608,9 @@ void PathTracer::LiBatch(std::span<const CameraRay> camera_rays,
     };
     for (size_t i = 0; i < n; ++i) {
       const size_t k = b.active[i];
-      // Diffuse vertices wait for the lanes only where next-event estimation runs in them too:
-      // with other lights the lanes' BSDF sample alone does not pay for the wait (hotspot:
-      // 1.5% more instructions).
+      // Diffuse vertices wait for the lanes only where next-event estimation can run in them
+      // too: without a quad light the lanes' BSDF sample alone does not pay for the wait
+      // (hotspot's sky alone in the lanes: 1.5% more instructions).
       DiffusePoint* wait = lanes_light_ ? &b.diffuse_points[i] : nullptr;
       if (Advance(paths[k], b.found[i] != 0, b.hits[i], *rngs[k], work[k], wait)) {
         b.diffuse.push_back(i);

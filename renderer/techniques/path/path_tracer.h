@@ -28,8 +28,9 @@
 // Camera samples come in batches (LiBatch): the paths of a batch advance together, a bounce at a
 // time, their rays and shadow rays traced as Embree ray streams (the camera rays as a coherent
 // one, which Embree traces in packets). The batch's paths at diffuse surfaces scatter four at a
-// time in SIMD lanes (diffuse_lanes.h: the BSDF sample, and next-event estimation when every
-// light is a quad and there is no fog), after the batch's other paths have advanced. Each path
+// time in SIMD lanes (diffuse_lanes.h: the BSDF sample, and next-event estimation of the paths
+// that chose a quad light), after the batch's other paths have advanced, in scenes with a quad
+// light and no fog. Each path
 // draws from its own generator in the same order as alone, and each lane computes what the scalar
 // code computes, so a batch gives exactly the estimates Li gives ray by ray.
 #ifndef RENDERNODE_RENDERER_TECHNIQUES_PATH_PATH_TRACER_H_
@@ -157,9 +158,9 @@ class PathTracer final : public Technique {
     Pcg32* rng;
     WorkCounters* work;
   };
-  // Scatter at up to four diffuse vertices at once, in SIMD lanes (next-event estimation too
-  // when lanes_light_ is set, else by ScatterLight first): the same draws and the same results,
-  // bit for bit.
+  // Scatter at up to four diffuse vertices at once, in SIMD lanes (lanes_light_ must be set;
+  // next-event estimation of a quad light in the lanes too): the same draws and the same
+  // results, bit for bit.
   void ScatterDiffuseLanes(std::span<const DiffuseVertex> vertices) const;
   // The vertex of each lane: lanes past the last vertex repeat it (nothing is drawn for them,
   // and their results are dropped).
@@ -167,6 +168,9 @@ class PathTracer final : public Technique {
   static Lanes LanesOf(std::span<const DiffuseVertex> vertices);
   // The lanes' hits, arrival directions, albedos and throughputs.
   static lanes::Diffuse GatherLanes(const Lanes& v);
+  // Next-event estimation at `x` by the scalar code, for a lane whose light (`index`, the
+  // point's numbers `u`) is not a quad.
+  void LightLaneByScalar(const DiffuseVertex& x, size_t index, std::array<float, 2> u) const;
   // Next-event estimation's result in `lane` into its path's shadow query.
   static void TakeLightLane(const lanes::Diffuse& l, int lane, const DiffuseVertex& x);
   // A BSDF sample a path takes: its world direction, the next ray's origin, the factor on the
@@ -228,7 +232,7 @@ class PathTracer final : public Technique {
   // A path's roulette survival scale once it has met glass: rr_survival_scale, doubled.
   float glass_survival_scale_ = 1;
   float pixel_spread_ = 0;  // angle a pixel subtends at the camera (radians)
-  // Whether diffuse vertices take ScatterLightLanes: MIS, only quad lights, no media.
+  // Whether diffuse vertices scatter in SIMD lanes: MIS, a quad light, no media.
   bool lanes_light_ = false;
   SceneMedia media_;
   MediumStack camera_stack_;
