@@ -51,9 +51,10 @@ struct ScatterPoint {
   bool transmissive = false;
 };
 
-// One light chosen uniformly and sampled from `at.hit`: the shadow ray to test and the light it
-// brings, written to `q` (in place: the query is read back at once, and a copy of a struct just
-// written stalls); false, and `q` unspecified, when the sample brings none. With
+// Light `index` (as LightSet::Select chose it) sampled from `at.hit` at the numbers `u`: the
+// shadow ray to test and the light it brings, written to `q` (in place: the query is read back
+// at once, and a copy of a struct just written stalls); false, and `q` unspecified, when the
+// sample brings none. With
 // kMultipleImportance the light is weighted by the power heuristic against sampling the BSDF
 // (the caller then adds emission found by BSDF sampling with the matching weight), else
 // unweighted. Without `media`, tracing the query is left to the caller (a path tracer tests many
@@ -67,32 +68,7 @@ bool PrepareDirectLightFrom(const LightSet& lights,
                             std::array<float, 2> u,
                             WorkCounters* counters,
                             ShadowQuery* q,
-                            const MediumPath* media = nullptr);
-
-template <typename B>
-bool PrepareDirectLight(const LightSet& lights,
-                        LightSampling mode,
-                        const ScatterPoint<B>& at,
-                        Pcg32& rng,
-                        WorkCounters* counters,
-                        ShadowQuery* q,
-                        const MediumPath* media = nullptr) {
-  const size_t index = lights.Select(rng.NextFloat());
-  const auto u = rng.Next2D();
-  return PrepareDirectLightFrom(lights, mode, at, index, u, counters, q, media);
-}
-
-// PrepareDirectLight with the light and the sample's numbers drawn by the caller: `index` as
-// Select chose it, `u` the point's.
-template <typename B>
-bool PrepareDirectLightFrom(const LightSet& lights,
-                            LightSampling mode,
-                            const ScatterPoint<B>& at,
-                            size_t index,
-                            std::array<float, 2> u,
-                            WorkCounters* counters,
-                            ShadowQuery* q,
-                            const MediumPath* media) {
+                            const MediumPath* media = nullptr) {
   const SurfaceHit& hit = at.hit;
   const Vec3& wo = at.wo;
   const auto ls = lights.Sample(index, hit.p, u);
@@ -142,6 +118,20 @@ bool PrepareDirectLightFrom(const LightSet& lights,
   const Vec3 direct = f * ls->radiance * weight_over_pdf;
   q->contribution = media == nullptr ? direct : direct * survived;
   return true;
+}
+
+// PrepareDirectLightFrom of one light chosen uniformly, its numbers drawn from `rng`.
+template <typename B>
+bool PrepareDirectLight(const LightSet& lights,
+                        LightSampling mode,
+                        const ScatterPoint<B>& at,
+                        Pcg32& rng,
+                        WorkCounters* counters,
+                        ShadowQuery* q,
+                        const MediumPath* media = nullptr) {
+  const size_t index = lights.Select(rng.NextFloat());
+  const auto u = rng.Next2D();
+  return PrepareDirectLightFrom(lights, mode, at, index, u, counters, q, media);
 }
 
 // PrepareDirectLight with its shadow ray traced: the light arriving.

@@ -1,18 +1,20 @@
-// Next-event estimation at four diffuse path vertices at once, for the path tracer's batches.
+// Four diffuse path vertices at once, for the path tracer's batches: their shading frame,
+// next-event estimation of a quad light, and the cosine-weighted BSDF sample.
 //
-// A batch's paths at diffuse surfaces lit by quad lights all run the same arithmetic on
-// different data, which is what SIMD registers are for. Each lane here computes exactly what
-// PrepareDirectLight computes for one path (a DiffuseBsdf, a quad light, no media, the power
-// heuristic), operation for operation in the same order, so every lane's result is the scalar
-// result bit for bit: no fused multiply-add, no reciprocal approximations, and the same
-// comparisons at every branch the scalar code takes (each becomes a lane mask). The path
-// tracer's test of its batches against its single rays holds this to the bit.
+// A batch's paths at diffuse surfaces all run the same arithmetic on different data, which is
+// what SIMD registers are for. Each lane here computes exactly what the scalar code computes
+// for one path (Frame::FromNormal, PrepareDirectLightFrom with a DiffuseBsdf, a quad light, no
+// media and the power heuristic; DiffuseBsdf::Sample and ScatterBsdf), operation for operation
+// in the same order, so every lane's result is the scalar result bit for bit: IEEE square roots
+// and divisions, no reciprocal approximations, and the same comparison at every branch the
+// scalar code takes (each becomes a lane mask). The build targets baseline x86-64, which has no
+// fused multiply-add for the compiler to contract either code into. The path tracer's test of
+// its batches against its single rays holds this to the bit.
 #ifndef RENDERNODE_RENDERER_TECHNIQUES_PATH_DIFFUSE_LANES_H_
 #define RENDERNODE_RENDERER_TECHNIQUES_PATH_DIFFUSE_LANES_H_
 
 #include <xmmintrin.h>
 
-#include <climits>
 #include <cstdint>
 #include <limits>
 
