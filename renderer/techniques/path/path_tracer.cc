@@ -397,29 +397,29 @@ void PathTracer::ScatterDiffuseLanes(std::span<const DiffuseVertex> vertices) co
   // Lanes whose light is a quad estimate it in the lanes; the others (a sky, a spot, a mesh)
   // by the scalar code, with the numbers drawn here.
   std::array<bool, lanes::kWidth> in_lanes{};
+  std::array<size_t, lanes::kWidth> index{};
   int quad_lane = -1;
   for (size_t lane = 0; lane < vertices.size(); ++lane) {
     const DiffuseVertex& x = *v[lane];
-    const size_t index = lights_.Select(x.rng->NextFloat());
+    index[lane] = lights_.Select(x.rng->NextFloat());
     u_light[lane] = x.rng->Next2D();
-    in_lanes[lane] = scene_.lights[index].type == LightType::kQuad;
+    in_lanes[lane] = scene_.lights[index[lane]].type == LightType::kQuad;
     if (in_lanes[lane]) {
-      light[lane] = &scene_.lights[index];
-      quad[lane] = &lights_.Quad(index);
+      light[lane] = &scene_.lights[index[lane]];
+      quad[lane] = &lights_.Quad(index[lane]);
       quad_lane = static_cast<int>(lane);
-    } else {
-      LightLaneByScalar(x, index, u_light[lane]);
     }
     (void)x.rng->NextFloat();
     u_bsdf[lane] = x.rng->Next2D();
   }
   // Lanes without a vertex or a quad of their own compute another's quad; theirs is dropped.
+  std::array<std::array<float, 2>, lanes::kWidth> u_quad = u_light;
   for (size_t lane = 0; lane < v.size(); ++lane) {
     if (lane >= vertices.size()) {
       u_bsdf[lane] = u_bsdf[lane - 1];
     }
     if (!in_lanes[lane] && quad_lane >= 0) {
-      u_light[lane] = u_light[static_cast<size_t>(quad_lane)];
+      u_quad[lane] = u_light[static_cast<size_t>(quad_lane)];
       light[lane] = light[static_cast<size_t>(quad_lane)];
       quad[lane] = quad[static_cast<size_t>(quad_lane)];
     }
@@ -428,6 +428,11 @@ void PathTracer::ScatterDiffuseLanes(std::span<const DiffuseVertex> vertices) co
   l.u_bsdf0 = lanes::Gather(u_bsdf[0][0], u_bsdf[1][0], u_bsdf[2][0], u_bsdf[3][0]);
   l.u_bsdf1 = lanes::Gather(u_bsdf[0][1], u_bsdf[1][1], u_bsdf[2][1], u_bsdf[3][1]);
   lanes::ShadingFrame(&l);
+  for (size_t lane = 0; lane < vertices.size(); ++lane) {
+    if (!in_lanes[lane]) {
+      LightLaneByScalar(l, static_cast<int>(lane), *v[lane], index[lane], u_light[lane]);
+    }
+  }
   if (quad_lane >= 0) {
     const auto gather = [&light](auto get) {
       return lanes::Gather(get(*light[0]), get(*light[1]), get(*light[2]), get(*light[3]));
@@ -439,8 +444,8 @@ void PathTracer::ScatterDiffuseLanes(std::span<const DiffuseVertex> vertices) co
     l.light_normal =
         lanes::Gather(quad[0]->normal, quad[1]->normal, quad[2]->normal, quad[3]->normal);
     l.area = lanes::Gather(quad[0]->area, quad[1]->area, quad[2]->area, quad[3]->area);
-    l.u_light0 = lanes::Gather(u_light[0][0], u_light[1][0], u_light[2][0], u_light[3][0]);
-    l.u_light1 = lanes::Gather(u_light[0][1], u_light[1][1], u_light[2][1], u_light[3][1]);
+    l.u_light0 = lanes::Gather(u_quad[0][0], u_quad[1][0], u_quad[2][0], u_quad[3][0]);
+    l.u_light1 = lanes::Gather(u_quad[0][1], u_quad[1][1], u_quad[2][1], u_quad[3][1]);
     lanes::EstimateDiffuseLight(lights_.SelectPdf(), &l);
   }
   lanes::SampleDiffuseBsdf(&l);
@@ -463,15 +468,17 @@ void PathTracer::ScatterDiffuseLanes(std::span<const DiffuseVertex> vertices) co
   }
 }
 
-void PathTracer::LightLaneByScalar(const DiffuseVertex& x,
+void PathTracer::LightLaneByScalar(const lanes::Diffuse& l,
+                                   int lane,
+                                   const DiffuseVertex& x,
                                    size_t index,
                                    std::array<float, 2> u) const {
-  const Frame frame = Frame::FromNormal(x.hit->ns);
+  const Frame frame{lanes::Get(l.s, lane), lanes::Get(l.t, lane), lanes::Get(l.ns, lane)};
   const DiffuseBsdf bsdf(x.point->albedo);
   PathState& s = *x.path;
   s.has_shadow = PrepareDirectLightFrom(
       lights_, settings_.light_sampling,
-      ScatterPoint{bsdf, frame, frame.ToLocal(-s.d), *x.hit, x.point->transmissive}, index, u,
+      ScatterPoint{bsdf, frame, lanes::Get(l.wo, lane), *x.hit, x.point->transmissive}, index, u,
       x.work, &s.shadow);
   if (s.has_shadow) {
     s.shadow.contribution = s.beta * s.shadow.contribution;

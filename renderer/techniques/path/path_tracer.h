@@ -168,9 +168,13 @@ class PathTracer final : public Technique {
   static Lanes LanesOf(std::span<const DiffuseVertex> vertices);
   // The lanes' hits, arrival directions, albedos and throughputs.
   static lanes::Diffuse GatherLanes(const Lanes& v);
-  // Next-event estimation at `x` by the scalar code, for a lane whose light (`index`, the
-  // point's numbers `u`) is not a quad.
-  void LightLaneByScalar(const DiffuseVertex& x, size_t index, std::array<float, 2> u) const;
+  // Next-event estimation at `x` by the scalar code, in the shading frame lane `lane` of `l`
+  // computed, for a lane whose light (`index`, the point's numbers `u`) is not a quad.
+  void LightLaneByScalar(const lanes::Diffuse& l,
+                         int lane,
+                         const DiffuseVertex& x,
+                         size_t index,
+                         std::array<float, 2> u) const;
   // Next-event estimation's result in `lane` into its path's shadow query.
   static void TakeLightLane(const lanes::Diffuse& l, int lane, const DiffuseVertex& x);
   // A BSDF sample a path takes: its world direction, the next ray's origin, the factor on the
