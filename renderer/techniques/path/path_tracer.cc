@@ -42,8 +42,8 @@ PathTracer::PathTracer(const FrameInputs& inputs)
       pixel_spread_(PixelSpreadAngle(inputs.scene.camera, inputs.settings.height)),
       media_(inputs.scene, inputs.geometry),
       camera_stack_(media_.StackAt(inputs.camera.pose().position, inputs.camera.FrameTime())) {
-  lanes_light_ = settings_.light_sampling == LightSampling::kMultipleImportance && media_.empty() &&
-                 lights_.AnyQuad();
+  diffuse_lanes_ = settings_.light_sampling == LightSampling::kMultipleImportance &&
+                   media_.empty() && lights_.AnyQuad();
 }
 
 Vec3 PathTracer::InScatter(const Vec3& o,
@@ -618,7 +618,7 @@ void PathTracer::LiBatch(std::span<const CameraRay> camera_rays,
       // Diffuse vertices wait for the lanes only where next-event estimation can run in them
       // too: without a quad light the lanes' BSDF sample alone does not pay for the wait
       // (hotspot's sky alone in the lanes: 1.5% more instructions).
-      DiffusePoint* wait = lanes_light_ ? &b.diffuse_points[i] : nullptr;
+      DiffusePoint* wait = diffuse_lanes_ ? &b.diffuse_points[i] : nullptr;
       if (Advance(paths[k], b.found[i] != 0, b.hits[i], *rngs[k], work[k], wait)) {
         b.diffuse.push_back(i);
       } else {

@@ -27,12 +27,11 @@
 //
 // Camera samples come in batches (LiBatch): the paths of a batch advance together, a bounce at a
 // time, their rays and shadow rays traced as Embree ray streams (the camera rays as a coherent
-// one, which Embree traces in packets). The batch's paths at diffuse surfaces scatter four at a
-// time in SIMD lanes (diffuse_lanes.h: the BSDF sample, and next-event estimation of the paths
-// that chose a quad light), after the batch's other paths have advanced, in scenes with a quad
-// light and no fog. Each path
-// draws from its own generator in the same order as alone, and each lane computes what the scalar
-// code computes, so a batch gives exactly the estimates Li gives ray by ray.
+// one, which Embree traces in packets). In scenes with a quad light and no fog, the batch's paths
+// at diffuse surfaces scatter four at a time in SIMD lanes once the others have advanced
+// (diffuse_lanes.h: the BSDF sample, and next-event estimation of the paths that chose a quad).
+// Each path draws from its own generator in the same order as alone, and each lane computes what
+// the scalar code computes, so a batch gives exactly the estimates Li gives ray by ray.
 #ifndef RENDERNODE_RENDERER_TECHNIQUES_PATH_PATH_TRACER_H_
 #define RENDERNODE_RENDERER_TECHNIQUES_PATH_PATH_TRACER_H_
 
@@ -158,7 +157,7 @@ class PathTracer final : public Technique {
     Pcg32* rng;
     WorkCounters* work;
   };
-  // Scatter at up to four diffuse vertices at once, in SIMD lanes (lanes_light_ must be set;
+  // Scatter at up to four diffuse vertices at once, in SIMD lanes (diffuse_lanes_ must be set;
   // next-event estimation of a quad light in the lanes too): the same draws and the same
   // results, bit for bit.
   void ScatterDiffuseLanes(std::span<const DiffuseVertex> vertices) const;
@@ -198,8 +197,8 @@ class PathTracer final : public Technique {
   // either ends the path or sets its next ray, leaving next-event estimation's shadow ray in
   // path.shadow (path.has_shadow).
   // With `diffuse` set, a diffuse surface's scattering is left to the caller: Advance writes
-  // the point there and returns true (the caller finishes it with ScatterLight, then
-  // ScatterBsdf, on a ScatterPoint of `hit`); otherwise it returns false.
+  // the point there and returns true (the caller finishes it with ScatterDiffuseLanes);
+  // otherwise it returns false.
   bool Advance(PathState& path,
                bool found,
                SurfaceHit& hit,
@@ -237,7 +236,7 @@ class PathTracer final : public Technique {
   float glass_survival_scale_ = 1;
   float pixel_spread_ = 0;  // angle a pixel subtends at the camera (radians)
   // Whether diffuse vertices scatter in SIMD lanes: MIS, a quad light, no media.
-  bool lanes_light_ = false;
+  bool diffuse_lanes_ = false;
   SceneMedia media_;
   MediumStack camera_stack_;
 };
