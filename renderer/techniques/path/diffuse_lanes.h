@@ -15,6 +15,7 @@
 
 #include <xmmintrin.h>
 
+#include <array>
 #include <cstdint>
 #include <limits>
 
@@ -77,6 +78,11 @@ inline F4 Gather(float a, float b, float c, float d) {
 }
 inline V3 Gather(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d) {
   return {Gather(a.x, b.x, c.x, d.x), Gather(a.y, b.y, c.y, d.y), Gather(a.z, b.z, c.z, d.z)};
+}
+// Gather of `get` applied to each lane's element of `from` (a value or a pointer per lane).
+template <typename T, typename Get>
+auto GatherEach(const std::array<T, kWidth>& from, Get get) {
+  return Gather(get(from[0]), get(from[1]), get(from[2]), get(from[3]));
 }
 inline M4 GatherMask(bool a, bool b, bool c, bool d) {
   return M4{-static_cast<int32_t>(a), -static_cast<int32_t>(b), -static_cast<int32_t>(c),

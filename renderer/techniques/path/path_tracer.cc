@@ -425,8 +425,10 @@ void PathTracer::ScatterDiffuseLanes(std::span<const DiffuseVertex> vertices) co
     }
   }
   lanes::Diffuse l = GatherLanes(v);
-  l.u_bsdf0 = lanes::Gather(u_bsdf[0][0], u_bsdf[1][0], u_bsdf[2][0], u_bsdf[3][0]);
-  l.u_bsdf1 = lanes::Gather(u_bsdf[0][1], u_bsdf[1][1], u_bsdf[2][1], u_bsdf[3][1]);
+  const auto first = [](const std::array<float, 2>& u) { return u[0]; };
+  const auto second = [](const std::array<float, 2>& u) { return u[1]; };
+  l.u_bsdf0 = lanes::GatherEach(u_bsdf, first);
+  l.u_bsdf1 = lanes::GatherEach(u_bsdf, second);
   lanes::ShadingFrame(&l);
   for (size_t lane = 0; lane < vertices.size(); ++lane) {
     if (!in_lanes[lane]) {
@@ -434,18 +436,14 @@ void PathTracer::ScatterDiffuseLanes(std::span<const DiffuseVertex> vertices) co
     }
   }
   if (quad_lane >= 0) {
-    const auto gather = [&light](auto get) {
-      return lanes::Gather(get(*light[0]), get(*light[1]), get(*light[2]), get(*light[3]));
-    };
-    l.corner = gather([](const Light& x) { return x.corner; });
-    l.edge_u = gather([](const Light& x) { return x.edge_u; });
-    l.edge_v = gather([](const Light& x) { return x.edge_v; });
-    l.radiance = gather([](const Light& x) { return x.radiance; });
-    l.light_normal =
-        lanes::Gather(quad[0]->normal, quad[1]->normal, quad[2]->normal, quad[3]->normal);
-    l.area = lanes::Gather(quad[0]->area, quad[1]->area, quad[2]->area, quad[3]->area);
-    l.u_light0 = lanes::Gather(u_quad[0][0], u_quad[1][0], u_quad[2][0], u_quad[3][0]);
-    l.u_light1 = lanes::Gather(u_quad[0][1], u_quad[1][1], u_quad[2][1], u_quad[3][1]);
+    l.corner = lanes::GatherEach(light, [](const Light* x) { return x->corner; });
+    l.edge_u = lanes::GatherEach(light, [](const Light* x) { return x->edge_u; });
+    l.edge_v = lanes::GatherEach(light, [](const Light* x) { return x->edge_v; });
+    l.radiance = lanes::GatherEach(light, [](const Light* x) { return x->radiance; });
+    l.light_normal = lanes::GatherEach(quad, [](const QuadShape* x) { return x->normal; });
+    l.area = lanes::GatherEach(quad, [](const QuadShape* x) { return x->area; });
+    l.u_light0 = lanes::GatherEach(u_quad, first);
+    l.u_light1 = lanes::GatherEach(u_quad, second);
     lanes::EstimateDiffuseLight(lights_.SelectPdf(), &l);
   }
   lanes::SampleDiffuseBsdf(&l);
@@ -486,16 +484,14 @@ void PathTracer::LightLaneByScalar(const lanes::Diffuse& l,
 }
 
 lanes::Diffuse PathTracer::GatherLanes(const Lanes& v) {
-  const auto gather = [&v](auto get) {
-    return lanes::Gather(get(*v[0]), get(*v[1]), get(*v[2]), get(*v[3]));
-  };
+  using X = const DiffuseVertex*;
   lanes::Diffuse l;
-  l.p = gather([](const DiffuseVertex& x) { return x.hit->p; });
-  l.ng = gather([](const DiffuseVertex& x) { return x.hit->ng; });
-  l.ns = gather([](const DiffuseVertex& x) { return x.hit->ns; });
-  l.d = gather([](const DiffuseVertex& x) { return x.path->d; });
-  l.albedo = gather([](const DiffuseVertex& x) { return x.point->albedo; });
-  l.beta = gather([](const DiffuseVertex& x) { return x.path->beta; });
+  l.p = lanes::GatherEach(v, [](X x) { return x->hit->p; });
+  l.ng = lanes::GatherEach(v, [](X x) { return x->hit->ng; });
+  l.ns = lanes::GatherEach(v, [](X x) { return x->hit->ns; });
+  l.d = lanes::GatherEach(v, [](X x) { return x->path->d; });
+  l.albedo = lanes::GatherEach(v, [](X x) { return x->point->albedo; });
+  l.beta = lanes::GatherEach(v, [](X x) { return x->path->beta; });
   l.transmissive = lanes::GatherMask(v[0]->point->transmissive, v[1]->point->transmissive,
                                      v[2]->point->transmissive, v[3]->point->transmissive);
   return l;
